@@ -1,0 +1,70 @@
+"""fusewatch messages: one pydantic model per message that crosses Zenoh.
+
+Every message travels as a msgpack map ``{"schema": "People/1", "header": {...}, "body": {...}}``
+(see :mod:`schemas.codec`); numpy arrays travel as ``{"dtype", "shape", "data"}`` maps.
+
+    >>> from schemas import People, Header, encode, decode
+    >>> payload = encode(People(people=[]), Header(robot="r1", source="detect"))
+    >>> decode(payload, People).body
+    People(people=[])
+"""
+
+from schemas.base import Header, Message, SchemaError
+from schemas.codec import Envelope, decode, encode
+from schemas.messages import (
+    MESSAGES,
+    Calibration,
+    ConfigSnapshot,
+    FusedFrame,
+    Health,
+    LaserScan,
+    Obstacle,
+    Obstacles,
+    People,
+    Person,
+    RadarCube,
+    RadarPoints,
+    RadarTarget,
+    RadarTargets,
+    RangeDopplerMap,
+    RGBDFrame,
+    SimTruth,
+    StageLatency,
+    Terrain,
+    ThermalFrame,
+    ToFFrame,
+    TruthPerson,
+    message_class,
+)
+
+__all__ = [
+    "MESSAGES",
+    "Calibration",
+    "ConfigSnapshot",
+    "Envelope",
+    "FusedFrame",
+    "Header",
+    "Health",
+    "LaserScan",
+    "Message",
+    "Obstacle",
+    "Obstacles",
+    "People",
+    "Person",
+    "RGBDFrame",
+    "RadarCube",
+    "RadarPoints",
+    "RadarTarget",
+    "RadarTargets",
+    "RangeDopplerMap",
+    "SchemaError",
+    "SimTruth",
+    "StageLatency",
+    "Terrain",
+    "ThermalFrame",
+    "ToFFrame",
+    "TruthPerson",
+    "decode",
+    "encode",
+    "message_class",
+]

@@ -1,0 +1,311 @@
+"""Every message in ../shared/DESIGN.md, one pydantic model each.
+
+Units are SI (m, m/s, rad, °C, ns). Camera geometry uses the optical frame (x right, y down,
+z forward); published positions use the robot base frame (x forward, y left, z up).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import ConfigDict, Field
+
+from schemas.base import ArraySpec, Message, Model, SchemaError
+
+Float = Annotated[float, Field(allow_inf_nan=False)]
+Vec2 = tuple[Float, Float]
+Vec3 = tuple[Float, Float, Float]
+Box = tuple[Float, Float, Float, Float]
+
+U16Image = Annotated[np.ndarray, ArraySpec(("uint16",), (2,))]
+F32Image = Annotated[np.ndarray, ArraySpec(("float32",), (2,))]
+BGRImage = Annotated[np.ndarray, ArraySpec(("uint8",), (3,))]
+AnyImage = Annotated[np.ndarray, ArraySpec(("uint8", "float32"), (2, 3))]
+Complex64Cube = Annotated[np.ndarray, ArraySpec(("complex64",), (3,))]
+F32Vector = Annotated[np.ndarray, ArraySpec(("float32",), (1,))]
+F32Points = Annotated[np.ndarray, ArraySpec(("float32",), (2,))]
+
+
+class Intrinsics(Model):
+    """Pinhole intrinsics of a camera, pixels."""
+
+    fx: Float = Field(gt=0)
+    fy: Float = Field(gt=0)
+    cx: Float
+    cy: Float
+
+
+class ThermalFrame(Message):
+    """Raw counts of a thermal camera and the linear radiometric model that turns them into °C."""
+
+    SCHEMA = "ThermalFrame/1"
+    counts: U16Image = Field(description="raw counts, uint16 [H, W]")
+    celsius_per_count: Float = Field(gt=0, description="°C = counts * celsius_per_count + celsius_offset")
+    celsius_offset: Float
+
+    def celsius(self) -> np.ndarray:
+        return self.counts.astype(np.float32) * np.float32(self.celsius_per_count) + np.float32(self.celsius_offset)
+
+
+class KinectDepthModel(Model):
+    """Kinect raw 11-bit depth to metres: d = k3 * tan(r / k2 + k1) (DESIGN.md's working form)."""
+
+    k1: Float = 1.1863
+    k2: Float = 2842.5
+    k3: Float = 0.1236
+    invalid_raw: int = 2047
+
+
+class RGBDFrame(Message):
+    """Colour (BGR8) and depth registered to it, as mm or as Kinect raw 11-bit values."""
+
+    SCHEMA = "RGBDFrame/1"
+    color: BGRImage = Field(description="BGR8 [H, W, 3]")
+    depth: U16Image = Field(description="uint16 [H, W]: mm, or Kinect raw values; 0 = no reading")
+    depth_encoding: Literal["mm", "kinect_raw"] = "mm"
+    kinect_model: KinectDepthModel | None = None
+    intrinsics: Intrinsics
+
+    def depth_m(self) -> np.ndarray:
+        """Depth in metres, float32, NaN where the sensor had no reading."""
+        if self.depth_encoding == "mm":
+            d = self.depth.astype(np.float32) * np.float32(0.001)
+            d[self.depth == 0] = np.nan
+            return d
+        model = self.kinect_model or KinectDepthModel()
+        raw = self.depth.astype(np.float32)
+        d = np.float32(model.k3) * np.tan(raw / np.float32(model.k2) + np.float32(model.k1))
+        d[(self.depth >= model.invalid_raw) | (d <= 0)] = np.nan
+        return d
+
+
+class ToFFrame(Message):
+    """Depth (float32 m, NaN = no reading) and amplitude of a time-of-flight camera."""
+
+    SCHEMA = "ToFFrame/1"
+    depth_m: F32Image
+    amplitude: F32Image
+    intrinsics: Intrinsics
+
+
+class RadarCube(Message):
+    """ADC samples of one FMCW frame [rx, chirp, sample] and the chirp parameters to read them."""
+
+    SCHEMA = "RadarCube/1"
+    adc: Complex64Cube = Field(description="complex64 [rx, chirp, sample]")
+    carrier_hz: Float = Field(gt=0, description="start frequency of the chirp")
+    bandwidth_hz: Float = Field(gt=0, description="swept bandwidth")
+    sample_rate_hz: Float = Field(gt=0)
+    chirp_duration_s: Float = Field(gt=0, description="ramp time (samples / sample rate)")
+    chirp_period_s: Float = Field(gt=0, description="chirp repetition interval")
+    num_tx: int = Field(default=1, ge=1, description="TX antennas time-multiplexed over the chirps")
+    rx_positions_lambda: list[Vec2] = Field(
+        description="per rx, (horizontal, vertical) antenna position in wavelengths"
+    )
+
+
+class RadarPoints(Message):
+    """Points from a radar's on-chip chain (a TI mmWave sensor's detected points)."""
+
+    SCHEMA = "RadarPoints/1"
+    xyz_m: F32Points = Field(description="float32 [N, 3], radar frame (x right, y forward, z up, TI convention)")
+    radial_velocity_mps: F32Vector
+    snr_db: F32Vector
+    frame_number: int = 0
+
+
+class LaserScan(Message):
+    """A planar laser scan; ranges in metres, NaN or inf for no return."""
+
+    SCHEMA = "LaserScan/1"
+    angle_min_rad: Float
+    angle_increment_rad: Float = Field(gt=0)
+    range_min_m: Float = Field(ge=0)
+    range_max_m: Float = Field(gt=0)
+    ranges_m: F32Vector
+
+
+class FusedFrame(Message):
+    """Thermal registered into the RGB frame, depth in metres, and the unified image."""
+
+    SCHEMA = "FusedFrame/1"
+    color: BGRImage
+    depth_m: F32Image = Field(description="float32 [H, W], NaN = no reading")
+    thermal_c: Annotated[np.ndarray, ArraySpec(("float32",), (2,))] | None = Field(
+        default=None, description="°C per RGB pixel, NaN outside the thermal field; None when uncalibrated"
+    )
+    unified: AnyImage | None = None
+    unified_form: str = ""
+    intrinsics: Intrinsics
+    calibration_version: str = ""
+    thermal_stamp_ns: int = 0
+    skew_ns: int = Field(default=0, description="thermal capture minus RGB-D capture")
+
+
+class RadarTarget(Model):
+    model_config = ConfigDict(allow_inf_nan=False)
+    range_m: Float = Field(ge=0)
+    radial_velocity_mps: Float
+    azimuth_rad: Float
+    elevation_rad: Float
+    xyz_m: Vec3 = Field(description="radar frame: x right, y forward, z up")
+    base_xyz_m: Vec3 | None = Field(default=None, description="base frame, when the radar is calibrated")
+    snr_db: Float
+    cells: int = Field(ge=1)
+
+
+class RadarTargets(Message):
+    SCHEMA = "RadarTargets/1"
+    targets: list[RadarTarget]
+
+
+class RangeDopplerMap(Message):
+    """Range-Doppler power in dB (float32 [range, doppler]) for dashboards, at a low rate."""
+
+    SCHEMA = "RangeDopplerMap/1"
+    power_db: F32Points
+    range_resolution_m: Float = Field(gt=0)
+    velocity_resolution_mps: Float = Field(gt=0)
+
+
+class Person(Model):
+    """One tracked person; the product's output (DESIGN.md, Person). None means unknown."""
+
+    id: int = Field(ge=0, description="stable track id")
+    stamp_ns: int = Field(ge=0)
+    bbox: Box = Field(description="[x, y, w, h] in RGB image pixels")
+    confidence: Float = Field(ge=0, le=1)
+    sources: list[str] = Field(default_factory=list, description="sensors that saw this person")
+    distance_m: Float | None = Field(default=None, description="range from the RGB-D camera to the body surface")
+    position_m: Vec3 | None = Field(default=None, description="that surface point, base frame")
+    temperature_c: Float | None = Field(default=None, description="skin surface temperature")
+    temperature_pixels: int = Field(default=0, ge=0)
+    velocity_mps: Vec2 | None = Field(default=None, description="[vx, vy] on the ground, base frame")
+    speed_mps: Float | None = None
+    heading_rad: Float | None = Field(default=None, description="atan2(vy, vx)")
+    image_velocity_pxps: Vec2 | None = None
+    radial_velocity_mps: Float | None = None
+    age_s: Float = Field(default=0.0, ge=0)
+    degraded: list[str] = Field(default_factory=list, description="expected sources that were stale or missing")
+
+
+class People(Message):
+    SCHEMA = "People/1"
+    people: list[Person]
+
+
+class Obstacle(Model):
+    id: int
+    center_m: Vec2 = Field(description="map frame (or base frame when no pose is known)")
+    radius_m: Float = Field(gt=0)
+    velocity_mps: Vec2 | None = None
+
+
+class Obstacles(Message):
+    """People as circular virtual obstacles for other robots' planners."""
+
+    SCHEMA = "Obstacles/1"
+    frame: str = "base"
+    obstacles: list[Obstacle]
+
+
+class Terrain(Message):
+    """Vegetation summary from visual + far-IR."""
+
+    SCHEMA = "Terrain/1"
+    vegetation_fraction: Float = Field(ge=0, le=1)
+    warm_fraction: Float = Field(ge=0, le=1)
+    mask: Annotated[np.ndarray, ArraySpec(("uint8",), (2,))] | None = None
+
+
+class TruthPerson(Model):
+    id: int
+    distance_m: Float
+    position_m: Vec3
+    temperature_c: Float
+    velocity_mps: Vec2
+    visible: bool
+    boxes: dict[str, Box] = Field(default_factory=dict, description="sensor name -> [x, y, w, h]")
+
+
+class SimTruth(Message):
+    """Ground truth of a simulated scene at one RGB-D frame's stamp."""
+
+    SCHEMA = "SimTruth/1"
+    scenario: str = "default"
+    people: list[TruthPerson]
+    calibrations: dict[str, dict[str, float]] = Field(default_factory=dict)
+
+
+class StageLatency(Model):
+    p50_ms: Float
+    p99_ms: Float
+    count: int = Field(ge=0)
+
+
+class Health(Message):
+    """What a process says about itself once a second."""
+
+    SCHEMA = "Health/1"
+    process: str
+    pid: int = 0
+    alive: bool = True
+    uptime_s: Float = 0.0
+    status: Literal["ok", "degraded", "error", "stopping"] = "ok"
+    degraded: list[str] = Field(default_factory=list)
+    rates_in_hz: dict[str, Float] = Field(default_factory=dict)
+    rates_out_hz: dict[str, Float] = Field(default_factory=dict)
+    received: dict[str, int] = Field(default_factory=dict)
+    published: dict[str, int] = Field(default_factory=dict)
+    drops: dict[str, int] = Field(default_factory=dict)
+    decode_errors: dict[str, int] = Field(default_factory=dict)
+    latency_ms: dict[str, StageLatency] = Field(default_factory=dict)
+    info: dict[str, Float | int | str] = Field(default_factory=dict)
+    last_error: str | None = None
+
+
+class ConfigSnapshot(Message):
+    """The running configuration, as served on ``q/config`` (no secrets are kept in it)."""
+
+    SCHEMA = "ConfigSnapshot/1"
+    config: dict[str, Any]
+
+
+class Calibration(Message):
+    """A rig calibration as served on ``q/calibration``: the file's contents, by section."""
+
+    SCHEMA = "Calibration/1"
+    version: str
+    path: str = ""
+    sections: dict[str, Any]
+
+
+MESSAGES: dict[str, type[Message]] = {
+    cls.SCHEMA: cls
+    for cls in (
+        ThermalFrame,
+        RGBDFrame,
+        ToFFrame,
+        RadarCube,
+        RadarPoints,
+        LaserScan,
+        FusedFrame,
+        RadarTargets,
+        RangeDopplerMap,
+        People,
+        Obstacles,
+        Terrain,
+        SimTruth,
+        Health,
+        ConfigSnapshot,
+        Calibration,
+    )
+}
+
+
+def message_class(schema: str) -> type[Message]:
+    try:
+        return MESSAGES[schema]
+    except (KeyError, TypeError):
+        raise SchemaError(f"unknown schema {schema!r}") from None

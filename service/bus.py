@@ -1,0 +1,237 @@
+"""Opening Zenoh sessions from the configuration, and typed publish/subscribe/get/queryable.
+
+A received payload that does not decode or validate is counted per key and dropped; the process
+goes on. Sensor data is received through a small ring per subscription (the newest wins), with
+overwrites counted as drops, because a worker that falls behind must skip frames, not queue them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import logging
+import threading
+import time
+from collections import defaultdict, deque
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any, Generic, TypeVar
+
+import zenoh
+
+from schemas import Envelope, Header, Message, SchemaError, decode, encode
+from service.config import FusewatchConfig
+
+logger = logging.getLogger(__name__)
+
+M = TypeVar("M", bound=Message)
+
+
+def add_bus_args(parser: argparse.ArgumentParser) -> None:
+    """The arguments every command shares."""
+    parser.add_argument("--config", "-c", metavar="FILE", help="configuration TOML (default: the simulated scene)")
+    parser.add_argument("--connect", "-e", metavar="ENDPOINT", action="append",
+                        help="zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    parser.add_argument("--robot", metavar="NAME", help="robot name (overrides the configuration)")
+
+
+def zenoh_config(
+    mode: str = "peer",
+    listen: list[str] | None = None,
+    connect: list[str] | None = None,
+    multicast: bool = False,
+) -> zenoh.Config:
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(mode))
+    conf.insert_json5("scouting/multicast/enabled", json.dumps(multicast))
+    if listen is not None:
+        conf.insert_json5("listen/endpoints", json.dumps(listen))
+    if connect:
+        conf.insert_json5("connect/endpoints", json.dumps(connect))
+        # Keep trying: a child may start a moment before the supervisor's listener is up.
+        conf.insert_json5("connect/timeout_ms", json.dumps(-1 if mode == "peer" else 10000))
+    return conf
+
+
+def client_config(cfg: FusewatchConfig, connect: list[str] | None = None) -> zenoh.Config:
+    """A session for a child process or a tool: a peer that connects to the supervisor.
+
+    It listens on a random loopback port so that the other local peers can reach it directly.
+    """
+    endpoints = connect or (cfg.zenoh.listen + cfg.zenoh.connect)
+    return zenoh_config("peer", listen=["tcp/127.0.0.1:0"], connect=endpoints, multicast=cfg.zenoh.multicast_scouting)
+
+
+def supervisor_config(cfg: FusewatchConfig, connect: list[str] | None = None) -> zenoh.Config:
+    return zenoh_config(
+        cfg.zenoh.mode,
+        listen=cfg.zenoh.listen,
+        connect=(connect or []) + cfg.zenoh.connect,
+        multicast=cfg.zenoh.multicast_scouting,
+    )
+
+
+@dataclass
+class Counters:
+    """What a process counts about its traffic; read by the health reporter."""
+
+    received: dict[str, int] = field(default_factory=lambda: defaultdict(int))
+    published: dict[str, int] = field(default_factory=lambda: defaultdict(int))
+    drops: dict[str, int] = field(default_factory=lambda: defaultdict(int))
+    decode_errors: dict[str, int] = field(default_factory=lambda: defaultdict(int))
+    last_error: str | None = None
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def bad(self, key: str, why: str) -> None:
+        with self.lock:
+            self.decode_errors[key] += 1
+            self.last_error = f"{key}: {why}"
+
+
+class Publisher(Generic[M]):
+    """Publishes one message type on one key, numbering and stamping the headers."""
+
+    def __init__(self, bus: Bus, suffix: str, schema: type[M], express: bool = True) -> None:
+        self.bus, self.suffix, self.schema = bus, suffix, schema
+        self.key = bus.key(suffix)
+        self._pub = bus.session.declare_publisher(self.key, express=express)
+        self._seq = itertools.count()
+
+    def put(self, body: M, stamp_ns: int, frame_id: str = "", stages: dict[str, int] | None = None) -> Header:
+        stages = dict(stages or {})
+        stages[self.bus.process] = time.time_ns()
+        header = Header(robot=self.bus.robot, source=self.bus.process, frame_id=frame_id,
+                        seq=next(self._seq), stamp_ns=stamp_ns, stages=stages)
+        self._pub.put(encode(body, header))
+        with self.bus.counters.lock:
+            self.bus.counters.published[self.suffix] += 1
+        return header
+
+
+class Subscription(Generic[M]):
+    """A subscription whose callback only stores the raw sample in a bounded ring.
+
+    Decoding happens in the caller's thread (``Bus.events``), never in Zenoh's callback.
+    """
+
+    def __init__(self, bus: Bus, keyexpr: str, schema: type[M] | None, depth: int, name: str) -> None:
+        self.bus, self.keyexpr, self.schema, self.name = bus, keyexpr, schema, name
+        self.ring: deque[tuple[int, str, bytes]] = deque()
+        self.depth = depth
+        self._sub = bus.session.declare_subscriber(keyexpr, self._on_sample)
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        item = (next(self.bus._arrivals), str(sample.key_expr), sample.payload.to_bytes())
+        with self.bus._cond:
+            if len(self.ring) >= self.depth:
+                self.ring.popleft()
+                self.bus.counters.drops[self.name] += 1
+            self.ring.append(item)
+            self.bus.counters.received[self.name] += 1
+            self.bus._cond.notify()
+
+    def undeclare(self) -> None:
+        self._sub.undeclare()
+
+
+@dataclass
+class Event(Generic[M]):
+    """One decoded message: which subscription, the full key, the header and the body."""
+
+    sub: Subscription[Any]
+    key: str
+    header: Header
+    body: M
+
+
+class Bus:
+    """One process's Zenoh session with typed helpers. Keys are given as DESIGN.md suffixes."""
+
+    def __init__(self, session: zenoh.Session, robot: str, process: str) -> None:
+        self.session, self.robot, self.process = session, robot, process
+        self.counters = Counters()
+        self._subs: list[Subscription[Any]] = []
+        self._cond = threading.Condition()
+        self._arrivals = itertools.count()
+
+    def key(self, suffix: str) -> str:
+        return f"fusewatch/{self.robot}/{suffix}"
+
+    def publisher(self, suffix: str, schema: type[M]) -> Publisher[M]:
+        return Publisher(self, suffix, schema)
+
+    def subscribe(self, suffix_or_expr: str, schema: type[M] | None = None, depth: int = 2,
+                  absolute: bool = False) -> Subscription[M]:
+        """Subscribe to a key suffix of this robot (or an absolute key expression)."""
+        expr = suffix_or_expr if absolute else self.key(suffix_or_expr)
+        sub = Subscription(self, expr, schema, depth, suffix_or_expr)
+        self._subs.append(sub)
+        return sub
+
+    def events(self, timeout: float) -> Iterator[Event[Any]]:
+        """Wait up to ``timeout`` s, then yield every waiting message, oldest arrival first.
+
+        Messages that fail to decode are counted per key and skipped.
+        """
+        with self._cond:
+            if not any(s.ring for s in self._subs):
+                self._cond.wait(timeout)
+            items: list[tuple[int, str, bytes, Subscription[Any]]] = []
+            for s in self._subs:
+                while s.ring:
+                    n, k, p = s.ring.popleft()
+                    items.append((n, k, p, s))
+        items.sort(key=lambda it: it[0])
+        for _, k, payload, s in items:
+            try:
+                env = decode(payload, s.schema)
+            except SchemaError as exc:
+                self.counters.bad(s.name, str(exc))
+                logger.debug("dropped a bad message on %s: %s", k, exc)
+                continue
+            yield Event(s, k, env.header, env.body)
+
+    def get(self, selector: str, timeout: float = 2.0, absolute: bool = True) -> list[tuple[str, Envelope[Message] | str]]:
+        """Query and collect the replies: (key, envelope) or (key, error text)."""
+        expr = selector if absolute else self.key(selector)
+        out: list[tuple[str, Envelope[Message] | str]] = []
+        for reply in self.session.get(expr, timeout=timeout, consolidation=zenoh.ConsolidationMode.NONE):
+            if reply.ok is not None:
+                k = str(reply.ok.key_expr)
+                try:
+                    out.append((k, decode(reply.ok.payload.to_bytes())))
+                except SchemaError as exc:
+                    self.counters.bad(k, str(exc))
+                    out.append((k, f"bad reply: {exc}"))
+            else:
+                out.append(("", reply.err.payload.to_string()))
+        return out
+
+    def queryable(self, suffix: str, answer: Callable[[str], tuple[Message, Header] | None]) -> Any:
+        """Serve ``suffix``; ``answer(parameters)`` returns the message to reply, or None for nothing.
+
+        The answer runs in Zenoh's thread, so it must only read state the process already holds.
+        """
+        full = self.key(suffix)
+
+        def on_query(query: zenoh.Query) -> None:
+            try:
+                result = answer(str(query.parameters))
+                if result is not None:
+                    body, header = result
+                    query.reply(full, encode(body, header))
+            except Exception as exc:  # a bad query must never take the process down
+                logger.exception("query on %s failed", full)
+                query.reply_err(f"{type(exc).__name__}: {exc}")
+
+        q = self.session.declare_queryable(full, on_query)
+        return q
+
+    def close(self) -> None:
+        for s in self._subs:
+            try:
+                s.undeclare()
+            except zenoh.ZError:
+                pass
+        self._subs.clear()

@@ -1,0 +1,190 @@
+"""The ``fusewatch`` command line. Each subcommand is a small function over parsed arguments."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from service.bus import add_bus_args
+from service.config import FusewatchConfig, load_config
+from service.errors import ConfigError, FusewatchError
+
+logger = logging.getLogger("fusewatch")
+
+
+def _config(args: argparse.Namespace, **overrides: Any) -> FusewatchConfig:
+    return load_config(getattr(args, "config", None), {"robot": getattr(args, "robot", None), **overrides})
+
+
+def _tool_node(args: argparse.Namespace, name: str) -> Any:
+    """A Node for a command-line tool: connects to --connect or the configured supervisor."""
+    from service.node import Node
+
+    return Node(name, _config(args), args.connect)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from service.supervisor import Supervisor
+
+    overrides: dict[str, Any] = {}
+    cfg = _config(args)
+    if args.listen:
+        cfg.zenoh.listen = args.listen
+    if args.model:
+        cfg.workers.detect.model = args.model
+        cfg.workers.detect.detector = "onnx"
+    child_args = ["--model", args.model] if args.model else []
+    if args.listen:
+        child_args += [a for ep in args.listen for a in ("--listen", ep)]
+    del overrides
+    return Supervisor(cfg, args.config, args.connect, child_args).run()
+
+
+def cmd_node(args: argparse.Namespace) -> int:
+    from service.nodes import run_node
+
+    cfg = _config(args)
+    if args.listen:
+        cfg.zenoh.listen = args.listen
+    if args.model:
+        cfg.workers.detect.model = args.model
+        cfg.workers.detect.detector = "onnx"
+    return run_node(args.name, cfg, args.connect)
+
+
+def cmd_status(args: argparse.Namespace) -> int:
+    from service.status import collect, render_json, render_table
+
+    robot = "*" if args.all else (args.robot or _config(args).robot)
+    with _tool_node(args, "status") as node:
+        latest = collect(node.bus, robot, args.wait)
+    latest.pop(f"{node.cfg.robot}/status", None)
+    if not latest:
+        print(f"no health from robot {robot!r} within {args.wait:.1f} s (is `fusewatch run` up?)", file=sys.stderr)
+        return 1
+    print(render_json(latest) if args.json else render_table(latest))
+    return 0
+
+
+def cmd_config_check(args: argparse.Namespace) -> int:
+    rc = 0
+    for path in args.files:
+        try:
+            load_config(path)
+            print(f"{path}: ok")
+        except ConfigError as exc:
+            for line in exc.problems:
+                print(line)
+            rc = 1
+    return rc
+
+
+def cmd_config_show(args: argparse.Namespace) -> int:
+    print(json.dumps(json.loads(_config(args).model_dump_json()), indent=2))
+    return 0
+
+
+def cmd_schemas_export(args: argparse.Namespace) -> int:
+    from schemas.export import export
+
+    for path in export(Path(args.dir)):
+        print(path)
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from bench.harness import discover, one_core, run_stage
+
+    one_core()
+    stages = discover()
+    names = args.stages or sorted(stages)
+    unknown = [n for n in names if n not in stages]
+    if unknown:
+        print(f"unknown stage(s) {', '.join(unknown)}; known: {', '.join(sorted(stages))}", file=sys.stderr)
+        return 2
+    for name in names:
+        result = run_stage(stages[name], args.iterations)
+        if args.json:
+            print(json.dumps(result), flush=True)
+        else:
+            extra = {k: v for k, v in result.items() if k not in ("stage", "p50_ms", "p99_ms", "per_s")}
+            print(f"{name:12s} p50 {result['p50_ms']:8.3f} ms  p99 {result['p99_ms']:8.3f} ms  "
+                  f"{result['per_s']:9.1f}/s  {extra}", flush=True)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="fusewatch", description="find people with fused sensors")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("run", help="run the whole service (the supervisor)")
+    add_bus_args(p)
+    p.add_argument("--listen", "-l", metavar="ENDPOINT", action="append", help="where the supervisor listens")
+    p.add_argument("--model", metavar="M.onnx", help="ONNX person detector for the detection worker")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("node", help=argparse.SUPPRESS)
+    p.add_argument("name")
+    add_bus_args(p)
+    p.add_argument("--listen", "-l", action="append")
+    p.add_argument("--model")
+    p.set_defaults(func=cmd_node)
+
+    p = sub.add_parser("status", help="health of every process")
+    add_bus_args(p)
+    p.add_argument("--all", action="store_true", help="every robot reachable")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--wait", type=float, default=2.5, help="seconds to listen for health")
+    p.set_defaults(func=cmd_status)
+
+    p = sub.add_parser("config", help="check or show a configuration")
+    csub = p.add_subparsers(dest="config_command", required=True)
+    c = csub.add_parser("check", help="validate files; one line per problem, exit 1 on any")
+    c.add_argument("files", nargs="+")
+    c.set_defaults(func=cmd_config_check)
+    c = csub.add_parser("show", help="print the resolved configuration as JSON")
+    add_bus_args(c)
+    c.set_defaults(func=cmd_config_show)
+
+    p = sub.add_parser("schemas", help="message schemas")
+    ssub = p.add_subparsers(dest="schemas_command", required=True)
+    s = ssub.add_parser("export", help="write the JSON Schema of every message")
+    s.add_argument("dir")
+    s.set_defaults(func=cmd_schemas_export)
+
+    p = sub.add_parser("bench", help="benchmarks, one JSON line per stage")
+    p.add_argument("stages", nargs="*")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--iterations", type=int)
+    p.set_defaults(func=cmd_bench)
+
+    from service import tools
+
+    tools.add_commands(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.command not in ("run", "node"):
+        logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return int(args.func(args) or 0)
+    except ConfigError as exc:
+        for line in exc.problems:
+            print(line, file=sys.stderr)
+        return 1
+    except FusewatchError as exc:
+        print(f"fusewatch {args.command}: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

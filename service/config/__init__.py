@@ -1,0 +1,26 @@
+"""Configuration: one TOML file validated by pydantic; the default runs the simulated scene."""
+
+from service.config.load import load_config, problems_of
+from service.config.models import (
+    DetectWorker,
+    FusewatchConfig,
+    FusionWorker,
+    RadarWorker,
+    SensorConfig,
+    SimScene,
+    Workers,
+    ZenohSettings,
+)
+
+__all__ = [
+    "DetectWorker",
+    "FusewatchConfig",
+    "FusionWorker",
+    "RadarWorker",
+    "SensorConfig",
+    "SimScene",
+    "Workers",
+    "ZenohSettings",
+    "load_config",
+    "problems_of",
+]

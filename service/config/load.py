@@ -1,0 +1,72 @@
+"""Reading a TOML file into a FusewatchConfig, with one line per problem."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
+
+from service.config.models import FusewatchConfig
+from service.errors import ConfigError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Jetson images still ship 3.10
+    import tomli as tomllib
+
+
+def _loc(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        elif part in ("sim_rgbd", "sim_thermal", "sim_radar", "sim_tof", "sim_laser", "ti_mmwave", "radar_cube_file"):
+            continue  # discriminator tags pydantic adds to the path; the index already says which
+        else:
+            out += ("." if out else "") + str(part)
+    return out or "(top level)"
+
+
+def problems_of(path: str | Path, exc: ValidationError) -> list[str]:
+    lines = []
+    for err in exc.errors():
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key"
+        elif "input" in err and err["type"] not in ("missing",) and not isinstance(err["input"], (dict, list)):
+            msg = f"{msg} (got {err['input']!r})"
+        lines.append(f"{path}: {_loc(tuple(err['loc']))}: {msg}")
+    return lines
+
+
+def load_config(path: str | Path | None, overrides: dict[str, Any] | None = None) -> FusewatchConfig:
+    """Load and validate a config file (None = the default, simulated scene).
+
+    ``overrides`` are top-level keys set after reading (``robot`` from ``--robot``, say).
+
+    Raises
+    ------
+    ConfigError
+        with one ``FILE: field: problem`` line per problem.
+    """
+    data: dict[str, Any] = {}
+    where = str(path) if path else "(defaults)"
+    if path is not None:
+        p = Path(path)
+        try:
+            data = tomllib.loads(p.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise ConfigError([f"{p}: (file): no such file"]) from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError([f"{p}: (file): cannot read: {exc}"]) from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError([f"{p}: (syntax): {exc}"]) from None
+    for key, value in (overrides or {}).items():
+        if value is not None:
+            data[key] = value
+    try:
+        return FusewatchConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(problems_of(where, exc)) from None

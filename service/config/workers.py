@@ -1,0 +1,57 @@
+from typing import Literal
+
+from pydantic import Field, field_validator
+
+from service.config.base import ConfigModel
+
+
+class FusionWorker(ConfigModel):
+    enabled: bool = True
+    rgbd: str = Field("rgbd0", description="RGB-D sensor name")
+    thermal: str = Field("thermal0", description="thermal sensor name")
+    calibration: str | None = Field(None, description="calibration file; None = the simulator's true calibration when simulated")
+    max_skew_ms: float = Field(80.0, gt=0, le=1000, description="largest RGB-D/thermal capture skew to pair")
+    unified: str = Field("gray:0.3", description="unified image form, e.g. gray:0.3, color:0.5, rgbdt, rgbt, none")
+
+    @field_validator("unified")
+    @classmethod
+    def _known_form(cls, v: str) -> str:
+        from service.fusion.unified import parse_form
+
+        parse_form(v)
+        return v
+
+
+class RadarWorker(ConfigModel):
+    enabled: bool = True
+    radar: str = Field("radar0", description="radar sensor name")
+    cfar: Literal["ca1d", "ca2d", "os2d"] = "ca1d"
+    guard_cells: int = Field(2, ge=0, le=16)
+    training_cells: int = Field(8, ge=1, le=64)
+    threshold_db: float = Field(12.0, gt=0, le=40)
+    angle_method: Literal["capon", "bartlett"] = "capon"
+    max_range_m: float = Field(4.5, gt=0, le=100)
+    rdmap_every: int = Field(10, ge=0, description="publish the range-Doppler map every Nth frame; 0 = never")
+
+
+class DetectWorker(ConfigModel):
+    enabled: bool = True
+    detector: Literal["thermal", "onnx", "hog", "late"] = "thermal"
+    model: str | None = Field(None, description="ONNX model path (YOLOX, YOLOv5, YOLOv8)")
+    input: Literal["rgb", "thermal", "fused"] = "rgb"
+    input_size: int = Field(416, ge=64, le=1920)
+    score_threshold: float = Field(0.3, ge=0, le=1)
+    nms_iou: float = Field(0.45, gt=0, le=1)
+    threads: int = Field(1, ge=1, le=16)
+    min_hits: int = Field(3, ge=1, le=30, description="track births after this many hits")
+    track_timeout_s: float = Field(1.0, gt=0, le=30)
+    history_s: float = Field(120.0, gt=0, le=3600, description="q/people/history buffer length")
+    stale_after_s: float = Field(1.0, gt=0, le=30, description="a source older than this is degraded")
+    laser: str | None = "laser0"
+    radar_targets: bool = True
+
+
+class Workers(ConfigModel):
+    fusion: FusionWorker = Field(default_factory=FusionWorker)
+    radar: RadarWorker = Field(default_factory=RadarWorker)
+    detect: DetectWorker = Field(default_factory=DetectWorker)

@@ -1,0 +1,87 @@
+"""Unified images: the paper's ways of putting thermal and RGB into one detector input.
+
+Forms
+-----
+``gray:W``  (1 - W) * gray(RGB) + W * thermal, uint8 [H, W]        W in 0.1 .. 0.9
+``color:W`` (1 - W) * RGB + W * thermal on every channel, uint8 [H, W, 3]
+``rgbt``    B, G, thermal stacked, uint8 [H, W, 3] (R replaced by thermal)
+``rgbdt``   gray(RGB), depth, thermal stacked, uint8 [H, W, 3]
+``none``    no unified image
+
+Thermal enters as 8-bit over a fixed °C window (``T_MIN_C`` .. ``T_MAX_C``), NaN as 0, so a
+unified image means the same thing from frame to frame (no per-frame stretch).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+T_MIN_C = 15.0
+T_MAX_C = 40.0
+DEPTH_MAX_M = 8.0
+
+
+@dataclass(frozen=True)
+class Form:
+    kind: str  # gray | color | rgbt | rgbdt | none
+    weight: float = 0.0
+
+    def __str__(self) -> str:
+        return f"{self.kind}:{self.weight:g}" if self.kind in ("gray", "color") else self.kind
+
+
+def parse_form(text: str) -> Form:
+    """Parse ``gray:0.3`` and kin; raise ValueError naming the allowed forms."""
+    kind, _, weight = text.partition(":")
+    if kind in ("gray", "color"):
+        try:
+            w = float(weight)
+        except ValueError:
+            raise ValueError(f"unified form {text!r}: weight must be a number 0.1 to 0.9") from None
+        if not 0.1 <= w <= 0.9:
+            raise ValueError(f"unified form {text!r}: weight must be 0.1 to 0.9")
+        return Form(kind, w)
+    if kind in ("rgbt", "rgbdt", "none") and not weight:
+        return Form(kind)
+    raise ValueError(f"unknown unified form {text!r}; use gray:W, color:W (W 0.1-0.9), rgbt, rgbdt or none")
+
+
+def all_forms() -> list[Form]:
+    """The paper's weighted forms in gray and colour at 0.1 .. 0.9, and the two channel stacks."""
+    weights = [round(0.1 * i, 1) for i in range(1, 10)]
+    return [Form("gray", w) for w in weights] + [Form("color", w) for w in weights] + [Form("rgbt"), Form("rgbdt")]
+
+
+def thermal_u8(thermal_c: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray:
+    if thermal_c is None:
+        return np.zeros(shape, np.uint8)
+    scale = 255.0 / (T_MAX_C - T_MIN_C)
+    t = cv2.convertScaleAbs(np.nan_to_num(thermal_c, nan=T_MIN_C), alpha=scale, beta=-T_MIN_C * scale)
+    return t
+
+
+def unify(form: Form, color: np.ndarray, thermal_c: np.ndarray | None, depth_m: np.ndarray | None = None) -> np.ndarray | None:
+    """Build the unified image of ``form`` from BGR8 colour, °C thermal (NaN outside) and depth (m)."""
+    if form.kind == "none":
+        return None
+    h, w = color.shape[:2]
+    t8 = thermal_u8(thermal_c, (h, w))
+    if form.kind == "gray":
+        gray = cv2.cvtColor(color, cv2.COLOR_BGR2GRAY)
+        return cv2.addWeighted(gray, 1.0 - form.weight, t8, form.weight, 0.0)
+    if form.kind == "color":
+        t3 = cv2.cvtColor(t8, cv2.COLOR_GRAY2BGR)
+        return cv2.addWeighted(color, 1.0 - form.weight, t3, form.weight, 0.0)
+    if form.kind == "rgbt":
+        out = color.copy()
+        out[:, :, 2] = t8
+        return out
+    gray = cv2.cvtColor(color, cv2.COLOR_BGR2GRAY)
+    if depth_m is None:
+        d8 = np.zeros((h, w), np.uint8)
+    else:
+        d8 = cv2.convertScaleAbs(np.nan_to_num(depth_m, nan=0.0), alpha=255.0 / DEPTH_MAX_M)
+    return cv2.merge([gray, d8, t8])

@@ -1,0 +1,20 @@
+"""Command-line tools beyond the service itself: record, replay, query, calibrate, detect, dash."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+# Each tool module defines add_command(subparsers).
+TOOL_MODULES = ["service.tools.record", "service.tools.replay", "service.tools.query"]
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    for name in TOOL_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name != name:
+                raise
+            continue
+        module.add_command(sub)
