@@ -22,7 +22,7 @@ U16Image = Annotated[np.ndarray, ArraySpec(("uint16",), (2,))]
 F32Image = Annotated[np.ndarray, ArraySpec(("float32",), (2,))]
 BGRImage = Annotated[np.ndarray, ArraySpec(("uint8",), (3,))]
 AnyImage = Annotated[np.ndarray, ArraySpec(("uint8", "float32"), (2, 3))]
-Complex64Cube = Annotated[np.ndarray, ArraySpec(("complex64",), (3,))]
+AdcCube = Annotated[np.ndarray, ArraySpec(("complex64", "float32"), (3,))]
 F32Vector = Annotated[np.ndarray, ArraySpec(("float32",), (1,))]
 F32Points = Annotated[np.ndarray, ArraySpec(("float32",), (2,))]
 
@@ -93,7 +93,7 @@ class RadarCube(Message):
     """ADC samples of one FMCW frame [rx, chirp, sample] and the chirp parameters to read them."""
 
     SCHEMA = "RadarCube/1"
-    adc: Complex64Cube = Field(description="complex64 [rx, chirp, sample]")
+    adc: AdcCube = Field(description="[rx, chirp, sample]: complex64 I/Q, or float32 real IF samples")
     carrier_hz: Float = Field(gt=0, description="start frequency of the chirp")
     bandwidth_hz: Float = Field(gt=0, description="swept bandwidth")
     sample_rate_hz: Float = Field(gt=0)
@@ -225,7 +225,8 @@ class TruthPerson(Model):
     position_m: Vec3
     temperature_c: Float
     velocity_mps: Vec2
-    visible: bool
+    visible: bool = Field(description="in the RGB-D field of view and not fully occluded")
+    visible_fraction: Float = Field(default=0.0, ge=0, le=1, description="share of the body not hidden by others")
     boxes: dict[str, Box] = Field(default_factory=dict, description="sensor name -> [x, y, w, h]")
 
 

@@ -67,6 +67,7 @@ class Supervisor:
         self.stop = setup_process("supervisor")
         self.notifier = Notifier()
         self.latest_health: dict[str, tuple[Header, Health]] = {}
+        self.started = time.monotonic()
         self._lock = threading.Lock()
         endpoints = local_endpoints(cfg.zenoh.listen)
         base = [sys.executable, "-m", "service.cli", "node"]
@@ -114,7 +115,7 @@ class Supervisor:
             if p.popen is not None:
                 info[f"pid.{p.name}"] = p.popen.pid
         degraded = sorted(p.name for p in self.children if p.popen is None or p.popen.poll() is not None)
-        return Health(process="supervisor", pid=os.getpid(), status="degraded" if degraded else "ok",
+        return Health(process="supervisor", pid=os.getpid(), uptime_s=time.monotonic() - self.started, status="degraded" if degraded else "ok",
                       degraded=[f"{n}-down" for n in degraded], info=info)
 
     def run(self) -> int:

@@ -1,0 +1,1 @@
+"""Detection worker: people with distance, temperature, speed and direction."""

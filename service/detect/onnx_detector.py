@@ -1,0 +1,154 @@
+"""ONNX Runtime person detector for YOLOX (raw grid output), YOLOv5 and YOLOv8 exports.
+
+The layout is found from the model's output shape once, at construction:
+
+- YOLOX raw: [1, A, 5 + C] with A = sum((S / s)^2) over strides 8, 16, 32 (one anchor per cell);
+  boxes are grid offsets and log sizes (decoded here).
+- YOLOv5: [1, 3 A, 5 + C], boxes already in input pixels (cx, cy, w, h), objectness, classes.
+- YOLOv8: [1, 4 + C, A], boxes in input pixels, class scores, no objectness.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from service.detect.boxes import clip_boxes, nms
+from service.errors import ConfigError
+
+STRIDES = (8, 16, 32)
+PERSON = 0
+
+
+@dataclass
+class Detections:
+    boxes: np.ndarray  # [N, 4] xywh, image pixels
+    scores: np.ndarray  # [N]
+
+    @staticmethod
+    def empty() -> "Detections":
+        return Detections(np.zeros((0, 4)), np.zeros(0))
+
+    def __len__(self) -> int:
+        return int(self.scores.shape[0])
+
+
+def letterbox(image: np.ndarray, size: int) -> tuple[np.ndarray, float]:
+    """Resize keeping aspect, paste top-left on a 114-grey square, as YOLOX was trained."""
+    h, w = image.shape[:2]
+    r = min(size / h, size / w)
+    nh, nw = int(round(h * r)), int(round(w * r))
+    out = np.full((size, size, 3), 114, np.uint8)
+    if image.ndim == 2:
+        image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+    out[:nh, :nw] = cv2.resize(image, (nw, nh), interpolation=cv2.INTER_LINEAR)
+    return out, r
+
+
+class OnnxDetector:
+    """Person detector over an ONNX model. The session is created once.
+
+    Parameters
+    ----------
+    model_path: ONNX file (YOLOX raw, YOLOv5 or YOLOv8 export).
+    input_size: square network input (pixels); read from the model when it is fixed.
+    score_threshold: minimum person score kept.
+    nms_iou: IoU above which a lower-scored box is suppressed.
+    threads: intra-op threads for onnxruntime.
+    """
+
+    def __init__(self, model_path: str | Path, input_size: int = 416, score_threshold: float = 0.3,
+                 nms_iou: float = 0.45, threads: int = 1) -> None:
+        import onnxruntime as ort
+
+        path = Path(model_path)
+        if not path.is_file():
+            raise ConfigError([f"{path}: (model): no such file; give a YOLOX, YOLOv5 or YOLOv8 ONNX export"])
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = threads
+        opts.inter_op_num_threads = 1
+        try:
+            self.session = ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
+        except Exception as exc:
+            raise ConfigError([f"{path}: (model): onnxruntime cannot load it: {exc}"]) from None
+        inp = self.session.get_inputs()[0]
+        self.input_name = inp.name
+        shape = inp.shape
+        self.input_size = int(shape[2]) if isinstance(shape[2], int) else input_size
+        self.score_threshold, self.nms_iou = score_threshold, nms_iou
+        out_shape = self.session.get_outputs()[0].shape
+        self.layout = self._layout(out_shape, path)
+        if self.layout == "yolox":
+            self._grid, self._stride = self._yolox_grid(self.input_size)
+        # YOLOX takes raw 0..255 BGR; the Ultralytics exports take 0..1 RGB.
+        self.rgb01 = self.layout in ("yolov5", "yolov8")
+
+    def _layout(self, shape: list[object], path: Path) -> str:
+        cells = sum((self.input_size // s) ** 2 for s in STRIDES)
+        dims = [d for d in shape if isinstance(d, int)]
+        if len(shape) == 3 and isinstance(shape[1], int) and isinstance(shape[2], int):
+            a, b = int(shape[1]), int(shape[2])
+            if a == cells and b >= 6:
+                return "yolox"
+            if a == 3 * cells and b >= 6:
+                return "yolov5"
+            if b == cells and a >= 5:
+                return "yolov8"
+        raise ConfigError([f"{path}: (model): output shape {shape} is not a YOLOX, YOLOv5 or YOLOv8 layout "
+                           f"for input {self.input_size} (dims {dims})"])
+
+    @staticmethod
+    def _yolox_grid(size: int) -> tuple[np.ndarray, np.ndarray]:
+        grids, strides = [], []
+        for s in STRIDES:
+            n = size // s
+            gy, gx = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+            grids.append(np.stack([gx.ravel(), gy.ravel()], axis=1))
+            strides.append(np.full((n * n, 1), s))
+        return np.concatenate(grids).astype(np.float32), np.concatenate(strides).astype(np.float32)
+
+    def preprocess(self, image: np.ndarray) -> tuple[np.ndarray, float]:
+        img, r = letterbox(image, self.input_size)
+        if self.rgb01:
+            blob = cv2.dnn.blobFromImage(img, 1 / 255.0, swapRB=True)
+        else:
+            blob = img.transpose(2, 0, 1)[None].astype(np.float32)
+        return blob, r
+
+    def infer(self, blob: np.ndarray) -> np.ndarray:
+        return self.session.run(None, {self.input_name: blob})[0]
+
+    def decode(self, raw: np.ndarray, ratio: float, width: int, height: int) -> Detections:
+        out = raw[0]
+        if self.layout == "yolov8":
+            out = out.T
+            scores = out[:, 4 + PERSON]
+            keep = scores >= self.score_threshold
+            xywh = out[keep, :4]
+            scores = scores[keep]
+        else:
+            scores = out[:, 4] * out[:, 5 + PERSON]
+            keep = scores >= self.score_threshold
+            sel = out[keep]
+            scores = scores[keep]
+            if self.layout == "yolox":
+                g, s = self._grid[keep], self._stride[keep]
+                xy = (sel[:, :2] + g) * s
+                wh = np.exp(np.minimum(sel[:, 2:4], 10.0)) * s
+                xywh = np.concatenate([xy, wh], axis=1)
+            else:
+                xywh = sel[:, :4]
+        if scores.size == 0:
+            return Detections.empty()
+        boxes = np.concatenate([xywh[:, :2] - xywh[:, 2:] / 2, xywh[:, 2:]], axis=1) / ratio
+        boxes = clip_boxes(boxes, width, height)
+        idx = nms(boxes, scores, self.nms_iou)
+        return Detections(boxes[idx], scores[idx].astype(float))
+
+    def detect(self, image: np.ndarray) -> Detections:
+        h, w = image.shape[:2]
+        blob, r = self.preprocess(image)
+        return self.decode(self.infer(blob), r, w, h)
