@@ -1,0 +1,79 @@
+"""The versioned rig calibration file, written by ``fusewatch calibrate`` and read by the workers.
+
+JSON, one object::
+
+    {"format": "fusewatch-calibration/1", "version": "2026-12-14T04:30:00Z-ab12", "rig": "robot1",
+     "sensors": {"rgbd": "rgbd0", "thermal": "thermal0"}, "created": "...",
+     "thermal": {"rotation_rad": ..., "magnification": ..., "h_px": ..., "v_inf_px": ..., "c_pxm": ...,
+                 "thermal_width": 320, "thermal_height": 240, "method": "paper-two-point",
+                 "residuals_px": {...}, "rows": [...]},
+     "opencv": {...}}            # optional: intrinsics/extrinsics from a heated checkerboard
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from service.errors import CalibrationError
+from service.fusion.model import ThermalModel
+
+FORMAT = "fusewatch-calibration/1"
+THERMAL_FIELDS = ("rotation_rad", "magnification", "h_px", "v_inf_px", "c_pxm")
+
+
+@dataclass
+class CalibrationFile:
+    version: str
+    thermal: ThermalModel | None
+    path: str = ""
+    doc: dict[str, Any] = field(default_factory=dict)
+
+
+def load_calibration(path: str | Path) -> CalibrationFile:
+    """Read and check a calibration file; every problem is one line naming file and field."""
+    p = Path(path)
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise CalibrationError(f"{p}: (file): no such file; run `fusewatch calibrate thermal`") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CalibrationError(f"{p}: (file): cannot read: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise CalibrationError(f"{p}: (syntax): not JSON: {exc}") from None
+    if not isinstance(doc, dict):
+        raise CalibrationError(f"{p}: (top level): expected an object")
+    if doc.get("format") != FORMAT:
+        raise CalibrationError(f"{p}: format: expected {FORMAT!r}, got {doc.get('format')!r}")
+    version = doc.get("version")
+    if not isinstance(version, str) or not version:
+        raise CalibrationError(f"{p}: version: missing or not a string")
+    model = None
+    th = doc.get("thermal")
+    if th is not None:
+        if not isinstance(th, dict):
+            raise CalibrationError(f"{p}: thermal: expected an object")
+        for name in THERMAL_FIELDS:
+            v = th.get(name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+                raise CalibrationError(f"{p}: thermal.{name}: missing or not a finite number (got {v!r})")
+        if th["magnification"] <= 0:
+            raise CalibrationError(f"{p}: thermal.magnification: must be > 0 (got {th['magnification']!r})")
+        for name in ("thermal_width", "thermal_height"):
+            v = th.get(name, 320 if name == "thermal_width" else 240)
+            if not isinstance(v, int) or v <= 0:
+                raise CalibrationError(f"{p}: thermal.{name}: must be a positive integer (got {v!r})")
+        model = ThermalModel.from_dict(th)
+    return CalibrationFile(version=version, thermal=model, path=str(p), doc=doc)
+
+
+def write_calibration(path: str | Path, doc: dict[str, Any]) -> Path:
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_suffix(p.suffix + ".tmp")
+    tmp.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+    tmp.replace(p)  # atomic: a worker never reads half a file
+    return p

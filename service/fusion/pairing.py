@@ -1,0 +1,55 @@
+"""Pairing each RGB-D frame with the thermal frame nearest in capture time.
+
+Thermal runs at 8-9 Hz and RGB-D at 30 Hz, so most thermal frames serve several RGB-D frames
+(reused). A frame farther than the allowed skew is not used; every outcome is counted by reason.
+"""
+
+from __future__ import annotations
+
+from collections import Counter, deque
+from dataclasses import dataclass, field
+from typing import Generic, TypeVar
+
+T = TypeVar("T")
+
+
+@dataclass
+class Pairing(Generic[T]):
+    item: T | None
+    stamp_ns: int
+    skew_ns: int  # thermal capture minus RGB-D capture
+    outcome: str  # paired | reused | no-thermal | skew
+
+
+@dataclass
+class NearestBuffer(Generic[T]):
+    max_skew_ns: int
+    size: int = 8
+    items: deque[tuple[int, T]] = field(default_factory=deque)
+    counts: Counter[str] = field(default_factory=Counter)
+    _used: set[int] = field(default_factory=set)
+
+    def add(self, stamp_ns: int, item: T) -> None:
+        if self.items and stamp_ns <= self.items[-1][0]:
+            self.counts["thermal-out-of-order"] += 1
+            if any(s == stamp_ns for s, _ in self.items):
+                return
+        self.items.append((stamp_ns, item))
+        self.items = deque(sorted(self.items, key=lambda it: it[0])[-self.size :])
+
+    def nearest(self, stamp_ns: int) -> Pairing[T]:
+        if not self.items:
+            self.counts["no-thermal"] += 1
+            return Pairing(None, 0, 0, "no-thermal")
+        s, item = min(self.items, key=lambda it: abs(it[0] - stamp_ns))
+        skew = s - stamp_ns
+        if abs(skew) > self.max_skew_ns:
+            self.counts["skew"] += 1
+            return Pairing(None, s, skew, "skew")
+        outcome = "reused" if s in self._used else "paired"
+        self._used.add(s)
+        if len(self._used) > 4 * self.size:
+            live = {st for st, _ in self.items}
+            self._used &= live
+        self.counts[outcome] += 1
+        return Pairing(item, s, skew, outcome)
