@@ -22,13 +22,26 @@ class FusionWorker(ConfigModel):
         return v
 
 
+class RadarMount(ConfigModel):
+    """Where the radar sits on the robot (base frame) and its yaw; from the radar calibration."""
+
+    x_m: float = 0.0
+    y_m: float = 0.0
+    z_m: float = 1.0
+    yaw_rad: float = 0.0
+
+
 class RadarWorker(ConfigModel):
     enabled: bool = True
     radar: str = Field("radar0", description="radar sensor name")
-    cfar: Literal["ca1d", "ca2d", "os2d"] = "ca1d"
+    cfar: Literal["peaks", "ca1d", "ca2d", "os2d"] = Field(
+        "peaks", description="peaks: local maxima over the noise floor; ca1d: the paper's CA-CFAR on the range profile")
     guard_cells: int = Field(2, ge=0, le=16)
     training_cells: int = Field(8, ge=1, le=64)
-    threshold_db: float = Field(12.0, gt=0, le=40)
+    threshold_db: float = Field(15.0, gt=0, le=40)
+    eps_m: float = Field(0.35, gt=0, le=5, description="DBSCAN neighbourhood")
+    min_samples: int = Field(1, ge=1, le=32, description="DBSCAN core size")
+    mount: RadarMount = Field(default_factory=RadarMount)
     angle_method: Literal["capon", "bartlett"] = "capon"
     max_range_m: float = Field(4.5, gt=0, le=100)
     rdmap_every: int = Field(10, ge=0, description="publish the range-Doppler map every Nth frame; 0 = never")

@@ -1,0 +1,263 @@
+"""The radar chain as plain functions on numpy arrays: cube -> targets.
+
+Range FFT (Hann) -> static clutter removal -> Doppler FFT (Hann) -> non-coherent integration over
+receivers -> CFAR (1D on the mean-over-Doppler range profile, or 2D) -> per-cell angles (Capon or
+Bartlett, from the array's horizontal row and vertical column) -> Cartesian -> DBSCAN -> targets.
+
+Conventions: radar frame x right, y forward (boresight), z up; azimuth positive to the right,
+elevation positive up; radial velocity positive moving away from the radar.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+import scipy.fft as sfft
+
+from service.radar.cfar import ca_cfar_1d, ca_cfar_2d, os_cfar_2d
+from service.radar.cluster import dbscan
+
+C = 299_792_458.0
+ANGLE_GRID = np.deg2rad(np.arange(-75.0, 75.01, 0.5))
+
+
+@dataclass(frozen=True)
+class CubeParams:
+    """What the chain needs to know about a cube, from its message."""
+
+    carrier_hz: float
+    bandwidth_hz: float
+    sample_rate_hz: float
+    chirp_duration_s: float
+    chirp_period_s: float
+    rx: int
+    chirps: int
+    samples: int
+    real: bool
+    num_tx: int = 1
+    positions_lambda: tuple[tuple[float, float], ...] = ()
+
+    @property
+    def wavelength_m(self) -> float:
+        return C / (self.carrier_hz + self.bandwidth_hz / 2)
+
+    @property
+    def range_bins(self) -> int:
+        return self.samples // 2 if self.real else self.samples
+
+    @property
+    def range_resolution_m(self) -> float:
+        # bin spacing: (fs / N) / slope * c / 2, with slope = B / T_ramp
+        slope = self.bandwidth_hz / self.chirp_duration_s
+        return (self.sample_rate_hz / self.samples) * C / (2 * slope)
+
+    @property
+    def doppler_bins(self) -> int:
+        return self.chirps // self.num_tx
+
+    @property
+    def velocity_resolution_mps(self) -> float:
+        return self.wavelength_m / (2 * self.doppler_bins * self.chirp_period_s * self.num_tx)
+
+
+@dataclass(frozen=True)
+class ChainConfig:
+    cfar: str = "peaks"  # peaks | ca1d | ca2d | os2d
+    guard: int = 2
+    train: int = 8
+    threshold_db: float = 15.0
+    angle_method: str = "capon"  # capon | bartlett
+    max_range_m: float = 4.5
+    min_range_m: float = 0.3
+    eps_m: float = 0.35
+    min_samples: int = 1
+    max_cells: int = 64
+    loading: float = 0.05  # diagonal loading for Capon, relative to the snapshot power
+
+
+@dataclass
+class Targets:
+    range_m: np.ndarray
+    radial_velocity_mps: np.ndarray
+    azimuth_rad: np.ndarray
+    elevation_rad: np.ndarray
+    xyz_m: np.ndarray  # [N, 3] radar frame
+    snr_db: np.ndarray
+    cells: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.range_m.shape[0])
+
+
+@dataclass
+class ChainOutput:
+    targets: Targets
+    power: np.ndarray  # [doppler, range] linear power (integrated over receivers)
+    noise: float
+
+
+@dataclass
+class RadarChain:
+    """Precomputes windows and steering vectors for one cube shape; ``process`` is the hot path."""
+
+    params: CubeParams
+    config: ChainConfig = field(default_factory=ChainConfig)
+
+    def __post_init__(self) -> None:
+        p = self.params
+        self.range_window = np.hanning(p.samples + 2)[1:-1].astype(np.float32)
+        self.doppler_window = np.hanning(p.doppler_bins + 2)[1:-1].astype(np.float32)[:, None]
+        self.ranges = np.arange(p.range_bins) * p.range_resolution_m
+        # Doppler bins stay in FFT order (no fftshift on the hot path): bin k is fftfreq's k.
+        self.velocities = np.fft.fftfreq(p.doppler_bins, 1.0 / p.doppler_bins) * p.velocity_resolution_mps
+        self.alpha = 10 ** (self.config.threshold_db / 10)
+        self._kernel = np.ones((3, 3), np.uint8)
+        self.range_ok = (self.ranges >= self.config.min_range_m) & (self.ranges <= self.config.max_range_m)
+        pos = np.asarray(p.positions_lambda or [(0.0, 0.0)] * (p.rx * p.num_tx), float)
+        self.row, self.col = _row_and_column(pos)
+        # Steering vectors over the angle grid for the row (azimuth) and the column (elevation).
+        self.a_row = np.exp(2j * np.pi * pos[self.row, 0][None, :] * np.sin(ANGLE_GRID)[:, None])
+        self.a_col = np.exp(2j * np.pi * pos[self.col, 1][None, :] * np.sin(ANGLE_GRID)[:, None])
+        self._row_spacing = float(np.ptp(pos[self.row, 0])) if self.row.size > 1 else 0.5
+        self._col_spacing = float(np.ptp(pos[self.col, 1])) if self.col.size > 1 else 0.5
+
+    def spectrum(self, adc: np.ndarray) -> np.ndarray:
+        """Complex range-Doppler cube [virtual rx, doppler (FFT order), range] after clutter removal."""
+        p = self.params
+        x = adc
+        if p.num_tx > 1:
+            # TX-interleaved chirps: [rx, chirp*tx, s] -> [tx*rx, chirp, s]
+            x = x.reshape(p.rx, p.doppler_bins, p.num_tx, p.samples).transpose(2, 0, 1, 3).reshape(-1, p.doppler_bins, p.samples)
+        if p.real:
+            r = sfft.rfft(x * self.range_window, axis=-1)[..., : p.range_bins]
+        else:
+            r = sfft.fft(x * self.range_window, axis=-1)
+        r -= r.mean(axis=1, keepdims=True)  # static clutter: what does not change over chirps
+        r *= self.doppler_window
+        return sfft.fft(r, axis=1, overwrite_x=True)
+
+    def detect(self, power: np.ndarray, floor: float) -> np.ndarray:
+        """Detected (doppler, range) cells as an [N, 2] index array; ``floor`` is the noise level."""
+        cfg = self.config
+        if cfg.cfar == "ca1d":
+            profile = power.mean(axis=0)
+            hit_r, noise_r = ca_cfar_1d(profile, cfg.guard, cfg.train, cfg.threshold_db)
+            hit_r &= self.range_ok
+            # In a detected range bin, keep the Doppler cells that stand above that bin's noise.
+            cells = (power > (10 ** (cfg.threshold_db / 10)) * noise_r[None, :]) & hit_r[None, :]
+            if hit_r.any():
+                # and always each detected bin's Doppler peak
+                rb = np.flatnonzero(hit_r)
+                cells[np.argmax(power[:, rb], axis=0), rb] = True
+        elif cfg.cfar == "peaks":
+            # Local maxima above the map's noise floor: robust when people fill the CFAR window.
+            cells = (power > self.alpha * floor) & self.range_ok[None, :]
+            if cells.any():
+                cells &= power >= cv2.dilate(power, self._kernel, borderType=cv2.BORDER_REPLICATE)
+        elif cfg.cfar == "ca2d":
+            cells, _ = ca_cfar_2d(power, cfg.guard, cfg.train, cfg.threshold_db)
+            cells &= self.range_ok[None, :]
+        elif cfg.cfar == "os2d":
+            cells, _ = os_cfar_2d(power, cfg.guard, cfg.train, cfg.threshold_db)
+            cells &= self.range_ok[None, :]
+        else:
+            raise ValueError(f"unknown CFAR {cfg.cfar!r}; use peaks, ca1d, ca2d or os2d")
+        idx = np.argwhere(cells)
+        if idx.shape[0] > cfg.max_cells:
+            idx = idx[np.argsort(-power[idx[:, 0], idx[:, 1]])[: cfg.max_cells]]
+        return idx
+
+    def angles(self, snaps: np.ndarray, steer: np.ndarray, elems: np.ndarray) -> np.ndarray:
+        """Angle per snapshot [N, V] from the elements ``elems``, by Capon or Bartlett."""
+        if elems.size < 2:
+            return np.zeros(snaps.shape[0])
+        x = snaps[:, elems]  # [N, E]
+        if elems.size == 2:
+            # Two elements, one snapshot per cell: Capon and Bartlett both peak where the
+            # steering phase equals the phase between the elements; solve for it directly.
+            dpos = self._spacing(steer)
+            phase = np.angle(x[:, 1] * np.conj(x[:, 0]))
+            return np.arcsin(np.clip(phase / (2 * np.pi * dpos), -1, 1))
+        if self.config.angle_method == "bartlett":
+            spec = np.abs(np.einsum("ae,ne->na", steer.conj(), x)) ** 2
+        else:
+            r = np.einsum("ni,nj->nij", x, x.conj())
+            power = np.real(np.einsum("nii->n", r)) / elems.size
+            r = r + (self.config.loading * power + 1e-12)[:, None, None] * np.eye(elems.size)[None]
+            rinv = np.linalg.inv(r)
+            denom = np.real(np.einsum("ae,nef,af->na", steer.conj(), rinv, steer))
+            spec = 1.0 / np.maximum(denom, 1e-20)
+        return ANGLE_GRID[np.argmax(spec, axis=1)]
+
+    def _spacing(self, steer: np.ndarray) -> float:
+        return self._row_spacing if steer is self.a_row else self._col_spacing
+
+    def process(self, adc: np.ndarray) -> ChainOutput:
+        rd = self.spectrum(adc)
+        power = np.einsum("vdr,vdr->dr", rd.real, rd.real) + np.einsum("vdr,vdr->dr", rd.imag, rd.imag)
+        power /= rd.shape[0]
+        flat = power.ravel()
+        noise = float(np.partition(flat, flat.size // 2)[flat.size // 2]) + 1e-20  # median: most cells are noise
+        idx = self.detect(power, noise)
+        if idx.shape[0] == 0:
+            return ChainOutput(_empty(), power, noise)
+        snaps = rd[:, idx[:, 0], idx[:, 1]].T  # [N, V]
+        u = np.sin(self.angles(snaps, self.a_row, self.row))  # sin(az) cos(el)
+        el = self.angles(snaps, self.a_col, self.col)
+        cos_el = np.cos(el)
+        rng = self.ranges[idx[:, 1]]
+        # x = R cos(el) sin(az) = R u;  y = R cos(el) cos(az);  z = R sin(el)
+        xyz = np.empty((idx.shape[0], 3))
+        xyz[:, 0] = rng * u
+        xyz[:, 1] = rng * np.sqrt(np.maximum(cos_el * cos_el - u * u, 0.0))
+        xyz[:, 2] = rng * np.sin(el)
+        cell_power = power[idx[:, 0], idx[:, 1]]
+        labels = dbscan(xyz[:, :2], self.config.eps_m, self.config.min_samples)
+        return ChainOutput(_group(labels, self.velocities[idx[:, 0]], xyz, cell_power, noise), power, noise)
+
+
+def _row_and_column(pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Elements of the longest horizontal row and the longest vertical column of the array."""
+    rows: dict[float, list[int]] = {}
+    cols: dict[float, list[int]] = {}
+    for i, (h, v) in enumerate(pos):
+        rows.setdefault(round(float(v), 3), []).append(i)
+        cols.setdefault(round(float(h), 3), []).append(i)
+    row = max(rows.values(), key=len)
+    col = max(cols.values(), key=len)
+    # the row must not repeat a horizontal position (TDM arrays can overlap): keep the first of each
+    row = list({round(float(pos[i, 0]), 3): i for i in reversed(row)}.values())[::-1]
+    return np.asarray(sorted(row, key=lambda i: pos[i, 0])), np.asarray(sorted(col, key=lambda i: pos[i, 1]))
+
+
+def _empty() -> Targets:
+    z = np.zeros(0)
+    return Targets(z, z, z, z, np.zeros((0, 3)), z, np.zeros(0, np.int64))
+
+
+def _group(labels: np.ndarray, vel: np.ndarray, xyz: np.ndarray, power: np.ndarray, noise: float) -> Targets:
+    """One target per cluster: power-weighted position; the strongest cell's velocity and SNR."""
+    keep = labels >= 0
+    if not keep.any():
+        return _empty()
+    labels, vel, xyz, power = labels[keep], vel[keep], xyz[keep], power[keep]
+    n = int(labels.max()) + 1
+    wsum = np.bincount(labels, power, n)
+    xyz_c = (np.stack([np.bincount(labels, power * xyz[:, k], n) for k in range(3)], axis=1)) / wsum[:, None]
+    peak = [-1] * n
+    lab = labels.tolist()
+    for i in np.argsort(-power).tolist():  # strongest first: the first cell seen per label is its peak
+        if peak[lab[i]] < 0:
+            peak[lab[i]] = i
+    r_c = np.sqrt(np.einsum("ij,ij->i", xyz_c, xyz_c))
+    return Targets(
+        range_m=r_c,
+        radial_velocity_mps=vel[peak],
+        azimuth_rad=np.arctan2(xyz_c[:, 0], xyz_c[:, 1]),
+        elevation_rad=np.arcsin(np.clip(xyz_c[:, 2] / np.maximum(r_c, 1e-9), -1, 1)),
+        xyz_m=xyz_c,
+        snr_db=10 * np.log10(power[peak] / noise),
+        cells=np.bincount(labels, minlength=n),
+    )
