@@ -143,7 +143,9 @@ def background(view: View, scene: Scene, with_color: bool, with_temp: bool) -> B
 
 # --- people ---------------------------------------------------------------------------------
 
-PART_TEMP = {"face": 1.0, "skin": 0.85, "hair": 0.5, "shirt": 0.42, "pants": 0.33, "shoe": 0.15}
+# Share of (skin - ambient) each part shows. All exposed skin reads the person's skin temperature,
+# so "the warmest exposed skin" is well defined from any side (the face, or the neck and hands).
+PART_TEMP = {"face": 1.0, "skin": 1.0, "hair": 0.5, "shirt": 0.42, "pants": 0.33, "shoe": 0.15}
 
 
 def part_temperature(c: Capsule, people: dict[int, PersonState], ambient: float) -> float:

@@ -16,6 +16,7 @@ import numpy as np
 from service.config import SimScene
 
 STRIDE_M = 1.4  # one full gait cycle (two steps)
+ACCEL_MPS2 = 1.2  # people speed up and slow down over about a second
 
 
 @dataclass(frozen=True)
@@ -38,9 +39,6 @@ class Walker:
     def length_m(self) -> float:
         return math.dist(self.start, self.end)
 
-    @property
-    def period_s(self) -> float:
-        return 2 * (self.length_m / self.speed_mps + self.pause_s) if self.speed_mps > 0 else 1.0
 
 
 @dataclass(frozen=True)
@@ -109,28 +107,51 @@ TARGET_DISTANCES = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0)
 TARGET_DWELL_S = 2.0
 
 
+def _leg(length: float, v: float, u: float) -> tuple[float, float]:
+    """Distance and speed at time u into one leg of a trapezoidal speed profile."""
+    ta = min(v / ACCEL_MPS2, length / v / 2)  # time to reach cruise (or half the leg, if short)
+    vmax = ACCEL_MPS2 * ta
+    da = 0.5 * ACCEL_MPS2 * ta * ta
+    cruise = length - 2 * da
+    tc = cruise / vmax if vmax > 0 else 0.0
+    if u < ta:
+        return 0.5 * ACCEL_MPS2 * u * u, ACCEL_MPS2 * u
+    if u < ta + tc:
+        return da + vmax * (u - ta), vmax
+    w = min(u - ta - tc, ta)
+    return da + cruise + vmax * w - 0.5 * ACCEL_MPS2 * w * w, vmax - ACCEL_MPS2 * w
+
+
+def leg_duration(length: float, v: float) -> float:
+    ta = min(v / ACCEL_MPS2, length / v / 2)
+    vmax = ACCEL_MPS2 * ta
+    return 2 * ta + (length - vmax * ta) / vmax if vmax > 0 else 0.0
+
+
 def walker_state(w: Walker, t: float) -> PersonState:
-    """Ping-pong along start -> end with a pause at each end."""
+    """Ping-pong along start -> end with a pause at each end, easing in and out of each leg."""
     a, b = np.asarray(w.start), np.asarray(w.end)
     length = w.length_m
     if w.speed_mps <= 0 or length < 1e-6:
         direction = (b - a) / max(length, 1e-6)
         return PersonState(w.id, a.copy(), np.zeros(2), math.atan2(direction[1], direction[0]), 0.0, w)
-    walk = length / w.speed_mps
-    u = (t + w.phase_s) % w.period_s
+    walk = leg_duration(length, w.speed_mps)
+    period = 2 * (walk + w.pause_s)
+    u = (t + w.phase_s) % period
     fwd = (b - a) / length
     if u < walk:  # a -> b
-        s, vel, facing = u * w.speed_mps, fwd * w.speed_mps, fwd
+        d, v = _leg(length, w.speed_mps, u)
+        s, vel, facing, walked = d, fwd * v, fwd, d
     elif u < walk + w.pause_s:
-        s, vel, facing = length, np.zeros(2), fwd
+        s, vel, facing, walked = length, np.zeros(2), fwd, length
     elif u < 2 * walk + w.pause_s:  # b -> a
-        s, vel, facing = length - (u - walk - w.pause_s) * w.speed_mps, -fwd * w.speed_mps, -fwd
+        d, v = _leg(length, w.speed_mps, u - walk - w.pause_s)
+        s, vel, facing, walked = length - d, -fwd * v, -fwd, length + d
     else:
-        s, vel, facing = 0.0, np.zeros(2), -fwd
+        s, vel, facing, walked = 0.0, np.zeros(2), -fwd, 2 * length
     # Distance walked since t=0 drives the gait; paused walkers hold their pose.
-    cycles = math.floor((t + w.phase_s) / w.period_s)
-    walked = cycles * 2 * length + min(u, walk) * w.speed_mps + max(0.0, min(u - walk - w.pause_s, walk)) * w.speed_mps
-    gait = 2 * math.pi * walked / STRIDE_M
+    cycles = math.floor((t + w.phase_s) / period)
+    gait = 2 * math.pi * (cycles * 2 * length + walked) / STRIDE_M
     return PersonState(w.id, a + fwd * s, vel, math.atan2(facing[1], facing[0]), gait, w)
 
 
@@ -144,15 +165,15 @@ def _paths(cfg: SimScene, rng: np.random.Generator) -> list[tuple[tuple[float, f
     """Paths inside the RGB-D field of view; the first two cross each other."""
     near, far = (0.5, 8.0) if cfg.scenario == "far" else (1.2, 6.0)
     paths: list[tuple[tuple[float, float], tuple[float, float]]] = [
-        ((2.6, 1.5), (4.6, -2.4)),  # diagonal, right to left
-        ((2.4, -1.4), (4.8, 2.2)),  # diagonal the other way: crosses the first
-        ((1.6, 0.0), (5.6, 0.4)),   # towards and away from the rig
-        ((3.4, 2.4), (3.4, -2.4)),  # across the view
-        ((5.2, -2.0), (2.0, -0.9)),
+        ((2.6, 1.5), (4.6, -2.4)),  # diagonal, left to right
+        ((2.4, -1.4), (4.8, 2.2)),  # diagonal the other way: crosses the first every cycle
+        ((5.6, 1.4), (5.6, -2.2)),  # across the view, behind the crossing
+        ((1.4, 0.7), (2.3, -0.5)),  # close to the rig
+        ((4.4, -2.9), (6.0, -3.4)),
     ]
     if cfg.scenario == "far":
         paths[2] = ((0.8, 0.1), (7.8, -0.2))
-        paths[4] = ((7.6, 2.5), (6.0, -2.5))
+        paths[4] = ((7.6, 2.5), (6.6, -2.5))
     while len(paths) < cfg.people:
         x0, x1 = rng.uniform(near + 0.5, far - 0.5, 2)
         y0, y1 = (rng.uniform(-0.5, 0.5, 2) * np.array([x0, x1]))

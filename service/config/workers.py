@@ -47,6 +47,16 @@ class RadarWorker(ConfigModel):
     rdmap_every: int = Field(10, ge=0, description="publish the range-Doppler map every Nth frame; 0 = never")
 
 
+class CameraMount(ConfigModel):
+    """Where the RGB-D camera sits on the robot (base frame); from the rig calibration."""
+
+    x_m: float = 0.0
+    y_m: float = 0.0
+    height_m: float = Field(1.0, ge=0, le=10)
+    pitch_rad: float = Field(0.0, ge=-1.6, le=1.6, description="positive looks down")
+    yaw_rad: float = 0.0
+
+
 class DetectWorker(ConfigModel):
     enabled: bool = True
     detector: Literal["thermal", "onnx", "hog", "late"] = "thermal"
@@ -62,6 +72,8 @@ class DetectWorker(ConfigModel):
     stale_after_s: float = Field(1.0, gt=0, le=30, description="a source older than this is degraded")
     laser: str | None = "laser0"
     radar_targets: bool = True
+    camera: CameraMount = Field(default_factory=CameraMount)
+    safety_radius_m: float = Field(0.5, gt=0, le=5, description="radius of the virtual obstacle a person becomes")
 
 
 class Workers(ConfigModel):

@@ -1,0 +1,136 @@
+"""A person's measurements from one fused frame: their pixels, distance, position, temperature.
+
+Plain functions on numpy arrays. The person's own pixels are those of the box whose depth is
+close to the person's depth (not the background inside the box) and that stand above the floor.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from schemas.messages import Intrinsics
+from service.detect.camera import CameraPose
+
+TORSO_BAND_M = (0.95, 1.40)  # height above the floor where the torso is, for most adults
+DEPTH_TOLERANCE_M = 0.35
+TEMPERATURE_PERCENTILE = 98.0
+
+
+@dataclass
+class Measurement:
+    box: np.ndarray  # xywh pixels
+    score: float
+    sources: list[str]
+    distance_m: float | None = None
+    position_m: np.ndarray | None = None  # base frame, the surface point through the body centre
+    temperature_c: float | None = None
+    temperature_pixels: int = 0
+    pixels: int = 0
+    radar_velocity_mps: float | None = None
+    degraded: list[str] = field(default_factory=list)
+
+    @property
+    def ground_xy(self) -> np.ndarray | None:
+        return None if self.position_m is None else self.position_m[:2]
+
+
+def _roi(box: np.ndarray, width: int, height: int, pad_x: float, pad_y: float) -> tuple[int, int, int, int]:
+    x, y, w, h = box
+    x0 = int(max(0, np.floor(x - pad_x)))
+    y0 = int(max(0, np.floor(y - pad_y)))
+    x1 = int(min(width, np.ceil(x + w + pad_x)))
+    y1 = int(min(height, np.ceil(y + h + pad_y)))
+    return x0, y0, max(x1, x0 + 1), max(y1, y0 + 1)
+
+
+def measure(box: np.ndarray, score: float, sources: list[str], depth_m: np.ndarray, thermal_c: np.ndarray | None,
+            k: Intrinsics, pose: CameraPose, region: np.ndarray | None = None, refine: bool = True) -> Measurement:
+    """Measure one detection.
+
+    Parameters
+    ----------
+    box: detection [x, y, w, h] in RGB pixels.
+    depth_m: depth in metres (NaN = none), RGB geometry.
+    thermal_c: registered thermal °C (NaN outside), or None.
+    region: flat pixel indices of the warm region that produced the box (thermal detections),
+        used for the person's depth and temperature.
+    refine: replace the box by the extent of the person's own pixels in this frame (thermal
+        detections may come from a thermal frame captured up to one thermal period earlier).
+    """
+    hgt, wid = depth_m.shape
+    m = Measurement(box=np.asarray(box, float), score=score, sources=list(sources))
+    d0 = _person_depth(m.box, depth_m, region)
+    if d0 is None:
+        m.degraded.append("depth")
+    else:
+        # Let the box grow by what a walker covers in one thermal period (about 0.25 m).
+        pad = 0.25 * k.fx / d0 if refine else 0.0
+        x0, y0, x1, y1 = _roi(m.box, wid, hgt, pad, 0.05 * m.box[3] if refine else 0.0)
+        d = depth_m[y0:y1, x0:x1]
+        vs = np.arange(y0, y1, dtype=np.float32)[:, None]
+        us = np.arange(x0, x1, dtype=np.float32)[None, :]
+        # base-frame height of each pixel (level camera approximation is refined by the pose)
+        yo = (vs - np.float32(k.cy)) / np.float32(k.fy) * d
+        xo = (us - np.float32(k.cx)) / np.float32(k.fx) * d
+        pts = np.stack([xo, yo, d], axis=-1)
+        base_z = pose.to_base(pts.reshape(-1, 3))[:, 2].reshape(d.shape)
+        with np.errstate(invalid="ignore"):
+            own = (np.abs(d - d0) < DEPTH_TOLERANCE_M) & (base_z > 0.08)
+        if refine and own.any():
+            n, lab, stats, _ = cv2.connectedComponentsWithStats(own.astype(np.uint8), connectivity=8)
+            if n > 1:
+                # the component nearest the detection's centre is the person
+                cx, cy = m.box[0] + m.box[2] / 2 - x0, m.box[1] + m.box[3] / 2 - y0
+                areas = stats[1:, cv2.CC_STAT_AREA].astype(float)
+                centres = np.stack([stats[1:, 0] + stats[1:, 2] / 2, stats[1:, 1] + stats[1:, 3] / 2], axis=1)
+                dist = np.hypot(centres[:, 0] - cx, centres[:, 1] - cy) / max(m.box[3], 1.0)
+                best = 1 + int(np.argmax(areas / (1.0 + 4.0 * dist)))
+                own = lab == best
+                s = stats[best]
+                m.box = np.array([x0 + s[0], y0 + s[1], s[2], s[3]], float)
+        m.pixels = int(own.sum())
+        if m.pixels:
+            torso = own & (base_z >= TORSO_BAND_M[0]) & (base_z <= TORSO_BAND_M[1])
+            use = torso if torso.sum() >= 10 else own
+            p = np.median(pts[use], axis=0)
+            m.distance_m = float(np.linalg.norm(p))
+            m.position_m = pose.to_base(p[None])[0]
+        if thermal_c is not None and region is None:
+            region = (np.flatnonzero(own.ravel()) if m.pixels else None)
+            if region is not None:
+                ry, rx = np.divmod(region, x1 - x0)
+                region = (ry + y0) * wid + (rx + x0)
+    if thermal_c is not None and region is not None and region.size:
+        t = thermal_c.ravel()[region]
+        t = t[np.isfinite(t)]
+        if t.size:
+            m.temperature_c = float(np.percentile(t, TEMPERATURE_PERCENTILE))
+            m.temperature_pixels = int(t.size)
+    if thermal_c is None:
+        m.degraded.append("thermal")
+    return m
+
+
+def _person_depth(box: np.ndarray, depth_m: np.ndarray, region: np.ndarray | None) -> float | None:
+    """The person's depth: median over their warm region, else the near mode of the box's core."""
+    if region is not None and region.size:
+        d = depth_m.ravel()[region]
+        d = d[np.isfinite(d)]
+        if d.size >= 10:
+            return float(np.median(d))
+    hgt, wid = depth_m.shape
+    x, y, w, h = box
+    x0, x1 = int(max(0, x + 0.3 * w)), int(min(wid, x + 0.7 * w))
+    y0, y1 = int(max(0, y + 0.15 * h)), int(min(hgt, y + 0.6 * h))
+    if x1 <= x0 or y1 <= y0:
+        return None
+    d = depth_m[y0:y1, x0:x1]
+    d = d[np.isfinite(d)]
+    if d.size < 10:
+        return None
+    # The person is in front of what is behind them: take the nearer part, then its median.
+    near = d[d <= np.percentile(d, 40) + DEPTH_TOLERANCE_M]
+    return float(np.median(near))

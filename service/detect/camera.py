@@ -1,0 +1,35 @@
+"""The RGB-D camera's pose on the robot: optical frame <-> base frame."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class CameraPose:
+    """Camera at (x_m, y_m, height_m) in the base frame, pitched down by pitch_rad, yawed by yaw_rad."""
+
+    x_m: float = 0.0
+    y_m: float = 0.0
+    height_m: float = 1.0
+    pitch_rad: float = 0.0
+    yaw_rad: float = 0.0
+
+    def rotation(self) -> np.ndarray:
+        """R such that base = R @ optical + t."""
+        # optical (x right, y down, z fwd) -> level camera frame in base axes (x fwd, y left, z up)
+        o2b = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+        cp, sp = math.cos(self.pitch_rad), math.sin(self.pitch_rad)
+        pitch = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])  # positive pitch looks down
+        cy, sy = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        yaw = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+        return yaw @ pitch @ o2b
+
+    def to_base(self, p_opt: np.ndarray) -> np.ndarray:
+        return np.asarray(p_opt, float) @ self.rotation().T + np.array([self.x_m, self.y_m, self.height_m])
+
+    def to_optical(self, p_base: np.ndarray) -> np.ndarray:
+        return (np.asarray(p_base, float) - np.array([self.x_m, self.y_m, self.height_m])) @ self.rotation()

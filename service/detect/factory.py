@@ -1,0 +1,27 @@
+"""Building the configured detector(s), once."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from service.config import DetectWorker
+from service.detect.hog import HogDetector
+from service.detect.onnx_detector import Detections, OnnxDetector
+
+
+@dataclass
+class RgbDetector:
+    name: str
+    impl: OnnxDetector | HogDetector
+
+    def detect(self, image: np.ndarray) -> Detections:
+        return self.impl.detect(image)
+
+
+def rgb_detector(dc: DetectWorker) -> RgbDetector:
+    """The image detector: the ONNX model when one is configured, else OpenCV's HOG."""
+    if dc.model:
+        return RgbDetector("rgb", OnnxDetector(dc.model, dc.input_size, dc.score_threshold, dc.nms_iou, dc.threads))
+    return RgbDetector("rgb", HogDetector(dc.score_threshold, dc.nms_iou))

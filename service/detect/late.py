@@ -1,0 +1,38 @@
+"""Late fusion: merge the detections of two detectors so a person seen by either is kept.
+
+Boxes that overlap (IoU >= iou) are one person: the fused score is the probabilistic OR of the
+two scores, the box their score-weighted mean. Unmatched boxes keep their own score.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from service.detect.boxes import iou_matrix
+from service.detect.onnx_detector import Detections
+
+
+def merge(a: Detections, b: Detections, names: tuple[str, str], iou: float = 0.4) -> list[tuple[np.ndarray, float, list[str], int, int]]:
+    """Merged detections as (box, score, sources, index in a or -1, index in b or -1)."""
+    out: list[tuple[np.ndarray, float, list[str], int, int]] = []
+    used_a: set[int] = set()
+    used_b: set[int] = set()
+    if len(a) and len(b):
+        ov = iou_matrix(a.boxes, b.boxes)
+        rows, cols = linear_sum_assignment(-ov)
+        for i, j in zip(rows, cols):
+            if ov[i, j] < iou:
+                continue
+            sa, sb = float(a.scores[i]), float(b.scores[j])
+            box = (a.boxes[i] * sa + b.boxes[j] * sb) / (sa + sb)
+            out.append((box, 1.0 - (1.0 - sa) * (1.0 - sb), [names[0], names[1]], int(i), int(j)))
+            used_a.add(int(i))
+            used_b.add(int(j))
+    for i in range(len(a)):
+        if i not in used_a:
+            out.append((a.boxes[i], float(a.scores[i]), [names[0]], i, -1))
+    for j in range(len(b)):
+        if j not in used_b:
+            out.append((b.boxes[j], float(b.scores[j]), [names[1]], -1, j))
+    return out

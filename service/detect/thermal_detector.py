@@ -1,0 +1,131 @@
+"""Warm, person-sized regions in the registered thermal image: a detector that needs no weights.
+
+It works in the dark. A region is kept when its size in metres (from the depth at its pixels) is
+that of a person; regions that hold two people at different depths are split at the depth gap.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from schemas.messages import Intrinsics
+from service.detect.onnx_detector import Detections
+
+
+@dataclass(frozen=True)
+class ThermalDetectorConfig:
+    above_ambient_c: float = 2.5  # warmer than the scene's median by this much
+    max_c: float = 41.0  # hotter than skin: a radiator, a lamp
+    min_height_m: float = 0.45
+    max_height_m: float = 2.3
+    min_width_m: float = 0.15
+    max_width_m: float = 1.4
+    max_aspect: float = 1.1  # width / height: people are taller than wide (or cut off)
+    min_pixels: int = 80
+    depth_gap_m: float = 0.45
+    single_width_m: float = 0.8  # wider than this, a region may be two people side by side
+
+
+class ThermalDetector:
+    def __init__(self, config: ThermalDetectorConfig | None = None) -> None:
+        self.cfg = config or ThermalDetectorConfig()
+        self._kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+
+    def warm_mask(self, thermal_c: np.ndarray) -> np.ndarray:
+        finite = np.isfinite(thermal_c)
+        ambient = float(np.median(thermal_c[finite])) if finite.any() else 20.0
+        t = np.nan_to_num(thermal_c, nan=-100.0)
+        mask = ((t > ambient + self.cfg.above_ambient_c) & (t < self.cfg.max_c)).astype(np.uint8)
+        return cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._kernel)
+
+    def detect(self, thermal_c: np.ndarray, depth_m: np.ndarray | None, k: Intrinsics) -> tuple[Detections, np.ndarray, list[np.ndarray]]:
+        """Boxes and scores; also the label image and each kept region's pixel mask (flat indices)."""
+        cfg = self.cfg
+        mask = self.warm_mask(thermal_c)
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        boxes, scores, regions = [], [], []
+        flat_labels = labels.ravel()
+        order = np.argsort(flat_labels, kind="stable")
+        bounds = np.searchsorted(flat_labels[order], np.arange(n + 1))
+        for i in range(1, n):
+            if stats[i, cv2.CC_STAT_AREA] < cfg.min_pixels:
+                continue
+            pix = order[bounds[i] : bounds[i + 1]]
+            parts = [q for p in self._split_by_depth(pix, depth_m) for q in self._split_side_by_side(p, labels.shape[1], depth_m, k)]
+            for part in parts:
+                ys, xs = np.divmod(part, labels.shape[1])
+                if part.size < cfg.min_pixels:
+                    continue
+                x0, x1, y0, y1 = xs.min(), xs.max() + 1, ys.min(), ys.max() + 1
+                d = float(np.nanmedian(depth_m.ravel()[part])) if depth_m is not None else float("nan")
+                if np.isfinite(d):
+                    hm, wm = (y1 - y0) * d / k.fy, (x1 - x0) * d / k.fx
+                    touches = y0 <= 1 or y1 >= labels.shape[0] - 1  # cut off by the frame: height unknown
+                    if not (cfg.min_width_m <= wm <= cfg.max_width_m):
+                        continue
+                    if not touches and not (cfg.min_height_m <= hm <= cfg.max_height_m):
+                        continue
+                if (x1 - x0) > cfg.max_aspect * (y1 - y0) and y0 > 1 and y1 < labels.shape[0] - 1:
+                    continue
+                fill = part.size / float((x1 - x0) * (y1 - y0))
+                boxes.append((x0, y0, x1 - x0, y1 - y0))
+                scores.append(float(np.clip(0.45 + 0.8 * fill, 0.3, 0.95)))
+                regions.append(part)
+        if not boxes:
+            return Detections.empty(), labels, []
+        return Detections(np.asarray(boxes, float), np.asarray(scores)), labels, regions
+
+    def _split_side_by_side(self, pix: np.ndarray, width: int, depth_m: np.ndarray | None, k: Intrinsics,
+                            depth_left: int = 2) -> list[np.ndarray]:
+        """Two people side by side at one depth make one wide region with two heads: cut at the
+        emptiest column between them, in the region's upper part (heads and shoulders)."""
+        if depth_m is None or depth_left <= 0 or pix.size < 2 * self.cfg.min_pixels:
+            return [pix]
+        ys, xs = np.divmod(pix, width)
+        d = depth_m.ravel()[pix]
+        d = float(np.median(d[np.isfinite(d)])) if np.isfinite(d).any() else float("nan")
+        if not np.isfinite(d):
+            return [pix]
+        y0, y1 = int(ys.min()), int(ys.max()) + 1
+        upper = ys < y0 + 0.4 * (y1 - y0)
+        # the width that matters is of heads and shoulders: a striding walker's legs are wide
+        x0, x1 = int(xs[upper].min()), int(xs[upper].max()) + 1
+        if (x1 - x0) * d / k.fx <= self.cfg.single_width_m:
+            return [pix]
+        prof = np.bincount(np.clip(xs[upper] - x0, 0, None), minlength=x1 - x0).astype(float)
+        prof = np.convolve(prof, np.ones(5) / 5, mode="same")
+        lo, hi = int(0.2 * prof.size), int(0.8 * prof.size)
+        if hi - lo < 3:
+            return [pix]
+        cut = lo + int(np.argmin(prof[lo:hi]))
+        left_peak, right_peak = prof[:cut].max(initial=0), prof[cut:].max(initial=0)
+        if prof[cut] > 0.35 * min(left_peak, right_peak):
+            return [pix]
+        left, right = pix[xs < x0 + cut], pix[xs >= x0 + cut]
+        return [q for part in (left, right) for q in self._split_side_by_side(part, width, depth_m, k, depth_left - 1)]
+
+    def _split_by_depth(self, pix: np.ndarray, depth_m: np.ndarray | None) -> list[np.ndarray]:
+        """A warm region holding people at different depths is cut at the biggest depth gap."""
+        if depth_m is None:
+            return [pix]
+        d = depth_m.ravel()[pix]
+        ok = np.isfinite(d)
+        if ok.sum() < 2 * self.cfg.min_pixels:
+            return [pix]
+        ds = np.sort(d[ok])
+        # ignore the extreme tails (edge pixels straddle the background)
+        lo, hi = int(0.02 * ds.size), int(0.98 * ds.size)
+        core = ds[lo:hi]
+        if core.size < 2:
+            return [pix]
+        gaps = np.diff(core)
+        j = int(np.argmax(gaps))
+        if gaps[j] < self.cfg.depth_gap_m:
+            return [pix]
+        cut = (core[j] + core[j + 1]) / 2
+        near = pix[ok & (d <= cut)]
+        far = pix[ok & (d > cut)]
+        return [p for p in (near, far) if p.size]

@@ -1,0 +1,126 @@
+"""Multi-person tracker: Kalman per person on the ground, two-stage association as ByteTrack.
+
+High-score detections are matched first (Hungarian, on ground distance gated by the filter's
+uncertainty, with box overlap to break ties); then low-score detections may extend tracks that
+are still unmatched, but never start one. A track is confirmed after ``min_hits`` hits and
+dies after ``timeout_s`` without one.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from service.detect.attributes import Measurement
+from service.detect.boxes import iou_matrix
+from service.detect.kalman import GroundKalman
+
+GATE_CHI2 = 13.8  # 99.9 % for 2 degrees of freedom
+MAX_COST = 1e6
+
+
+def position_sigma(distance_m: float | None) -> float:
+    """Depth-derived position noise grows with distance."""
+    return 0.04 + 0.015 * (distance_m or 3.0)
+
+
+@dataclass
+class Track:
+    id: int
+    kf: GroundKalman | None
+    box: np.ndarray
+    first_ns: int
+    last_ns: int
+    hits: int = 1
+    confirmed: bool = False
+    last: Measurement | None = None
+    image_velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    time_since_update_s: float = 0.0
+
+    @property
+    def box_centre(self) -> np.ndarray:
+        return self.box[:2] + self.box[2:] / 2
+
+
+class Tracker:
+    def __init__(self, min_hits: int = 3, timeout_s: float = 1.0, high_score: float = 0.5, low_score: float = 0.2,
+                 accel_sigma: float = 1.5) -> None:
+        if min_hits < 1:
+            raise ValueError(f"min_hits must be >= 1, got {min_hits}")
+        if timeout_s <= 0:
+            raise ValueError(f"timeout_s must be > 0, got {timeout_s}")
+        if not 0 <= low_score <= high_score <= 1:
+            raise ValueError(f"need 0 <= low_score ({low_score}) <= high_score ({high_score}) <= 1")
+        self.min_hits, self.timeout_s = min_hits, timeout_s
+        self.high, self.low, self.accel_sigma = high_score, low_score, accel_sigma
+        self.tracks: list[Track] = []
+        self._ids = itertools.count(1)
+        self._last_ns: int | None = None
+
+    def update(self, dets: list[Measurement], stamp_ns: int) -> list[Track]:
+        """Advance to ``stamp_ns`` and take this frame's detections; returns the confirmed, live tracks."""
+        dt = 0.0 if self._last_ns is None else max(0.0, (stamp_ns - self._last_ns) / 1e9)
+        self._last_ns = stamp_ns
+        for t in self.tracks:
+            if t.kf is not None:
+                t.kf.predict(dt)
+            t.time_since_update_s += dt
+        high = [d for d in dets if d.score >= self.high]
+        low = [d for d in dets if self.low <= d.score < self.high]
+        unmatched_tracks = list(range(len(self.tracks)))
+        unmatched_high: list[int] = []
+        for group, births in ((high, True), (low, False)):
+            pairs, rest_t, rest_d = self._match(unmatched_tracks, group)
+            for ti, di in pairs:
+                self._apply(self.tracks[ti], group[di], stamp_ns, dt)
+            unmatched_tracks = rest_t
+            if births:
+                unmatched_high = rest_d
+        for di in unmatched_high:
+            self._birth(high[di], stamp_ns)
+        self.tracks = [t for t in self.tracks if t.time_since_update_s <= self.timeout_s]
+        return [t for t in self.tracks if t.confirmed]
+
+    def _cost(self, t: Track, d: Measurement) -> float:
+        iou = float(iou_matrix(t.box[None], d.box[None])[0, 0])
+        if t.kf is not None and d.ground_xy is not None:
+            m2 = t.kf.mahalanobis(d.ground_xy, position_sigma(d.distance_m))
+            if m2 > GATE_CHI2:
+                return MAX_COST
+            return m2 + 2.0 * (1.0 - iou)
+        return 10.0 * (1.0 - iou) if iou > 0.3 else MAX_COST
+
+    def _match(self, tracks: list[int], dets: list[Measurement]) -> tuple[list[tuple[int, int]], list[int], list[int]]:
+        if not tracks or not dets:
+            return [], tracks, list(range(len(dets)))
+        cost = np.array([[self._cost(self.tracks[ti], d) for d in dets] for ti in tracks])
+        rows, cols = linear_sum_assignment(cost)
+        pairs = [(tracks[r], c) for r, c in zip(rows, cols) if cost[r, c] < MAX_COST]
+        used_t = {p[0] for p in pairs}
+        used_d = {p[1] for p in pairs}
+        return pairs, [t for t in tracks if t not in used_t], [i for i in range(len(dets)) if i not in used_d]
+
+    def _apply(self, t: Track, d: Measurement, stamp_ns: int, dt: float) -> None:
+        if d.ground_xy is not None:
+            sigma = position_sigma(d.distance_m)
+            if t.kf is None:
+                t.kf = GroundKalman(d.ground_xy, sigma, self.accel_sigma)
+            else:
+                t.kf.update(d.ground_xy, sigma)
+        frame_dt = max((stamp_ns - t.last_ns) / 1e9, 1e-3)
+        v_img = (d.box[:2] + d.box[2:] / 2 - t.box_centre) / frame_dt
+        t.image_velocity = 0.7 * t.image_velocity + 0.3 * v_img  # smoothed image-plane motion
+        t.box, t.last, t.last_ns = d.box.copy(), d, stamp_ns
+        t.hits += 1
+        t.time_since_update_s = 0.0
+        if t.hits >= self.min_hits:
+            t.confirmed = True
+
+    def _birth(self, d: Measurement, stamp_ns: int) -> None:
+        kf = GroundKalman(d.ground_xy, position_sigma(d.distance_m), self.accel_sigma) if d.ground_xy is not None else None
+        t = Track(id=next(self._ids), kf=kf, box=d.box.copy(), first_ns=stamp_ns, last_ns=stamp_ns, last=d)
+        t.confirmed = self.min_hits <= 1
+        self.tracks.append(t)

@@ -1,0 +1,1 @@
+"""Evaluation against ground truth: the simulated scene (sim_run) and labelled datasets."""

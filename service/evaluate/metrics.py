@@ -1,0 +1,93 @@
+"""Scoring People against SimTruth: matches, precision / recall, attribute errors, id switches."""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from schemas import People, SimTruth
+from service.detect.boxes import iou_matrix
+
+
+@dataclass
+class Score:
+    tp: int = 0
+    fp: int = 0
+    fn: int = 0
+    distance_err: list[float] = field(default_factory=list)
+    temperature_err: list[float] = field(default_factory=list)
+    speed_err: list[float] = field(default_factory=list)
+    heading_err: list[float] = field(default_factory=list)
+    id_switches: int = 0
+    track_seconds: float = 0.0
+    _last_id: dict[int, int] = field(default_factory=dict)
+
+    @property
+    def precision(self) -> float:
+        return self.tp / max(self.tp + self.fp, 1)
+
+    @property
+    def recall(self) -> float:
+        return self.tp / max(self.tp + self.fn, 1)
+
+    def summary(self) -> dict[str, float]:
+        def med(v: list[float]) -> float:
+            return float(np.median(np.abs(v))) if v else float("nan")
+
+        return {
+            "precision": round(self.precision, 4), "recall": round(self.recall, 4), "tp": self.tp, "fp": self.fp,
+            "fn": self.fn, "distance_median_err_m": round(med(self.distance_err), 4),
+            "temperature_median_err_c": round(med(self.temperature_err), 3),
+            "speed_rms_err_mps": round(float(np.sqrt(np.mean(np.square(self.speed_err)))) if self.speed_err else float("nan"), 4),
+            "heading_mean_err_rad": round(float(np.mean(np.abs(self.heading_err))) if self.heading_err else float("nan"), 4),
+            "id_switches": self.id_switches, "track_seconds": round(self.track_seconds, 1),
+            "id_switches_per_100_track_s": round(100 * self.id_switches / max(self.track_seconds, 1e-9), 3),
+        }
+
+
+def evaluated(p_truth, min_d: float, max_d: float, min_visible: float) -> bool:
+    return p_truth.visible and p_truth.visible_fraction >= min_visible and min_d <= p_truth.distance_m <= max_d and "rgbd" in p_truth.boxes
+
+
+def score_frame(s: Score, people: People, truth: SimTruth, dt: float, min_d: float = 0.5, max_d: float = 6.0,
+                min_visible: float = 0.8, iou_thr: float = 0.4, settle_ids: bool = True) -> None:
+    """Match published people to truth by box IoU. Truth people partly hidden or out of range are
+    neither required nor counted against (a detection of them is not a false positive)."""
+    gts = [p for p in truth.people if p.visible and "rgbd" in p.boxes]
+    want = [evaluated(p, min_d, max_d, min_visible) for p in gts]
+    dets = people.people
+    if gts and dets:
+        ov = iou_matrix(np.array([p.boxes["rgbd"] for p in gts]), np.array([d.bbox for d in dets]))
+        rows, cols = linear_sum_assignment(-ov)
+        pairs = [(r, c) for r, c in zip(rows, cols) if ov[r, c] >= iou_thr]
+    else:
+        pairs = []
+    matched_g = {r for r, _ in pairs}
+    matched_d = {c for _, c in pairs}
+    for r, c in pairs:
+        g, d = gts[r], dets[c]
+        if not want[r]:
+            continue
+        s.tp += 1
+        s.track_seconds += dt
+        if d.distance_m is not None:
+            s.distance_err.append(d.distance_m - g.distance_m)
+        if d.temperature_c is not None:
+            s.temperature_err.append(d.temperature_c - g.temperature_c)
+        true_speed = math.hypot(*g.velocity_mps)
+        if d.speed_mps is not None and d.age_s > 1.0:
+            s.speed_err.append(d.speed_mps - true_speed)
+            if true_speed > 0.5 and d.heading_rad is not None:
+                err = math.atan2(math.sin(d.heading_rad - math.atan2(g.velocity_mps[1], g.velocity_mps[0])),
+                                 math.cos(d.heading_rad - math.atan2(g.velocity_mps[1], g.velocity_mps[0])))
+                s.heading_err.append(err)
+        prev = s._last_id.get(g.id)
+        if prev is not None and prev != d.id:
+            s.id_switches += 1
+        s._last_id[g.id] = d.id
+    s.fn += sum(1 for i, w in enumerate(want) if w and i not in matched_g)
+    s.fp += sum(1 for c in range(len(dets)) if c not in matched_d)
