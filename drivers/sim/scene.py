@@ -190,8 +190,9 @@ def build_scene(cfg: SimScene) -> Scene:
             walkers.append(Walker(
                 id=i + 1, start=a, end=b, speed_mps=speed,
                 pause_s=float(rng.uniform(0.5, 2.0)),
-                # The two crossers start in step so that they meet mid-path every cycle.
-                phase_s=0.0 if i < 2 else float(rng.uniform(0, 20)),
+                # The two crossers start nearly in step, so they pass each other (about half a
+                # metre apart, one hiding the other) mid-path every cycle.
+                phase_s=0.0 if i == 0 else (0.45 if i == 1 else float(rng.uniform(0, 20))),
                 height_m=float(rng.uniform(1.6, 1.9)),
                 skin_c=float(rng.uniform(32.0, 35.5)),
                 shirt_bgr=SHIRTS[int(rng.integers(len(SHIRTS)))],

@@ -20,6 +20,7 @@ from service.detect.kalman import GroundKalman
 
 GATE_CHI2 = 13.8  # 99.9 % for 2 degrees of freedom
 MAX_COST = 1e6
+BIRTH_CLEARANCE_M = 0.6  # no track is born this close to a live one
 
 
 def position_sigma(distance_m: float | None) -> float:
@@ -80,7 +81,8 @@ class Tracker:
             if births:
                 unmatched_high = rest_d
         for di in unmatched_high:
-            self._birth(high[di], stamp_ns)
+            if not self._crowded(high[di]):
+                self._birth(high[di], stamp_ns)
         self.tracks = [t for t in self.tracks if t.time_since_update_s <= self.timeout_s]
         return [t for t in self.tracks if t.confirmed]
 
@@ -118,6 +120,19 @@ class Tracker:
         t.time_since_update_s = 0.0
         if t.hits >= self.min_hits:
             t.confirmed = True
+
+    def _crowded(self, d: Measurement) -> bool:
+        """A new detection on top of a live track is two people seen as one (they are crossing),
+        or a piece of a person, not a newcomer: it starts no track."""
+        for t in self.tracks:
+            if t.time_since_update_s > 0.3:  # a track that lost its person must not block its return
+                continue
+            if t.kf is not None and d.ground_xy is not None:
+                if float(np.hypot(*(t.kf.position - d.ground_xy))) < BIRTH_CLEARANCE_M:
+                    return True
+            elif float(iou_matrix(t.box[None], d.box[None])[0, 0]) > 0.3:
+                return True
+        return False
 
     def _birth(self, d: Measurement, stamp_ns: int) -> None:
         kf = GroundKalman(d.ground_xy, position_sigma(d.distance_m), self.accel_sigma) if d.ground_xy is not None else None
