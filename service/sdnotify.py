@@ -16,6 +16,8 @@ class Notifier:
         self._sock: socket.socket | None = None
         if self._addr:
             self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+            # Never block the supervisor's loop on a notify socket that is not being read.
+            self._sock.setblocking(False)
 
     @property
     def enabled(self) -> bool:
@@ -27,7 +29,7 @@ class Notifier:
         try:
             self._sock.sendto("\n".join(fields).encode(), self._addr)
         except OSError:
-            pass  # systemd gone or socket unreachable: nothing useful to do
+            pass  # systemd gone, socket full or unreachable: nothing useful to do
 
     def ready(self, status: str) -> None:
         self.notify("READY=1", f"STATUS={status}")

@@ -29,6 +29,11 @@ class ThermalDetectorConfig:
     single_width_m: float = 0.8  # wider than this, a region may be two people side by side
 
 
+def _finite_median(v: np.ndarray) -> float:
+    v = v[np.isfinite(v)]
+    return float(np.median(v)) if v.size else float("nan")
+
+
 class ThermalDetector:
     def __init__(self, config: ThermalDetectorConfig | None = None) -> None:
         self.cfg = config or ThermalDetectorConfig()
@@ -60,7 +65,7 @@ class ThermalDetector:
                 if part.size < cfg.min_pixels:
                     continue
                 x0, x1, y0, y1 = xs.min(), xs.max() + 1, ys.min(), ys.max() + 1
-                d = float(np.nanmedian(depth_m.ravel()[part])) if depth_m is not None else float("nan")
+                d = _finite_median(depth_m.ravel()[part]) if depth_m is not None else float("nan")
                 if np.isfinite(d):
                     hm, wm = (y1 - y0) * d / k.fy, (x1 - x0) * d / k.fx
                     touches = y0 <= 1 or y1 >= labels.shape[0] - 1  # cut off by the frame: height unknown
@@ -85,8 +90,7 @@ class ThermalDetector:
         if depth_m is None or depth_left <= 0 or pix.size < 2 * self.cfg.min_pixels:
             return [pix]
         ys, xs = np.divmod(pix, width)
-        d = depth_m.ravel()[pix]
-        d = float(np.median(d[np.isfinite(d)])) if np.isfinite(d).any() else float("nan")
+        d = _finite_median(depth_m.ravel()[pix])
         if not np.isfinite(d):
             return [pix]
         y0, y1 = int(ys.min()), int(ys.max()) + 1

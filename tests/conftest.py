@@ -1,0 +1,96 @@
+"""Shared fixtures: free ports, configs written to temp dirs, fusewatch subprocesses, a test bus."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+import zenoh
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared"
+MODEL = SHARED / "models" / "yolox_nano.onnx"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def endpoint() -> str:
+    return f"tcp/127.0.0.1:{free_port()}"
+
+
+def write_config(path: Path, endpoint: str, robot: str = "t1", extra: str = "") -> Path:
+    path.write_text(f'robot = "{robot}"\n[zenoh]\nlisten = ["{endpoint}"]\n{extra}\n')
+    return path
+
+
+class Proc:
+    """A fusewatch subprocess in its own process group, stopped at teardown."""
+
+    def __init__(self, args: list[str], env: dict[str, str] | None = None, log: Path | None = None) -> None:
+        self.log = log
+        out = open(log, "wb") if log else subprocess.DEVNULL
+        self.popen = subprocess.Popen([sys.executable, "-m", "service.cli", *args], cwd=ROOT, stdout=out,
+                                      stderr=subprocess.STDOUT, start_new_session=True,
+                                      env={**os.environ, **(env or {})})
+
+    def stop(self, sig: int = signal.SIGTERM, timeout: float = 10.0) -> int | None:
+        if self.popen.poll() is None:
+            try:
+                os.killpg(self.popen.pid, sig)
+            except ProcessLookupError:
+                pass
+            try:
+                self.popen.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.popen.pid, signal.SIGKILL)
+                self.popen.wait()
+        return self.popen.returncode
+
+    def output(self) -> str:
+        return self.log.read_text(errors="replace") if self.log and self.log.exists() else ""
+
+
+@pytest.fixture
+def spawn(tmp_path: Path) -> Iterator[Callable[..., Proc]]:
+    procs: list[Proc] = []
+
+    def start(*args: str, env: dict[str, str] | None = None, name: str = "proc") -> Proc:
+        p = Proc(list(args), env, tmp_path / f"{name}-{len(procs)}.log")
+        procs.append(p)
+        return p
+
+    yield start
+    for p in procs:
+        p.stop(signal.SIGKILL if p.popen.poll() is None else signal.SIGTERM)
+
+
+def session(endpoint: str) -> zenoh.Session:
+    from service.bus import zenoh_config
+
+    return zenoh.open(zenoh_config("peer", listen=["tcp/127.0.0.1:0"], connect=[endpoint]))
+
+
+def wait_for(pred: Callable[[], object], timeout: float, step: float = 0.05, what: str = "condition") -> object:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        v = pred()
+        if v:
+            return v
+        time.sleep(step)
+    raise AssertionError(f"timed out after {timeout:.1f} s waiting for {what}")
+
+
+def requires_model() -> pytest.MarkDecorator:
+    return pytest.mark.skipif(not MODEL.is_file(), reason=f"reference model not found at {MODEL}")

@@ -1,0 +1,71 @@
+"""Configuration: the default is the simulated scene; a bad file gives one clear line per problem."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from service.config import load_config
+from service.errors import ConfigError
+from tests.conftest import ROOT
+
+
+def check(*files: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "service.cli", "config", "check", *files], cwd=ROOT,
+                          capture_output=True, text=True, timeout=60)
+
+
+def test_default_configuration_runs_the_simulated_scene() -> None:
+    cfg = load_config(None)
+    kinds = {s.kind for s in cfg.sensors}
+    assert kinds == {"sim_rgbd", "sim_thermal", "sim_radar", "sim_tof", "sim_laser"}
+    assert cfg.processes() == ["rgbd0", "thermal0", "radar0", "tof0", "laser0", "fusion", "radar", "detect"]
+    assert cfg.zenoh.listen == ["tcp/127.0.0.1:7447"] and not cfg.zenoh.multicast_scouting
+
+
+def test_wrong_type_unknown_key_and_missing_file_each_get_one_line(tmp_path) -> None:
+    wrong = tmp_path / "wrong.toml"
+    wrong.write_text('[workers.fusion]\nmax_skew_ms = "soon"\n')
+    unknown = tmp_path / "unknown.toml"
+    unknown.write_text('[workers.detect]\nmin_hitz = 3\n')
+    missing = tmp_path / "missing.toml"
+    r = check(str(wrong), str(unknown), str(missing))
+    assert r.returncode == 1
+    lines = r.stdout.strip().splitlines()
+    assert len(lines) == 3, lines
+    assert lines[0].startswith(f"{wrong}: workers.fusion.max_skew_ms:") and "'soon'" in lines[0]
+    assert lines[1] == f"{unknown}: workers.detect.min_hitz: unknown key"
+    assert lines[2] == f"{missing}: (file): no such file"
+
+
+def test_a_good_file_checks_ok(tmp_path) -> None:
+    good = tmp_path / "good.toml"
+    good.write_text('robot = "r7"\n[sim]\nseed = 3\n[[sensors]]\nname = "rgbd0"\nkind = "sim_rgbd"\n'
+                    '[workers.fusion]\nenabled = false\n[workers.radar]\nenabled = false\n')
+    r = check(str(good))
+    assert r.returncode == 0 and r.stdout.strip() == f"{good}: ok"
+    assert load_config(good).processes() == ["rgbd0", "detect"]
+
+
+@pytest.mark.parametrize("toml, where", [
+    ('[[sensors]]\nname = "a"\nkind = "sim_rgbd"\n[[sensors]]\nname = "a"\nkind = "sim_thermal"\n', "used twice"),
+    ('[workers.fusion]\nrgbd = "nothere"\n', "workers.fusion.rgbd names sensor 'nothere'"),
+    ('[workers.fusion]\nunified = "gray:2"\n', "weight must be 0.1 to 0.9"),
+    ('[[sensors]]\nname = "x"\nkind = "lidar9000"\n', "sensors[0]"),
+    ('robot = "has space"\n', "robot"),
+    ('[sim\nseed = 1\n', "(syntax)"),
+])
+def test_cross_field_and_syntax_problems_name_the_field(tmp_path, toml, where) -> None:
+    p = tmp_path / "c.toml"
+    p.write_text(toml)
+    with pytest.raises(ConfigError) as exc:
+        load_config(p)
+    assert len(exc.value.problems) >= 1
+    assert all(line.startswith(f"{p}: ") for line in exc.value.problems)
+    assert where in "\n".join(exc.value.problems)
+
+
+def test_robot_override_from_the_command_line() -> None:
+    assert load_config(None, {"robot": "other"}).robot == "other"

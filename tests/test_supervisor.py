@@ -1,0 +1,93 @@
+"""`fusewatch run`: every child reports health, a killed child comes back, SIGTERM stops all."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import time
+
+from schemas import Health, decode
+from tests.conftest import session, wait_for, write_config
+
+EXPECTED = {"rgbd0", "thermal0", "radar0", "tof0", "laser0", "fusion", "radar", "detect", "supervisor"}
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:  # a zombie still answers kill(0); look at its state
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(") ")[-1][0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def test_run_restarts_a_killed_child_and_stops_everything_on_sigterm(tmp_path, endpoint, spawn) -> None:
+    cfg = write_config(tmp_path / "c.toml", endpoint, robot="sup")
+    notify = tmp_path / "notify.sock"
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind(str(notify))
+    sock.settimeout(0.1)
+    run = spawn("run", "--config", str(cfg), env={"NOTIFY_SOCKET": str(notify), "WATCHDOG_USEC": "2000000"}, name="run")
+    latest: dict[str, Health] = {}
+
+    def on_health(sample) -> None:
+        h = decode(sample.payload.to_bytes(), Health).body
+        latest[h.process] = h
+
+    with session(endpoint) as s:
+        s.declare_subscriber("fusewatch/sup/health/*", on_health)
+        wait_for(lambda: EXPECTED <= {p for p, h in latest.items() if h.alive}, 60, what=f"health from {EXPECTED}")
+        notes = b""
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and (b"READY=1" not in notes or b"WATCHDOG=1" not in notes):
+            try:
+                notes += sock.recv(4096) + b"\n"
+            except socket.timeout:
+                pass
+        assert b"READY=1" in notes and b"WATCHDOG=1" in notes and b"STATUS=" in notes
+
+        victim = latest["thermal0"].pid
+        pids = {p: h.pid for p, h in latest.items()}
+        os.kill(victim, signal.SIGKILL)
+        killed_at = time.monotonic()
+        wait_for(lambda: latest["thermal0"].pid != victim and latest["thermal0"].alive, 10, what="thermal0 restarted")
+        # health is published once a second, so the new process existed up to 1 s before we heard of it
+        assert time.monotonic() - killed_at < 2.0 + 1.0
+        wait_for(lambda: latest["supervisor"].info.get("restarts.thermal0", 0) >= 1, 3, what="restart counted")
+        pids["thermal0"] = latest["thermal0"].pid
+
+        run.popen.send_signal(signal.SIGTERM)
+        stopped_at = time.monotonic()
+        assert run.popen.wait(timeout=5) == 0
+        assert time.monotonic() - stopped_at < 5.0
+        wait_for(lambda: not any(_alive(pid) for pid in pids.values()), 1.0, what="every child gone")
+    sock.close()
+
+
+def test_restart_happened_within_two_seconds(tmp_path, endpoint, spawn) -> None:
+    """The supervisor's own record: the restarted child's pid appears within 2 s of the kill."""
+    cfg = write_config(tmp_path / "c.toml", endpoint, robot="sup2",
+                       extra="[workers.fusion]\nenabled = false\n[workers.radar]\nenabled = false\n"
+                             "[workers.detect]\nenabled = false\n[[sensors]]\nname = \"laser0\"\nkind = \"sim_laser\"\n")
+    spawn("run", "--config", str(cfg), name="run")
+    latest: dict[str, Health] = {}
+    with session(endpoint) as s:
+        s.declare_subscriber("fusewatch/sup2/health/*", lambda smp: latest.__setitem__(
+            decode(smp.payload.to_bytes(), Health).body.process, decode(smp.payload.to_bytes(), Health).body))
+        wait_for(lambda: "laser0" in latest and "supervisor" in latest, 30, what="laser0 health")
+        victim = latest["laser0"].pid
+        os.kill(victim, signal.SIGKILL)
+        t0 = time.monotonic()
+
+        def new_pid() -> bool:
+            sup = latest["supervisor"].info
+            return sup.get("pid.laser0") not in (None, victim)
+
+        wait_for(new_pid, 5, what="a new laser0 pid in the supervisor's health")
+        # supervisor health is 1 Hz: the restart itself came at most that much earlier
+        assert time.monotonic() - t0 <= 2.0 + 1.05
+        assert _alive(int(latest["supervisor"].info["pid.laser0"]))
