@@ -250,8 +250,8 @@ def _draw_glass(view: View, layers: Layers, x: float, ys: tuple[float, float], t
         np.copyto(layers.color, tinted, where=mask[..., None] > 0)
     if layers.temp is not None:
         cv2.fillConvexPoly(layers.temp, poly, float(temp), cv2.LINE_8, SHIFT)
-    if layers.ids is not None:
-        cv2.fillConvexPoly(layers.ids, poly, 0, cv2.LINE_8, SHIFT)
+    if layers.ids is not None and view.thermal is not None:
+        cv2.fillConvexPoly(layers.ids, poly, 0, cv2.LINE_8, SHIFT)  # hidden from the thermal camera only
 
 
 def draw_target(view: View, layers: Layers, tg: Target) -> None:
