@@ -1,0 +1,82 @@
+"""``fusewatch record --out FILE.mcap [KEY...]``: write live messages to MCAP until stopped."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+import time
+from collections import deque
+from pathlib import Path
+
+import msgpack
+
+from service.bus import add_bus_args
+
+DEFAULT_KEYS = ["raw/**", "fused/**", "radar/**", "people", "obstacles", "sim/truth", "health/*"]
+
+
+def _schema_of(payload: bytes) -> str:
+    try:
+        doc = msgpack.unpackb(payload, raw=False)
+        return str(doc.get("schema", "")) if isinstance(doc, dict) else ""
+    except Exception:
+        return ""
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    from service.cli import _tool_node
+    from service.tools.recording import Recorder
+
+    node_cm = _tool_node(args, "recorder")
+    keys = args.keys or DEFAULT_KEYS
+    queue: deque[tuple[str, bytes, int]] = deque()
+    lock = threading.Condition()
+
+    def on_sample(sample) -> None:
+        with lock:
+            queue.append((str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
+            lock.notify()
+
+    out = Path(args.out)
+    rec = Recorder(out, compress=args.compress)
+    with node_cm as node:
+        robot = node.cfg.robot if args.robot or args.config else "*"
+        subs = [node.bus.session.declare_subscriber(k if k.startswith("fusewatch/") else f"fusewatch/{robot}/{k}", on_sample)
+                for k in keys]
+        start = time.monotonic()
+        last_print = start
+        try:
+            while not node.stop.is_set():
+                if args.duration and time.monotonic() - start >= args.duration:
+                    break
+                with lock:
+                    if not queue:
+                        lock.wait(0.2)
+                    items = list(queue)
+                    queue.clear()
+                for key, payload, t in items:
+                    rec.add(key, _schema_of(payload), payload, t, t)
+                now = time.monotonic()
+                if now - last_print >= 1.0 and not args.quiet:
+                    last_print = now
+                    el = now - start
+                    print(f"\rrecording {out}: {rec.count} messages, {rec.count / el:.0f}/s, {rec.bytes / 1e6:.1f} MB",
+                          end="", file=sys.stderr, flush=True)
+        finally:
+            for s in subs:
+                s.undeclare()
+            rec.close()
+    print(f"\nwrote {rec.count} messages ({rec.bytes / 1e6:.1f} MB) to {out}", file=sys.stderr)
+    return 0
+
+
+def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("record", help="record messages to an MCAP file")
+    add_bus_args(p)
+    p.add_argument("--out", "-o", required=True, metavar="FILE.mcap")
+    p.add_argument("keys", nargs="*", metavar="KEY", help=f"key suffixes or expressions (default: {' '.join(DEFAULT_KEYS)})")
+    p.add_argument("--duration", type=float, help="stop after this many seconds")
+    p.add_argument("--compress", action="store_true", help="zstd chunks (smaller; a kill loses the open chunk)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_record)
