@@ -128,6 +128,8 @@ class Supervisor:
             from service.queries import ConfigDoc, serve_config_and_health
 
             serve_config_and_health(bus, ConfigDoc(config=config_doc), self._health_snapshot)
+            # Other robots and tools learn who is up from this token; it vanishes when we do.
+            alive = session.liveliness().declare_token(keys.key(self.cfg.robot, "alive"))
             for p in self.children:
                 self._spawn(p)
             self.notifier.ready(f"{len(self.children)} processes started")
@@ -148,6 +150,7 @@ class Supervisor:
                     self.notifier.status(f"{h.info['running']}/{h.info['processes']} processes running")
                     self.notifier.watchdog()
             self.notifier.stopping()
+            alive.undeclare()
             self._stop_children()
             bus.close()
         return 0

@@ -7,7 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drivers.sim.scene import PersonState
+from functools import lru_cache
+
+from drivers.sim.scene import PersonState, Walker
 
 
 @dataclass(frozen=True)
@@ -28,6 +30,18 @@ def torso_center(p: PersonState) -> np.ndarray:
 
 
 def body_capsules(p: PersonState) -> list[Capsule]:
+    """The person's capsules at this instant (cached: every view of a frame asks for the same)."""
+    return list(_capsules(p.walker, float(p.xy[0]), float(p.xy[1]), p.facing_rad, p.gait_rad,
+                          float(np.hypot(*p.velocity)) > 0.05))
+
+
+@lru_cache(maxsize=64)
+def _capsules(w: Walker, px: float, py: float, facing_rad: float, gait_rad: float, moving: bool) -> tuple[Capsule, ...]:
+    p = PersonState(w.id, np.array([px, py]), np.array([1.0 if moving else 0.0, 0.0]), facing_rad, gait_rad, w)
+    return tuple(_build(p))
+
+
+def _build(p: PersonState) -> list[Capsule]:
     w = p.walker
     k = w.height_m / 1.75
     f = np.array([math.cos(p.facing_rad), math.sin(p.facing_rad), 0.0])

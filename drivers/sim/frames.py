@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from drivers.sim import rig
@@ -29,6 +30,7 @@ class ViewCache:
     bg: Background
     color_noise: list[np.ndarray]
     depth_noise: list[np.ndarray]
+    ray_scale: np.ndarray | None = None  # |ray| per pixel for a unit optical depth (ToF range)
 
 
 def make_cache(view: View, scene: Scene, color: bool, temp: bool) -> ViewCache:
@@ -105,11 +107,12 @@ def tof_frame(scene: Scene, cache: ViewCache, t: float, k: int) -> tuple[np.ndar
     assert layers.depth is not None and layers.ids is not None
     z = layers.depth
     # ToF cameras report range along the ray; noise grows roughly linearly with range.
-    w, h = cache.view.size
-    u, v = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
-    kk = cache.view.k
-    ray = np.sqrt(1 + ((u - kk.cx) / kk.fx) ** 2 + ((v - kk.cy) / kk.fy) ** 2)
-    rng_m = z * ray + (0.004 + 0.003 * z) * cache.depth_noise[k % NOISE_BANK]
+    if cache.ray_scale is None:
+        w, h = cache.view.size
+        u, v = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+        kk = cache.view.k
+        cache.ray_scale = np.sqrt(1 + ((u - kk.cx) / kk.fx) ** 2 + ((v - kk.cy) / kk.fy) ** 2)
+    rng_m = z * cache.ray_scale + (0.004 + 0.003 * z) * cache.depth_noise[k % NOISE_BANK]
     reflect = np.where(layers.ids > 0, 0.6, 0.4).astype(np.float32)
     amp = (reflect * 2000.0 / np.maximum(rng_m, 0.1) ** 2).astype(np.float32)
     depth = np.where((rng_m > 0.1) & (rng_m < 6.0), rng_m, np.nan).astype(np.float32)
@@ -145,11 +148,11 @@ def laser_scan(scene: Scene, t: float, rng: np.random.Generator, max_range: floa
 # --- truth ----------------------------------------------------------------------------------
 
 
-def _box(ids: np.ndarray, pid: int) -> tuple[float, float, float, float] | None:
-    ys, xs = np.nonzero(ids == pid)
-    if xs.size < 30:
+def _box(ids: np.ndarray, pid: int, count: int) -> tuple[float, float, float, float] | None:
+    if count < 30:
         return None
-    return (float(xs.min()), float(ys.min()), float(xs.max() - xs.min() + 1), float(ys.max() - ys.min() + 1))
+    x, y, w, h = cv2.boundingRect((ids == pid).view(np.uint8))
+    return (float(x), float(y), float(w), float(h))
 
 
 def surface_point(s: PersonState) -> np.ndarray:
@@ -176,16 +179,18 @@ def truth(scene: Scene, t: float, rgb_ids: np.ndarray, thermal_ids: np.ndarray |
     people = []
     k = rig.RGB_INTRINSICS
     cam = np.array([0.0, 0.0, rig.CAMERA_HEIGHT_M])
+    counts = {name: np.bincount(ids.ravel(), minlength=256) for name, ids in
+              (("rgbd", rgb_ids), ("thermal", thermal_ids), ("tof", tof_ids)) if ids is not None}
     for s in scene.people(t):
         p = surface_point(s)
         boxes = {}
         for name, ids in (("rgbd", rgb_ids), ("thermal", thermal_ids), ("tof", tof_ids)):
-            if ids is not None and (b := _box(ids, s.id)) is not None:
+            if ids is not None and (b := _box(ids, s.id, int(counts[name][s.id]))) is not None:
                 boxes[name] = b
         opt = rig.base_to_optical(torso_center(s))
         u = k.fx * opt[0] / opt[2] + k.cx
         in_fov = opt[2] > 0.3 and 0 <= u < rig.RGB_SIZE[0]
-        visible_px = int(np.count_nonzero(rgb_ids == s.id))
+        visible_px = int(counts["rgbd"][s.id])
         people.append(TruthPerson(
             id=s.id, distance_m=float(np.linalg.norm(p - cam)), position_m=tuple(float(x) for x in p),
             temperature_c=s.walker.skin_c, velocity_mps=(float(s.velocity[0]), float(s.velocity[1])),

@@ -69,40 +69,38 @@ def measure(box: np.ndarray, score: float, sources: list[str], depth_m: np.ndarr
         # Let the box grow by what a walker covers in one thermal period (about 0.25 m).
         pad = 0.25 * k.fx / d0 if refine else 0.0
         x0, y0, x1, y1 = _roi(m.box, wid, hgt, pad, 0.05 * m.box[3] if refine else 0.0)
-        d = depth_m[y0:y1, x0:x1]
-        vs = np.arange(y0, y1, dtype=np.float32)[:, None]
-        us = np.arange(x0, x1, dtype=np.float32)[None, :]
-        # base-frame height of each pixel (level camera approximation is refined by the pose)
-        yo = (vs - np.float32(k.cy)) / np.float32(k.fy) * d
-        xo = (us - np.float32(k.cx)) / np.float32(k.fx) * d
-        pts = np.stack([xo, yo, d], axis=-1)
-        base_z = pose.to_base(pts.reshape(-1, 3))[:, 2].reshape(d.shape)
+        # Every other pixel is plenty to find a person's own pixels, and four times cheaper.
+        st = 2 if (x1 - x0) * (y1 - y0) > 4000 else 1
+        d = depth_m[y0:y1:st, x0:x1:st]
+        vs = np.arange(y0, y1, st, dtype=np.float32)[:, None]
+        us = np.arange(x0, x1, st, dtype=np.float32)[None, :]
+        yo = (vs - np.float32(k.cy)) * (d / np.float32(k.fy))
+        xo = (us - np.float32(k.cx)) * (d / np.float32(k.fx))
+        base_z = pose.height_of(yo, d)
         with np.errstate(invalid="ignore"):
             own = (np.abs(d - d0) < DEPTH_TOLERANCE_M) & (base_z > 0.08)
         if refine and own.any():
             n, lab, stats, _ = cv2.connectedComponentsWithStats(own.astype(np.uint8), connectivity=8)
             if n > 1:
                 # the component nearest the detection's centre is the person
-                cx, cy = m.box[0] + m.box[2] / 2 - x0, m.box[1] + m.box[3] / 2 - y0
+                cx, cy = (m.box[0] + m.box[2] / 2 - x0) / st, (m.box[1] + m.box[3] / 2 - y0) / st
                 areas = stats[1:, cv2.CC_STAT_AREA].astype(float)
                 centres = np.stack([stats[1:, 0] + stats[1:, 2] / 2, stats[1:, 1] + stats[1:, 3] / 2], axis=1)
-                dist = np.hypot(centres[:, 0] - cx, centres[:, 1] - cy) / max(m.box[3], 1.0)
+                dist = np.hypot(centres[:, 0] - cx, centres[:, 1] - cy) * st / max(m.box[3], 1.0)
                 best = 1 + int(np.argmax(areas / (1.0 + 4.0 * dist)))
                 own = lab == best
                 s = stats[best]
-                m.box = np.array([x0 + s[0], y0 + s[1], s[2], s[3]], float)
-        m.pixels = int(own.sum())
+                m.box = np.array([x0 + s[0] * st, y0 + s[1] * st, s[2] * st, s[3] * st], float)
+        m.pixels = int(own.sum()) * st * st
         if m.pixels:
             torso = own & (base_z >= TORSO_BAND_M[0]) & (base_z <= TORSO_BAND_M[1])
             use = torso if torso.sum() >= 10 else own
-            p = np.median(pts[use], axis=0)
+            p = np.array([np.median(xo[use]), np.median(yo[use]), np.median(d[use])])
             m.distance_m = float(np.linalg.norm(p))
             m.position_m = pose.to_base(p[None])[0]
-        if thermal_c is not None and region is None:
-            region = (np.flatnonzero(own.ravel()) if m.pixels else None)
-            if region is not None:
-                ry, rx = np.divmod(region, x1 - x0)
-                region = (ry + y0) * wid + (rx + x0)
+        if thermal_c is not None and region is None and m.pixels:
+            ry, rx = np.nonzero(own)
+            region = (ry * st + y0) * wid + (rx * st + x0)
     if thermal_c is not None and region is not None and region.size:
         t = thermal_c.ravel()[region]
         t = t[np.isfinite(t)]

@@ -31,5 +31,9 @@ class CameraPose:
     def to_base(self, p_opt: np.ndarray) -> np.ndarray:
         return np.asarray(p_opt, float) @ self.rotation().T + np.array([self.x_m, self.y_m, self.height_m])
 
+    def height_of(self, y_opt: np.ndarray, z_opt: np.ndarray) -> np.ndarray:
+        """Base-frame height of optical points, without building them: h - (sin p z + cos p y)."""
+        return self.height_m - (math.sin(self.pitch_rad) * z_opt + math.cos(self.pitch_rad) * y_opt)
+
     def to_optical(self, p_base: np.ndarray) -> np.ndarray:
         return (np.asarray(p_base, float) - np.array([self.x_m, self.y_m, self.height_m])) @ self.rotation()

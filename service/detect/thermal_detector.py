@@ -40,8 +40,10 @@ class ThermalDetector:
         self._kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
 
     def warm_mask(self, thermal_c: np.ndarray) -> np.ndarray:
-        finite = np.isfinite(thermal_c)
-        ambient = float(np.median(thermal_c[finite])) if finite.any() else 20.0
+        # the scene's typical temperature; a sparse sample is as good and 16 times cheaper
+        sample = thermal_c[::4, ::4]
+        sample = sample[np.isfinite(sample)]
+        ambient = float(np.median(sample)) if sample.size else 20.0
         t = np.nan_to_num(thermal_c, nan=-100.0)
         mask = ((t > ambient + self.cfg.above_ambient_c) & (t < self.cfg.max_c)).astype(np.uint8)
         return cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._kernel)
@@ -52,13 +54,13 @@ class ThermalDetector:
         mask = self.warm_mask(thermal_c)
         n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         boxes, scores, regions = [], [], []
-        flat_labels = labels.ravel()
-        order = np.argsort(flat_labels, kind="stable")
-        bounds = np.searchsorted(flat_labels[order], np.arange(n + 1))
+        wid = labels.shape[1]
         for i in range(1, n):
             if stats[i, cv2.CC_STAT_AREA] < cfg.min_pixels:
                 continue
-            pix = order[bounds[i] : bounds[i + 1]]
+            bx, by, bw, bh = stats[i, :4]
+            sy, sx = np.nonzero(labels[by : by + bh, bx : bx + bw] == i)
+            pix = (sy + by) * wid + (sx + bx)
             parts = [q for p in self._split_by_depth(pix, depth_m) for q in self._split_side_by_side(p, labels.shape[1], depth_m, k)]
             for part in parts:
                 ys, xs = np.divmod(part, labels.shape[1])

@@ -86,8 +86,7 @@ class Tracker:
         self.tracks = [t for t in self.tracks if t.time_since_update_s <= self.timeout_s]
         return [t for t in self.tracks if t.confirmed]
 
-    def _cost(self, t: Track, d: Measurement) -> float:
-        iou = float(iou_matrix(t.box[None], d.box[None])[0, 0])
+    def _cost(self, t: Track, d: Measurement, iou: float) -> float:
         if t.kf is not None and d.ground_xy is not None:
             m2 = t.kf.mahalanobis(d.ground_xy, position_sigma(d.distance_m))
             if m2 > GATE_CHI2:
@@ -98,7 +97,8 @@ class Tracker:
     def _match(self, tracks: list[int], dets: list[Measurement]) -> tuple[list[tuple[int, int]], list[int], list[int]]:
         if not tracks or not dets:
             return [], tracks, list(range(len(dets)))
-        cost = np.array([[self._cost(self.tracks[ti], d) for d in dets] for ti in tracks])
+        ious = iou_matrix(np.array([self.tracks[ti].box for ti in tracks]), np.array([d.box for d in dets]))
+        cost = np.array([[self._cost(self.tracks[ti], d, ious[a, b]) for b, d in enumerate(dets)] for a, ti in enumerate(tracks)])
         rows, cols = linear_sum_assignment(cost)
         pairs = [(tracks[r], c) for r, c in zip(rows, cols) if cost[r, c] < MAX_COST]
         used_t = {p[0] for p in pairs}
