@@ -1,0 +1,1 @@
+"""Live web dashboard: people table, top-down map, fused image, radar view, health, several robots."""

@@ -1,0 +1,102 @@
+"""``fusewatch dash``: serves the page, a server-sent event stream, and the images.
+
+The dashboard is a subscriber like any other: it listens to ``fusewatch/*/...``, so every robot
+reachable on the bus can be picked. Its Zenoh session keeps retrying its endpoint, so it comes
+back by itself when the service restarts; the page's EventSource reconnects to it likewise.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from importlib import resources
+from urllib.parse import parse_qs, urlparse
+
+from service.dash.state import DashState
+from service.node import Node
+
+logger = logging.getLogger(__name__)
+
+KEYS = ["people", "health/*", "radar/targets", "radar/range_doppler"]
+FUSED = "fusewatch/*/fused/*"
+FUSED_IDLE_S = 5.0  # stop taking fused frames (3-4 MB each) when no page has asked for one lately
+
+
+def make_handler(state: DashState, page: bytes, stop: threading.Event) -> type[BaseHTTPRequestHandler]:
+    class Handler(BaseHTTPRequestHandler):
+        protocol_version = "HTTP/1.1"
+
+        def log_message(self, fmt: str, *args: object) -> None:
+            logger.debug(fmt, *args)
+
+        def _send(self, code: int, ctype: str, body: bytes) -> None:
+            self.send_response(code)
+            self.send_header("Content-Type", ctype)
+            self.send_header("Content-Length", str(len(body)))
+            self.send_header("Cache-Control", "no-store")
+            self.end_headers()
+            self.wfile.write(body)
+
+        def do_GET(self) -> None:  # noqa: N802 (http.server's name)
+            url = urlparse(self.path)
+            robot = parse_qs(url.query).get("robot", [None])[0] or None
+            if url.path in ("/", "/index.html"):
+                self._send(200, "text/html; charset=utf-8", page)
+            elif url.path == "/api/state":
+                self._send(200, "application/json", json.dumps(state.snapshot(robot)).encode())
+            elif url.path == "/events":
+                self._events(robot)
+            elif url.path == "/fused.jpg":
+                state.fused_wanted = time.monotonic()
+                img = state.fused_jpeg(robot)
+                self._send(200, "image/jpeg", img) if img else self._send(204, "text/plain", b"")
+            elif url.path == "/rdmap.png":
+                img = state.rdmap_png(robot)
+                self._send(200, "image/png", img) if img else self._send(204, "text/plain", b"")
+            else:
+                self._send(404, "text/plain", b"not found")
+
+        def _events(self, robot: str | None) -> None:
+            self.send_response(200)
+            self.send_header("Content-Type", "text/event-stream")
+            self.send_header("Cache-Control", "no-store")
+            self.send_header("Connection", "keep-alive")
+            self.end_headers()
+            try:
+                while not stop.is_set():
+                    data = json.dumps(state.snapshot(robot))
+                    self.wfile.write(f"retry: 1000\ndata: {data}\n\n".encode())
+                    self.wfile.flush()
+                    time.sleep(0.25)  # 4 updates a second is what a person can read
+            except (BrokenPipeError, ConnectionResetError):
+                pass
+
+    return Handler
+
+
+def run_dash(node: Node, port: int, host: str = "127.0.0.1") -> None:
+    state = DashState()
+    for k in KEYS:
+        node.bus.session.declare_subscriber(f"fusewatch/*/{k}", state.on_sample)
+    page = resources.files("service.dash").joinpath("index.html").read_bytes()
+    server = ThreadingHTTPServer((host, port), make_handler(state, page, node.stop))
+    server.daemon_threads = True
+    thread = threading.Thread(target=server.serve_forever, name="http", daemon=True)
+    thread.start()
+    print(f"fusewatch dashboard: http://{host}:{server.server_address[1]}/", flush=True)
+    fused_sub = None
+    try:
+        while not node.stop.wait(0.5):
+            node.info["robots"] = len(state.robots)
+            node.info["bad_messages"] = state.bad
+            wanted = time.monotonic() - state.fused_wanted < FUSED_IDLE_S
+            if wanted and fused_sub is None:
+                fused_sub = node.bus.session.declare_subscriber(FUSED, state.on_sample)
+            elif not wanted and fused_sub is not None:
+                fused_sub.undeclare()
+                fused_sub = None
+    finally:
+        server.shutdown()

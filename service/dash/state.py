@@ -1,0 +1,136 @@
+"""What the dashboard knows: the latest message of each kind, per robot. Zenoh callbacks only store."""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from schemas import FusedFrame, Health, People, RadarTargets, RangeDopplerMap, SchemaError, decode
+from service import keys
+
+
+@dataclass
+class RobotState:
+    people: tuple[int, People] | None = None  # (receive time ns, message)
+    health: dict[str, Health] = field(default_factory=dict)
+    health_seen: dict[str, int] = field(default_factory=dict)
+    radar: RadarTargets | None = None
+    fused_raw: bytes | None = None  # decoded only when an image is asked for
+    rdmap_raw: bytes | None = None
+    seq: int = 0
+
+
+class DashState:
+    def __init__(self) -> None:
+        self.robots: dict[str, RobotState] = {}
+        self.lock = threading.Lock()
+        self.changed = threading.Condition(self.lock)
+        self.bad = 0
+        self.fused_wanted = 0.0  # monotonic time a page last asked for the fused image
+
+    def robot(self, name: str) -> RobotState:
+        r = self.robots.get(name)
+        if r is None:
+            r = self.robots[name] = RobotState()
+        return r
+
+    def on_sample(self, sample) -> None:
+        key = str(sample.key_expr)
+        robot = keys.robot_of(key)
+        rest = key.split("/", 2)[2] if key.count("/") >= 2 else ""
+        payload = sample.payload.to_bytes()
+        with self.lock:
+            r = self.robot(robot)
+            try:
+                if rest.startswith("fused/"):
+                    r.fused_raw = payload
+                    return
+                if rest == keys.RADAR_RDMAP:
+                    r.rdmap_raw = payload
+                    return
+                env = decode(payload)
+            except SchemaError:
+                self.bad += 1
+                return
+            if isinstance(env.body, People):
+                r.people = (time.time_ns(), env.body)
+            elif isinstance(env.body, Health):
+                r.health[env.body.process] = env.body
+                r.health_seen[env.body.process] = time.time_ns()
+            elif isinstance(env.body, RadarTargets):
+                r.radar = env.body
+            r.seq += 1
+            self.changed.notify_all()
+
+    def snapshot(self, robot: str | None) -> dict:
+        """A JSON-ready view of one robot (or the first one known)."""
+        now = time.time_ns()
+        with self.lock:
+            names = sorted(self.robots)
+            name = robot if robot in self.robots else (names[0] if names else None)
+            out: dict = {"robots": names, "robot": name, "now_ns": now}
+            if name is None:
+                return out
+            r = self.robots[name]
+            if r.people is not None:
+                t, p = r.people
+                out["people_age_s"] = (now - t) / 1e9
+                out["people"] = [x.model_dump() for x in p.people]
+            out["health"] = [{**h.model_dump(exclude={"info"}), "age_s": (now - r.health_seen[n]) / 1e9}
+                             for n, h in sorted(r.health.items())]
+            out["radar"] = [t.model_dump() for t in r.radar.targets] if r.radar else []
+            out["seq"] = r.seq
+        return out
+
+    def fused_jpeg(self, robot: str | None) -> bytes | None:
+        with self.lock:
+            name = robot if robot in self.robots else (sorted(self.robots)[0] if self.robots else None)
+            if name is None:
+                return None
+            r = self.robots[name]
+            raw, people = r.fused_raw, (r.people[1] if r.people else None)
+        if raw is None:
+            return None
+        try:
+            f = decode(raw, FusedFrame).body
+        except SchemaError:
+            return None
+        return render_fused(f, people)
+
+    def rdmap_png(self, robot: str | None) -> bytes | None:
+        with self.lock:
+            name = robot if robot in self.robots else (sorted(self.robots)[0] if self.robots else None)
+            raw = self.robots[name].rdmap_raw if name else None
+        if raw is None:
+            return None
+        try:
+            m = decode(raw, RangeDopplerMap).body
+        except SchemaError:
+            return None
+        img = cv2.applyColorMap(np.clip(m.power_db * 6, 0, 255).astype(np.uint8), cv2.COLORMAP_VIRIDIS)
+        img = cv2.resize(img.transpose(1, 0, 2)[::-1], (240, 320), interpolation=cv2.INTER_NEAREST)  # range up
+        ok, buf = cv2.imencode(".png", img)
+        return buf.tobytes() if ok else None
+
+
+def render_fused(f: FusedFrame, people: People | None) -> bytes | None:
+    """The colour image with the registered thermal blended in (where it exists) and the boxes."""
+    img = f.color.copy()
+    if f.thermal_c is not None:
+        t = np.nan_to_num(f.thermal_c, nan=0.0)
+        heat = cv2.applyColorMap(np.clip((t - 20.0) * 12.0, 0, 255).astype(np.uint8), cv2.COLORMAP_INFERNO)
+        warm = (t > 26.0)[..., None]
+        img = np.where(warm, cv2.addWeighted(img, 0.45, heat, 0.55, 0), img)
+    for p in (people.people if people else []):
+        x, y, w, h = (int(v) for v in p.bbox)
+        cv2.rectangle(img, (x, y), (x + w, y + h), (60, 220, 60), 2)
+        label = f"#{p.id} {p.distance_m:.1f}m" if p.distance_m is not None else f"#{p.id}"
+        if p.temperature_c is not None:
+            label += f" {p.temperature_c:.1f}C"
+        cv2.putText(img, label, (x, max(12, y - 4)), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (60, 220, 60), 1, cv2.LINE_AA)
+    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 75])
+    return buf.tobytes() if ok else None

@@ -1,0 +1,24 @@
+"""``fusewatch dash``: the live web dashboard."""
+
+from __future__ import annotations
+
+import argparse
+
+from service.bus import add_bus_args
+
+
+def cmd_dash(args: argparse.Namespace) -> int:
+    from service.cli import _tool_node
+    from service.dash.server import run_dash
+
+    with _tool_node(args, "dash") as node:
+        run_dash(node, args.port, args.host)
+    return 0
+
+
+def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("dash", help="serve the live web dashboard")
+    add_bus_args(p)
+    p.add_argument("--port", type=int, default=8080)
+    p.add_argument("--host", default="127.0.0.1", help="address to serve on (127.0.0.1: this machine only)")
+    p.set_defaults(func=cmd_dash)
