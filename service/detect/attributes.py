@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 
 from schemas.messages import Intrinsics
+from service.detect.boxes import sample_median
 from service.detect.camera import CameraPose
 
 TORSO_BAND_M = (0.95, 1.40)  # height above the floor where the torso is, for most adults
@@ -95,7 +96,7 @@ def measure(box: np.ndarray, score: float, sources: list[str], depth_m: np.ndarr
         if m.pixels:
             torso = own & (base_z >= TORSO_BAND_M[0]) & (base_z <= TORSO_BAND_M[1])
             use = torso if torso.sum() >= 10 else own
-            p = np.array([np.median(xo[use]), np.median(yo[use]), np.median(d[use])])
+            p = np.array([sample_median(xo[use]), sample_median(yo[use]), sample_median(d[use])])
             m.distance_m = float(np.linalg.norm(p))
             m.position_m = pose.to_base(p[None])[0]
         if thermal_c is not None and region is None and m.pixels:
@@ -114,11 +115,10 @@ def measure(box: np.ndarray, score: float, sources: list[str], depth_m: np.ndarr
 
 def _person_depth(box: np.ndarray, depth_m: np.ndarray, region: np.ndarray | None) -> float | None:
     """The person's depth: median over their warm region, else the near mode of the box's core."""
-    if region is not None and region.size:
-        d = depth_m.ravel()[region]
-        d = d[np.isfinite(d)]
-        if d.size >= 10:
-            return float(np.median(d))
+    if region is not None and region.size >= 10:
+        d = sample_median(depth_m.ravel()[region[:: max(1, region.size // 2048)]])
+        if np.isfinite(d):
+            return d
     hgt, wid = depth_m.shape
     x, y, w, h = box
     x0, x1 = int(max(0, x + 0.3 * w)), int(min(wid, x + 0.7 * w))

@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 
 from schemas.messages import Intrinsics
+from service.detect.boxes import sample_median
 from service.detect.onnx_detector import Detections
 
 
@@ -30,14 +31,13 @@ class ThermalDetectorConfig:
 
 
 def _finite_median(v: np.ndarray) -> float:
-    v = v[np.isfinite(v)]
-    return float(np.median(v)) if v.size else float("nan")
+    return sample_median(v)
 
 
 class ThermalDetector:
     def __init__(self, config: ThermalDetectorConfig | None = None) -> None:
         self.cfg = config or ThermalDetectorConfig()
-        self._kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+        self._kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))  # at half resolution
 
     def warm_mask(self, thermal_c: np.ndarray) -> np.ndarray:
         # the scene's typical temperature; a sparse sample is as good and 16 times cheaper
@@ -48,23 +48,43 @@ class ThermalDetector:
         mask = ((t > ambient + self.cfg.above_ambient_c) & (t < self.cfg.max_c)).astype(np.uint8)
         return cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._kernel)
 
-    def detect(self, thermal_c: np.ndarray, depth_m: np.ndarray | None, k: Intrinsics) -> tuple[Detections, np.ndarray, list[np.ndarray]]:
-        """Boxes and scores; also the label image and each kept region's pixel mask (flat indices)."""
+    def detect(self, thermal_c: np.ndarray, depth_m: np.ndarray | None, k: Intrinsics,
+               step: int = 2) -> tuple[Detections, np.ndarray, list[np.ndarray]]:
+        """Boxes and scores in full-resolution pixels, the label image, and each kept region's
+        pixels (flat indices into the full-resolution image).
+
+        ``step`` 2 works on every other pixel: registered thermal carries about half the RGB
+        resolution anyway, and the search costs a quarter.
+        """
+        if step > 1:
+            th = thermal_c[::step, ::step]
+            dp = depth_m[::step, ::step] if depth_m is not None else None
+            ks = Intrinsics(fx=k.fx / step, fy=k.fy / step, cx=k.cx / step, cy=k.cy / step)
+            det, labels, regions = self._detect(th, dp, ks, step * step)
+            full_w = thermal_c.shape[1]
+            regions = [(r // th.shape[1]) * step * full_w + (r % th.shape[1]) * step for r in regions]
+            return Detections(det.boxes * step, det.scores), labels, regions
+        return self._detect(thermal_c, depth_m, k, 1)
+
+    def _detect(self, thermal_c: np.ndarray, depth_m: np.ndarray | None, k: Intrinsics,
+                area_scale: int) -> tuple[Detections, np.ndarray, list[np.ndarray]]:
         cfg = self.cfg
+        min_pixels = max(4, cfg.min_pixels // area_scale)
         mask = self.warm_mask(thermal_c)
         n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         boxes, scores, regions = [], [], []
         wid = labels.shape[1]
         for i in range(1, n):
-            if stats[i, cv2.CC_STAT_AREA] < cfg.min_pixels:
+            if stats[i, cv2.CC_STAT_AREA] < min_pixels:
                 continue
             bx, by, bw, bh = stats[i, :4]
             sy, sx = np.nonzero(labels[by : by + bh, bx : bx + bw] == i)
             pix = (sy + by) * wid + (sx + bx)
-            parts = [q for p in self._split_by_depth(pix, depth_m) for q in self._split_side_by_side(p, labels.shape[1], depth_m, k)]
+            parts = [q for p in self._split_by_depth(pix, depth_m, min_pixels)
+                     for q in self._split_side_by_side(p, labels.shape[1], depth_m, k, min_pixels)]
             for part in parts:
                 ys, xs = np.divmod(part, labels.shape[1])
-                if part.size < cfg.min_pixels:
+                if part.size < min_pixels:
                     continue
                 x0, x1, y0, y1 = xs.min(), xs.max() + 1, ys.min(), ys.max() + 1
                 d = _finite_median(depth_m.ravel()[part]) if depth_m is not None else float("nan")
@@ -86,10 +106,10 @@ class ThermalDetector:
         return Detections(np.asarray(boxes, float), np.asarray(scores)), labels, regions
 
     def _split_side_by_side(self, pix: np.ndarray, width: int, depth_m: np.ndarray | None, k: Intrinsics,
-                            depth_left: int = 2) -> list[np.ndarray]:
+                            min_pixels: int, depth_left: int = 2) -> list[np.ndarray]:
         """Two people side by side at one depth make one wide region with two heads: cut at the
         emptiest column between them, in the region's upper part (heads and shoulders)."""
-        if depth_m is None or depth_left <= 0 or pix.size < 2 * self.cfg.min_pixels:
+        if depth_m is None or depth_left <= 0 or pix.size < 2 * min_pixels:
             return [pix]
         ys, xs = np.divmod(pix, width)
         d = _finite_median(depth_m.ravel()[pix])
@@ -111,15 +131,15 @@ class ThermalDetector:
         if prof[cut] > 0.35 * min(left_peak, right_peak):
             return [pix]
         left, right = pix[xs < x0 + cut], pix[xs >= x0 + cut]
-        return [q for part in (left, right) for q in self._split_side_by_side(part, width, depth_m, k, depth_left - 1)]
+        return [q for part in (left, right) for q in self._split_side_by_side(part, width, depth_m, k, min_pixels, depth_left - 1)]
 
-    def _split_by_depth(self, pix: np.ndarray, depth_m: np.ndarray | None) -> list[np.ndarray]:
+    def _split_by_depth(self, pix: np.ndarray, depth_m: np.ndarray | None, min_pixels: int) -> list[np.ndarray]:
         """A warm region holding people at different depths is cut at the biggest depth gap."""
         if depth_m is None:
             return [pix]
         d = depth_m.ravel()[pix]
         ok = np.isfinite(d)
-        if ok.sum() < 2 * self.cfg.min_pixels:
+        if ok.sum() < 2 * min_pixels:
             return [pix]
         ds = np.sort(d[ok])
         # ignore the extreme tails (edge pixels straddle the background)

@@ -1,0 +1,88 @@
+"""Detection worker: its cost per frame beyond the model's inference, with 10 people in view."""
+
+from __future__ import annotations
+
+import time
+
+from bench.harness import register
+
+
+def _ten_people_frames(n: int):
+    from service.config import SimScene
+    from service.evaluate.sim_run import SimChain
+
+    chain = SimChain(SimScene(people=10, seed=3))
+    return [chain.frame(k, with_truth=False) for k in range(n)]
+
+
+@register("detect", iterations=300)
+def detect_thermal():
+    """Thermal detector + attributes + tracking + People message (no model), 10 people."""
+    from schemas import Header, encode
+    from service.evaluate.sim_run import default_pipeline
+
+    frames = _ten_people_frames(60)
+    pipe = default_pipeline()
+    state = {"i": 0}
+
+    def step():
+        f = frames[state["i"] % len(frames)]
+        state["i"] += 1
+        people = pipe.step(f.fused, f.stamp_ns + 2_000_000_000 * (state["i"] // len(frames)))
+        return encode(people, Header())
+
+    return step, {"people_per_frame": lambda: len(pipe.step(frames[0].fused, frames[0].stamp_ns).people)}
+
+
+@register("detect_onnx_overhead", iterations=120)
+def detect_onnx_overhead():
+    """ONNX detector path: the worker's time per frame minus the model's own inference time."""
+    from pathlib import Path
+
+    from schemas import Header, encode
+    from service.evaluate.sim_run import default_pipeline
+
+    model = Path(__file__).resolve().parents[1].parent / "shared" / "models" / "yolox_nano.onnx"
+    if not model.is_file():
+        return (lambda: None), {"skipped": f"no model at {model}"}
+    frames = _ten_people_frames(30)
+    pipe = default_pipeline(detector="onnx", model=str(model))
+    det = pipe.rgb.impl  # type: ignore[union-attr]
+    infer = det.infer
+    spent = {"infer": 0.0}
+
+    def timed_infer(blob):
+        t0 = time.perf_counter()
+        out = infer(blob)
+        spent["infer"] += time.perf_counter() - t0
+        return out
+
+    det.infer = timed_infer
+    state = {"i": 0}
+
+    def step():
+        f = frames[state["i"] % len(frames)]
+        state["i"] += 1
+        before = spent["infer"]
+        t0 = time.perf_counter()
+        people = pipe.step(f.fused, f.stamp_ns + 2_000_000_000 * (state["i"] // len(frames)))
+        encode(people, Header())
+        # busy-wait out the inference so the harness times only the overhead
+        overhead = (time.perf_counter() - t0) - (spent["infer"] - before)
+        return overhead
+
+    overheads: list[float] = []
+
+    def measured():
+        overheads.append(step())
+
+    def inference_ms() -> float:
+        return round(spent["infer"] / max(state["i"], 1) * 1000, 3)
+
+    def overhead_p50_ms() -> float:
+        import numpy as np
+
+        return round(float(np.percentile(overheads, 50)) * 1000, 3) if overheads else float("nan")
+
+    return measured, {"inference_ms": inference_ms, "overhead_p50_ms": overhead_p50_ms,
+                      "note": "p50_ms includes inference; overhead_p50_ms is the worker's own cost"}

@@ -1,0 +1,35 @@
+"""Radar: ADC cube [4, 24, 64] to targets (FFTs, clutter removal, CFAR, angles, coordinates, DBSCAN)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bench.harness import register
+
+
+@register("radar", iterations=2000)
+def radar_chain():
+    """The radar worker's RadarChain.process on a simulated cube of the default scene."""
+    from drivers.sim.radar import cube_message
+    from drivers.sim.radar_cube import ChirpParams, radar_cube
+    from drivers.sim.scene import build_scene
+    from service.config import SimScene
+    from service.radar.chain import ChainConfig, RadarChain
+    from service.radar.worker import cube_params
+
+    p = ChirpParams()
+    scene = build_scene(SimScene())
+    msg = cube_message(radar_cube(scene, 2.2, p, np.random.default_rng(0)), p)
+    chain = RadarChain(cube_params(msg), ChainConfig())
+    adc = msg.adc
+
+    def ffts_only() -> float:
+        import time
+
+        t0 = time.perf_counter()
+        for _ in range(2000):
+            chain.spectrum(adc)
+        return round((time.perf_counter() - t0) / 2000 * 1000, 4)
+
+    return (lambda: chain.process(adc)), {"ffts_only_ms": ffts_only, "targets": len(chain.process(adc).targets),
+                                          "paper_ms": 4.0}
