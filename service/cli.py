@@ -38,6 +38,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.model:
         cfg.workers.detect.model = args.model
         cfg.workers.detect.detector = "onnx"
+    check_files(cfg)
     child_args = ["--model", args.model] if args.model else []
     if args.listen:
         child_args += [a for ep in args.listen for a in ("--listen", ep)]
@@ -71,11 +72,29 @@ def cmd_status(args: argparse.Namespace) -> int:
     return 0
 
 
+def check_files(cfg: FusewatchConfig) -> None:
+    """The files a configuration names must be readable and valid (no I/O in the validators)."""
+    from service.errors import CalibrationError
+    from service.fusion.calibration import load_calibration
+
+    problems = []
+    if cfg.workers.fusion.enabled and cfg.workers.fusion.calibration:
+        try:
+            load_calibration(cfg.workers.fusion.calibration)
+        except CalibrationError as exc:
+            problems.append(str(exc))
+    model = cfg.workers.detect.model
+    if cfg.workers.detect.enabled and model and not Path(model).is_file():
+        problems.append(f"{model}: (model): no such file (workers.detect.model)")
+    if problems:
+        raise ConfigError(problems)
+
+
 def cmd_config_check(args: argparse.Namespace) -> int:
     rc = 0
     for path in args.files:
         try:
-            load_config(path)
+            check_files(load_config(path))
             print(f"{path}: ok")
         except ConfigError as exc:
             for line in exc.problems:

@@ -9,7 +9,8 @@ class FusionWorker(ConfigModel):
     enabled: bool = True
     rgbd: str = Field("rgbd0", description="RGB-D sensor name")
     thermal: str = Field("thermal0", description="thermal sensor name")
-    calibration: str | None = Field(None, description="calibration file; None = the simulator's true calibration when simulated")
+    calibration: str | None = Field(None, description="calibration file written by `fusewatch calibrate thermal`")
+    sim_truth_calibration: bool = Field(True, description="with a simulated thermal camera and no file, use the simulator's true rig")
     max_skew_ms: float = Field(80.0, gt=0, le=1000, description="largest RGB-D/thermal capture skew to pair")
     unified: str = Field("gray:0.3", description="unified image form, e.g. gray:0.3, color:0.5, rgbdt, rgbt, none")
 
