@@ -45,7 +45,8 @@ class ChirpParams:
         return self.sample_rate_hz / 2 * C / (2 * self.slope_hz_per_s)
 
 
-PART_RCS = {"shirt": 1.0, "pants": 0.25, "face": 0.15, "hair": 0.0, "skin": 0.05, "shoe": 0.1}
+# Radar cross-sections (m²): the torso dominates a walker's return; limbs add micro-Doppler.
+PART_RCS = {"shirt": 1.0, "pants": 0.06, "face": 0.08, "hair": 0.0, "skin": 0.02, "shoe": 0.03}
 # Furniture and walls: strong but still, removed by static clutter removal.
 CLUTTER_BASE = ((3.9, -1.6, 0.5, 3.0), (4.4, 1.2, 1.0, 4.0), (2.2, -2.6, 0.8, 1.5))
 
@@ -61,7 +62,8 @@ def scatterers(scene: Scene, t: float, dt: float = 0.01) -> tuple[np.ndarray, np
     pos, vel, amp = [], [], []
     for s0, s1 in zip(scene.people(t), scene.people(t + dt)):
         for c0, c1 in zip(body_capsules(s0), body_capsules(s1)):
-            rcs = PART_RCS[c0.part]
+            # the torso is the one thick "shirt" capsule; the upper arms are thin ones
+            rcs = PART_RCS[c0.part] if (c0.part != "shirt" or c0.radius_m > 0.1) else PART_RCS["skin"]
             if rcs <= 0:
                 continue
             p0 = base_to_radar((c0.p0 + c0.p1) / 2)

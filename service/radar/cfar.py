@@ -47,5 +47,8 @@ def os_cfar_2d(power: np.ndarray, guard: int, train: int, threshold_db: float, r
     g0 = train
     fp[g0 : g0 + 2 * guard + 1, g0 : g0 + 2 * guard + 1] = False
     k = int(rank * (fp.sum() - 1))
-    noise = ndimage.rank_filter(power, rank=k, footprint=fp, mode=("wrap", "reflect"))
+    h = guard + train
+    # Doppler wraps, range reflects: pad by hand (rank filters take one mode for all axes)
+    padded = np.pad(np.pad(power, ((h, h), (0, 0)), mode="wrap"), ((0, 0), (h, h)), mode="reflect")
+    noise = ndimage.rank_filter(padded, rank=k, footprint=fp, mode="nearest")[h:-h, h:-h]
     return power > (10 ** (threshold_db / 10)) * noise, noise

@@ -75,6 +75,8 @@ class ChainConfig:
     min_samples: int = 1
     max_cells: int = 64
     loading: float = 0.05  # diagonal loading for Capon, relative to the snapshot power
+    clutter: str = "chirp_mean"  # chirp_mean: what does not change within a frame | frame_average
+    clutter_alpha: float = 0.05  # frame_average: weight of each new frame in the background
 
 
 @dataclass
@@ -114,6 +116,7 @@ class RadarChain:
         self.velocities = np.fft.fftfreq(p.doppler_bins, 1.0 / p.doppler_bins) * p.velocity_resolution_mps
         self.alpha = 10 ** (self.config.threshold_db / 10)
         self._kernel = np.ones((3, 3), np.uint8)
+        self._background: np.ndarray | None = None
         self.range_ok = (self.ranges >= self.config.min_range_m) & (self.ranges <= self.config.max_range_m)
         pos = np.asarray(p.positions_lambda or [(0.0, 0.0)] * (p.rx * p.num_tx), float)
         self.row, self.col = _row_and_column(pos)
@@ -134,7 +137,16 @@ class RadarChain:
             r = sfft.rfft(x * self.range_window, axis=-1)[..., : p.range_bins]
         else:
             r = sfft.fft(x * self.range_window, axis=-1)
-        r -= r.mean(axis=1, keepdims=True)  # static clutter: what does not change over chirps
+        mean = r.mean(axis=1, keepdims=True)
+        if self.config.clutter == "frame_average":
+            # Subtract a slow average over frames: a person standing still (breathing, swaying)
+            # changes from frame to frame and stays; walls and furniture do not.
+            if self._background is None or self._background.shape != mean.shape:
+                self._background = mean.copy()
+            r -= self._background
+            self._background += self.config.clutter_alpha * (mean - self._background)
+        else:
+            r -= mean  # static clutter: what does not change over the chirps of a frame
         r *= self.doppler_window
         return sfft.fft(r, axis=1, overwrite_x=True)
 
@@ -214,6 +226,13 @@ class RadarChain:
         xyz[:, 1] = rng * np.sqrt(np.maximum(cos_el * cos_el - u * u, 0.0))
         xyz[:, 2] = rng * np.sin(el)
         cell_power = power[idx[:, 0], idx[:, 1]]
+        # Sub-bin range: a parabola through the peak and its range neighbours (in dB).
+        r_lo = power[idx[:, 0], np.maximum(idx[:, 1] - 1, 0)]
+        r_hi = power[idx[:, 0], np.minimum(idx[:, 1] + 1, power.shape[1] - 1)]
+        la, lb, lc = np.log(r_lo + 1e-20), np.log(cell_power + 1e-20), np.log(r_hi + 1e-20)
+        den = la - 2 * lb + lc
+        frac = np.where(den < 0, 0.5 * (la - lc) / np.where(den < 0, den, -1.0), 0.0)
+        xyz *= ((rng + np.clip(frac, -0.5, 0.5) * self.params.range_resolution_m) / np.maximum(rng, 1e-9))[:, None]
         labels = dbscan(xyz[:, :2], self.config.eps_m, self.config.min_samples)
         return ChainOutput(_group(labels, self.velocities[idx[:, 0]], xyz, cell_power, noise), power, noise)
 
@@ -238,19 +257,19 @@ def _empty() -> Targets:
 
 
 def _group(labels: np.ndarray, vel: np.ndarray, xyz: np.ndarray, power: np.ndarray, noise: float) -> Targets:
-    """One target per cluster: power-weighted position; the strongest cell's velocity and SNR."""
+    """One target per cluster, where its strongest cell is (limbs and sidelobes pull a centroid
+    off the body); its cells are counted."""
     keep = labels >= 0
     if not keep.any():
         return _empty()
     labels, vel, xyz, power = labels[keep], vel[keep], xyz[keep], power[keep]
     n = int(labels.max()) + 1
-    wsum = np.bincount(labels, power, n)
-    xyz_c = (np.stack([np.bincount(labels, power * xyz[:, k], n) for k in range(3)], axis=1)) / wsum[:, None]
     peak = [-1] * n
     lab = labels.tolist()
     for i in np.argsort(-power).tolist():  # strongest first: the first cell seen per label is its peak
         if peak[lab[i]] < 0:
             peak[lab[i]] = i
+    xyz_c = xyz[peak]
     r_c = np.sqrt(np.einsum("ij,ij->i", xyz_c, xyz_c))
     return Targets(
         range_m=r_c,

@@ -22,7 +22,7 @@ from service.radar.cluster import dbscan
 def chain_config(rc: RadarWorker) -> ChainConfig:
     return ChainConfig(cfar=rc.cfar, guard=rc.guard_cells, train=rc.training_cells, threshold_db=rc.threshold_db,
                        angle_method=rc.angle_method, max_range_m=rc.max_range_m, eps_m=rc.eps_m,
-                       min_samples=rc.min_samples)
+                       min_samples=rc.min_samples, clutter=rc.clutter)
 
 
 def cube_params(msg: RadarCube) -> CubeParams:

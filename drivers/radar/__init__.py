@@ -1,0 +1,1 @@
+"""Radar drivers: TI mmWave sensors over their UARTs, and raw ADC cube files."""
