@@ -227,12 +227,12 @@ class RadarChain:
         xyz[:, 2] = rng * np.sin(el)
         cell_power = power[idx[:, 0], idx[:, 1]]
         # Sub-bin range: a parabola through the peak and its range neighbours (in dB).
-        r_lo = power[idx[:, 0], np.maximum(idx[:, 1] - 1, 0)]
-        r_hi = power[idx[:, 0], np.minimum(idx[:, 1] + 1, power.shape[1] - 1)]
-        la, lb, lc = np.log(r_lo + 1e-20), np.log(cell_power + 1e-20), np.log(r_hi + 1e-20)
-        den = la - 2 * lb + lc
-        frac = np.where(den < 0, 0.5 * (la - lc) / np.where(den < 0, den, -1.0), 0.0)
-        xyz *= ((rng + np.clip(frac, -0.5, 0.5) * self.params.range_resolution_m) / np.maximum(rng, 1e-9))[:, None]
+        logp = np.log(power + 1e-20)
+        d, rb, last = idx[:, 0], idx[:, 1], power.shape[1] - 1
+        la, lb, lc = logp[d, np.maximum(rb - 1, 0)], logp[d, rb], logp[d, np.minimum(rb + 1, last)]
+        den = np.minimum(la - 2 * lb + lc, -1e-9)  # a peak curves down; flat gives no shift
+        frac = np.clip(0.5 * (la - lc) / den, -0.5, 0.5)
+        xyz *= (1.0 + frac * self.params.range_resolution_m / np.maximum(rng, 1e-9))[:, None]
         labels = dbscan(xyz[:, :2], self.config.eps_m, self.config.min_samples)
         return ChainOutput(_group(labels, self.velocities[idx[:, 0]], xyz, cell_power, noise), power, noise)
 
