@@ -48,7 +48,7 @@ class Track:
 
 class Tracker:
     def __init__(self, min_hits: int = 3, timeout_s: float = 1.0, high_score: float = 0.5, low_score: float = 0.2,
-                 accel_sigma: float = 1.5) -> None:
+                 accel_sigma: float = 2.5) -> None:
         if min_hits < 1:
             raise ValueError(f"min_hits must be >= 1, got {min_hits}")
         if timeout_s <= 0:

@@ -1,0 +1,160 @@
+"""Detection on labelled image pairs (VOC annotations): inputs, detections, precision/recall/F1/AP."""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from service.detect.boxes import iou_matrix, nms
+from service.detect.late import merge
+from service.detect.onnx_detector import Detections
+from service.fusion.unified import Form, parse_form
+
+LOW_SCORE = 0.05  # keep low-score boxes for AP; F1 is taken at the operating threshold
+OPERATING = 0.3
+
+
+@dataclass
+class Sample:
+    name: str
+    visible: Path | None
+    infrared: Path | None
+    boxes: np.ndarray  # [N, 4] xywh
+
+
+def read_voc(path: Path) -> np.ndarray:
+    root = ET.parse(path).getroot()
+    out = []
+    for obj in root.iter("object"):
+        if (obj.findtext("name") or "").strip().lower() != "person":
+            continue
+        b = obj.find("bndbox")
+        x0, y0, x1, y1 = (float(b.findtext(k)) for k in ("xmin", "ymin", "xmax", "ymax"))
+        out.append((x0, y0, x1 - x0, y1 - y0))
+    return np.asarray(out, float).reshape(-1, 4)
+
+
+def samples(root: Path) -> list[Sample]:
+    """Annotated samples under root (or its */ subfolders): Annotations/ + visible/ and/or infrared/."""
+    out = []
+    for base in [root, *sorted(p for p in root.iterdir() if p.is_dir())]:
+        ann = base / "Annotations"
+        if not ann.is_dir():
+            continue
+        for xml in sorted(ann.glob("*.xml")):
+            vis, ir = base / "visible" / f"{xml.stem}.jpg", base / "infrared" / f"{xml.stem}.jpg"
+            out.append(Sample(xml.stem, vis if vis.exists() else None, ir if ir.exists() else None, read_voc(xml)))
+    return out
+
+
+def normalise_thermal(gray: np.ndarray) -> np.ndarray:
+    """Thermal contrast normalisation: local histogram equalisation lifts people out of a flat night scene."""
+    return cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8)).apply(gray)
+
+
+def unify_u8(form: Form, color: np.ndarray, thermal: np.ndarray) -> np.ndarray:
+    """The paper's unified images from 8-bit display thermal (datasets carry no temperatures)."""
+    if form.kind == "gray":
+        return cv2.addWeighted(cv2.cvtColor(color, cv2.COLOR_BGR2GRAY), 1 - form.weight, thermal, form.weight, 0)
+    if form.kind == "color":
+        return cv2.addWeighted(color, 1 - form.weight, cv2.cvtColor(thermal, cv2.COLOR_GRAY2BGR), form.weight, 0)
+    if form.kind == "rgbt":
+        out = color.copy()
+        out[:, :, 2] = thermal
+        return out
+    if form.kind == "rgbdt":
+        g = cv2.cvtColor(color, cv2.COLOR_BGR2GRAY)
+        return cv2.merge([g, np.zeros_like(g), thermal])
+    raise ValueError(f"form {form} has no image")
+
+
+def detect_tiled(detector, image: np.ndarray, tiles: int = 2, overlap: float = 0.2) -> Detections:
+    """The whole image and a grid of overlapping tiles, merged by NMS: small people get more pixels."""
+    h, w = image.shape[:2]
+    parts = [detector.detect(image)]
+    if tiles > 1:
+        tw, th = int(w / tiles * (1 + overlap)), int(h / tiles * (1 + overlap))
+        for i in range(tiles):
+            for j in range(tiles):
+                x0 = min(int(i * w / tiles - overlap * w / tiles / 2), w - tw) if i else 0
+                y0 = min(int(j * h / tiles - overlap * h / tiles / 2), h - th) if j else 0
+                d = detector.detect(image[y0 : y0 + th, x0 : x0 + tw])
+                if len(d):
+                    parts.append(Detections(d.boxes + np.array([x0, y0, 0, 0]), d.scores))
+    boxes = np.concatenate([p.boxes for p in parts]).reshape(-1, 4)
+    scores = np.concatenate([p.scores for p in parts])
+    if not scores.size:
+        return Detections.empty()
+    keep = nms(boxes, scores, 0.5)
+    return Detections(boxes[keep], scores[keep])
+
+
+def run_input(detector, mode: str, visible: np.ndarray | None, infrared: np.ndarray | None, tiles: int = 1) -> Detections:
+    """Detections for one input form: rgb, thermal, fused:FORM, or late (RGB and thermal merged)."""
+    thermal = normalise_thermal(cv2.cvtColor(infrared, cv2.COLOR_BGR2GRAY)) if infrared is not None else None
+    if mode == "rgb":
+        return detect_tiled(detector, visible, tiles)
+    if mode == "thermal":
+        return detect_tiled(detector, cv2.cvtColor(thermal, cv2.COLOR_GRAY2BGR), tiles)
+    if mode.startswith("fused"):
+        form = parse_form(mode.split(":", 1)[1] if ":" in mode else "gray:0.3")
+        img = unify_u8(form, visible, thermal)
+        return detect_tiled(detector, img if img.ndim == 3 else cv2.cvtColor(img, cv2.COLOR_GRAY2BGR), tiles)
+    if mode == "late":
+        a = detect_tiled(detector, visible, tiles)
+        b = detect_tiled(detector, cv2.cvtColor(thermal, cv2.COLOR_GRAY2BGR), tiles)
+        merged = merge(b, a, ("thermal", "rgb"), iou=0.45)
+        if not merged:
+            return Detections.empty()
+        boxes = np.array([m[0] for m in merged])
+        scores = np.array([m[1] for m in merged])
+        keep = nms(boxes, scores, 0.5)  # the two detectors' near-duplicates that did not pair up
+        return Detections(boxes[keep], scores[keep])
+    raise ValueError(f"unknown input {mode!r}; use rgb, thermal, fused, fused:FORM or late")
+
+
+@dataclass
+class PR:
+    precision: float
+    recall: float
+    f1: float
+    ap: float
+    boxes: int
+
+
+def score(dets: list[Detections], truths: list[np.ndarray], iou: float = 0.5, threshold: float = OPERATING) -> PR:
+    """Precision, recall and F1 at ``threshold``; AP at IoU 0.5 over all scores (VOC, all-point)."""
+    recs = []
+    n_true = sum(len(t) for t in truths)
+    for d, t in zip(dets, truths):
+        order = np.argsort(-d.scores)
+        used = np.zeros(len(t), bool)
+        ov = iou_matrix(d.boxes[order], t) if len(t) and len(d) else np.zeros((len(d), len(t)))
+        for k, i in enumerate(order):
+            j = int(np.argmax(ov[k])) if len(t) else -1
+            hit = j >= 0 and ov[k, j] >= iou and not used[j]
+            if hit:
+                used[j] = True
+            recs.append((float(d.scores[i]), hit))
+    recs.sort(key=lambda r: -r[0])
+    tp = np.cumsum([h for _, h in recs]) if recs else np.zeros(0)
+    fp = np.cumsum([not h for _, h in recs]) if recs else np.zeros(0)
+    rec_curve = tp / max(n_true, 1)
+    prec_curve = tp / np.maximum(tp + fp, 1)
+    ap = 0.0
+    if recs:
+        mrec = np.concatenate([[0], rec_curve, [1]])
+        mpre = np.concatenate([[0], prec_curve, [0]])
+        mpre = np.maximum.accumulate(mpre[::-1])[::-1]
+        idx = np.flatnonzero(mrec[1:] != mrec[:-1])
+        ap = float(np.sum((mrec[idx + 1] - mrec[idx]) * mpre[idx + 1]))
+    at = [(s, h) for s, h in recs if s >= threshold]
+    tp_t = sum(h for _, h in at)
+    p = tp_t / max(len(at), 1)
+    r = tp_t / max(n_true, 1)
+    return PR(p, r, 2 * p * r / max(p + r, 1e-9), ap, len(at))

@@ -1,0 +1,99 @@
+"""``fusewatch detect`` (images -> people JSON) and ``fusewatch eval`` (a labelled dataset -> Table 4)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import cv2
+
+DEFAULT_MODEL = Path(__file__).resolve().parents[2].parent / "shared" / "models" / "yolox_nano.onnx"
+
+
+def _detector(model: str | None, threshold: float):
+    from service.detect.hog import HogDetector
+    from service.detect.onnx_detector import OnnxDetector
+
+    if model:
+        return OnnxDetector(model, score_threshold=threshold)
+    return HogDetector(score_threshold=threshold)
+
+
+def _read(path: str | None):
+    if path is None:
+        return None
+    img = cv2.imread(path, cv2.IMREAD_COLOR)
+    if img is None:
+        from service.errors import FusewatchError
+
+        raise FusewatchError(f"{path}: cannot read the image")
+    return img
+
+
+def cmd_detect(args: argparse.Namespace) -> int:
+    from service.evaluate.dataset import OPERATING, run_input
+
+    vis, ir = _read(args.visible), _read(args.thermal)
+    if args.input != "rgb" and ir is None:
+        from service.errors import FusewatchError
+
+        raise FusewatchError(f"--input {args.input} needs --thermal")
+    det = run_input(_detector(args.model, args.threshold), args.input, vis, ir, args.tiles)
+    people = [{"bbox": [round(float(v), 1) for v in b], "confidence": round(float(s), 4)}
+              for b, s in zip(det.boxes, det.scores) if s >= max(args.threshold, OPERATING if not args.all else 0)]
+    if args.json:
+        print(json.dumps({"people": people}))
+    else:
+        for p in people:
+            print(f"person {p['confidence']:.2f} at {p['bbox']}")
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from service.evaluate.dataset import LOW_SCORE, run_input, samples, score
+    from service.fusion.unified import all_forms
+
+    data = samples(Path(args.dataset))
+    if not data:
+        from service.errors import FusewatchError
+
+        raise FusewatchError(f"{args.dataset}: no Annotations/*.xml with visible/ or infrared/ images")
+    det = _detector(args.model, LOW_SCORE)
+    paired = [s for s in data if s.visible is not None and s.infrared is not None]
+    modes = args.inputs or (["rgb", "thermal", "late"] + [f"fused:{f}" for f in all_forms() if f.kind in ("gray", "color", "rgbt")])
+    rows = []
+    for mode in modes:
+        use = [s for s in (data if mode == "thermal" else paired) if (mode != "thermal" or s.infrared is not None)]
+        dets = [run_input(det, mode, _read(str(s.visible)) if s.visible else None, _read(str(s.infrared)), args.tiles) for s in use]
+        pr = score(dets, [s.boxes for s in use])
+        rows.append({"input": mode, "images": len(use), "precision": round(pr.precision, 3), "recall": round(pr.recall, 3),
+                     "f1": round(pr.f1, 3), "ap50": round(pr.ap, 3)})
+        if args.json:
+            print(json.dumps(rows[-1]), flush=True)
+        else:
+            print(f"{mode:16s} images {len(use):3d}  P {pr.precision:.3f}  R {pr.recall:.3f}  F1 {pr.f1:.3f}  AP50 {pr.ap:.3f}", flush=True)
+    return 0
+
+
+def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("detect", help="detect people in image files")
+    p.add_argument("--visible", required=True)
+    p.add_argument("--thermal")
+    p.add_argument("--input", default="rgb", help="rgb | thermal | fused | fused:FORM | late")
+    p.add_argument("--model", default=str(DEFAULT_MODEL) if DEFAULT_MODEL.is_file() else None,
+                   help="ONNX model (YOLOX, YOLOv5, YOLOv8); default HOG when none is found")
+    p.add_argument("--threshold", type=float, default=0.3)
+    p.add_argument("--tiles", type=int, default=1, help="also detect on an NxN grid of tiles (small people)")
+    p.add_argument("--all", action="store_true", help="print boxes below the operating threshold too")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_detect)
+
+    e = sub.add_parser("eval", help="precision, recall, F1 and AP50 per input form on a VOC dataset")
+    e.add_argument("dataset")
+    e.add_argument("--model", default=str(DEFAULT_MODEL) if DEFAULT_MODEL.is_file() else None)
+    e.add_argument("--inputs", nargs="*", help="input forms to evaluate (default: all)")
+    e.add_argument("--tiles", type=int, default=1)
+    e.add_argument("--json", action="store_true")
+    e.set_defaults(func=cmd_eval)
