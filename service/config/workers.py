@@ -60,6 +60,12 @@ class CameraMount(ConfigModel):
     yaw_rad: float = 0.0
 
 
+class MapPose(ConfigModel):
+    x_m: float = 0.0
+    y_m: float = 0.0
+    yaw_rad: float = 0.0
+
+
 class DetectWorker(ConfigModel):
     enabled: bool = True
     detector: Literal["thermal", "onnx", "hog", "late"] = "thermal"
@@ -77,6 +83,7 @@ class DetectWorker(ConfigModel):
     radar_targets: bool = True
     camera: CameraMount = Field(default_factory=CameraMount)
     safety_radius_m: float = Field(0.5, gt=0, le=5, description="radius of the virtual obstacle a person becomes")
+    map_pose: MapPose | None = Field(None, description="the robot's pose in the fleet's map; obstacles are then in the map frame")
 
 
 class Workers(ConfigModel):

@@ -8,6 +8,7 @@ pipeline and publishes. A source that goes quiet is reported in health and in ea
 from __future__ import annotations
 
 import logging
+import math
 import time
 
 from schemas import FusedFrame, Header, LaserScan, Obstacle, Obstacles, People, RadarTargets
@@ -68,10 +69,7 @@ def run(node: Node) -> None:
             people = pipeline.step(frame, ev.header.stamp_ns, radar if "radar" not in stale else None, stale)
             header = pub.put(people, ev.header.stamp_ns, frame_id=ev.header.frame_id, stages=ev.header.stages)
             history.add(header, people)
-            obstacles_pub.put(Obstacles(frame="base", obstacles=[
-                Obstacle(id=p.id, center_m=(p.position_m[0], p.position_m[1]), radius_m=dc.safety_radius_m,
-                         velocity_mps=p.velocity_mps)
-                for p in people.people if p.position_m is not None]), ev.header.stamp_ns)
+            obstacles_pub.put(obstacles(people, dc), ev.header.stamp_ns)
             t = pipeline.times
             node.observe("detect", t.detect_s)
             node.observe("attributes", t.attributes_s)
@@ -82,6 +80,23 @@ def run(node: Node) -> None:
             node.degraded.add("fused-stale")
         else:
             node.degraded.discard("fused-stale")
+
+
+def obstacles(people: People, dc) -> Obstacles:
+    """People as circular virtual obstacles (camera-laser-fusion-amr-fleet.txt): in the fleet's map
+    frame when the robot's pose is configured, else in the base frame."""
+    pose = dc.map_pose
+    c, s = (math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)) if pose else (1.0, 0.0)
+    ox, oy = (pose.x_m, pose.y_m) if pose else (0.0, 0.0)
+    out = []
+    for p in people.people:
+        if p.position_m is None:
+            continue
+        x, y = p.position_m[0], p.position_m[1]
+        v = p.velocity_mps
+        out.append(Obstacle(id=p.id, center_m=(ox + c * x - s * y, oy + s * x + c * y), radius_m=dc.safety_radius_m,
+                            velocity_mps=(c * v[0] - s * v[1], s * v[0] + c * v[1]) if v else None))
+    return Obstacles(frame="map" if pose else "base", obstacles=out)
 
 
 def _stale(node: Node, last_seen: dict[str, float], start: float, radar_sub, laser_sub, frame: FusedFrame) -> list[str]:

@@ -1,0 +1,1 @@
+"""Foxglove: the live system over foxglove-sdk's WebSocket server, and recordings as Foxglove MCAP."""

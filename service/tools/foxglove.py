@@ -1,0 +1,78 @@
+"""``fusewatch foxglove``: open the live system in Foxglove, or convert a recording for it.
+
+    fusewatch foxglove [--port 8765]             live: ws://127.0.0.1:8765 in Foxglove
+    fusewatch foxglove --convert in.mcap out.mcap   a `fusewatch record` file as Foxglove MCAP
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+from pathlib import Path
+
+from service.bus import add_bus_args
+
+
+def convert_recording(src: Path, dst: Path) -> int:
+    import foxglove
+
+    from schemas import SchemaError, decode
+    from service import keys
+    from service.foxglove.bridge import FoxgloveSink
+    from service.tools.recording import read_recording
+
+    ctx = foxglove.Context()
+    n = 0
+    with foxglove.open_mcap(str(dst), allow_overwrite=True, context=ctx):
+        sink = FoxgloveSink(ctx)
+        for rec in read_recording(src):
+            try:
+                env = decode(rec.payload)
+            except SchemaError:
+                continue
+            n += sink.log(keys.robot_of(rec.key), env, rec.log_time_ns)
+    return n
+
+
+def cmd_foxglove(args: argparse.Namespace) -> int:
+    if args.convert:
+        src, dst = (Path(p) for p in args.convert)
+        n = convert_recording(src, dst)
+        print(f"wrote {n} Foxglove messages to {dst}", file=sys.stderr)
+        return 0
+    import foxglove
+
+    from schemas import SchemaError, decode
+    from service import keys
+    from service.cli import _tool_node
+    from service.foxglove.bridge import FoxgloveSink
+
+    server = foxglove.start_server(host=args.host, port=args.port, name="fusewatch")
+    sink = FoxgloveSink()
+    lock = threading.Lock()
+
+    def on_sample(sample) -> None:
+        try:
+            env = decode(sample.payload.to_bytes())
+        except SchemaError:
+            return
+        with lock:
+            sink.log(keys.robot_of(str(sample.key_expr)), env)
+
+    with _tool_node(args, "foxglove") as node:
+        for k in ("people", "fused/*", "radar/targets", "raw/laser/*"):
+            node.bus.session.declare_subscriber(f"fusewatch/*/{k}", on_sample)
+        print(f"fusewatch foxglove: open ws://{args.host}:{args.port} in Foxglove", flush=True)
+        node.stop.wait()
+    server.stop()
+    return 0
+
+
+def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("foxglove", help="Foxglove bridge (live) or recording converter")
+    add_bus_args(p)
+    p.add_argument("--port", type=int, default=8765)
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--convert", nargs=2, metavar=("IN.mcap", "OUT.mcap"))
+    p.set_defaults(func=cmd_foxglove)

@@ -1,0 +1,79 @@
+"""Foxglove: recordings convert to Foxglove's schemas; the live bridge listens. Prometheus: real rates."""
+
+from __future__ import annotations
+
+import socket
+import time
+import urllib.request
+from collections import Counter
+
+import numpy as np
+from mcap.reader import make_reader
+
+from schemas import FusedFrame, Header, LaserScan, People, Person, RadarTarget, RadarTargets, encode
+from schemas.messages import Intrinsics
+from service.tools.foxglove import convert_recording
+from service.tools.recording import Recorder
+from tests.conftest import free_port, wait_for, write_config
+
+
+def test_a_recording_converts_to_foxglove_views(tmp_path) -> None:
+    src, dst = tmp_path / "rec.mcap", tmp_path / "fox.mcap"
+    rec = Recorder(src)
+    k = Intrinsics(fx=400, fy=400, cx=32, cy=24)
+    msgs = [
+        ("fusewatch/r1/people", People(people=[Person(id=3, stamp_ns=1, bbox=(1, 2, 3, 4), confidence=0.9, position_m=(2.0, 0.5, 1.0),
+                                                       velocity_mps=(1.0, 0.0), speed_mps=1.0, temperature_c=34.0)])),
+        ("fusewatch/r1/fused/rgbd0", FusedFrame(color=np.zeros((48, 64, 3), np.uint8), depth_m=np.ones((48, 64), np.float32),
+                                                thermal_c=np.full((48, 64), 30.0, np.float32), intrinsics=k)),
+        ("fusewatch/r1/radar/targets", RadarTargets(targets=[RadarTarget(range_m=2, radial_velocity_mps=1, azimuth_rad=0,
+                                                                         elevation_rad=0, xyz_m=(0, 2, 0), base_xyz_m=(2, 0, 1), snr_db=20, cells=2)])),
+        ("fusewatch/r1/raw/laser/laser0", LaserScan(angle_min_rad=-1.0, angle_increment_rad=0.5, range_min_m=0.1, range_max_m=10,
+                                                    ranges_m=np.array([1.0, np.inf, 2.0, 3.0, 4.0], np.float32))),
+    ]
+    for i, (key, m) in enumerate(msgs * 3):
+        t = 1_000_000_000 + i * 10_000_000
+        rec.add(key, m.SCHEMA, encode(m, Header(robot="r1", stamp_ns=t)), t, t)
+    rec.close()
+    assert convert_recording(src, dst) == 12
+    with open(dst, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        topics = {ch.topic: summary.schemas[ch.schema_id].name for ch in summary.channels.values()}
+        counts = Counter(ch.topic for _, ch, _ in reader.iter_messages())
+    assert topics == {"/r1/people": "foxglove.SceneUpdate", "/r1/fused": "foxglove.CompressedImage",
+                      "/r1/radar/targets": "foxglove.SceneUpdate", "/r1/laser": "foxglove.LaserScan"}
+    assert set(counts.values()) == {3}
+
+
+def test_live_bridge_and_metrics_endpoint(tmp_path, endpoint, spawn) -> None:
+    cfg = write_config(tmp_path / "c.toml", endpoint, robot="met",
+                       extra="[workers.fusion]\nenabled = false\n[workers.radar]\nenabled = false\n"
+                             "[workers.detect]\nenabled = false\n[[sensors]]\nname = \"laser0\"\nkind = \"sim_laser\"\n")
+    spawn("run", "--config", str(cfg), name="run")
+    mport, fport = free_port(), free_port()
+    spawn("metrics", "--connect", endpoint, "--port", str(mport), name="metrics")
+    fox = spawn("foxglove", "--connect", endpoint, "--port", str(fport), name="fox")
+
+    def scrape() -> str:
+        try:
+            return urllib.request.urlopen(f"http://127.0.0.1:{mport}/metrics", timeout=2).read().decode()
+        except OSError:
+            return ""
+
+    def laser_rate() -> float:
+        for line in scrape().splitlines():
+            if line.startswith("fusewatch_rate_out_hz") and 'process="laser0"' in line and 'robot="met"' in line:
+                return float(line.rsplit(" ", 1)[1])
+        return 0.0
+
+    rate = wait_for(laser_rate, 30, what="a laser rate in the metrics")
+    assert 8.0 <= rate <= 12.0  # the simulated laser runs at 10 Hz
+    assert 'fusewatch_up{process="supervisor",robot="met"} 1.0' in scrape()
+    wait_for(lambda: "open ws://" in fox.output(), 20, what="the Foxglove bridge to start")
+    with socket.create_connection(("127.0.0.1", fport), timeout=2) as s:
+        s.sendall(b"GET / HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                  b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n"
+                  b"Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n")
+        time.sleep(0.3)
+        assert s.recv(200).startswith(b"HTTP/1.1 101")
