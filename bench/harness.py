@@ -27,6 +27,17 @@ class Stage:
 
 
 REGISTRY: dict[str, Stage] = {}
+# Stages that measure something other than a function call (a live pipeline's latency): they
+# return their result line themselves.
+MEASURED: dict[str, Callable[[], dict[str, Any]]] = {}
+
+
+def register_measured(name: str) -> Callable[[Callable[[], dict[str, Any]]], Callable[[], dict[str, Any]]]:
+    def deco(fn: Callable[[], dict[str, Any]]) -> Callable[[], dict[str, Any]]:
+        MEASURED[name] = fn
+        return fn
+
+    return deco
 
 
 def register(name: str, iterations: int = 300, warmup: int = 20, description: str = "") -> Callable[[StageFactory], StageFactory]:

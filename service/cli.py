@@ -117,17 +117,21 @@ def cmd_schemas_export(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from bench.harness import discover, one_core, run_stage
+    from bench.harness import MEASURED, discover, one_core, run_stage
 
-    one_core()
     stages = discover()
-    names = args.stages or sorted(stages)
-    unknown = [n for n in names if n not in stages]
+    known = sorted(stages) + sorted(MEASURED)
+    names = args.stages or sorted(stages)  # the live pipeline runs only when asked for by name
+    unknown = [n for n in names if n not in known]
     if unknown:
-        print(f"unknown stage(s) {', '.join(unknown)}; known: {', '.join(sorted(stages))}", file=sys.stderr)
+        print(f"unknown stage(s) {', '.join(unknown)}; known: {', '.join(known)}", file=sys.stderr)
         return 2
     for name in names:
-        result = run_stage(stages[name], args.iterations)
+        if name in MEASURED:
+            result = {"stage": name, **MEASURED[name]()}
+        else:
+            one_core()
+            result = run_stage(stages[name], args.iterations)
         if args.json:
             print(json.dumps(result), flush=True)
         else:

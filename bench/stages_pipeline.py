@@ -1,0 +1,100 @@
+"""The whole pipeline, live: capture to `people` published, at 30 Hz RGB-D, 8.7 Hz thermal, 20 Hz radar.
+
+Starts ``fusewatch run`` on the default simulated scene (every process on this machine's cores,
+simulators included), listens to ``people`` for a while, and reports the latency from each
+frame's capture stamp to its arrival, the rate, the frames the detector skipped, and the memory
+of every process.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bench.harness import register_measured
+
+DURATION_S = float(os.environ.get("FUSEWATCH_BENCH_PIPELINE_S", "20"))
+
+
+def _rss_mb(pids: list[int]) -> float:
+    total = 0
+    for pid in pids:
+        try:
+            for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+                if line.startswith("VmRSS:"):
+                    total += int(line.split()[1])
+        except FileNotFoundError:
+            pass
+    return round(total / 1024, 1)
+
+
+@register_measured("pipeline")
+def pipeline() -> dict:
+    import zenoh
+
+    from schemas import Health, People, decode
+    from service.bus import zenoh_config
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    ep = f"tcp/127.0.0.1:{port}"
+    cfg = Path(tempfile.mkdtemp()) / "bench.toml"
+    cfg.write_text(f'robot = "bench"\n[zenoh]\nlisten = ["{ep}"]\n')
+    proc = subprocess.Popen([sys.executable, "-m", "service.cli", "run", "--config", str(cfg)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    lat: list[float] = []
+    health: dict[str, Health] = {}
+    lock = threading.Lock()
+    measuring = threading.Event()
+
+    def on_people(sample) -> None:
+        now = time.time_ns()
+        env = decode(sample.payload.to_bytes(), People)
+        if measuring.is_set():
+            with lock:
+                lat.append((now - env.header.stamp_ns) / 1e6)
+
+    def on_health(sample) -> None:
+        h = decode(sample.payload.to_bytes(), Health).body
+        health[h.process] = h
+
+    try:
+        with zenoh.open(zenoh_config("peer", listen=["tcp/127.0.0.1:0"], connect=[ep])) as z:
+            z.declare_subscriber("fusewatch/bench/people", on_people)
+            z.declare_subscriber("fusewatch/bench/health/*", on_health)
+            time.sleep(12)  # start-up: imports, first frames, tracks
+            start_health = {k: v.model_copy() for k, v in health.items()}
+            measuring.set()
+            time.sleep(DURATION_S)
+            measuring.clear()
+            end = dict(health)
+            rss = _rss_mb([h.pid for h in end.values()])
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(10)
+    a = np.asarray(lat)
+    det0, det1 = start_health.get("detect"), end.get("detect")
+    received = lambda h: h.received.get("fused/rgbd0", 0) if h else 0  # noqa: E731
+    dropped = lambda h: h.drops.get("fused/rgbd0", 0) if h else 0  # noqa: E731
+    rgbd = end.get("rgbd0")
+    return {
+        "p50_ms": round(float(np.percentile(a, 50)), 2) if a.size else None,
+        "p99_ms": round(float(np.percentile(a, 99)), 2) if a.size else None,
+        "per_s": round(a.size / DURATION_S, 1),
+        "rgbd_hz": round(rgbd.rates_out_hz.get("raw/rgbd/rgbd0", 0.0), 1) if rgbd else None,
+        "fused_frames_skipped_by_detect": dropped(det1) - dropped(det0),
+        "fused_frames_received_by_detect": received(det1) - received(det0),
+        "rss_total_mb": rss,
+        "processes": len(end),
+        "cores": os.cpu_count(),
+    }
