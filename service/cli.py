@@ -31,7 +31,6 @@ def _tool_node(args: argparse.Namespace, name: str) -> Any:
 def cmd_run(args: argparse.Namespace) -> int:
     from service.supervisor import Supervisor
 
-    overrides: dict[str, Any] = {}
     cfg = _config(args)
     if args.listen:
         cfg.zenoh.listen = args.listen
@@ -42,7 +41,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     child_args = ["--model", args.model] if args.model else []
     if args.listen:
         child_args += [a for ep in args.listen for a in ("--listen", ep)]
-    del overrides
     return Supervisor(cfg, args.config, args.connect, child_args).run()
 
 
@@ -151,7 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", metavar="M.onnx", help="ONNX person detector for the detection worker")
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("node", help=argparse.SUPPRESS)
+    p = sub.add_parser("node", help="run one configured process (what the supervisor starts)")
     p.add_argument("name")
     add_bus_args(p)
     p.add_argument("--listen", "-l", action="append")

@@ -169,3 +169,30 @@ def test_eval_reports_each_input_form_and_late_fusion_beats_either_alone() -> No
     assert set(rows) == {"rgb", "thermal", "fused:gray:0.3", "late"}
     assert rows["late"]["f1"] > max(rows["rgb"]["f1"], rows["thermal"]["f1"])
     assert rows["late"]["f1"] >= 0.75
+
+
+def test_without_depth_the_laser_gives_distance_and_position() -> None:
+    from drivers.sim.frames import laser_scan
+    from schemas import LaserScan
+    from drivers.sim.frames import LASER_ANGLES
+
+    chain = SimChain(SimScene())
+    pipe = default_pipeline(min_hits=1)
+    errs = []
+    for k in range(30, 60, 3):
+        step = chain.frame(k)
+        f = step.fused.model_copy(update={"depth_m": np.full_like(step.fused.depth_m, np.nan)})
+        scan = LaserScan(angle_min_rad=float(LASER_ANGLES[0]), angle_increment_rad=float(LASER_ANGLES[1] - LASER_ANGLES[0]),
+                         range_min_m=0.05, range_max_m=10, ranges_m=laser_scan(chain.scene, step.t, np.random.default_rng(k)))
+        people = pipe.step(f, step.stamp_ns, laser=scan)
+        for p in people.people:
+            gts = [g for g in step.truth.people if g.visible_fraction > 0.9 and "rgbd" in g.boxes]
+            if not gts:
+                continue
+            ov = iou_matrix(np.array([p.bbox]), np.array([g.boxes["rgbd"] for g in gts]))[0]
+            if ov.max() >= 0.3 and "laser" in p.sources:
+                g = gts[int(np.argmax(ov))]
+                errs.append(abs(p.distance_m - g.distance_m))
+                assert "depth" not in p.degraded
+    assert len(errs) >= 5
+    assert np.median(errs) <= 0.25  # legs at knee height vs the torso surface: a few tens of cm

@@ -82,6 +82,7 @@ class DetectWorker(ConfigModel):
     laser: str | None = "laser0"
     radar_targets: bool = True
     camera: CameraMount = Field(default_factory=CameraMount)
+    laser_mount: RadarMount = Field(default_factory=lambda: RadarMount(z_m=0.3), description="the laser's pose on the robot")
     safety_radius_m: float = Field(0.5, gt=0, le=5, description="radius of the virtual obstacle a person becomes")
     map_pose: MapPose | None = Field(None, description="the robot's pose in the fleet's map; obstacles are then in the map frame")
 

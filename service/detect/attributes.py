@@ -132,3 +132,39 @@ def _person_depth(box: np.ndarray, depth_m: np.ndarray, region: np.ndarray | Non
     # The person is in front of what is behind them: take the nearer part, then its median.
     near = d[d <= np.percentile(d, 40) + DEPTH_TOLERANCE_M]
     return float(np.median(near))
+
+
+def laser_measure(m: Measurement, ranges_m: np.ndarray, angle_min: float, angle_step: float, k: Intrinsics,
+                  pose: CameraPose, laser: CameraPose) -> bool:
+    """Distance and position from the laser points that project into the box, when depth has none
+    (camera-laser-fusion-amr-fleet.txt: laser points through the camera model into the image).
+
+    ``laser`` is the laser's pose on the robot (its height, offsets and yaw; pitch unused).
+    Returns whether the laser gave a measurement.
+    """
+    ang = angle_min + angle_step * np.arange(ranges_m.shape[0])
+    ok = np.isfinite(ranges_m) & (ranges_m > 0.05)
+    if not ok.any():
+        return False
+    r, a = ranges_m[ok].astype(float), ang[ok] + laser.yaw_rad
+    base = np.stack([laser.x_m + r * np.cos(a), laser.y_m + r * np.sin(a), np.full_like(r, laser.height_m)], axis=1)
+    opt = pose.to_optical(base)
+    front = opt[:, 2] > 0.1
+    if not front.any():
+        return False
+    opt, base = opt[front], base[front]
+    u = k.fx * opt[:, 0] / opt[:, 2] + k.cx
+    x, _, w, _ = m.box
+    inside = (u >= x) & (u <= x + w)
+    if inside.sum() < 2:
+        return False
+    # the person's legs are the nearest thing inside the box; the wall behind is not the person
+    rng = np.linalg.norm(opt[inside], axis=1)
+    near = rng <= np.min(rng) + DEPTH_TOLERANCE_M
+    p_base = np.median(base[inside][near], axis=0)
+    m.distance_m = float(np.median(rng[near]))
+    m.position_m = p_base
+    m.sources.append("laser")
+    if "depth" in m.degraded:
+        m.degraded.remove("depth")
+    return True

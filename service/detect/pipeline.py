@@ -11,9 +11,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from schemas import FusedFrame, People, Person, RadarTargets
+from schemas import FusedFrame, LaserScan, People, Person, RadarTargets
 from service.config import DetectWorker
-from service.detect.attributes import Measurement, measure
+from service.detect.attributes import Measurement, laser_measure, measure
 from service.detect.camera import CameraPose
 from service.detect.factory import RgbDetector, rgb_detector
 from service.detect.late import merge
@@ -38,6 +38,7 @@ class DetectionPipeline:
     pose: CameraPose = field(default_factory=CameraPose)
     rgb_name: str = "rgbd"
     thermal_name: str = "thermal"
+    laser_pose: CameraPose = field(default_factory=lambda: CameraPose(height_m=0.3))
 
     def __post_init__(self) -> None:
         self.thermal = ThermalDetector()
@@ -66,7 +67,7 @@ class DetectionPipeline:
         return out
 
     def step(self, f: FusedFrame, stamp_ns: int, radar: RadarTargets | None = None,
-             stale: list[str] | None = None) -> People:
+             stale: list[str] | None = None, laser: LaserScan | None = None) -> People:
         t0 = time.perf_counter()
         dets = self.detections(f)
         t1 = time.perf_counter()
@@ -75,6 +76,11 @@ class DetectionPipeline:
                     refine=region is not None)
             for box, score, sources, region in dets
         ]
+        if laser is not None:
+            for m in ms:
+                if m.distance_m is None:
+                    laser_measure(m, laser.ranges_m, laser.angle_min_rad, laser.angle_increment_rad, f.intrinsics,
+                                  self.pose, self.laser_pose)
         if radar is not None and radar.targets:
             txy = np.array([t.base_xyz_m[:2] if t.base_xyz_m else t.xyz_m[:2] for t in radar.targets], float)
             for pi, ti in associate([m.ground_xy for m in ms], txy).items():

@@ -25,7 +25,9 @@ def run(node: Node) -> None:
     dc = node.cfg.workers.detect
     rgbd = node.cfg.workers.fusion.rgbd
     pose = CameraPose(**dc.camera.model_dump())
-    pipeline = DetectionPipeline(dc, pose, rgb_name=rgbd, thermal_name=node.cfg.workers.fusion.thermal)
+    lm = dc.laser_mount
+    pipeline = DetectionPipeline(dc, pose, rgb_name=rgbd, thermal_name=node.cfg.workers.fusion.thermal,
+                                 laser_pose=CameraPose(x_m=lm.x_m, y_m=lm.y_m, height_m=lm.z_m, yaw_rad=lm.yaw_rad))
     fused_sub = node.bus.subscribe(keys.fused(rgbd), FusedFrame, depth=1)
     radar_sub = node.bus.subscribe(keys.RADAR_TARGETS, RadarTargets, depth=4) if dc.radar_targets else None
     laser_sub = node.bus.subscribe(keys.raw("laser", dc.laser), LaserScan, depth=2) if dc.laser else None
@@ -33,6 +35,7 @@ def run(node: Node) -> None:
     obstacles_pub = node.bus.publisher(keys.OBSTACLES, Obstacles)
     history = PeopleHistory(dc.history_s)
     radar: RadarTargets | None = None
+    scan: LaserScan | None = None
     last_seen: dict[str, float] = {}
     start = time.monotonic()
 
@@ -63,10 +66,12 @@ def run(node: Node) -> None:
                 radar = ev.body
                 continue
             if ev.sub is laser_sub:
+                scan = ev.body
                 continue
             frame: FusedFrame = ev.body
             stale = _stale(node, last_seen, start, radar_sub, laser_sub, frame)
-            people = pipeline.step(frame, ev.header.stamp_ns, radar if "radar" not in stale else None, stale)
+            people = pipeline.step(frame, ev.header.stamp_ns, radar if "radar" not in stale else None, stale,
+                                   scan if "laser" not in stale else None)
             header = pub.put(people, ev.header.stamp_ns, frame_id=ev.header.frame_id, stages=ev.header.stages)
             history.add(header, people)
             obstacles_pub.put(obstacles(people, dc), ev.header.stamp_ns)
