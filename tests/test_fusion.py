@@ -165,3 +165,41 @@ def test_calibrate_command_writes_a_file_the_worker_reads(tmp_path) -> None:
     cal = load_calibration(out)
     assert cal.thermal is not None and abs(cal.thermal.magnification - SIM_RIG.magnification) < 0.01
     assert cal.doc["thermal"]["rows"] and "residuals_px" in cal.doc["thermal"]
+
+
+def _board_view(k: np.ndarray, rvec: np.ndarray, tvec: np.ndarray, size: tuple[int, int], invert: bool) -> np.ndarray:
+    """A 7x6-square checkerboard (30 mm squares) seen by a pinhole camera."""
+    sq, nx, ny = 0.03, 7, 6
+    board = np.zeros((ny * 40, nx * 40), np.uint8)
+    for j in range(ny):
+        for i in range(nx):
+            if (i + j) % 2 == 0:
+                board[j * 40:(j + 1) * 40, i * 40:(i + 1) * 40] = 255
+    board = cv2.copyMakeBorder(board, 40, 40, 40, 40, cv2.BORDER_CONSTANT, value=255)
+    corners = np.array([[-sq, -sq, 0], [(nx + 1) * sq, -sq, 0], [(nx + 1) * sq, (ny + 1) * sq, 0], [-sq, (ny + 1) * sq, 0]], np.float32)
+    img_pts, _ = cv2.projectPoints(corners, rvec, tvec, k, None)
+    src = np.array([[0, 0], [board.shape[1], 0], [board.shape[1], board.shape[0]], [0, board.shape[0]]], np.float32)
+    h = cv2.getPerspectiveTransform(src, img_pts.reshape(4, 2).astype(np.float32))
+    out = cv2.warpPerspective(board, h, size, borderValue=128)
+    return 255 - out if invert else out  # a heated board: the warm squares are the bright ones in thermal
+
+
+def test_checkerboard_route_recovers_the_baseline() -> None:
+    from service.fusion.calibrate import checkerboard
+
+    k_rgb = np.array([[420, 0, 320], [0, 420, 240], [0, 0, 1]], float)
+    k_th = np.array([[214, 0, 160], [0, 214, 120], [0, 0, 1]], float)
+    baseline = np.array([0.0, -0.05, 0.0])  # thermal camera 5 cm above
+    rgb, th = [], []
+    rng = np.random.default_rng(0)
+    for _ in range(8):
+        rvec = rng.uniform(-0.3, 0.3, 3)
+        tvec = np.array([rng.uniform(-0.15, 0.05), rng.uniform(-0.15, 0.05), rng.uniform(0.6, 1.0)])
+        rgb.append(cv2.cvtColor(_board_view(k_rgb, rvec, tvec, (640, 480), False), cv2.COLOR_GRAY2BGR))
+        th.append(_board_view(k_th, rvec, tvec - baseline, (320, 240), True))
+    out = checkerboard(rgb, th, (6, 5), 0.03)
+    assert out["pairs"] >= 6
+    assert out["rms_px"]["stereo"] < 1.0
+    t = np.asarray(out["T_m"])
+    assert t[1] == pytest.approx(0.05, abs=0.005)  # the 5 cm vertical baseline
+    assert np.linalg.norm(t - (-baseline)) < 0.03

@@ -246,3 +246,24 @@ def test_ti_driver_reads_frames_through_real_pseudo_terminals(tmp_path, endpoint
         assert commands[:4] == ["sensorStop", "flushCfg", "channelCfg 15 7 0", "sensorStart"]
         wait_for(lambda: "h" in health and health["h"].decode_errors.get("uart") == 3, 5, what="bad frames in health")
     stop.set()
+
+
+def test_raw_cube_files_load_with_their_parameters(tmp_path) -> None:
+    import json
+
+    from drivers.radar.cube_file import load
+    from service.errors import DriverError
+
+    rng = np.random.default_rng(8)
+    iq = rng.integers(-2000, 2000, (3, 4, 24, 64, 2)).astype("<i2")
+    (tmp_path / "cap.bin").write_bytes(iq.tobytes())
+    meta = {"rx": 4, "chirps": 24, "samples": 64, "carrier_hz": 60e9, "bandwidth_hz": 1e9, "sample_rate_hz": 2e6,
+            "chirp_duration_s": 32e-6, "chirp_period_s": 4e-4}
+    (tmp_path / "cap.json").write_text(json.dumps(meta))
+    cubes, m = load(tmp_path / "cap.bin")
+    assert cubes.shape == (3, 4, 24, 64) and cubes.dtype == np.complex64
+    assert cubes[1, 2, 3, 4] == complex(iq[1, 2, 3, 4, 0], iq[1, 2, 3, 4, 1])
+    del meta["bandwidth_hz"]
+    (tmp_path / "cap.json").write_text(json.dumps(meta))
+    with pytest.raises(DriverError, match="cap.json: bandwidth_hz: missing"):
+        load(tmp_path / "cap.bin")
