@@ -31,5 +31,25 @@ def radar_chain():
             chain.spectrum(adc)
         return round((time.perf_counter() - t0) / 2000 * 1000, 4)
 
+    def openradar() -> object:
+        """OpenRadar's DSP functions on the same cube, when an environment for it is given."""
+        import json
+        import os
+        import subprocess
+        import tempfile
+        from pathlib import Path
+
+        py = os.environ.get("FUSEWATCH_OPENRADAR_PYTHON")
+        if not py:
+            return "set FUSEWATCH_OPENRADAR_PYTHON to a python with openradar installed"
+        with tempfile.TemporaryDirectory() as d:
+            path = Path(d) / "cube.npy"
+            np.save(path, adc)
+            r = subprocess.run([py, str(Path(__file__).with_name("openradar_peer.py")), str(path)],
+                               capture_output=True, text=True, timeout=300)
+        if r.returncode != 0:
+            return f"openradar failed: {r.stderr.strip().splitlines()[-1] if r.stderr.strip() else r.returncode}"
+        return json.loads(r.stdout)["p50_ms"]
+
     return (lambda: chain.process(adc)), {"ffts_only_ms": ffts_only, "targets": len(chain.process(adc).targets),
-                                          "paper_ms": 4.0}
+                                          "paper_ms": 4.0, "openradar_p50_ms": openradar}
