@@ -25,14 +25,16 @@ from bench.harness import register_measured
 DURATION_S = float(os.environ.get("FUSEWATCH_BENCH_PIPELINE_S", "20"))
 
 
-def _rss_mb(pids: list[int]) -> float:
+def _memory_mb(pids: list[int], field: str) -> float:
+    """Sum of a /proc/<pid>/smaps_rollup field: Rss counts shared libraries once per process,
+    Pss shares them out, so the Pss total is what the processes use together."""
     total = 0
     for pid in pids:
         try:
-            for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-                if line.startswith("VmRSS:"):
+            for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
+                if line.startswith(field + ":"):
                     total += int(line.split()[1])
-        except FileNotFoundError:
+        except (FileNotFoundError, PermissionError):
             pass
     return round(total / 1024, 1)
 
@@ -78,7 +80,8 @@ def pipeline() -> dict:
             time.sleep(DURATION_S)
             measuring.clear()
             end = dict(health)
-            rss = _rss_mb([h.pid for h in end.values()])
+            pids = [h.pid for h in end.values()]
+            rss, pss = _memory_mb(pids, "Rss"), _memory_mb(pids, "Pss")
     finally:
         os.killpg(proc.pid, signal.SIGTERM)
         proc.wait(10)
@@ -95,6 +98,7 @@ def pipeline() -> dict:
         "fused_frames_skipped_by_detect": dropped(det1) - dropped(det0),
         "fused_frames_received_by_detect": received(det1) - received(det0),
         "rss_total_mb": rss,
+        "pss_total_mb": pss,
         "processes": len(end),
         "cores": os.cpu_count(),
     }

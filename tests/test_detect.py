@@ -122,7 +122,7 @@ def test_nms_and_late_merge() -> None:
     out = merge(a, b, ("thermal", "rgb"))
     assert out[0][1] == pytest.approx(1 - 0.4 * 0.5) and out[0][2] == ["thermal", "rgb"]
     assert len(out) == 2 and out[1][2] == ["rgb"]
-    assert sample_median(np.array([np.nan, 1.0, 3.0])) == 2.0 and np.isnan(sample_median(np.array([np.nan])))
+    assert sample_median(np.array([np.nan, 3.0, 1.0, 2.0])) == 2.0 and np.isnan(sample_median(np.array([np.nan])))
 
 
 def test_history_window_and_latest() -> None:

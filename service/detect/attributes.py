@@ -71,7 +71,8 @@ def measure(box: np.ndarray, score: float, sources: list[str], depth_m: np.ndarr
         pad = 0.25 * k.fx / d0 if refine else 0.0
         x0, y0, x1, y1 = _roi(m.box, wid, hgt, pad, 0.05 * m.box[3] if refine else 0.0)
         # Every other pixel is plenty to find a person's own pixels, and four times cheaper.
-        st = 2 if (x1 - x0) * (y1 - y0) > 4000 else 1
+        # A few thousand pixels measure a person as well as all of them: sample the box that finely.
+        st = max(1, int(np.ceil(np.sqrt((x1 - x0) * (y1 - y0) / 3000.0))))
         d = depth_m[y0:y1:st, x0:x1:st]
         vs = np.arange(y0, y1, st, dtype=np.float32)[:, None]
         us = np.arange(x0, x1, st, dtype=np.float32)[None, :]
@@ -106,7 +107,9 @@ def measure(box: np.ndarray, score: float, sources: list[str], depth_m: np.ndarr
         t = thermal_c.ravel()[region]
         t = t[np.isfinite(t)]
         if t.size:
-            m.temperature_c = float(np.percentile(t, TEMPERATURE_PERCENTILE))
+            # the 98th percentile by one partial sort (np.percentile sorts and interpolates)
+            kth = min(t.size - 1, int(TEMPERATURE_PERCENTILE / 100.0 * (t.size - 1) + 0.5))
+            m.temperature_c = float(np.partition(t, kth)[kth])
             m.temperature_pixels = int(t.size)
     if thermal_c is None:
         m.degraded.append("thermal")
@@ -125,13 +128,15 @@ def _person_depth(box: np.ndarray, depth_m: np.ndarray, region: np.ndarray | Non
     y0, y1 = int(max(0, y + 0.15 * h)), int(min(hgt, y + 0.6 * h))
     if x1 <= x0 or y1 <= y0:
         return None
-    d = depth_m[y0:y1, x0:x1]
+    st = 2 if (x1 - x0) * (y1 - y0) > 2000 else 1
+    d = depth_m[y0:y1:st, x0:x1:st].ravel()
     d = d[np.isfinite(d)]
     if d.size < 10:
         return None
     # The person is in front of what is behind them: take the nearer part, then its median.
-    near = d[d <= np.percentile(d, 40) + DEPTH_TOLERANCE_M]
-    return float(np.median(near))
+    k40 = int(0.4 * (d.size - 1))
+    near = d[d <= np.partition(d, k40)[k40] + DEPTH_TOLERANCE_M]
+    return sample_median(near)
 
 
 def laser_measure(m: Measurement, ranges_m: np.ndarray, angle_min: float, angle_step: float, k: Intrinsics,

@@ -23,9 +23,20 @@ def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def nms(boxes: np.ndarray, scores: np.ndarray, iou: float) -> np.ndarray:
-    """Indices kept by greedy non-maximum suppression, best score first."""
+    """Indices kept by greedy non-maximum suppression, best score first (OpenCV's, in C++)."""
     boxes = np.asarray(boxes, float).reshape(-1, 4)
     scores = np.asarray(scores, float).reshape(-1)
+    ok = np.isfinite(boxes).all(axis=1) & np.isfinite(scores)
+    if ok.all() and boxes.shape[0] and scores.min() >= 0:
+        import cv2
+
+        keep = cv2.dnn.NMSBoxes(boxes.tolist(), scores.tolist(), score_threshold=0.0, nms_threshold=float(iou))
+        keep = np.asarray(keep, np.int64).reshape(-1)
+        return keep[np.argsort(-scores[keep], kind="stable")]
+    return _nms_numpy(boxes, scores, iou)
+
+
+def _nms_numpy(boxes: np.ndarray, scores: np.ndarray, iou: float) -> np.ndarray:
     order = np.argsort(-scores, kind="stable")
     keep: list[int] = []
     while order.size:
@@ -58,4 +69,7 @@ def sample_median(v: np.ndarray, cap: int = 2048) -> float:
     if v.size > cap:
         v = v[:: v.size // cap]
     v = v[np.isfinite(v)]
-    return float(np.median(v)) if v.size else float("nan")
+    if not v.size:
+        return float("nan")
+    mid = v.size // 2
+    return float(np.partition(v, mid)[mid])  # the upper median: one partial sort, no interpolation

@@ -36,15 +36,19 @@ class Detections:
         return int(self.scores.shape[0])
 
 
-def letterbox(image: np.ndarray, size: int) -> tuple[np.ndarray, float]:
+def letterbox(image: np.ndarray, size: int, out: np.ndarray | None = None) -> tuple[np.ndarray, float]:
     """Resize keeping aspect, paste top-left on a 114-grey square, as YOLOX was trained."""
     h, w = image.shape[:2]
     r = min(size / h, size / w)
     nh, nw = int(round(h * r)), int(round(w * r))
-    out = np.full((size, size, 3), 114, np.uint8)
+    if out is None or out.shape != (size, size, 3):
+        out = np.full((size, size, 3), 114, np.uint8)
+    else:
+        out[nh:] = 114
+        out[:nh, nw:] = 114
     if image.ndim == 2:
         image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
-    out[:nh, :nw] = cv2.resize(image, (nw, nh), interpolation=cv2.INTER_LINEAR)
+    cv2.resize(image, (nw, nh), dst=out[:nh, :nw], interpolation=cv2.INTER_LINEAR)
     return out, r
 
 
@@ -111,11 +115,10 @@ class OnnxDetector:
         return np.concatenate(grids).astype(np.float32), np.concatenate(strides).astype(np.float32)
 
     def preprocess(self, image: np.ndarray) -> tuple[np.ndarray, float]:
-        img, r = letterbox(image, self.input_size)
-        if self.rgb01:
-            blob = cv2.dnn.blobFromImage(img, 1 / 255.0, swapRB=True)
-        else:
-            blob = img.transpose(2, 0, 1)[None].astype(np.float32)
+        img, r = letterbox(image, self.input_size, getattr(self, "_canvas", None))
+        self._canvas = img  # reused: the padding stays grey, only the picture is redrawn
+        # HWC uint8 -> NCHW float32 in one OpenCV call (raw 0..255 BGR for YOLOX)
+        blob = cv2.dnn.blobFromImage(img, 1 / 255.0 if self.rgb01 else 1.0, swapRB=self.rgb01)
         return blob, r
 
     def infer(self, blob: np.ndarray) -> np.ndarray:

@@ -107,7 +107,8 @@ class DetectionPipeline:
             hist.append(m.temperature_c)
             del hist[:-7]
         if self._temps.get(t.id):
-            temp = float(np.median(self._temps[t.id]))  # a short median: one frame's glint does not move it
+            h = sorted(self._temps[t.id])
+            temp = float(h[len(h) // 2])  # a short median: one frame's glint does not move it
         speed = float(np.hypot(*vel)) if vel is not None else None
         degraded = sorted(set(stale) | set(m.degraded))
         return Person(

@@ -57,8 +57,9 @@ class ThermalDetector:
         resolution anyway, and the search costs a quarter.
         """
         if step > 1:
-            th = thermal_c[::step, ::step]
-            dp = depth_m[::step, ::step] if depth_m is not None else None
+            # contiguous copies once: every region below indexes them flat
+            th = np.ascontiguousarray(thermal_c[::step, ::step])
+            dp = np.ascontiguousarray(depth_m[::step, ::step]) if depth_m is not None else None
             ks = Intrinsics(fx=k.fx / step, fy=k.fy / step, cx=k.cx / step, cy=k.cy / step)
             det, labels, regions = self._detect(th, dp, ks, step * step)
             full_w = thermal_c.shape[1]

@@ -86,6 +86,31 @@ class Tracker:
         self.tracks = [t for t in self.tracks if t.time_since_update_s <= self.timeout_s]
         return [t for t in self.tracks if t.confirmed]
 
+    def _costs(self, tracks: list[Track], dets: list[Measurement]) -> np.ndarray:
+        """[T, D] association costs, vectorised: Mahalanobis on the ground plus box disagreement
+        where both have positions, box overlap alone otherwise; MAX_COST outside the gates."""
+        ious = iou_matrix(np.array([t.box for t in tracks]), np.array([d.box for d in dets]))
+        cost = np.where(ious > 0.3, 10.0 * (1.0 - ious), MAX_COST)
+        ti = [i for i, t in enumerate(tracks) if t.kf is not None]
+        di = [j for j, d in enumerate(dets) if d.ground_xy is not None]
+        if ti and di:
+            x = np.array([tracks[i].kf.x[:2] for i in ti])  # type: ignore[union-attr]
+            p = np.array([[tracks[i].kf.P[0, 0], tracks[i].kf.P[0, 1], tracks[i].kf.P[1, 1]] for i in ti])  # type: ignore[union-attr]
+            z = np.array([dets[j].ground_xy for j in di])
+            r = np.array([position_sigma(dets[j].distance_m) ** 2 for j in di])
+            a = p[:, 0:1] + r[None, :]
+            b = np.broadcast_to(p[:, 1:2], a.shape)
+            c = p[:, 2:3] + r[None, :]
+            det = a * c - b * b
+            dx = z[None, :, 0] - x[:, None, 0]
+            dy = z[None, :, 1] - x[:, None, 1]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                m2 = (c * dx * dx - 2 * b * dx * dy + a * dy * dy) / det
+            m2 = np.where(np.isfinite(m2) & (det > 0), m2, np.inf)
+            sub = np.where(m2 <= GATE_CHI2, m2 + 2.0 * (1.0 - ious[np.ix_(ti, di)]), MAX_COST)
+            cost[np.ix_(ti, di)] = sub
+        return cost
+
     def _cost(self, t: Track, d: Measurement, iou: float) -> float:
         if t.kf is not None and d.ground_xy is not None:
             m2 = t.kf.mahalanobis(d.ground_xy, position_sigma(d.distance_m))
@@ -97,8 +122,7 @@ class Tracker:
     def _match(self, tracks: list[int], dets: list[Measurement]) -> tuple[list[tuple[int, int]], list[int], list[int]]:
         if not tracks or not dets:
             return [], tracks, list(range(len(dets)))
-        ious = iou_matrix(np.array([self.tracks[ti].box for ti in tracks]), np.array([d.box for d in dets]))
-        cost = np.array([[self._cost(self.tracks[ti], d, ious[a, b]) for b, d in enumerate(dets)] for a, ti in enumerate(tracks)])
+        cost = self._costs([self.tracks[ti] for ti in tracks], dets)
         rows, cols = linear_sum_assignment(cost)
         pairs = [(tracks[r], c) for r, c in zip(rows, cols) if cost[r, c] < MAX_COST]
         used_t = {p[0] for p in pairs}
