@@ -16,6 +16,7 @@ from service.detect.boxes import sample_median
 from service.detect.camera import CameraPose
 
 TORSO_BAND_M = (0.95, 1.40)  # height above the floor where the torso is, for most adults
+TRUNK_HALF_WIDTH_M = 0.12
 DEPTH_TOLERANCE_M = 0.35
 TEMPERATURE_PERCENTILE = 98.0
 
@@ -96,7 +97,14 @@ def measure(box: np.ndarray, score: float, sources: list[str], depth_m: np.ndarr
         m.pixels = int(own.sum()) * st * st
         if m.pixels:
             torso = own & (base_z >= TORSO_BAND_M[0]) & (base_z <= TORSO_BAND_M[1])
-            use = torso if torso.sum() >= 10 else own
+            if torso.sum() >= 10:
+                # the trunk only: swinging arms beside it would make the position sway with the gait
+                xs = np.broadcast_to(xo, torso.shape)[torso]
+                centre = float(np.median(xs))
+                trunk = torso & (np.abs(np.broadcast_to(xo, torso.shape) - centre) < TRUNK_HALF_WIDTH_M)
+                use = trunk if trunk.sum() >= 10 else torso
+            else:
+                use = own
             p = np.array([sample_median(xo[use]), sample_median(yo[use]), sample_median(d[use])])
             m.distance_m = float(np.linalg.norm(p))
             m.position_m = pose.to_base(p[None])[0]

@@ -12,24 +12,45 @@ H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])  # we observe positio
 
 
 class GroundKalman:
-    """Parameters: accel_sigma (m/s², process noise: how hard people change velocity)."""
+    """Ground-plane tracking filter.
 
-    def __init__(self, xy: np.ndarray, pos_sigma: float, accel_sigma: float = 2.5) -> None:
-        self.x = np.array([xy[0], xy[1], 0.0, 0.0])
+    Parameters
+    ----------
+    accel_sigma: constant-velocity model: white acceleration (m/s²), how hard people change velocity.
+    jerk_sigma: when given, a constant-acceleration model with white jerk (m/s³) instead: people
+        speed up and slow down over about a second, which a constant-velocity filter follows late.
+
+    The state is [x, y, vx, vy] (plus [ax, ay] for the acceleration model).
+    """
+
+    def __init__(self, xy: np.ndarray, pos_sigma: float, accel_sigma: float = 2.5, jerk_sigma: float | None = None) -> None:
+        n = 6 if jerk_sigma else 4
+        self.x = np.zeros(n)
+        self.x[:2] = xy
         # unknown velocity at birth: walking pace either way
-        self.P = np.diag([pos_sigma**2, pos_sigma**2, 1.0, 1.0])
-        self.accel_sigma = accel_sigma
+        self.P = np.diag([pos_sigma**2, pos_sigma**2, 1.0, 1.0] + ([1.0, 1.0] if n == 6 else []))
+        self.accel_sigma, self.jerk_sigma = accel_sigma, jerk_sigma
 
     def predict(self, dt: float) -> None:
         if dt <= 0:
             return
-        f = np.eye(4)
+        n = self.x.shape[0]
+        f = np.eye(n)
         f[0, 2] = f[1, 3] = dt
-        a2 = self.accel_sigma**2
-        q = np.zeros((4, 4))
-        q[0, 0] = q[1, 1] = a2 * dt**4 / 4  # F: constant velocity; Q: white acceleration
-        q[0, 2] = q[2, 0] = q[1, 3] = q[3, 1] = a2 * dt**3 / 2
-        q[2, 2] = q[3, 3] = a2 * dt**2
+        q = np.zeros((n, n))
+        if n == 4:
+            a2 = self.accel_sigma**2  # F: constant velocity; Q: white acceleration
+            blocks = {(0, 0): dt**4 / 4, (0, 1): dt**3 / 2, (1, 1): dt**2}
+            scale = a2
+        else:
+            f[0, 4] = f[1, 5] = dt * dt / 2  # F: constant acceleration; Q: white jerk
+            f[2, 4] = f[3, 5] = dt
+            scale = self.jerk_sigma**2  # type: ignore[operator]
+            blocks = {(0, 0): dt**6 / 36, (0, 1): dt**5 / 12, (0, 2): dt**4 / 6,
+                      (1, 1): dt**4 / 4, (1, 2): dt**3 / 2, (2, 2): dt**2}
+        for (i, j), v in blocks.items():
+            for axis in (0, 1):
+                q[2 * i + axis, 2 * j + axis] = q[2 * j + axis, 2 * i + axis] = scale * v
         self.x = f @ self.x
         self.P = f @ self.P @ f.T + q
 
@@ -61,4 +82,4 @@ class GroundKalman:
 
     @property
     def velocity(self) -> np.ndarray:
-        return self.x[2:]
+        return self.x[2:4]

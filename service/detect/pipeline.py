@@ -44,7 +44,8 @@ class DetectionPipeline:
         self.thermal = ThermalDetector()
         self.rgb: RgbDetector | None = rgb_detector(self.cfg) if self.cfg.detector in ("onnx", "hog", "late") else None
         self.tracker = Tracker(min_hits=self.cfg.min_hits, timeout_s=self.cfg.track_timeout_s,
-                               high_score=max(self.cfg.score_threshold, 0.5), low_score=min(self.cfg.score_threshold, 0.2))
+                               high_score=max(self.cfg.score_threshold, 0.5), low_score=min(self.cfg.score_threshold, 0.2),
+                               jerk_sigma=self.cfg.jerk_sigma)
         self.times = StepTimes()
         self._temps: dict[int, list[float]] = {}
 

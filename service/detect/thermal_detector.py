@@ -142,17 +142,31 @@ class ThermalDetector:
         ok = np.isfinite(d)
         if ok.sum() < 2 * min_pixels:
             return [pix]
-        ds = np.sort(d[ok])
-        # ignore the extreme tails (edge pixels straddle the background)
-        lo, hi = int(0.02 * ds.size), int(0.98 * ds.size)
-        core = ds[lo:hi]
-        if core.size < 2:
+        v = d[ok]
+        lo, hi = float(np.percentile(v, 2)), float(np.percentile(v, 98))
+        if hi - lo < self.cfg.depth_gap_m:
             return [pix]
-        gaps = np.diff(core)
-        j = int(np.argmax(gaps))
-        if gaps[j] < self.cfg.depth_gap_m:
+        # Depth histogram in 10 cm bins: two people are two modes with (almost) nothing between;
+        # a few mixed pixels at their boundary must not bridge the gap.
+        bins = np.arange(lo, hi + 0.1, 0.1)
+        hist, edges = np.histogram(v, bins=bins)
+        sparse = hist <= max(2, 0.01 * v.size)
+        best, run, start = (0, 0), 0, 0
+        for k, empty in enumerate(sparse):
+            if empty:
+                if run == 0:
+                    start = k
+                run += 1
+                if run > best[0]:
+                    best = (run, start)
+            else:
+                run = 0
+        width, first = best
+        if width * 0.1 < self.cfg.depth_gap_m - 0.15:  # a valley of about 30 cm
             return [pix]
-        cut = (core[j] + core[j + 1]) / 2
+        cut = float(edges[first] + width * 0.05)
+        if min((v <= cut).sum(), (v > cut).sum()) < 0.2 * v.size:  # a swinging arm is not a person
+            return [pix]
         near = pix[ok & (d <= cut)]
         far = pix[ok & (d > cut)]
         return [p for p in (near, far) if p.size]

@@ -48,7 +48,7 @@ class Track:
 
 class Tracker:
     def __init__(self, min_hits: int = 3, timeout_s: float = 1.0, high_score: float = 0.5, low_score: float = 0.2,
-                 accel_sigma: float = 2.5) -> None:
+                 accel_sigma: float = 2.5, jerk_sigma: float | None = None) -> None:
         if min_hits < 1:
             raise ValueError(f"min_hits must be >= 1, got {min_hits}")
         if timeout_s <= 0:
@@ -56,7 +56,7 @@ class Tracker:
         if not 0 <= low_score <= high_score <= 1:
             raise ValueError(f"need 0 <= low_score ({low_score}) <= high_score ({high_score}) <= 1")
         self.min_hits, self.timeout_s = min_hits, timeout_s
-        self.high, self.low, self.accel_sigma = high_score, low_score, accel_sigma
+        self.high, self.low, self.accel_sigma, self.jerk_sigma = high_score, low_score, accel_sigma, jerk_sigma
         self.tracks: list[Track] = []
         self._ids = itertools.count(1)
         self._last_ns: int | None = None
@@ -133,7 +133,7 @@ class Tracker:
         if d.ground_xy is not None:
             sigma = position_sigma(d.distance_m)
             if t.kf is None:
-                t.kf = GroundKalman(d.ground_xy, sigma, self.accel_sigma)
+                t.kf = GroundKalman(d.ground_xy, sigma, self.accel_sigma, self.jerk_sigma)
             else:
                 t.kf.update(d.ground_xy, sigma)
         frame_dt = max((stamp_ns - t.last_ns) / 1e9, 1e-3)
@@ -159,7 +159,8 @@ class Tracker:
         return False
 
     def _birth(self, d: Measurement, stamp_ns: int) -> None:
-        kf = GroundKalman(d.ground_xy, position_sigma(d.distance_m), self.accel_sigma) if d.ground_xy is not None else None
+        kf = (GroundKalman(d.ground_xy, position_sigma(d.distance_m), self.accel_sigma, self.jerk_sigma)
+              if d.ground_xy is not None else None)
         t = Track(id=next(self._ids), kf=kf, box=d.box.copy(), first_ns=stamp_ns, last_ns=stamp_ns, last=d)
         t.confirmed = self.min_hits <= 1
         self.tracks.append(t)
