@@ -54,7 +54,7 @@ def evaluated(p_truth, min_d: float, max_d: float, min_visible: float) -> bool:
 
 
 def score_frame(s: Score, people: People, truth: SimTruth, dt: float, min_d: float = 0.5, max_d: float = 6.0,
-                min_visible: float = 0.8, iou_thr: float = 0.4, settle_ids: bool = True) -> None:
+                min_visible: float = 0.8, iou_thr: float = 0.4) -> None:
     """Match published people to truth by box IoU. Truth people partly hidden or out of range are
     neither required nor counted against (a detection of them is not a false positive)."""
     gts = [p for p in truth.people if p.visible and "rgbd" in p.boxes]
@@ -85,9 +85,20 @@ def score_frame(s: Score, people: People, truth: SimTruth, dt: float, min_d: flo
                 err = math.atan2(math.sin(d.heading_rad - math.atan2(g.velocity_mps[1], g.velocity_mps[0])),
                                  math.cos(d.heading_rad - math.atan2(g.velocity_mps[1], g.velocity_mps[0])))
                 s.heading_err.append(err)
-        prev = s._last_id.get(g.id)
-        if prev is not None and prev != d.id:
-            s.id_switches += 1
-        s._last_id[g.id] = d.id
+    # Identity is judged on the ground (3D MOT): where two people cross, their boxes overlap and
+    # an image-box match would swap for a frame even when the tracks do not.
+    ground = [(i, g) for i, g in enumerate(gts) if want[i]]
+    placed = [(j, d) for j, d in enumerate(dets) if d.position_m is not None]
+    if ground and placed:
+        dist = np.array([[math.dist(g.position_m[:2], d.position_m[:2]) for _, d in placed] for _, g in ground])
+        rows, cols = linear_sum_assignment(dist)
+        for r, c in zip(rows, cols):
+            if dist[r, c] > 0.5:
+                continue
+            g, d = ground[r][1], placed[c][1]
+            prev = s._last_id.get(g.id)
+            if prev is not None and prev != d.id:
+                s.id_switches += 1
+            s._last_id[g.id] = d.id
     s.fn += sum(1 for i, w in enumerate(want) if w and i not in matched_g)
     s.fp += sum(1 for c in range(len(dets)) if c not in matched_d)
