@@ -55,6 +55,7 @@ def pipeline() -> dict:
     proc = subprocess.Popen([sys.executable, "-m", "service.cli", "run", "--config", str(cfg)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     lat: list[float] = []
+    from_driver: list[float] = []
     health: dict[str, Health] = {}
     lock = threading.Lock()
     measuring = threading.Event()
@@ -65,6 +66,10 @@ def pipeline() -> dict:
         if measuring.is_set():
             with lock:
                 lat.append((now - env.header.stamp_ns) / 1e6)
+                # from the moment the RGB-D driver handed the frame over (the simulator's
+                # rendering, which a real camera does not do, is not part of the pipeline)
+                if "rgbd0" in env.header.stages:
+                    from_driver.append((now - env.header.stages["rgbd0"]) / 1e6)
 
     def on_health(sample) -> None:
         h = decode(sample.payload.to_bytes(), Health).body
@@ -86,6 +91,7 @@ def pipeline() -> dict:
         os.killpg(proc.pid, signal.SIGTERM)
         proc.wait(10)
     a = np.asarray(lat)
+    b = np.asarray(from_driver)
     det0, det1 = start_health.get("detect"), end.get("detect")
     received = lambda h: h.received.get("fused/rgbd0", 0) if h else 0  # noqa: E731
     dropped = lambda h: h.drops.get("fused/rgbd0", 0) if h else 0  # noqa: E731
@@ -94,6 +100,8 @@ def pipeline() -> dict:
         "p50_ms": round(float(np.percentile(a, 50)), 2) if a.size else None,
         "p99_ms": round(float(np.percentile(a, 99)), 2) if a.size else None,
         "per_s": round(a.size / DURATION_S, 1),
+        "driver_to_people_p50_ms": round(float(np.percentile(b, 50)), 2) if b.size else None,
+        "driver_to_people_p99_ms": round(float(np.percentile(b, 99)), 2) if b.size else None,
         "rgbd_hz": round(rgbd.rates_out_hz.get("raw/rgbd/rgbd0", 0.0), 1) if rgbd else None,
         "fused_frames_skipped_by_detect": dropped(det1) - dropped(det0),
         "fused_frames_received_by_detect": received(det1) - received(det0),
