@@ -71,6 +71,12 @@ def test_live_bridge_and_metrics_endpoint(tmp_path, endpoint, spawn) -> None:
     assert 8.0 <= rate <= 12.0  # the simulated laser runs at 10 Hz
     assert 'fusewatch_up{process="supervisor",robot="met"} 1.0' in scrape()
     wait_for(lambda: "open ws://" in fox.output(), 20, what="the Foxglove bridge to start")
+
+    def bridged() -> bool:  # the bridge's own health says laser scans are flowing into it
+        return any(line.startswith("fusewatch_rate_in_hz") and 'process="foxglove"' in line and "laser" in line
+                   and float(line.rsplit(" ", 1)[1]) > 5 for line in scrape().splitlines())
+
+    wait_for(bridged, 20, what="laser scans reaching the Foxglove bridge")
     with socket.create_connection(("127.0.0.1", fport), timeout=2) as s:
         s.sendall(b"GET / HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
                   b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n"

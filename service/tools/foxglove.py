@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import threading
 from pathlib import Path
 
 from service.bus import add_bus_args
@@ -43,28 +42,22 @@ def cmd_foxglove(args: argparse.Namespace) -> int:
         return 0
     import foxglove
 
-    from schemas import SchemaError, decode
+    from schemas import Envelope
     from service import keys
     from service.cli import _tool_node
     from service.foxglove.bridge import FoxgloveSink
 
     server = foxglove.start_server(host=args.host, port=args.port, name="fusewatch")
     sink = FoxgloveSink()
-    lock = threading.Lock()
-
-    def on_sample(sample) -> None:
-        try:
-            env = decode(sample.payload.to_bytes())
-        except SchemaError:
-            return
-        with lock:
-            sink.log(keys.robot_of(str(sample.key_expr)), env)
-
     with _tool_node(args, "foxglove") as node:
-        for k in ("people", "fused/*", "radar/targets", "raw/laser/*"):
-            node.bus.session.declare_subscriber(f"fusewatch/*/{k}", on_sample)
+        # Rings, not callbacks: converting a fused frame to JPEG must not run in Zenoh's thread,
+        # and a slow viewer skips frames instead of queueing them.
+        for k, depth in (("people", 8), ("fused/*", 1), ("radar/targets", 4), ("raw/laser/*", 2)):
+            node.bus.subscribe(f"fusewatch/*/{k}", None, depth=depth, absolute=True)
         print(f"fusewatch foxglove: open ws://{args.host}:{args.port} in Foxglove", flush=True)
-        node.stop.wait()
+        while not node.stop.is_set():
+            for ev in node.bus.events(timeout=0.5):
+                sink.log(keys.robot_of(ev.key), Envelope(ev.body.SCHEMA, ev.header, ev.body))
     server.stop()
     return 0
 
