@@ -98,6 +98,14 @@ class Publisher(Generic[M]):
         self._pub = bus.session.declare_publisher(self.key, express=express)
         self._seq = itertools.count()
 
+    @property
+    def has_subscribers(self) -> bool:
+        """Whether anyone subscribes to this key now: a simulator may skip work nobody sees."""
+        try:
+            return bool(self._pub.matching_status.matching)
+        except zenoh.ZError:
+            return True
+
     def put(self, body: M, stamp_ns: int, frame_id: str = "", stages: dict[str, int] | None = None) -> Header:
         stages = dict(stages or {})
         stages[self.bus.process] = time.time_ns()

@@ -59,24 +59,22 @@ def base_to_radar(p: np.ndarray) -> np.ndarray:
 
 def scatterers(scene: Scene, t: float, dt: float = 0.01) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Radar-frame positions [K, 3], radial velocities [K] and amplitudes [K] at time t."""
-    pos, vel, amp = [], [], []
+    mid0, mid1, amp = [], [], []
     for s0, s1 in zip(scene.people(t), scene.people(t + dt)):
         for c0, c1 in zip(body_capsules(s0), body_capsules(s1)):
             # the torso is the one thick "shirt" capsule; the upper arms are thin ones
             rcs = PART_RCS[c0.part] if (c0.part != "shirt" or c0.radius_m > 0.1) else PART_RCS["skin"]
             if rcs <= 0:
                 continue
-            p0 = base_to_radar((c0.p0 + c0.p1) / 2)
-            p1 = base_to_radar((c1.p0 + c1.p1) / 2)
-            r0, r1 = np.linalg.norm(p0), np.linalg.norm(p1)
-            pos.append(p0)
-            vel.append((r1 - r0) / dt)
+            mid0.append((c0.p0 + c0.p1) / 2)
+            mid1.append((c1.p0 + c1.p1) / 2)
             amp.append(np.sqrt(rcs))
-    for x, y, z, rcs in CLUTTER_BASE:
-        pos.append(base_to_radar(np.array([x, y, z])))
-        vel.append(0.0)
-        amp.append(np.sqrt(rcs))
-    return np.asarray(pos).reshape(-1, 3), np.asarray(vel), np.asarray(amp)
+    clutter = np.array([c[:3] for c in CLUTTER_BASE], float)
+    p0 = base_to_radar(np.concatenate([np.asarray(mid0).reshape(-1, 3), clutter]))
+    p1 = base_to_radar(np.concatenate([np.asarray(mid1).reshape(-1, 3), clutter]))
+    vel = (np.linalg.norm(p1, axis=1) - np.linalg.norm(p0, axis=1)) / dt
+    amp_all = np.concatenate([np.asarray(amp), np.sqrt([c[3] for c in CLUTTER_BASE])])
+    return p0, vel, amp_all
 
 
 def synthesize(pos: np.ndarray, vel: np.ndarray, amp: np.ndarray, p: ChirpParams, rng: np.random.Generator,
@@ -98,8 +96,8 @@ def synthesize(pos: np.ndarray, vel: np.ndarray, amp: np.ndarray, p: ChirpParams
     ph_slow = 4 * np.pi * (r[:, None] + vel[:, None] * m[None, :]) / lam  # [K, M]
     ph_rx = 2 * np.pi * (rx[None, :, 0] * (np.sin(az) * np.cos(el))[:, None] + rx[None, :, 1] * np.sin(el)[:, None])  # [K, R]
     # cos(sum of phases) = Re(product of phasors): separable, so one einsum instead of K x R x M x S cosines.
-    sig = np.einsum("k,kr,km,ks->rms", a, np.exp(1j * ph_rx), np.exp(1j * ph_slow), np.exp(1j * ph_fast),
-                    optimize=True).real
+    slow = (a[:, None, None] * np.exp(1j * ph_rx)[:, :, None]) * np.exp(1j * ph_slow)[:, None, :]  # [K, R, M]
+    sig = np.tensordot(slow, np.exp(1j * ph_fast), axes=([0], [0])).real  # [R, M, S]
     sig += rng.normal(0.0, noise, sig.shape)
     return sig.astype(np.float32)
 

@@ -33,7 +33,7 @@ def run(node: Node, spec: SimRGBD) -> None:
                           intrinsics=rig.RGB_INTRINSICS)
         node.observe("render", time.perf_counter() - t0)
         pub.put(frame, stamp, frame_id=spec.name)
-        if truth_pub is not None:
+        if truth_pub is not None and truth_pub.has_subscribers:  # truth costs a few ms: only when wanted
             other = {}
             states = scene.people(t)
             for name, view in views.items():
