@@ -168,7 +168,7 @@ def test_eval_reports_each_input_form_and_late_fusion_beats_either_alone() -> No
     rows = {x["input"]: x for x in map(json.loads, r.stdout.splitlines())}
     assert set(rows) == {"rgb", "thermal", "fused:gray:0.3", "late"}
     assert rows["late"]["f1"] > max(rows["rgb"]["f1"], rows["thermal"]["f1"])
-    assert rows["late"]["f1"] >= 0.75
+    assert rows["late"]["f1"] >= 0.80
 
 
 def test_without_depth_the_laser_gives_distance_and_position() -> None:

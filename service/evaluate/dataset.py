@@ -106,16 +106,23 @@ def run_input(detector, mode: str, visible: np.ndarray | None, infrared: np.ndar
         img = unify_u8(form, visible, thermal)
         return detect_tiled(detector, img if img.ndim == 3 else cv2.cvtColor(img, cv2.COLOR_GRAY2BGR), tiles)
     if mode == "late":
-        a = detect_tiled(detector, visible, tiles)
-        b = detect_tiled(detector, cv2.cvtColor(thermal, cv2.COLOR_GRAY2BGR), tiles)
-        merged = merge(b, a, ("thermal", "rgb"), iou=0.45)
-        if not merged:
-            return Detections.empty()
-        boxes = np.array([m[0] for m in merged])
-        scores = np.array([m[1] for m in merged])
-        keep = nms(boxes, scores, 0.5)  # the two detectors' near-duplicates that did not pair up
-        return Detections(boxes[keep], scores[keep])
+        # Three views of one scene vote: RGB, thermal, and the 0.3-gray unified image. Boxes that
+        # match are one person with the probabilistic OR of their scores; the rest keep theirs.
+        rgb = detect_tiled(detector, visible, tiles)
+        th = detect_tiled(detector, cv2.cvtColor(thermal, cv2.COLOR_GRAY2BGR), tiles)
+        uni = cv2.cvtColor(unify_u8(parse_form("gray:0.3"), visible, thermal), cv2.COLOR_GRAY2BGR)
+        return _merge_nms(_merge_nms(th, rgb), detect_tiled(detector, uni, tiles))
     raise ValueError(f"unknown input {mode!r}; use rgb, thermal, fused, fused:FORM or late")
+
+
+def _merge_nms(a: Detections, b: Detections) -> Detections:
+    merged = merge(a, b, ("a", "b"), iou=0.45)
+    if not merged:
+        return Detections.empty()
+    boxes = np.array([m[0] for m in merged])
+    scores = np.array([m[1] for m in merged])
+    keep = nms(boxes, scores, 0.5)  # near-duplicates that did not pair up
+    return Detections(boxes[keep], scores[keep])
 
 
 @dataclass
