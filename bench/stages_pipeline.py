@@ -86,6 +86,10 @@ def pipeline() -> dict:
             measuring.clear()
             end = dict(health)
             pids = [h.pid for h in end.values()]
+            # the fork server the children come from holds its share of their common pages
+            parents = {int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1]) for pid in pids
+                       if Path(f"/proc/{pid}/stat").exists()}
+            pids = sorted(set(pids) | (parents - {os.getpid(), proc.pid}) | {proc.pid})
             rss, pss = _memory_mb(pids, "Rss"), _memory_mb(pids, "Pss")
     finally:
         os.killpg(proc.pid, signal.SIGTERM)
@@ -107,6 +111,6 @@ def pipeline() -> dict:
         "fused_frames_received_by_detect": received(det1) - received(det0),
         "rss_total_mb": rss,
         "pss_total_mb": pss,
-        "processes": len(end),
+        "processes": len(pids),
         "cores": os.cpu_count(),
     }

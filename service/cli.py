@@ -38,10 +38,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         cfg.workers.detect.model = args.model
         cfg.workers.detect.detector = "onnx"
     check_files(cfg)
-    child_args = ["--model", args.model] if args.model else []
-    if args.listen:
-        child_args += [a for ep in args.listen for a in ("--listen", ep)]
-    return Supervisor(cfg, args.config, args.connect, child_args).run()
+    return Supervisor(cfg, args.config, args.connect, args.listen, args.model).run()
 
 
 def cmd_node(args: argparse.Namespace) -> int:

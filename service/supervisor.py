@@ -7,11 +7,12 @@ own Zenoh session is the local hub the children connect to.
 
 from __future__ import annotations
 
+import ctypes
 import json
 import logging
+import multiprocessing
+import multiprocessing.context
 import os
-import signal
-import subprocess
 import sys
 import threading
 import time
@@ -35,12 +36,54 @@ BACKOFF_CAP_S = 10.0
 STABLE_AFTER_S = 30.0  # a process that ran this long starts again from the first back-off
 STOP_GRACE_S = 3.5
 
+# Children are forked from a server that has imported these once: their code and data pages
+# are then shared by every process instead of repeated in each (about 400 MB less for the
+# default pipeline, whose nine processes would otherwise each import numpy, OpenCV, Zenoh...).
+PRELOAD = ["numpy", "cv2", "zenoh", "pydantic", "msgpack", "scipy.fft", "scipy.optimize", "scipy.ndimage",
+           "schemas", "service.node", "service.nodes", "service.config", "service.fusion.register",
+           "service.fusion.worker", "service.radar.worker", "service.detect.worker", "drivers.sim.render",
+           "drivers.sim.frames", "drivers.sim.radar"]
+
+
+def _set_name(name: str) -> None:
+    """Name the process (what ps -o comm and top show); forked children share one command line."""
+    try:
+        ctypes.CDLL(None).prctl(15, f"fw-{name}"[:15].encode(), 0, 0, 0)  # PR_SET_NAME
+    except (OSError, AttributeError):
+        pass
+
+
+def child_main(name: str, config_path: str | None, robot: str, connect: list[str], listen: list[str] | None,
+               model: str | None, epoch_ns: int) -> None:
+    """What a child process runs: the same as ``fusewatch node NAME``."""
+    os.environ["FUSEWATCH_SIM_EPOCH_NS"] = str(epoch_ns)
+    _set_name(name)
+    from service.config import load_config
+    from service.errors import ConfigError, FusewatchError
+    from service.nodes import run_node
+
+    try:
+        cfg = load_config(config_path, {"robot": robot})
+        if listen:
+            cfg.zenoh.listen = listen
+        if model:
+            cfg.workers.detect.model = model
+            cfg.workers.detect.detector = "onnx"
+        code = run_node(name, cfg, connect)
+    except ConfigError as exc:
+        print("\n".join(exc.problems), file=sys.stderr, flush=True)
+        code = 1
+    except FusewatchError as exc:
+        print(f"fusewatch {name}: {exc}", file=sys.stderr, flush=True)
+        code = 1
+    sys.exit(code)
+
 
 @dataclass
 class MonitoredProcess:
     name: str
-    argv: list[str]
-    popen: subprocess.Popen[bytes] | None = None
+    args: tuple[object, ...]
+    proc: multiprocessing.process.BaseProcess | None = None
     started: float = 0.0
     backoff_s: float = BACKOFF_FIRST_S
     next_start: float = 0.0
@@ -62,7 +105,7 @@ def local_endpoints(listen: list[str]) -> list[str]:
 
 class Supervisor:
     def __init__(self, cfg: FusewatchConfig, config_path: str | None, connect: list[str] | None,
-                 child_args: list[str] | None = None) -> None:
+                 listen: list[str] | None = None, model: str | None = None) -> None:
         self.cfg, self.config_path, self.connect = cfg, config_path, connect
         self.stop = setup_process("supervisor")
         self.notifier = Notifier()
@@ -70,29 +113,32 @@ class Supervisor:
         self.started = time.monotonic()
         self._lock = threading.Lock()
         endpoints = local_endpoints(cfg.zenoh.listen)
-        base = [sys.executable, "-m", "service.cli", "node"]
-        common = ["--robot", cfg.robot] + [a for ep in endpoints for a in ("--connect", ep)] + (child_args or [])
-        if config_path:
-            common += ["--config", str(Path(config_path).resolve())]
-        self.children = [MonitoredProcess(name, base + [name] + common) for name in cfg.processes()]
-        self.env = dict(os.environ)
-        epoch = cfg.sim.epoch_ns or time.time_ns()
+        path = str(Path(config_path).resolve()) if config_path else None
         # Every sim driver renders the same scene; they agree on its time zero through this.
-        self.env["FUSEWATCH_SIM_EPOCH_NS"] = str(epoch)
+        epoch = cfg.sim.epoch_ns or time.time_ns()
+        self.children = [MonitoredProcess(name, (name, path, cfg.robot, endpoints, listen, model, epoch))
+                         for name in cfg.processes()]
+        # Two malloc arenas are plenty for processes that are a loop and a health thread (glibc
+        # would make up to 8 per core). The fork server reads this at start; children inherit it.
+        os.environ.setdefault("MALLOC_ARENA_MAX", "2")
+        self.ctx = multiprocessing.get_context("forkserver")
+        self.ctx.set_forkserver_preload(PRELOAD)
 
     def _spawn(self, p: MonitoredProcess) -> None:
-        p.popen = subprocess.Popen(p.argv, env=self.env)
+        p.proc = self.ctx.Process(target=child_main, args=p.args, name=f"fusewatch-{p.name}")
+        p.proc.start()
         p.started = time.monotonic()
-        logger.info("started %s (pid %d)", p.name, p.popen.pid)
+        logger.info("started %s (pid %d)", p.name, p.proc.pid)
 
     def _check(self, p: MonitoredProcess, now: float) -> None:
-        if p.popen is None:
+        if p.proc is None:
             if now >= p.next_start:
                 self._spawn(p)
             return
-        code = p.popen.poll()
+        code = p.proc.exitcode
         if code is None:
             return
+        p.proc.join(0)  # reap
         p.last_exit = code
         ran = now - p.started
         if ran > STABLE_AFTER_S:
@@ -101,20 +147,20 @@ class Supervisor:
         p.restarts.append(time.time())
         p.next_start = now + p.backoff_s
         p.backoff_s = min(p.backoff_s * 2, BACKOFF_CAP_S)
-        p.popen = None
+        p.proc = None
 
     def _on_health(self, header: Header, body: Health) -> None:
         with self._lock:
             self.latest_health[body.process] = (header, body)
 
     def own_health(self) -> Health:
-        up = sum(1 for p in self.children if p.popen is not None and p.popen.poll() is None)
+        up = sum(1 for p in self.children if p.proc is not None and p.proc.is_alive())
         info: dict[str, float | int | str] = {"processes": len(self.children), "running": up}
         for p in self.children:
             info[f"restarts.{p.name}"] = len(p.restarts)
-            if p.popen is not None:
-                info[f"pid.{p.name}"] = p.popen.pid
-        degraded = sorted(p.name for p in self.children if p.popen is None or p.popen.poll() is not None)
+            if p.proc is not None and p.proc.pid is not None:
+                info[f"pid.{p.name}"] = p.proc.pid
+        degraded = sorted(p.name for p in self.children if p.proc is None or not p.proc.is_alive())
         return Health(process="supervisor", pid=os.getpid(), uptime_s=time.monotonic() - self.started, status="degraded" if degraded else "ok",
                       degraded=[f"{n}-down" for n in degraded], info=info)
 
@@ -160,18 +206,14 @@ class Supervisor:
             return dict(self.latest_health)
 
     def _stop_children(self) -> None:
-        live = [p.popen for p in self.children if p.popen is not None and p.popen.poll() is None]
-        for pop in live:
-            try:
-                pop.send_signal(signal.SIGTERM)
-            except ProcessLookupError:
-                pass
+        live = [p.proc for p in self.children if p.proc is not None and p.proc.is_alive()]
+        for proc in live:
+            proc.terminate()  # SIGTERM: each child sets its stop event and closes its session
         deadline = time.monotonic() + STOP_GRACE_S
-        for pop in live:
-            try:
-                pop.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                logger.warning("pid %d did not stop in %.1f s; killing it", pop.pid, STOP_GRACE_S)
-                pop.kill()
-                pop.wait()
+        for proc in live:
+            proc.join(max(0.0, deadline - time.monotonic()))
+            if proc.is_alive():
+                logger.warning("pid %s did not stop in %.1f s; killing it", proc.pid, STOP_GRACE_S)
+                proc.kill()
+                proc.join()
         logger.info("all processes stopped")

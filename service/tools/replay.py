@@ -18,7 +18,12 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if not src.exists():
         raise FusewatchError(f"{src}: no such file or folder")
     with _tool_node(args, "replay") as node:
-        time.sleep(0.5)  # let subscribers' interest reach us before the first message
+        # Let subscribers' interest reach us before the first message: wait for a peer, then a beat.
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and not (list(node.bus.session.info.peers_zid())
+                                                   or list(node.bus.session.info.routers_zid())):
+            time.sleep(0.05)
+        time.sleep(0.5)
         if src.is_dir():
             from service.tools.datasets import replay_dataset
 
