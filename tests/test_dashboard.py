@@ -35,8 +35,9 @@ def test_dashboard_shows_live_people_and_recovers_after_a_restart(tmp_path, endp
         first = _rows(page)
         assert first and all("°C" in r or "–" in r for r in first)
         wait_for(lambda: _rows(page) and _rows(page) != first, 10, what="people rows to change")
-        assert page.inner_text("#status") == "live"
-        assert page.eval_on_selector_all("#health tbody tr", "r => r.length") >= 8
+        wait_for(lambda: page.inner_text("#status") == "live", 10, what="the status badge to say live")
+        wait_for(lambda: page.eval_on_selector_all("#health tbody tr", "r => r.length") >= 8, 10,
+                 what="a health row per process")
         wait_for(lambda: page.eval_on_selector("#fused", "i => i.naturalWidth") == 640, 10, what="the fused image")
         page.screenshot(path=str(tmp_path / "dashboard.png"))
         assert (tmp_path / "dashboard.png").stat().st_size > 20_000
