@@ -12,8 +12,6 @@ from schemas import ConfigSnapshot, Header, Health, encode
 from service import keys
 from service.bus import Bus
 
-ConfigDoc = ConfigSnapshot
-
 
 def serve_config_and_health(bus: Bus, config: ConfigSnapshot,
                             health: Callable[[], dict[str, tuple[Header, Health]]]) -> list[Any]:

@@ -171,9 +171,10 @@ class Supervisor:
             health_pub = bus.publisher(keys.health("supervisor"), Health)
             bus.subscribe(keys.health("*"), Health, depth=64)
             config_doc = json.loads(self.cfg.model_dump_json())
-            from service.queries import ConfigDoc, serve_config_and_health
+            from schemas import ConfigSnapshot
+            from service.queries import serve_config_and_health
 
-            serve_config_and_health(bus, ConfigDoc(config=config_doc), self._health_snapshot)
+            serve_config_and_health(bus, ConfigSnapshot(config=config_doc), self._health_snapshot)
             # Other robots and tools learn who is up from this token; it vanishes when we do.
             alive = session.liveliness().declare_token(keys.key(self.cfg.robot, "alive"))
             for p in self.children:

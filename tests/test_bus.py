@@ -12,7 +12,7 @@ import msgpack
 import numpy as np
 
 from schemas import MESSAGES, Header, People, encode
-from tests.conftest import ROOT, session, wait_for
+from tests.conftest import ROOT, session
 
 
 def _start(*args: str) -> subprocess.Popen[str]:

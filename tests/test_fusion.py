@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from drivers.sim import rig
-from drivers.sim.frames import make_cache, rgbd_frame, thermal_frame
+from drivers.sim.frames import make_cache, rgbd_frame
 from drivers.sim.render import Layers, draw_people, rgb_view, thermal_view
 from drivers.sim.scene import build_scene
 from service.config import SimScene

@@ -21,7 +21,7 @@ from service.config import SimScene
 from service.radar.chain import ChainConfig, RadarChain
 from service.radar.cluster import dbscan
 from service.radar.worker import cube_params
-from tests.conftest import ROOT, session, wait_for
+from tests.conftest import ROOT, wait_for
 
 P = ChirpParams()
 

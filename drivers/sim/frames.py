@@ -6,7 +6,6 @@ ground truth of the same instant.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import cv2
@@ -14,7 +13,7 @@ import numpy as np
 
 from drivers.sim import rig
 from drivers.sim.body import TORSO_RADIUS, leg_points, torso_center
-from drivers.sim.render import Background, Layers, View, background, draw_people, rgb_view, thermal_view, tof_view
+from drivers.sim.render import Background, Layers, View, background, draw_people
 from drivers.sim.scene import PersonState, Scene
 from schemas import SimTruth, TruthPerson
 from schemas.messages import KinectDepthModel
@@ -203,7 +202,3 @@ def truth(scene: Scene, t: float, rgb_ids: np.ndarray, thermal_ids: np.ndarray |
 def kinect_raw_to_m(raw: np.ndarray) -> np.ndarray:
     m = KinectDepthModel()
     return m.k3 * np.tan(raw / m.k2 + m.k1)
-
-
-def heading_of(v: tuple[float, float]) -> float:
-    return math.atan2(v[1], v[0])

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from drivers.sim import rig
 from drivers.sim.clock import ticks
 from drivers.sim.frames import make_cache, rgbd_frame, truth, unoccluded_pixels
@@ -14,8 +16,6 @@ from schemas.messages import KinectDepthModel
 from service import keys
 from service.config.sensors import SimRGBD
 from service.node import Node
-
-import numpy as np
 
 
 def run(node: Node, spec: SimRGBD) -> None:

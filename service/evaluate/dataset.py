@@ -8,7 +8,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from service.detect.boxes import iou_matrix, nms
 from service.detect.late import merge

@@ -24,7 +24,7 @@ from service.detect.pipeline import DetectionPipeline
 from service.fusion.model import SIM_RIG
 from service.fusion.register import Registrar, depth_to_m
 from service.fusion.unified import parse_form, unify
-from service.radar.chain import ChainConfig, CubeParams, RadarChain
+from service.radar.chain import ChainConfig, RadarChain
 from service.radar.worker import cube_params, to_message
 from service.config.workers import RadarMount
 from drivers.sim.radar import cube_message

@@ -228,7 +228,8 @@ def checkerboard(rgb_images: list[np.ndarray], thermal_images: list[np.ndarray],
         g = cv2.cvtColor(rgb, cv2.COLOR_BGR2GRAY) if rgb.ndim == 3 else rgb
         t8 = cv2.normalize(th, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8) if th.dtype != np.uint8 else th
         ok1, c1 = cv2.findChessboardCorners(g, pattern)
-        ok2, c2 = cv2.findChessboardCorners(255 - t8, pattern) if True else (False, None)
+        # a heated board's warm squares are bright in thermal: try it inverted, then as it is
+        ok2, c2 = cv2.findChessboardCorners(255 - t8, pattern)
         if not ok2:
             ok2, c2 = cv2.findChessboardCorners(t8, pattern)
         if ok1 and ok2:

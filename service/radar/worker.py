@@ -71,7 +71,7 @@ def points_to_targets(msg: RadarPoints, eps_m: float) -> Targets:
 
 def run(node: Node) -> None:
     rc = node.cfg.workers.radar
-    sub = node.bus.subscribe(keys.raw("radar", rc.radar), None, depth=2)
+    node.bus.subscribe(keys.raw("radar", rc.radar), None, depth=2)  # cubes or on-chip points
     pub = node.bus.publisher(keys.RADAR_TARGETS, RadarTargets)
     rd_pub = node.bus.publisher(keys.RADAR_RDMAP, RangeDopplerMap)
     chains: dict[CubeParams, RadarChain] = {}
