@@ -24,7 +24,10 @@ class Envelope(Generic[M]):
 def encode(body: Message, header: Header) -> bytes:
     """Pack a message; arrays become {dtype, shape, data} maps with raw bytes."""
     doc = {"schema": body.SCHEMA, "header": header.model_dump(), "body": body.model_dump()}
-    return msgpack.packb(doc, use_bin_type=True)
+    try:
+        return msgpack.packb(doc, use_bin_type=True)
+    except (OverflowError, TypeError, ValueError) as exc:  # e.g. an integer wider than 64 bits
+        raise SchemaError(f"{body.SCHEMA}: cannot encode: {exc}") from None
 
 
 @overload

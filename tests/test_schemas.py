@@ -78,7 +78,7 @@ STRATEGIES = {
                         latency_ms=st.dictionaries(name, st.builds(m.StageLatency, p50_ms=finite, p99_ms=finite,
                                                                    count=st.integers(0, 1000)), max_size=2),
                         last_error=st.none() | st.text(max_size=20)),
-    m.ConfigSnapshot: st.builds(m.ConfigSnapshot, config=st.dictionaries(name, st.integers() | name, max_size=4)),
+    m.ConfigSnapshot: st.builds(m.ConfigSnapshot, config=st.dictionaries(name, st.integers(-2**63, 2**63 - 1) | name, max_size=4)),
     m.Calibration: st.builds(m.Calibration, version=name, path=name, sections=st.dictionaries(name, finite, max_size=3)),
 }
 
@@ -154,3 +154,8 @@ def test_export_writes_a_json_schema_per_message(tmp_path) -> None:
     assert "people" in people["properties"]
     rgbd = json.loads((tmp_path / "RGBDFrame.v1.json").read_text())
     assert rgbd["properties"]["depth"]["required"] == ["dtype", "shape", "data"]
+
+
+def test_what_msgpack_cannot_carry_is_a_schema_error() -> None:
+    with pytest.raises(SchemaError, match="cannot encode"):
+        encode(m.ConfigSnapshot(config={"big": 2**70}), Header())
