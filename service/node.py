@@ -16,7 +16,7 @@ from types import TracebackType
 
 import zenoh
 
-from schemas import Header, Health
+from schemas import Health
 from service import keys
 from service.bus import Bus, client_config
 from service.config import FusewatchConfig
@@ -126,7 +126,3 @@ class Node:
                 self._health_pub.put(self.health(), time.time_ns())
             except Exception:
                 logger.exception("could not publish health")
-
-
-def header_for(node: Node, stamp_ns: int) -> Header:
-    return Header(robot=node.cfg.robot, source=node.name, stamp_ns=stamp_ns)

@@ -158,6 +158,8 @@ class Supervisor:
         info: dict[str, float | int | str] = {"processes": len(self.children), "running": up}
         for p in self.children:
             info[f"restarts.{p.name}"] = len(p.restarts)
+            if p.last_exit is not None:
+                info[f"last_exit.{p.name}"] = p.last_exit
             if p.proc is not None and p.proc.pid is not None:
                 info[f"pid.{p.name}"] = p.proc.pid
         degraded = sorted(p.name for p in self.children if p.proc is None or not p.proc.is_alive())
@@ -183,13 +185,15 @@ class Supervisor:
             logger.info("robot %s: %d processes; zenoh listening on %s", self.cfg.robot, len(self.children),
                         ", ".join(self.cfg.zenoh.listen))
             last_beat = 0.0
+            # systemd wants a ping within WatchdogSec: once a second, or faster if it is short
+            beat_s = min(1.0, self.notifier.watchdog_interval_s or 1.0)
             while not self.stop.is_set():
                 for ev in bus.events(timeout=0.1):
                     self._on_health(ev.header, ev.body)
                 now = time.monotonic()
                 for p in self.children:
                     self._check(p, now)
-                if now - last_beat >= 1.0:
+                if now - last_beat >= beat_s:
                     last_beat = now
                     h = self.own_health()
                     health_pub.put(h, time.time_ns())

@@ -86,12 +86,17 @@ class DashState:
             out["seq"] = r.seq
         return out
 
+    def _pick(self, robot: str | None) -> RobotState | None:
+        """The asked-for robot, else the first one known (call with the lock held)."""
+        if robot in self.robots:
+            return self.robots[robot]
+        return self.robots[sorted(self.robots)[0]] if self.robots else None
+
     def fused_jpeg(self, robot: str | None) -> bytes | None:
         with self.lock:
-            name = robot if robot in self.robots else (sorted(self.robots)[0] if self.robots else None)
-            if name is None:
+            r = self._pick(robot)
+            if r is None:
                 return None
-            r = self.robots[name]
             raw, people = r.fused_raw, (r.people[1] if r.people else None)
         if raw is None:
             return None
@@ -103,8 +108,8 @@ class DashState:
 
     def rdmap_png(self, robot: str | None) -> bytes | None:
         with self.lock:
-            name = robot if robot in self.robots else (sorted(self.robots)[0] if self.robots else None)
-            raw = self.robots[name].rdmap_raw if name else None
+            r = self._pick(robot)
+            raw = r.rdmap_raw if r else None
         if raw is None:
             return None
         try:

@@ -8,9 +8,6 @@ from __future__ import annotations
 
 import numpy as np
 
-H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])  # we observe position only
-
-
 class GroundKalman:
     """Ground-plane tracking filter.
 

@@ -111,14 +111,6 @@ class Tracker:
             cost[np.ix_(ti, di)] = sub
         return cost
 
-    def _cost(self, t: Track, d: Measurement, iou: float) -> float:
-        if t.kf is not None and d.ground_xy is not None:
-            m2 = t.kf.mahalanobis(d.ground_xy, position_sigma(d.distance_m))
-            if m2 > GATE_CHI2:
-                return MAX_COST
-            return m2 + 2.0 * (1.0 - iou)
-        return 10.0 * (1.0 - iou) if iou > 0.3 else MAX_COST
-
     def _match(self, tracks: list[int], dets: list[Measurement]) -> tuple[list[tuple[int, int]], list[int], list[int]]:
         if not tracks or not dets:
             return [], tracks, list(range(len(dets)))

@@ -71,12 +71,6 @@ class Registrar:
             out = cv2.resize(out, self.size, interpolation=interpolation)
         return out
 
-    def warp_uniform(self, thermal_c: np.ndarray, distance_m: float) -> np.ndarray:
-        """The same warp with one distance for every pixel (no depth image): one warpAffine."""
-        m = self.model.affine(distance_m)
-        return cv2.warpAffine(thermal_c, m, self.size, flags=cv2.INTER_LINEAR,
-                              borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
-
 
 def depth_to_m(depth: np.ndarray, encoding: str, lut: np.ndarray | None = None) -> np.ndarray:
     """uint16 depth to float32 metres, NaN where there was no reading.
