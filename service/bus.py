@@ -216,8 +216,10 @@ class Bus:
                 out.append(("", reply.err.payload.to_string()))
         return out
 
-    def queryable(self, suffix: str, answer: Callable[[str], tuple[Message, Header] | None]) -> Any:
-        """Serve ``suffix``; ``answer(parameters)`` returns the message to reply, or None for nothing.
+    def queryable(self, suffix: str,
+                  answer: Callable[[str], tuple[Message, Header] | list[tuple[Message, Header]] | None]) -> Any:
+        """Serve ``suffix``; ``answer(parameters)`` returns the (message, header) to reply, a list of
+        them (one reply each), or None for nothing. A ValueError it raises is the asker's error.
 
         The answer runs in Zenoh's thread, so it must only read state the process already holds.
         """
@@ -226,9 +228,10 @@ class Bus:
         def on_query(query: zenoh.Query) -> None:
             try:
                 result = answer(str(query.parameters))
-                if result is not None:
-                    body, header = result
+                for body, header in ([result] if isinstance(result, tuple) else result or []):
                     query.reply(full, encode(body, header))
+            except ValueError as exc:
+                query.reply_err(f"bad query {query.parameters!s}: {exc}")
             except Exception as exc:  # a bad query must never take the process down
                 logger.exception("query on %s failed", full)
                 query.reply_err(f"{type(exc).__name__}: {exc}")

@@ -35,6 +35,20 @@ def test_people_match_the_truth_of_the_same_frame(tmp_path, endpoint, spawn) -> 
         z.declare_subscriber("fusewatch/e2e/sim/truth", on_truth)
         wait_for(lambda: sum(1 for k, (_, p) in list(people.items()) if p.people and k in truths) >= 60, 90,
                  what="60 frames of people with their truth")
+        from service.bus import Bus
+
+        bus = Bus(z, "e2e", "test")
+        hist = bus.get("fusewatch/e2e/q/people/history?since=-3s;limit=5", timeout=3)
+        assert 1 <= len(hist) <= 5 and all(env.schema == "People/1" for _, env in hist)
+        assert [env.header.stamp_ns for _, env in hist] == sorted(env.header.stamp_ns for _, env in hist)
+        procs = {env.body.process for _, env in bus.get("fusewatch/e2e/q/health", timeout=3)}
+        assert {"supervisor", "rgbd0", "fusion", "detect"} <= procs
+        (_, cal), = bus.get("fusewatch/e2e/q/calibration", timeout=3)
+        assert cal.body.version == "sim-truth" and "magnification" in cal.body.sections["thermal"]
+        (_, conf), = bus.get("fusewatch/e2e/q/config", timeout=3)
+        assert conf.body.config["robot"] == "e2e"
+        (_, bad), = bus.get("fusewatch/e2e/q/people/history?limit=0", timeout=3)
+        assert isinstance(bad, str) and "limit must be positive" in bad
     with lock:
         frames = [(people[k], truths[k]) for k in people if k in truths]
     header = frames[-1][0][0]

@@ -43,21 +43,11 @@ def run(node: Node) -> None:
         item = history.latest()
         return (item[1], item[0]) if item else (People(people=[]), Header(robot=node.cfg.robot, source=node.name, stamp_ns=time.time_ns()))
 
+    def window(params: str) -> list[tuple[People, Header]]:
+        return [(people, header) for header, people in history.window(*parse_window(params))]
+
     node.bus.queryable(keys.Q_PEOPLE, latest)
-    hist_key = node.bus.key(keys.Q_PEOPLE_HISTORY)
-
-    def on_history(query) -> None:
-        from schemas import encode
-
-        try:
-            since, until, limit = parse_window(str(query.parameters))
-        except ValueError as exc:
-            query.reply_err(f"bad window {query.parameters!s}: {exc}")
-            return
-        for header, people in history.window(since, until, limit):
-            query.reply(hist_key, encode(people, header))
-
-    node.bus.session.declare_queryable(hist_key, on_history)
+    node.bus.queryable(keys.Q_PEOPLE_HISTORY, window)
 
     while not node.stop.is_set():
         for ev in node.bus.events(timeout=0.5):

@@ -62,6 +62,8 @@ def cmd_query(args: argparse.Namespace) -> int:
                 print("\n".join(render_people(env)))
             else:
                 print(json.dumps(to_jsonable(env.body.model_dump()), indent=2, default=str))
+    if "" in answered:  # an error reply does not say which robot sent it
+        expected.clear()
     for robot in sorted(expected - answered):
         line = f"no answer from robot {robot!r} within {args.timeout:.1f} s"
         print(json.dumps({"robot": robot, "error": line}) if args.json else f"== {robot}: {line}")
