@@ -100,7 +100,7 @@ def measure(box: np.ndarray, score: float, sources: list[str], depth_m: np.ndarr
             if torso.sum() >= 10:
                 # the trunk only: swinging arms beside it would make the position sway with the gait
                 xs = np.broadcast_to(xo, torso.shape)[torso]
-                centre = float(np.median(xs))
+                centre = sample_median(xs)
                 trunk = torso & (np.abs(np.broadcast_to(xo, torso.shape) - centre) < TRUNK_HALF_WIDTH_M)
                 use = trunk if trunk.sum() >= 10 else torso
             else:

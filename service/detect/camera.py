@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -19,7 +20,11 @@ class CameraPose:
     yaw_rad: float = 0.0
 
     def rotation(self) -> np.ndarray:
-        """R such that base = R @ optical + t."""
+        """R such that base = R @ optical + t (built once: the pose does not change)."""
+        return self._rotation
+
+    @cached_property
+    def _rotation(self) -> np.ndarray:
         # optical (x right, y down, z fwd) -> level camera frame in base axes (x fwd, y left, z up)
         o2b = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
         cp, sp = math.cos(self.pitch_rad), math.sin(self.pitch_rad)
@@ -28,12 +33,16 @@ class CameraPose:
         yaw = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
         return yaw @ pitch @ o2b
 
+    @cached_property
+    def _origin(self) -> np.ndarray:
+        return np.array([self.x_m, self.y_m, self.height_m])
+
     def to_base(self, p_opt: np.ndarray) -> np.ndarray:
-        return np.asarray(p_opt, float) @ self.rotation().T + np.array([self.x_m, self.y_m, self.height_m])
+        return np.asarray(p_opt, float) @ self._rotation.T + self._origin
 
     def height_of(self, y_opt: np.ndarray, z_opt: np.ndarray) -> np.ndarray:
         """Base-frame height of optical points, without building them: h - (sin p z + cos p y)."""
         return self.height_m - (math.sin(self.pitch_rad) * z_opt + math.cos(self.pitch_rad) * y_opt)
 
     def to_optical(self, p_base: np.ndarray) -> np.ndarray:
-        return (np.asarray(p_base, float) - np.array([self.x_m, self.y_m, self.height_m])) @ self.rotation()
+        return (np.asarray(p_base, float) - self._origin) @ self._rotation
