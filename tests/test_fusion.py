@@ -126,7 +126,8 @@ def test_pairing_takes_the_nearest_thermal_and_says_why() -> None:
 
 def test_all_unified_forms() -> None:
     forms = all_forms()
-    assert len(forms) == 20 and str(parse_form("gray:0.3")) == "gray:0.3"
+    assert len(forms) == 26 and len({str(f) for f in forms}) == 26  # the paper's 26 forms
+    assert str(parse_form("gray:0.3")) == "gray:0.3" and str(parse_form("rgbdt:gray")) == "rgbdt:gray"
     color = np.full((48, 64, 3), 100, np.uint8)
     thermal = np.full((48, 64), 40.0, np.float32)
     thermal[:4] = np.nan

@@ -62,14 +62,19 @@ def unify_u8(form: Form, color: np.ndarray, thermal: np.ndarray) -> np.ndarray:
         return cv2.addWeighted(cv2.cvtColor(color, cv2.COLOR_BGR2GRAY), 1 - form.weight, thermal, form.weight, 0)
     if form.kind == "color":
         return cv2.addWeighted(color, 1 - form.weight, cv2.cvtColor(thermal, cv2.COLOR_GRAY2BGR), form.weight, 0)
-    if form.kind == "rgbt":
-        out = color.copy()
-        out[:, :, 2] = thermal
-        return out
-    if form.kind == "rgbdt":
-        g = cv2.cvtColor(color, cv2.COLOR_BGR2GRAY)
-        return cv2.merge([g, np.zeros_like(g), thermal])
-    raise ValueError(f"form {form} has no image")
+    if form.kind == "rgb":
+        return color
+    if form.kind == "thermal":
+        return thermal if form.grayscale else cv2.applyColorMap(thermal, cv2.COLORMAP_INFERNO)
+    if form.kind in ("rgbt", "rgbdt"):
+        if form.kind == "rgbt":
+            out = color.copy()
+            out[:, :, 2] = thermal
+        else:  # the datasets carry no depth: that channel stays empty
+            g = cv2.cvtColor(color, cv2.COLOR_BGR2GRAY)
+            out = cv2.merge([g, np.zeros_like(g), thermal])
+        return cv2.cvtColor(out, cv2.COLOR_BGR2GRAY) if form.grayscale else out
+    raise ValueError(f"form {form} has no image here (datasets have no depth)")
 
 
 def detect_tiled(detector, image: np.ndarray, tiles: int = 2, overlap: float = 0.2) -> Detections:

@@ -6,7 +6,13 @@ Forms
 ``color:W`` (1 - W) * RGB + W * thermal on every channel, uint8 [H, W, 3]
 ``rgbt``    B, G, thermal stacked, uint8 [H, W, 3] (R replaced by thermal)
 ``rgbdt``   gray(RGB), depth, thermal stacked, uint8 [H, W, 3]
+``rgbt:gray``, ``rgbdt:gray``   the grayscale of those stacks, uint8 [H, W]
+``rgb``, ``depth``, ``thermal``  the raw sensor images (depth and thermal as 8-bit, thermal colour-mapped)
+``thermal:gray``                 thermal as 8-bit grayscale
 ``none``    no unified image
+
+With weights 0.1 to 0.9 these are the paper's 26 forms (section IV-A): 11 colour and 11 grayscale
+unifications, the three raw sensor images, and the grayscale thermal image.
 
 Thermal enters as 8-bit over a fixed °C window (``T_MIN_C`` .. ``T_MAX_C``), NaN as 0, so a
 unified image means the same thing from frame to frame (no per-frame stretch).
@@ -26,11 +32,14 @@ DEPTH_MAX_M = 8.0
 
 @dataclass(frozen=True)
 class Form:
-    kind: str  # gray | color | rgbt | rgbdt | none
+    kind: str  # gray | color | rgbt | rgbdt | rgb | depth | thermal | none
     weight: float = 0.0
+    grayscale: bool = False  # the grayscale variant of a stack or of the thermal image
 
     def __str__(self) -> str:
-        return f"{self.kind}:{self.weight:g}" if self.kind in ("gray", "color") else self.kind
+        if self.kind in ("gray", "color"):
+            return f"{self.kind}:{self.weight:g}"
+        return f"{self.kind}:gray" if self.grayscale else self.kind
 
 
 def parse_form(text: str) -> Form:
@@ -44,15 +53,20 @@ def parse_form(text: str) -> Form:
         if not 0.1 <= w <= 0.9:
             raise ValueError(f"unified form {text!r}: weight must be 0.1 to 0.9")
         return Form(kind, w)
-    if kind in ("rgbt", "rgbdt", "none") and not weight:
+    if kind in ("rgbt", "rgbdt", "thermal") and weight == "gray":
+        return Form(kind, grayscale=True)
+    if kind in ("rgbt", "rgbdt", "rgb", "depth", "thermal", "none") and not weight:
         return Form(kind)
-    raise ValueError(f"unknown unified form {text!r}; use gray:W, color:W (W 0.1-0.9), rgbt, rgbdt or none")
+    raise ValueError(f"unknown unified form {text!r}; use gray:W, color:W (W 0.1-0.9), rgbt, rgbdt, "
+                     "rgbt:gray, rgbdt:gray, rgb, depth, thermal, thermal:gray or none")
 
 
 def all_forms() -> list[Form]:
     """The paper's weighted forms in gray and colour at 0.1 .. 0.9, and the two channel stacks."""
     weights = [round(0.1 * i, 1) for i in range(1, 10)]
-    return [Form("gray", w) for w in weights] + [Form("color", w) for w in weights] + [Form("rgbt"), Form("rgbdt")]
+    return ([Form("color", w) for w in weights] + [Form("rgbdt"), Form("rgbt")]
+            + [Form("gray", w) for w in weights] + [Form("rgbdt", grayscale=True), Form("rgbt", grayscale=True)]
+            + [Form("rgb"), Form("depth"), Form("thermal"), Form("thermal", grayscale=True)])
 
 
 def thermal_u8(thermal_c: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray:
@@ -75,13 +89,19 @@ def unify(form: Form, color: np.ndarray, thermal_c: np.ndarray | None, depth_m: 
     if form.kind == "color":
         t3 = cv2.cvtColor(t8, cv2.COLOR_GRAY2BGR)
         return cv2.addWeighted(color, 1.0 - form.weight, t3, form.weight, 0.0)
-    if form.kind == "rgbt":
-        out = color.copy()
-        out[:, :, 2] = t8
-        return out
-    gray = cv2.cvtColor(color, cv2.COLOR_BGR2GRAY)
+    if form.kind == "rgb":
+        return color
+    if form.kind == "thermal":
+        return t8 if form.grayscale else cv2.applyColorMap(t8, cv2.COLORMAP_INFERNO)
     if depth_m is None:
         d8 = np.zeros((h, w), np.uint8)
     else:
         d8 = cv2.convertScaleAbs(np.nan_to_num(depth_m, nan=0.0), alpha=255.0 / DEPTH_MAX_M)
-    return cv2.merge([gray, d8, t8])
+    if form.kind == "depth":
+        return d8
+    if form.kind == "rgbt":
+        out = color.copy()
+        out[:, :, 2] = t8
+    else:
+        out = cv2.merge([cv2.cvtColor(color, cv2.COLOR_BGR2GRAY), d8, t8])
+    return cv2.cvtColor(out, cv2.COLOR_BGR2GRAY) if form.grayscale else out

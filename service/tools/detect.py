@@ -61,7 +61,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
         raise FusewatchError(f"{args.dataset}: no Annotations/*.xml with visible/ or infrared/ images")
     det = _detector(args.model, LOW_SCORE)
     paired = [s for s in data if s.visible is not None and s.infrared is not None]
-    modes = args.inputs or (["rgb", "thermal", "late"] + [f"fused:{f}" for f in all_forms() if f.kind in ("gray", "color", "rgbt")])
+    modes = args.inputs or (["rgb", "thermal", "late"] + [f"fused:{f}" for f in all_forms()
+                                                          if f.kind not in ("depth", "rgb") and str(f) != "thermal:gray"])
     rows = []
     for mode in modes:
         use = [s for s in (data if mode == "thermal" else paired) if (mode != "thermal" or s.infrared is not None)]
