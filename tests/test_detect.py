@@ -56,7 +56,7 @@ def test_speed_and_heading_follow_the_walkers(default_scene) -> None:
 def test_ids_stay_stable_when_people_cross(default_scene) -> None:
     s = default_scene.summary()
     assert s["track_seconds"] > 30
-    assert s["id_switches_per_100_track_s"] <= 10, s  # the issue asks 1 (see the note)
+    assert s["id_switches_per_100_track_s"] <= 5, s  # the issue asks 1 (see the note)
 
 
 def test_dark_scene_is_seen_through_thermal() -> None:

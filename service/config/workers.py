@@ -76,7 +76,7 @@ class DetectWorker(ConfigModel):
     nms_iou: float = Field(0.45, gt=0, le=1)
     threads: int = Field(1, ge=1, le=16)
     min_hits: int = Field(3, ge=1, le=30, description="track births after this many hits")
-    track_timeout_s: float = Field(2.0, gt=0, le=30)
+    track_timeout_s: float = Field(4.0, gt=0, le=30, description="a track lives this long without detections (people hidden behind others come back)")
     jerk_sigma: float | None = Field(12.0, gt=0, le=100, description="tracker: constant-acceleration model with this white jerk (m/s³); none = constant velocity")
     history_s: float = Field(120.0, gt=0, le=3600, description="q/people/history buffer length")
     stale_after_s: float = Field(1.0, gt=0, le=30, description="a source older than this is degraded")

@@ -111,11 +111,15 @@ class DetectionPipeline:
             h = sorted(self._temps[t.id])
             temp = float(h[len(h) // 2])  # a short median: one frame's glint does not move it
         speed = float(np.hypot(*vel)) if vel is not None else None
+        position = m.position_m
+        if position is not None and t.kf is not None and t.time_since_update_s > 0:
+            # missed this frame: where the filter says the person is now, not where they were
+            position = np.array([t.kf.position[0], t.kf.position[1], position[2]])
         degraded = sorted(set(stale) | set(m.degraded))
         return Person(
             id=t.id, stamp_ns=stamp_ns, bbox=tuple(float(v) for v in t.box), confidence=float(min(max(m.score, 0.0), 1.0)),
             sources=sorted(set(m.sources)), distance_m=m.distance_m,
-            position_m=tuple(float(v) for v in m.position_m) if m.position_m is not None else None,
+            position_m=tuple(float(v) for v in position) if position is not None else None,
             temperature_c=temp, temperature_pixels=m.temperature_pixels,
             velocity_mps=(float(vel[0]), float(vel[1])) if vel is not None else None, speed_mps=speed,
             heading_rad=float(math.atan2(vel[1], vel[0])) if vel is not None else None,
