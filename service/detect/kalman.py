@@ -6,7 +6,32 @@ linear-algebra calls (each costs more than the arithmetic here).
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
+
+@lru_cache(maxsize=64)
+def _transition(n: int, dt: float, accel_sigma: float, jerk_sigma: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """F and Q for one time step (cached: frames come at a steady rate, so dt repeats)."""
+    f = np.eye(n)
+    f[0, 2] = f[1, 3] = dt
+    q = np.zeros((n, n))
+    if n == 4:
+        scale = accel_sigma**2  # F: constant velocity; Q: white acceleration
+        blocks = {(0, 0): dt**4 / 4, (0, 1): dt**3 / 2, (1, 1): dt**2}
+    else:
+        f[0, 4] = f[1, 5] = dt * dt / 2  # F: constant acceleration; Q: white jerk
+        f[2, 4] = f[3, 5] = dt
+        scale = jerk_sigma**2  # type: ignore[operator]
+        blocks = {(0, 0): dt**6 / 36, (0, 1): dt**5 / 12, (0, 2): dt**4 / 6,
+                  (1, 1): dt**4 / 4, (1, 2): dt**3 / 2, (2, 2): dt**2}
+    for (i, j), v in blocks.items():
+        for axis in (0, 1):
+            q[2 * i + axis, 2 * j + axis] = q[2 * j + axis, 2 * i + axis] = scale * v
+    f.setflags(write=False)
+    q.setflags(write=False)
+    return f, q
+
 
 class GroundKalman:
     """Ground-plane tracking filter.
@@ -31,23 +56,7 @@ class GroundKalman:
     def predict(self, dt: float) -> None:
         if dt <= 0:
             return
-        n = self.x.shape[0]
-        f = np.eye(n)
-        f[0, 2] = f[1, 3] = dt
-        q = np.zeros((n, n))
-        if n == 4:
-            a2 = self.accel_sigma**2  # F: constant velocity; Q: white acceleration
-            blocks = {(0, 0): dt**4 / 4, (0, 1): dt**3 / 2, (1, 1): dt**2}
-            scale = a2
-        else:
-            f[0, 4] = f[1, 5] = dt * dt / 2  # F: constant acceleration; Q: white jerk
-            f[2, 4] = f[3, 5] = dt
-            scale = self.jerk_sigma**2  # type: ignore[operator]
-            blocks = {(0, 0): dt**6 / 36, (0, 1): dt**5 / 12, (0, 2): dt**4 / 6,
-                      (1, 1): dt**4 / 4, (1, 2): dt**3 / 2, (2, 2): dt**2}
-        for (i, j), v in blocks.items():
-            for axis in (0, 1):
-                q[2 * i + axis, 2 * j + axis] = q[2 * j + axis, 2 * i + axis] = scale * v
+        f, q = _transition(self.x.shape[0], round(dt, 4), self.accel_sigma, self.jerk_sigma)
         self.x = f @ self.x
         self.P = f @ self.P @ f.T + q
 
