@@ -21,6 +21,7 @@ from typing import Any, Generic, TypeVar
 import zenoh
 
 from schemas import Envelope, Header, Message, SchemaError, decode, encode
+from service import keys
 from service.config import FusewatchConfig
 
 logger = logging.getLogger(__name__)
@@ -164,7 +165,7 @@ class Bus:
         self._arrivals = itertools.count()
 
     def key(self, suffix: str) -> str:
-        return f"fusewatch/{self.robot}/{suffix}"
+        return keys.key(self.robot, suffix)
 
     def publisher(self, suffix: str, schema: type[M]) -> Publisher[M]:
         return Publisher(self, suffix, schema)

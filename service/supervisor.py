@@ -22,11 +22,12 @@ from pathlib import Path
 
 import zenoh
 
-from schemas import Header, Health
+from schemas import ConfigSnapshot, Header, Health
 from service import keys
 from service.bus import Bus, supervisor_config
 from service.config import FusewatchConfig
 from service.node import setup_process
+from service.queries import serve_config_and_health
 from service.sdnotify import Notifier
 
 logger = logging.getLogger(__name__)
@@ -163,8 +164,8 @@ class Supervisor:
             if p.proc is not None and p.proc.pid is not None:
                 info[f"pid.{p.name}"] = p.proc.pid
         degraded = sorted(p.name for p in self.children if p.proc is None or not p.proc.is_alive())
-        return Health(process="supervisor", pid=os.getpid(), uptime_s=time.monotonic() - self.started, status="degraded" if degraded else "ok",
-                      degraded=[f"{n}-down" for n in degraded], info=info)
+        return Health(process="supervisor", pid=os.getpid(), uptime_s=time.monotonic() - self.started,
+                      status="degraded" if degraded else "ok", degraded=[f"{n}-down" for n in degraded], info=info)
 
     def run(self) -> int:
         zenoh.init_log_from_env_or("error")
@@ -173,9 +174,6 @@ class Supervisor:
             health_pub = bus.publisher(keys.health("supervisor"), Health)
             bus.subscribe(keys.health("*"), Health, depth=64)
             config_doc = json.loads(self.cfg.model_dump_json())
-            from schemas import ConfigSnapshot
-            from service.queries import serve_config_and_health
-
             serve_config_and_health(bus, ConfigSnapshot(config=config_doc), self._health_snapshot)
             # Other robots and tools learn who is up from this token; it vanishes when we do.
             alive = session.liveliness().declare_token(keys.key(self.cfg.robot, "alive"))
