@@ -11,7 +11,6 @@
 from __future__ import annotations
 
 import json
-import math
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -124,6 +123,4 @@ def replay_dataset(node: Node, root: Path, rate: float, fast: bool, loop: bool) 
             pub.put(msg, time.time_ns(), frame_id=frame_id)  # type: ignore[attr-defined]
             sent += 1
         if not loop:
-            return sent
-        if math.isinf(period):
             return sent
