@@ -5,12 +5,15 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import cv2
 import numpy as np
 
-from schemas import FusedFrame, Health, People, RadarTargets, RangeDopplerMap, SchemaError, decode
+from schemas import FusedFrame, Health, Message, People, RadarTargets, RangeDopplerMap, SchemaError, decode
 from service import keys
+
+M = TypeVar("M", bound=Message)
 
 
 @dataclass
@@ -98,28 +101,30 @@ class DashState:
             if r is None:
                 return None
             raw, people = r.fused_raw, (r.people[1] if r.people else None)
-        if raw is None:
-            return None
-        try:
-            f = decode(raw, FusedFrame).body
-        except SchemaError:
-            return None
-        return render_fused(f, people)
+        f = _decoded(raw, FusedFrame)
+        return render_fused(f, people) if f is not None else None
 
     def rdmap_png(self, robot: str | None) -> bytes | None:
         with self.lock:
             r = self._pick(robot)
             raw = r.rdmap_raw if r else None
-        if raw is None:
-            return None
-        try:
-            m = decode(raw, RangeDopplerMap).body
-        except SchemaError:
+        m = _decoded(raw, RangeDopplerMap)
+        if m is None:
             return None
         img = cv2.applyColorMap(np.clip(m.power_db * 6, 0, 255).astype(np.uint8), cv2.COLORMAP_VIRIDIS)
         img = cv2.resize(img.transpose(1, 0, 2)[::-1], (240, 320), interpolation=cv2.INTER_NEAREST)  # range up
         ok, buf = cv2.imencode(".png", img)
         return buf.tobytes() if ok else None
+
+
+def _decoded(raw: bytes | None, cls: type[M]) -> M | None:
+    """The stored payload as a message, or None when there is none or it does not decode."""
+    if raw is None:
+        return None
+    try:
+        return decode(raw, cls).body
+    except SchemaError:
+        return None
 
 
 def render_fused(f: FusedFrame, people: People | None) -> bytes | None:
