@@ -10,6 +10,10 @@ from functools import lru_cache
 
 import numpy as np
 
+ACCEL_TAU_S = 1.0  # people keep speeding up or slowing down for about a second, not for ever
+MAX_SPEED_MPS = 3.0  # faster than a person runs indoors: a filter that says so has lost its person
+
+
 @lru_cache(maxsize=64)
 def _transition(n: int, dt: float, accel_sigma: float, jerk_sigma: float | None) -> tuple[np.ndarray, np.ndarray]:
     """F and Q for one time step (cached: frames come at a steady rate, so dt repeats)."""
@@ -22,6 +26,8 @@ def _transition(n: int, dt: float, accel_sigma: float, jerk_sigma: float | None)
     else:
         f[0, 4] = f[1, 5] = dt * dt / 2  # F: constant acceleration; Q: white jerk
         f[2, 4] = f[3, 5] = dt
+        # acceleration fades (Singer): a person hidden for seconds is not still accelerating
+        f[4, 4] = f[5, 5] = float(np.exp(-dt / ACCEL_TAU_S))
         scale = jerk_sigma**2  # type: ignore[operator]
         blocks = {(0, 0): dt**6 / 36, (0, 1): dt**5 / 12, (0, 2): dt**4 / 6,
                   (1, 1): dt**4 / 4, (1, 2): dt**3 / 2, (2, 2): dt**2}
@@ -59,6 +65,9 @@ class GroundKalman:
         f, q = _transition(self.x.shape[0], round(dt, 4), self.accel_sigma, self.jerk_sigma)
         self.x = f @ self.x
         self.P = f @ self.P @ f.T + q
+        speed = float(np.hypot(self.x[2], self.x[3]))
+        if speed > MAX_SPEED_MPS:  # coasting on a bad velocity: keep its direction, not its size
+            self.x[2:4] *= MAX_SPEED_MPS / speed
 
     def _innovation(self, pos_sigma: float) -> tuple[float, float, float, float]:
         """S = H P H^T + R as (a, b, c, det) for [[a, b], [b, c]]."""

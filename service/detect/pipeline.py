@@ -23,6 +23,7 @@ from service.detect.thermal_detector import ThermalDetector
 from service.detect.tracker import Track, Tracker
 
 PUBLISH_COAST_S = 0.2  # a track missed for less than this is still published
+HIDDEN_BEHIND_M = 0.5  # ... unless someone seen this frame stands this close: it is hidden behind them
 
 
 @dataclass
@@ -89,7 +90,7 @@ class DetectionPipeline:
                 ms[pi].radar_velocity_mps = radar.targets[ti].radial_velocity_mps
         t2 = time.perf_counter()
         tracks = self.tracker.update(ms, stamp_ns)
-        people = [self._person(t, stamp_ns, stale or []) for t in tracks if t.time_since_update_s <= PUBLISH_COAST_S]
+        people = [self._person(t, stamp_ns, stale or []) for t in _published(tracks)]
         live = {t.id for t in self.tracker.tracks}
         for tid in list(self._temps):
             if tid not in live:
@@ -117,7 +118,7 @@ class DetectionPipeline:
             position = np.array([t.kf.position[0], t.kf.position[1], position[2]])
         degraded = sorted(set(stale) | set(m.degraded))
         return Person(
-            id=t.id, stamp_ns=stamp_ns, bbox=tuple(float(v) for v in t.box), confidence=float(min(max(m.score, 0.0), 1.0)),
+            id=t.id, stamp_ns=stamp_ns, bbox=tuple(float(v) for v in _box_now(t)), confidence=float(min(max(m.score, 0.0), 1.0)),
             sources=sorted(set(m.sources)), distance_m=m.distance_m,
             position_m=tuple(float(v) for v in position) if position is not None else None,
             temperature_c=temp, temperature_pixels=m.temperature_pixels,
@@ -127,3 +128,29 @@ class DetectionPipeline:
             radial_velocity_mps=m.radar_velocity_mps,
             age_s=max(0.0, (stamp_ns - t.first_ns) / 1e9), degraded=degraded,
         )
+
+
+def _published(tracks: list[Track]) -> list[Track]:
+    """Tracks seen this frame, and those missed for a moment (a detector blinks) unless they are
+    hidden behind someone seen this frame: publishing both there would put two people where the
+    sensors see one."""
+    seen = [t for t in tracks if t.time_since_update_s == 0.0]
+    seen_xy = np.array([t.kf.position for t in seen if t.kf is not None]).reshape(-1, 2)
+    out = []
+    for t in tracks:
+        if t.time_since_update_s == 0.0:
+            out.append(t)
+        elif t.time_since_update_s <= PUBLISH_COAST_S:
+            if t.kf is not None and seen_xy.size and np.hypot(*(seen_xy - t.kf.position).T).min() < HIDDEN_BEHIND_M:
+                continue
+            out.append(t)
+    return out
+
+
+def _box_now(t: Track) -> np.ndarray:
+    """The track's box, moved on by its image-plane motion while it is missed."""
+    if t.time_since_update_s <= 0:
+        return t.box
+    box = t.box.copy()
+    box[:2] += t.image_velocity * t.time_since_update_s
+    return box

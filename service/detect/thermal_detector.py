@@ -30,8 +30,36 @@ class ThermalDetectorConfig:
     single_width_m: float = 0.8  # wider than this, a region may be two people side by side
 
 
+SPLIT_MIN_HEIGHT_M = 0.8  # a piece cut off by depth is a person of its own when at least this tall
+BODY_DEPTH_SPREAD_M = 0.5  # ... and when most of it is at one depth (a body, not the floor behind)
+
+
 def _finite_median(v: np.ndarray) -> float:
     return sample_median(v)
+
+
+def _solid_part(pix: np.ndarray, width: int, min_pixels: int) -> np.ndarray | None:
+    """The largest blob of a region once thin rims and strands are opened away (flat indices)."""
+    ys, xs = np.divmod(pix, width)
+    y0, x0 = ys.min(), xs.min()
+    mask = np.zeros((ys.max() - y0 + 1, xs.max() - x0 + 1), np.uint8)
+    mask[ys - y0, xs - x0] = 1
+    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    if n < 2:
+        return None
+    best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    if stats[best, cv2.CC_STAT_AREA] < min_pixels:
+        return None
+    by, bx = np.nonzero(lab == best)
+    return (by + y0) * width + (bx + x0)
+
+
+def _height_m(pix: np.ndarray, depth_m: np.ndarray, k: Intrinsics) -> float:
+    """Height in metres of a region (flat indices) at its median depth."""
+    rows = pix // depth_m.shape[1]
+    d = _finite_median(depth_m.ravel()[pix])
+    return float((rows.max() - rows.min() + 1) * d / k.fy) if np.isfinite(d) else 0.0
 
 
 class ThermalDetector:
@@ -81,7 +109,7 @@ class ThermalDetector:
             bx, by, bw, bh = stats[i, :4]
             sy, sx = np.nonzero(labels[by : by + bh, bx : bx + bw] == i)
             pix = (sy + by) * wid + (sx + bx)
-            parts = [q for p in self._split_by_depth(pix, depth_m, min_pixels)
+            parts = [q for p in self._split_by_depth(pix, depth_m, k, min_pixels)
                      for q in self._split_side_by_side(p, labels.shape[1], depth_m, k, min_pixels)]
             for part in parts:
                 ys, xs = np.divmod(part, labels.shape[1])
@@ -134,7 +162,8 @@ class ThermalDetector:
         left, right = pix[xs < x0 + cut], pix[xs >= x0 + cut]
         return [q for part in (left, right) for q in self._split_side_by_side(part, width, depth_m, k, min_pixels, depth_left - 1)]
 
-    def _split_by_depth(self, pix: np.ndarray, depth_m: np.ndarray | None, min_pixels: int) -> list[np.ndarray]:
+    def _split_by_depth(self, pix: np.ndarray, depth_m: np.ndarray | None, k: Intrinsics,
+                        min_pixels: int) -> list[np.ndarray]:
         """A warm region holding people at different depths is cut at the biggest depth gap."""
         if depth_m is None:
             return [pix]
@@ -152,10 +181,10 @@ class ThermalDetector:
         hist, edges = np.histogram(v, bins=bins)
         sparse = hist <= max(2, 0.01 * v.size)
         best, run, start = (0, 0), 0, 0
-        for k, empty in enumerate(sparse):
+        for b, empty in enumerate(sparse):
             if empty:
                 if run == 0:
-                    start = k
+                    start = b
                 run += 1
                 if run > best[0]:
                     best = (run, start)
@@ -165,8 +194,19 @@ class ThermalDetector:
         if width * 0.1 < self.cfg.depth_gap_m - 0.15:  # a valley of about 30 cm
             return [pix]
         cut = float(edges[first] + width * 0.05)
-        if min((v <= cut).sum(), (v > cut).sum()) < 0.2 * v.size:  # a swinging arm is not a person
-            return [pix]
         near = pix[ok & (d <= cut)]
         far = pix[ok & (d > cut)]
-        return [p for p in (near, far) if p.size]
+        if min(near.size, far.size) >= 0.2 * v.size:
+            return [near, far]
+        # One side is small: a swinging arm, the rim of the other person (warm pixels on the
+        # background where a walker was when the thermal frame was taken), or someone far behind,
+        # small in the image. Only the last is a solid blob, tall, and at one depth.
+        small, big = (near, far) if near.size < far.size else (far, near)
+        body = _solid_part(small, depth_m.shape[1], min_pixels)
+        if body is None or _height_m(body, depth_m, k) < SPLIT_MIN_HEIGHT_M:
+            return [pix]
+        bd = depth_m.ravel()[body]
+        p10, p90 = np.percentile(bd[np.isfinite(bd)], (10, 90))
+        if p90 - p10 > BODY_DEPTH_SPREAD_M:
+            return [pix]
+        return [big, body]

@@ -19,6 +19,8 @@ from service.detect.boxes import iou_matrix
 from service.detect.kalman import GroundKalman
 
 GATE_CHI2 = 13.8  # 99.9 % for 2 degrees of freedom
+WALK_GATE_MPS = 2.5  # a person cannot be further from where last seen than this speed allows
+WALK_GATE_MARGIN_M = 0.5
 MAX_COST = 1e6
 BIRTH_CLEARANCE_M = 0.6  # no track is born this close to a live one
 
@@ -44,6 +46,13 @@ class Track:
     @property
     def box_centre(self) -> np.ndarray:
         return self.box[:2] + self.box[2:] / 2
+
+
+def _last_xy(t: Track) -> np.ndarray:
+    """Where the track's person was last measured on the ground (the filter's position if never)."""
+    if t.last is not None and t.last.ground_xy is not None:
+        return t.last.ground_xy
+    return t.kf.position  # type: ignore[union-attr]
 
 
 class Tracker:
@@ -87,8 +96,11 @@ class Tracker:
         return [t for t in self.tracks if t.confirmed]
 
     def _costs(self, tracks: list[Track], dets: list[Measurement]) -> np.ndarray:
-        """[T, D] association costs, vectorised: Mahalanobis on the ground plus box disagreement
-        where both have positions, box overlap alone otherwise; MAX_COST outside the gates."""
+        """[T, D] association costs, vectorised: the negative log-likelihood on the ground
+        (Mahalanobis plus log det S, so a track that has been coasting, and so is uncertain,
+        does not take a detection from one that knows where its person is) plus box
+        disagreement where both have positions, box overlap alone otherwise; MAX_COST outside
+        the gates (chi-square, and walking distance from where the track's person was last seen)."""
         ious = iou_matrix(np.array([t.box for t in tracks]), np.array([d.box for d in dets]))
         cost = np.where(ious > 0.3, 10.0 * (1.0 - ious), MAX_COST)
         ti = [i for i, t in enumerate(tracks) if t.kf is not None]
@@ -107,7 +119,13 @@ class Tracker:
             with np.errstate(divide="ignore", invalid="ignore"):
                 m2 = (c * dx * dx - 2 * b * dx * dy + a * dy * dy) / det
             m2 = np.where(np.isfinite(m2) & (det > 0), m2, np.inf)
-            sub = np.where(m2 <= GATE_CHI2, m2 + 2.0 * (1.0 - ious[np.ix_(ti, di)]), MAX_COST)
+            seen = np.array([_last_xy(tracks[i]) for i in ti])
+            reach = WALK_GATE_MPS * np.array([tracks[i].time_since_update_s for i in ti]) + WALK_GATE_MARGIN_M
+            walk = np.hypot(z[None, :, 0] - seen[:, None, 0], z[None, :, 1] - seen[:, None, 1])
+            ok = (m2 <= GATE_CHI2) & (walk <= reach[:, None])
+            with np.errstate(divide="ignore", invalid="ignore"):
+                nll = m2 + np.log(np.maximum(det, 1e-12))
+            sub = np.where(ok, nll + 2.0 * (1.0 - ious[np.ix_(ti, di)]), MAX_COST)
             cost[np.ix_(ti, di)] = sub
         return cost
 

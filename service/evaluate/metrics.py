@@ -100,4 +100,20 @@ def score_frame(s: Score, people: People, truth: SimTruth, dt: float, min_d: flo
                 s.id_switches += 1
             s._last_id[g.id] = d.id
     s.fn += sum(1 for i, w in enumerate(want) if w and i not in matched_g)
-    s.fp += sum(1 for c in range(len(dets)) if c not in matched_d)
+    s.fp += sum(1 for c in range(len(dets)) if c not in matched_d and not _on_unscored(dets[c].bbox, gts, want))
+
+
+def _on_unscored(box, gts, want) -> bool:
+    """A detection mostly on a person who is not scored (partly hidden, out of range) is neither
+    right nor wrong: its box is of the visible part, which the truth box may not match."""
+    x, y, w, h = box
+    area = max(w * h, 1e-9)
+    for g, wanted in zip(gts, want):
+        if wanted:
+            continue
+        gx, gy, gw, gh = g.boxes["rgbd"]
+        ix = max(0.0, min(x + w, gx + gw) - max(x, gx))
+        iy = max(0.0, min(y + h, gy + gh) - max(y, gy))
+        if ix * iy / area >= 0.5:
+            return True
+    return False
