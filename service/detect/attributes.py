@@ -49,7 +49,8 @@ def _roi(box: np.ndarray, width: int, height: int, pad_x: float, pad_y: float) -
 
 
 def measure(box: np.ndarray, score: float, sources: list[str], depth_m: np.ndarray, thermal_c: np.ndarray | None,
-            k: Intrinsics, pose: CameraPose, region: np.ndarray | None = None, refine: bool = True) -> Measurement:
+            k: Intrinsics, pose: CameraPose, region: np.ndarray | None = None, refine: bool = True,
+            region_only: bool = False) -> Measurement:
     """Measure one detection.
 
     Parameters
@@ -61,56 +62,25 @@ def measure(box: np.ndarray, score: float, sources: list[str], depth_m: np.ndarr
         used for the person's depth and temperature.
     refine: replace the box by the extent of the person's own pixels in this frame (thermal
         detections may come from a thermal frame captured up to one thermal period earlier).
+    region_only: the region is exactly the person's pixels (a region already cut from someone
+        touching them): measure it alone, without looking for more of the person around it.
     """
-    hgt, wid = depth_m.shape
     m = Measurement(box=np.asarray(box, float), score=score, sources=list(sources))
-    d0 = _person_depth(m.box, depth_m, region)
-    if d0 is None:
+    if region_only and region is not None and region.size >= 10:
+        own = _region_pixels(m, region, depth_m, k, pose)
+    else:
+        own = _box_pixels(m, region, depth_m, k, pose, refine)
+    if own is None:
         m.degraded.append("depth")
     else:
-        # Let the box grow by what a walker covers in one thermal period (about 0.25 m).
-        pad = 0.25 * k.fx / d0 if refine else 0.0
-        x0, y0, x1, y1 = _roi(m.box, wid, hgt, pad, 0.05 * m.box[3] if refine else 0.0)
-        # Every other pixel is plenty to find a person's own pixels, and four times cheaper.
-        # A few thousand pixels measure a person as well as all of them: sample the box that finely.
-        st = max(1, int(np.ceil(np.sqrt((x1 - x0) * (y1 - y0) / 3000.0))))
-        d = depth_m[y0:y1:st, x0:x1:st]
-        vs = np.arange(y0, y1, st, dtype=np.float32)[:, None]
-        us = np.arange(x0, x1, st, dtype=np.float32)[None, :]
-        yo = (vs - np.float32(k.cy)) * (d / np.float32(k.fy))
-        xo = (us - np.float32(k.cx)) * (d / np.float32(k.fx))
-        base_z = pose.height_of(yo, d)
-        with np.errstate(invalid="ignore"):
-            own = (np.abs(d - d0) < DEPTH_TOLERANCE_M) & (base_z > 0.08)
-        if refine and own.any():
-            n, lab, stats, _ = cv2.connectedComponentsWithStats(own.astype(np.uint8), connectivity=8)
-            if n > 1:
-                # the component nearest the detection's centre is the person
-                cx, cy = (m.box[0] + m.box[2] / 2 - x0) / st, (m.box[1] + m.box[3] / 2 - y0) / st
-                areas = stats[1:, cv2.CC_STAT_AREA].astype(float)
-                centres = np.stack([stats[1:, 0] + stats[1:, 2] / 2, stats[1:, 1] + stats[1:, 3] / 2], axis=1)
-                dist = np.hypot(centres[:, 0] - cx, centres[:, 1] - cy) * st / max(m.box[3], 1.0)
-                best = 1 + int(np.argmax(areas / (1.0 + 4.0 * dist)))
-                own = lab == best
-                s = stats[best]
-                m.box = np.array([x0 + s[0] * st, y0 + s[1] * st, s[2] * st, s[3] * st], float)
-        m.pixels = int(own.sum()) * st * st
-        if m.pixels:
-            torso = own & (base_z >= TORSO_BAND_M[0]) & (base_z <= TORSO_BAND_M[1])
-            if torso.sum() >= 10:
-                # the trunk only: swinging arms beside it would make the position sway with the gait
-                xs = np.broadcast_to(xo, torso.shape)[torso]
-                centre = sample_median(xs)
-                trunk = torso & (np.abs(np.broadcast_to(xo, torso.shape) - centre) < TRUNK_HALF_WIDTH_M)
-                use = trunk if trunk.sum() >= 10 else torso
-            else:
-                use = own
-            p = np.array([sample_median(xo[use]), sample_median(yo[use]), sample_median(d[use])])
+        d, xo, yo, base_z, flat = own
+        m.pixels = int(flat.size) if region_only else m.pixels
+        if d.size:
+            p = _body_centre(d, xo, yo, base_z)
             m.distance_m = float(np.linalg.norm(p))
             m.position_m = pose.to_base(p[None])[0]
-        if thermal_c is not None and region is None and m.pixels:
-            ry, rx = np.nonzero(own)
-            region = (ry * st + y0) * wid + (rx * st + x0)
+        if region is None or region_only:
+            region = flat
     if thermal_c is not None and region is not None and region.size:
         t = thermal_c.ravel()[region]
         t = t[np.isfinite(t)]
@@ -122,6 +92,83 @@ def measure(box: np.ndarray, score: float, sources: list[str], depth_m: np.ndarr
     if thermal_c is None:
         m.degraded.append("thermal")
     return m
+
+
+Pixels = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # d, x, y (optical), height, flat index
+
+
+def _box_pixels(m: Measurement, region: np.ndarray | None, depth_m: np.ndarray, k: Intrinsics, pose: CameraPose,
+                refine: bool) -> Pixels | None:
+    """The person's own pixels in (and, with refine, around) the box: near the person's depth and
+    above the floor. Sets m.box (refined) and m.pixels."""
+    hgt, wid = depth_m.shape
+    d0 = _person_depth(m.box, depth_m, region)
+    if d0 is None:
+        return None
+    # Let the box grow by what a walker covers in one thermal period (about 0.25 m).
+    pad = 0.25 * k.fx / d0 if refine else 0.0
+    x0, y0, x1, y1 = _roi(m.box, wid, hgt, pad, 0.05 * m.box[3] if refine else 0.0)
+    # A few thousand pixels measure a person as well as all of them: sample the box that finely.
+    st = max(1, int(np.ceil(np.sqrt((x1 - x0) * (y1 - y0) / 3000.0))))
+    d = depth_m[y0:y1:st, x0:x1:st]
+    rows = (np.arange(y0, y1, st, dtype=np.float32) - np.float32(k.cy)) / np.float32(k.fy)
+    cols = (np.arange(x0, x1, st, dtype=np.float32) - np.float32(k.cx)) / np.float32(k.fx)
+    # height above the floor is h - d * slope(row): the floor test is one bound on d per row
+    slope = pose.height_slope(rows)
+    with np.errstate(invalid="ignore"):
+        own = (np.abs(d - np.float32(d0)) < DEPTH_TOLERANCE_M) & (d * slope[:, None] < pose.height_m - 0.08)
+    if refine and own.any():
+        n, lab, stats, _ = cv2.connectedComponentsWithStats(own.astype(np.uint8), connectivity=8)
+        if n > 1:
+            # the component nearest the detection's centre is the person
+            cx, cy = (m.box[0] + m.box[2] / 2 - x0) / st, (m.box[1] + m.box[3] / 2 - y0) / st
+            areas = stats[1:, cv2.CC_STAT_AREA].astype(float)
+            centres = np.stack([stats[1:, 0] + stats[1:, 2] / 2, stats[1:, 1] + stats[1:, 3] / 2], axis=1)
+            dist = np.hypot(centres[:, 0] - cx, centres[:, 1] - cy) * st / max(m.box[3], 1.0)
+            best = 1 + int(np.argmax(areas / (1.0 + 4.0 * dist)))
+            own = lab == best
+            s = stats[best]
+            m.box = np.array([x0 + s[0] * st, y0 + s[1] * st, s[2] * st, s[3] * st], float)
+    iy, ix = np.nonzero(own)
+    m.pixels = int(iy.size) * st * st
+    dd = d[iy, ix]
+    return dd, cols[ix] * dd, rows[iy] * dd, pose.height_m - dd * slope[iy], (iy * st + y0) * wid + (ix * st + x0)
+
+
+def _region_pixels(m: Measurement, region: np.ndarray, depth_m: np.ndarray, k: Intrinsics,
+                   pose: CameraPose) -> Pixels | None:
+    """The region's pixels with depth, above the floor; the box becomes the region's extent."""
+    wid = depth_m.shape[1]
+    r = region[:: max(1, region.size // 3000)]
+    d = depth_m.ravel()[r]
+    ok = np.isfinite(d)
+    if ok.sum() < 10:
+        return None
+    r, d = r[ok], d[ok]
+    v, u = np.divmod(r, wid)
+    rows = (v.astype(np.float32) - np.float32(k.cy)) / np.float32(k.fy)
+    base_z = pose.height_m - d * pose.height_slope(rows)
+    keep = base_z > 0.08
+    r, d, u, rows, base_z = r[keep], d[keep], u[keep], rows[keep], base_z[keep]
+    ys, xs = np.divmod(region, wid)
+    m.box = np.array([xs.min(), ys.min(), xs.max() - xs.min() + 1, ys.max() - ys.min() + 1], float)
+    cols = (u.astype(np.float32) - np.float32(k.cx)) / np.float32(k.fx)
+    return d, cols * d, rows * d, base_z, region
+
+
+def _body_centre(d: np.ndarray, xo: np.ndarray, yo: np.ndarray, base_z: np.ndarray) -> np.ndarray:
+    """The surface point through the body's axis (optical frame), from the person's own pixels."""
+    torso = (base_z >= TORSO_BAND_M[0]) & (base_z <= TORSO_BAND_M[1])
+    use = torso
+    if torso.sum() >= 10:
+        # the trunk only: swinging arms beside it would make the position sway with the gait
+        centre = sample_median(xo[torso])
+        trunk = torso & (np.abs(xo - centre) < TRUNK_HALF_WIDTH_M)
+        if trunk.sum() >= 10:
+            use = trunk
+    else:
+        use = np.ones(d.shape, bool)
+    return np.array([sample_median(xo[use]), sample_median(yo[use]), sample_median(d[use])])
 
 
 def _person_depth(box: np.ndarray, depth_m: np.ndarray, region: np.ndarray | None) -> float | None:
@@ -136,7 +183,7 @@ def _person_depth(box: np.ndarray, depth_m: np.ndarray, region: np.ndarray | Non
     y0, y1 = int(max(0, y + 0.15 * h)), int(min(hgt, y + 0.6 * h))
     if x1 <= x0 or y1 <= y0:
         return None
-    st = 2 if (x1 - x0) * (y1 - y0) > 2000 else 1
+    st = max(1, int(np.ceil(np.sqrt((x1 - x0) * (y1 - y0) / 1000.0))))  # a first guess: a thousand pixels do
     d = depth_m[y0:y1:st, x0:x1:st].ravel()
     d = d[np.isfinite(d)]
     if d.size < 10:

@@ -9,17 +9,15 @@ def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """IoU of every box in a [N, 4] against every box in b [M, 4] (xywh). Zero-area boxes give 0."""
     a = np.asarray(a, float).reshape(-1, 4)
     b = np.asarray(b, float).reshape(-1, 4)
-    ax1, ay1 = a[:, 0:1], a[:, 1:2]
-    ax2, ay2 = ax1 + np.maximum(a[:, 2:3], 0), ay1 + np.maximum(a[:, 3:4], 0)
-    bx1, by1 = b[:, 0], b[:, 1]
-    bx2, by2 = bx1 + np.maximum(b[:, 2], 0), by1 + np.maximum(b[:, 3], 0)
-    iw = np.clip(np.minimum(ax2, bx2) - np.maximum(ax1, bx1), 0, None)
-    ih = np.clip(np.minimum(ay2, by2) - np.maximum(ay1, by1), 0, None)
-    inter = iw * ih
-    union = (ax2 - ax1) * (ay2 - ay1) + (bx2 - bx1) * (by2 - by1) - inter
+    aw, ah = np.maximum(a[:, 2:3], 0), np.maximum(a[:, 3:4], 0)
+    bw, bh = np.maximum(b[:, 2], 0), np.maximum(b[:, 3], 0)
+    iw = np.minimum(a[:, 0:1] + aw, b[:, 0] + bw) - np.maximum(a[:, 0:1], b[:, 0])
+    ih = np.minimum(a[:, 1:2] + ah, b[:, 1] + bh) - np.maximum(a[:, 1:2], b[:, 1])
+    inter = np.maximum(iw, 0) * np.maximum(ih, 0)
+    union = aw * ah + bw * bh - inter
     with np.errstate(divide="ignore", invalid="ignore"):
-        out = np.where(union > 0, inter / union, 0.0)
-    return np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
+        out = np.where(union > 0, inter / union, 0.0)  # NaN union compares False: 0
+    return out if np.isfinite(out).all() else np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
 
 
 def nms(boxes: np.ndarray, scores: np.ndarray, iou: float) -> np.ndarray:
@@ -51,12 +49,11 @@ def _nms_numpy(boxes: np.ndarray, scores: np.ndarray, iou: float) -> np.ndarray:
 
 
 def clip_boxes(boxes: np.ndarray, width: int, height: int) -> np.ndarray:
-    b = np.asarray(boxes, float).reshape(-1, 4).copy()
-    x1 = np.clip(b[:, 0], 0, width)
-    y1 = np.clip(b[:, 1], 0, height)
-    x2 = np.clip(b[:, 0] + b[:, 2], 0, width)
-    y2 = np.clip(b[:, 1] + b[:, 3], 0, height)
-    return np.stack([x1, y1, x2 - x1, y2 - y1], axis=1)
+    b = np.asarray(boxes, float).reshape(-1, 4)
+    xyxy = np.concatenate([b[:, :2], b[:, :2] + b[:, 2:]], axis=1)
+    np.clip(xyxy, 0, (width, height, width, height), out=xyxy)
+    xyxy[:, 2:] -= xyxy[:, :2]
+    return xyxy
 
 
 def sample_median(v: np.ndarray, cap: int = 2048) -> float:

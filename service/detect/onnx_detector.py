@@ -36,19 +36,27 @@ class Detections:
         return int(self.scores.shape[0])
 
 
-def letterbox(image: np.ndarray, size: int, out: np.ndarray | None = None) -> tuple[np.ndarray, float]:
-    """Resize keeping aspect, paste top-left on a 114-grey square, as YOLOX was trained."""
+def letterbox_blob(image: np.ndarray, size: int, rgb01: bool, out: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+    """The network input [1, 3, size, size] float32: the image resized keeping its aspect, top-left
+    on a 114-grey square (as YOLOX was trained), planar. Raw 0..255 BGR, or 0..1 RGB (Ultralytics).
+
+    ``out`` (a blob this returned for an image of the same size) is reused: the grey padding
+    is already there, only the picture is redrawn.
+    """
     h, w = image.shape[:2]
     r = min(size / h, size / w)
     nh, nw = int(round(h * r)), int(round(w * r))
-    if out is None or out.shape != (size, size, 3):
-        out = np.full((size, size, 3), 114, np.uint8)
-    else:
-        out[nh:] = 114
-        out[:nh, nw:] = 114
+    scale = 1 / 255.0 if rgb01 else 1.0
+    if out is None or out.shape != (1, 3, size, size):
+        out = np.full((1, 3, size, size), 114 * scale, np.float32)
     if image.ndim == 2:
         image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
-    cv2.resize(image, (nw, nh), dst=out[:nh, :nw], interpolation=cv2.INTER_LINEAR)
+    planes = cv2.split(cv2.resize(image, (nw, nh), interpolation=cv2.INTER_LINEAR))
+    for c, plane in enumerate(planes[::-1] if rgb01 else planes):
+        dst = out[0, c, :nh, :nw]
+        np.copyto(dst, plane, casting="unsafe")  # uint8 -> float32, straight into the blob
+        if rgb01:
+            dst *= scale
     return out, r
 
 
@@ -89,6 +97,8 @@ class OnnxDetector:
             self._grid, self._stride = self._yolox_grid(self.input_size)
         # YOLOX takes raw 0..255 BGR; the Ultralytics exports take 0..1 RGB.
         self.rgb01 = self.layout in ("yolov5", "yolov8")
+        self._blob: np.ndarray | None = None
+        self._blob_for: tuple[int, int] | None = None  # the image size the blob was drawn for
 
     def _layout(self, shape: list[object], path: Path) -> str:
         cells = sum((self.input_size // s) ** 2 for s in STRIDES)
@@ -115,11 +125,10 @@ class OnnxDetector:
         return np.concatenate(grids).astype(np.float32), np.concatenate(strides).astype(np.float32)
 
     def preprocess(self, image: np.ndarray) -> tuple[np.ndarray, float]:
-        img, r = letterbox(image, self.input_size, getattr(self, "_canvas", None))
-        self._canvas = img  # reused: the padding stays grey, only the picture is redrawn
-        # HWC uint8 -> NCHW float32 in one OpenCV call (raw 0..255 BGR for YOLOX)
-        blob = cv2.dnn.blobFromImage(img, 1 / 255.0 if self.rgb01 else 1.0, swapRB=self.rgb01)
-        return blob, r
+        reuse = self._blob if self._blob_for == image.shape[:2] else None
+        self._blob, r = letterbox_blob(image, self.input_size, self.rgb01, reuse)
+        self._blob_for = image.shape[:2]
+        return self._blob, r
 
     def infer(self, blob: np.ndarray) -> np.ndarray:
         return self.session.run(None, {self.input_name: blob})[0]
