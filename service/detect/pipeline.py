@@ -19,11 +19,26 @@ from service.detect.factory import RgbDetector, rgb_detector
 from service.detect.late import merge
 from service.detect.onnx_detector import Detections
 from service.detect.radar_assoc import associate
+from service.detect.split import split_by_tracks
 from service.detect.thermal_detector import ThermalDetector
 from service.detect.tracker import Track, Tracker
 
 PUBLISH_COAST_S = 0.2  # a track missed for less than this is still published
 HIDDEN_BEHIND_M = 0.5  # ... unless someone seen this frame stands this close: it is hidden behind them
+
+
+SPLIT_MIN_PIXELS = 200  # a person cut from a shared warm region has at least this many pixels
+
+
+@dataclass
+class Candidate:
+    """One detection before it is measured."""
+
+    box: np.ndarray  # xywh pixels
+    score: float
+    sources: list[str]
+    region: np.ndarray | None = None  # flat pixel indices of the warm region, thermal detections
+    exact: bool = False  # the region is exactly the person's (cut from a shared one)
 
 
 @dataclass
@@ -50,33 +65,59 @@ class DetectionPipeline:
         self.times = StepTimes()
         self._temps: dict[int, list[float]] = {}
 
-    def detections(self, f: FusedFrame) -> list[tuple[np.ndarray, float, list[str], np.ndarray | None]]:
-        """(box, score, sources, warm region or None) for this frame, per the configured detector."""
-        out: list[tuple[np.ndarray, float, list[str], np.ndarray | None]] = []
-        thermal_det, regions = Detections.empty(), []
+    def detections(self, f: FusedFrame, stamp_ns: int) -> list[Candidate]:
+        """This frame's detections, per the configured detector."""
+        thermal_det, regions, exact = Detections.empty(), [], []
         use_thermal = self.cfg.detector in ("thermal", "late") and f.thermal_c is not None
         if use_thermal:
-            thermal_det, _, regions = self.thermal.detect(f.thermal_c, f.depth_m, f.intrinsics)
+            thermal_det, _, regions = self.thermal.detect(f.thermal_c, f.depth_m, f.intrinsics, pose=self.pose)
+            thermal_det, regions, exact = self._split_merged(thermal_det, regions, f, stamp_ns)
         if self.rgb is None:
-            return [(thermal_det.boxes[i], float(thermal_det.scores[i]), [self.thermal_name], regions[i])
+            return [Candidate(thermal_det.boxes[i], float(thermal_det.scores[i]), [self.thermal_name], regions[i], exact[i])
                     for i in range(len(thermal_det))]
         image = f.unified if (self.cfg.input == "fused" and f.unified is not None) else f.color
         rgb_det = self.rgb.detect(image)
         if self.cfg.detector != "late":
-            return [(rgb_det.boxes[i], float(rgb_det.scores[i]), [self.rgb_name], None) for i in range(len(rgb_det))]
-        for box, score, sources, ia, _ in merge(thermal_det, rgb_det, (self.thermal_name, self.rgb_name)):
-            out.append((box, score, sources, regions[ia] if ia >= 0 else None))
-        return out
+            return [Candidate(rgb_det.boxes[i], float(rgb_det.scores[i]), [self.rgb_name]) for i in range(len(rgb_det))]
+        return [Candidate(box, score, sources, regions[ia] if ia >= 0 else None, ia >= 0 and exact[ia])
+                for box, score, sources, ia, _ in merge(thermal_det, rgb_det, (self.thermal_name, self.rgb_name))]
+
+    def _split_merged(self, det: Detections, regions: list[np.ndarray], f: FusedFrame,
+                      stamp_ns: int) -> tuple[Detections, list[np.ndarray], list[bool]]:
+        """Warm regions holding two or more tracked people, cut into one per person (split.py)."""
+        people = self.tracker.predicted_xy(stamp_ns)
+        exact = [False] * len(regions)
+        if people.shape[0] < 2 or not regions:
+            return det, regions, exact
+        boxes, scores, out, out_exact = [], [], [], []
+        wid = f.depth_m.shape[1]
+        for i, region in enumerate(regions):
+            parts = split_by_tracks(region, f.depth_m, f.intrinsics, self.pose, people, SPLIT_MIN_PIXELS)
+            if len(parts) > 1 and not all(self.thermal.person_sized(p, f.depth_m, f.intrinsics) for p in parts):
+                parts = [region]  # a piece too small to be anyone: the region is one person after all
+            if len(parts) < 2:
+                boxes.append(det.boxes[i])
+                scores.append(det.scores[i])
+                out.append(region)
+                out_exact.append(False)
+                continue
+            for part in parts:
+                ys, xs = np.divmod(part, wid)
+                boxes.append(np.array([xs.min(), ys.min(), xs.max() - xs.min() + 1, ys.max() - ys.min() + 1], float))
+                scores.append(det.scores[i])
+                out.append(part)
+                out_exact.append(True)
+        return Detections(np.array(boxes, float).reshape(-1, 4), np.array(scores, float)), out, out_exact
 
     def step(self, f: FusedFrame, stamp_ns: int, radar: RadarTargets | None = None,
              stale: list[str] | None = None, laser: LaserScan | None = None) -> People:
         t0 = time.perf_counter()
-        dets = self.detections(f)
+        dets = self.detections(f, stamp_ns)
         t1 = time.perf_counter()
         ms: list[Measurement] = [
-            measure(box, score, sources, f.depth_m, f.thermal_c, f.intrinsics, self.pose, region,
-                    refine=region is not None)
-            for box, score, sources, region in dets
+            measure(c.box, c.score, c.sources, f.depth_m, f.thermal_c, f.intrinsics, self.pose, c.region,
+                    refine=c.region is not None, region_only=c.exact)
+            for c in dets
         ]
         if laser is not None:
             for m in ms:
@@ -118,7 +159,7 @@ class DetectionPipeline:
             position = np.array([t.kf.position[0], t.kf.position[1], position[2]])
         degraded = sorted(set(stale) | set(m.degraded))
         return Person(
-            id=t.id, stamp_ns=stamp_ns, bbox=tuple(float(v) for v in _box_now(t)), confidence=float(min(max(m.score, 0.0), 1.0)),
+            id=t.id, stamp_ns=stamp_ns, bbox=tuple(float(v) for v in t.box), confidence=float(min(max(m.score, 0.0), 1.0)),
             sources=sorted(set(m.sources)), distance_m=m.distance_m,
             position_m=tuple(float(v) for v in position) if position is not None else None,
             temperature_c=temp, temperature_pixels=m.temperature_pixels,
@@ -132,25 +173,31 @@ class DetectionPipeline:
 
 def _published(tracks: list[Track]) -> list[Track]:
     """Tracks seen this frame, and those missed for a moment (a detector blinks) unless they are
-    hidden behind someone seen this frame: publishing both there would put two people where the
-    sensors see one."""
+    hidden behind someone seen this frame: publishing both there would put a person where the
+    sensors see none."""
     seen = [t for t in tracks if t.time_since_update_s == 0.0]
-    seen_xy = np.array([t.kf.position for t in seen if t.kf is not None]).reshape(-1, 2)
     out = []
     for t in tracks:
         if t.time_since_update_s == 0.0:
             out.append(t)
-        elif t.time_since_update_s <= PUBLISH_COAST_S:
-            if t.kf is not None and seen_xy.size and np.hypot(*(seen_xy - t.kf.position).T).min() < HIDDEN_BEHIND_M:
-                continue
+        elif t.time_since_update_s <= PUBLISH_COAST_S and not any(_hides(s, t) for s in seen):
             out.append(t)
     return out
 
 
-def _box_now(t: Track) -> np.ndarray:
-    """The track's box, moved on by its image-plane motion while it is missed."""
-    if t.time_since_update_s <= 0:
-        return t.box
-    box = t.box.copy()
-    box[:2] += t.image_velocity * t.time_since_update_s
-    return box
+def _hides(front: Track, back: Track) -> bool:
+    """Whether ``front`` (seen) stands where ``back`` (missed) would be: next to them on the
+    ground, or nearer the camera and covering most of their box."""
+    if front.kf is None or back.kf is None:
+        return False
+    if float(np.hypot(*(front.kf.position - back.kf.position))) < HIDDEN_BEHIND_M:
+        return True
+    if front.last is None or back.last is None or front.last.distance_m is None or back.last.distance_m is None:
+        return False
+    if front.last.distance_m >= back.last.distance_m:
+        return False
+    fx, fy, fw, fh = front.box
+    bx, by, bw, bh = back.box
+    ix = max(0.0, min(fx + fw, bx + bw) - max(fx, bx))
+    iy = max(0.0, min(fy + fh, by + bh) - max(fy, by))
+    return ix * iy >= 0.5 * max(bw * bh, 1e-9)

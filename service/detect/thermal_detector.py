@@ -13,6 +13,7 @@ import numpy as np
 
 from schemas.messages import Intrinsics
 from service.detect.boxes import sample_median
+from service.detect.camera import CameraPose
 from service.detect.onnx_detector import Detections
 
 
@@ -30,6 +31,7 @@ class ThermalDetectorConfig:
     single_width_m: float = 0.8  # wider than this, a region may be two people side by side
 
 
+FLOOR_CLEARANCE_M = 0.08  # warm pixels lower than this above the floor are the floor
 SPLIT_MIN_HEIGHT_M = 0.8  # a piece cut off by depth is a person of its own when at least this tall
 BODY_DEPTH_SPREAD_M = 0.5  # ... and when most of it is at one depth (a body, not the floor behind)
 
@@ -77,9 +79,13 @@ class ThermalDetector:
         return cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._kernel)
 
     def detect(self, thermal_c: np.ndarray, depth_m: np.ndarray | None, k: Intrinsics,
-               step: int = 2) -> tuple[Detections, np.ndarray, list[np.ndarray]]:
+               step: int = 2, pose: CameraPose | None = None) -> tuple[Detections, np.ndarray, list[np.ndarray]]:
         """Boxes and scores in full-resolution pixels, the label image, and each kept region's
         pixels (flat indices into the full-resolution image).
+
+        With the camera's ``pose``, warm pixels on the floor are left out: warmth smeared onto
+        the floor around walkers' feet (the thermal frame is older than the depth) would join
+        people who walk close into one region.
 
         ``step`` 2 works on every other pixel: registered thermal carries about half the RGB
         resolution anyway, and the search costs a quarter.
@@ -89,17 +95,21 @@ class ThermalDetector:
             th = np.ascontiguousarray(thermal_c[::step, ::step])
             dp = np.ascontiguousarray(depth_m[::step, ::step]) if depth_m is not None else None
             ks = Intrinsics(fx=k.fx / step, fy=k.fy / step, cx=k.cx / step, cy=k.cy / step)
-            det, labels, regions = self._detect(th, dp, ks, step * step)
+            det, labels, regions = self._detect(th, dp, ks, step * step, pose)
             full_w = thermal_c.shape[1]
             regions = [(r // th.shape[1]) * step * full_w + (r % th.shape[1]) * step for r in regions]
             return Detections(det.boxes * step, det.scores), labels, regions
-        return self._detect(thermal_c, depth_m, k, 1)
+        return self._detect(thermal_c, depth_m, k, 1, pose)
 
     def _detect(self, thermal_c: np.ndarray, depth_m: np.ndarray | None, k: Intrinsics,
-                area_scale: int) -> tuple[Detections, np.ndarray, list[np.ndarray]]:
+                area_scale: int, pose: CameraPose | None = None) -> tuple[Detections, np.ndarray, list[np.ndarray]]:
         cfg = self.cfg
         min_pixels = max(4, cfg.min_pixels // area_scale)
         mask = self.warm_mask(thermal_c)
+        if pose is not None and depth_m is not None:
+            rows = (np.arange(depth_m.shape[0], dtype=np.float32) - np.float32(k.cy)) / np.float32(k.fy)
+            with np.errstate(invalid="ignore"):
+                mask[depth_m * pose.height_slope(rows)[:, None] > pose.height_m - FLOOR_CLEARANCE_M] = 0
         n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         boxes, scores, regions = [], [], []
         wid = labels.shape[1]
@@ -134,6 +144,18 @@ class ThermalDetector:
             return Detections.empty(), labels, []
         return Detections(np.asarray(boxes, float), np.asarray(scores)), labels, regions
 
+    def person_sized(self, pix: np.ndarray, depth_m: np.ndarray, k: Intrinsics) -> bool:
+        """Whether a region (flat indices, full resolution) is at least as big as a person's
+        visible part: the detector's minimum width and height at its median depth."""
+        if pix.size == 0:
+            return False
+        d = _finite_median(depth_m.ravel()[pix])
+        if not np.isfinite(d):
+            return False
+        ys, xs = np.divmod(pix, depth_m.shape[1])
+        return bool((xs.max() - xs.min() + 1) * d / k.fx >= self.cfg.min_width_m
+                    and (ys.max() - ys.min() + 1) * d / k.fy >= self.cfg.min_height_m)
+
     def _split_side_by_side(self, pix: np.ndarray, width: int, depth_m: np.ndarray | None, k: Intrinsics,
                             min_pixels: int, depth_left: int = 2) -> list[np.ndarray]:
         """Two people side by side at one depth make one wide region with two heads: cut at the
@@ -163,9 +185,10 @@ class ThermalDetector:
         return [q for part in (left, right) for q in self._split_side_by_side(part, width, depth_m, k, min_pixels, depth_left - 1)]
 
     def _split_by_depth(self, pix: np.ndarray, depth_m: np.ndarray | None, k: Intrinsics,
-                        min_pixels: int) -> list[np.ndarray]:
-        """A warm region holding people at different depths is cut at the biggest depth gap."""
-        if depth_m is None:
+                        min_pixels: int, depth_left: int = 3) -> list[np.ndarray]:
+        """A warm region holding people at different depths is cut at the biggest depth gap, and
+        each side again (three people, one behind the other, make three parts)."""
+        if depth_m is None or depth_left <= 0:
             return [pix]
         d = depth_m.ravel()[pix]
         ok = np.isfinite(d)
@@ -197,7 +220,7 @@ class ThermalDetector:
         near = pix[ok & (d <= cut)]
         far = pix[ok & (d > cut)]
         if min(near.size, far.size) >= 0.2 * v.size:
-            return [near, far]
+            return [q for p in (near, far) for q in self._split_by_depth(p, depth_m, k, min_pixels, depth_left - 1)]
         # One side is small: a swinging arm, the rim of the other person (warm pixels on the
         # background where a walker was when the thermal frame was taken), or someone far behind,
         # small in the image. Only the last is a solid blob, tall, and at one depth.
@@ -209,4 +232,4 @@ class ThermalDetector:
         p10, p90 = np.percentile(bd[np.isfinite(bd)], (10, 90))
         if p90 - p10 > BODY_DEPTH_SPREAD_M:
             return [pix]
-        return [big, body]
+        return [q for p in (big, body) for q in self._split_by_depth(p, depth_m, k, min_pixels, depth_left - 1)]

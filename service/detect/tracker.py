@@ -23,6 +23,8 @@ WALK_GATE_MPS = 2.5  # a person cannot be further from where last seen than this
 WALK_GATE_MARGIN_M = 0.5
 MAX_COST = 1e6
 BIRTH_CLEARANCE_M = 0.6  # no track is born this close to a live one
+LOST_AFTER_S = 0.3  # a track missed this long has lost its person (for now)
+SEEN_WITHIN_S = 0.1  # a track updated this recently knows where its person is
 
 
 def position_sigma(distance_m: float | None) -> float:
@@ -95,6 +97,14 @@ class Tracker:
         self.tracks = [t for t in self.tracks if t.time_since_update_s <= self.timeout_s]
         return [t for t in self.tracks if t.confirmed]
 
+    def predicted_xy(self, stamp_ns: int, max_coast_s: float = 1.0) -> np.ndarray:
+        """[T, 2] where the confirmed tracks' people should be at ``stamp_ns`` (those seen within
+        ``max_coast_s``), on the ground, without advancing the filters."""
+        dt = 0.0 if self._last_ns is None else max(0.0, (stamp_ns - self._last_ns) / 1e9)
+        pts = [t.kf.x[:2] + t.kf.x[2:4] * dt for t in self.tracks
+               if t.confirmed and t.kf is not None and t.time_since_update_s + dt <= max_coast_s]
+        return np.array(pts, float).reshape(-1, 2)
+
     def _costs(self, tracks: list[Track], dets: list[Measurement]) -> np.ndarray:
         """[T, D] association costs, vectorised: the negative log-likelihood on the ground
         (Mahalanobis plus log det S, so a track that has been coasting, and so is uncertain,
@@ -123,11 +133,25 @@ class Tracker:
             reach = WALK_GATE_MPS * np.array([tracks[i].time_since_update_s for i in ti]) + WALK_GATE_MARGIN_M
             walk = np.hypot(z[None, :, 0] - seen[:, None, 0], z[None, :, 1] - seen[:, None, 1])
             ok = (m2 <= GATE_CHI2) & (walk <= reach[:, None])
+            # A track that has lost its person does not take a detection on top of someone seen
+            # a moment ago: that is a piece of them (as for births, _crowded).
+            lost = np.array([tracks[i].time_since_update_s > LOST_AFTER_S for i in ti])
+            if lost.any():
+                ok[lost] &= ~self._near_seen(z)[None, :]
             with np.errstate(divide="ignore", invalid="ignore"):
                 nll = m2 + np.log(np.maximum(det, 1e-12))
             sub = np.where(ok, nll + 2.0 * (1.0 - ious[np.ix_(ti, di)]), MAX_COST)
             cost[np.ix_(ti, di)] = sub
         return cost
+
+    def _near_seen(self, z: np.ndarray) -> np.ndarray:
+        """[D] whether each ground position is within BIRTH_CLEARANCE_M of a track seen just now."""
+        seen = np.array([t.kf.position for t in self.tracks
+                         if t.kf is not None and t.time_since_update_s <= SEEN_WITHIN_S]).reshape(-1, 2)
+        if not seen.size:
+            return np.zeros(z.shape[0], bool)
+        dist = np.hypot(z[:, None, 0] - seen[None, :, 0], z[:, None, 1] - seen[None, :, 1])
+        return dist.min(axis=1) < BIRTH_CLEARANCE_M
 
     def _match(self, tracks: list[int], dets: list[Measurement]) -> tuple[list[tuple[int, int]], list[int], list[int]]:
         if not tracks or not dets:
