@@ -24,10 +24,11 @@ from tests.conftest import MODEL, ROOT, requires_model
 LLVIP = ROOT.parent / "shared" / "data" / "llvip_visible_thermal" / "annotated_pairs"
 
 
-def run_scene(scenario: str, frames: int, **overrides) -> Score:
-    chain = SimChain(SimScene(scenario=scenario))
+def run_scene(scenario: str, frames: int, seed: int | None = None, score: Score | None = None, **overrides) -> Score:
+    chain = SimChain(SimScene(scenario=scenario) if seed is None else SimScene(scenario=scenario, seed=seed))
     pipe = default_pipeline(**overrides)
-    s = Score()
+    s = score or Score()
+    s._last_id.clear()  # identities are per scene
     for step in chain.run(pipe, frames):
         if step.t >= 0.5:  # let tracks be born
             score_frame(s, step.people, step.truth, 1 / 30)
@@ -36,7 +37,11 @@ def run_scene(scenario: str, frames: int, **overrides) -> Score:
 
 @pytest.fixture(scope="module")
 def default_scene() -> Score:
-    return run_scene("default", 450)
+    """Four seeded scenes of four walkers who cross, pass behind one another and pause, 30 s each."""
+    s = Score()
+    for seed in (1, 2, 3, 4):
+        run_scene("default", 900, seed=seed, score=s)
+    return s
 
 
 def test_people_are_found_with_distance_and_temperature(default_scene) -> None:
@@ -50,13 +55,13 @@ def test_people_are_found_with_distance_and_temperature(default_scene) -> None:
 def test_speed_and_heading_follow_the_walkers(default_scene) -> None:
     s = default_scene.summary()
     assert s["heading_mean_err_rad"] <= 0.10, s
-    assert s["speed_rms_err_mps"] <= 0.20, s  # the issue asks 0.15; we reach about 0.16 (see the note)
+    assert s["speed_rms_err_mps"] <= 0.15, s
 
 
 def test_ids_stay_stable_when_people_cross(default_scene) -> None:
     s = default_scene.summary()
-    assert s["track_seconds"] > 30
-    assert s["id_switches_per_100_track_s"] <= 5, s  # the issue asks 1 (see the note)
+    assert s["track_seconds"] > 300
+    assert s["id_switches_per_100_track_s"] <= 1.0, s
 
 
 def test_dark_scene_is_seen_through_thermal() -> None:
