@@ -70,3 +70,11 @@ def sample_median(v: np.ndarray, cap: int = 2048) -> float:
         return float("nan")
     mid = v.size // 2
     return float(np.partition(v, mid)[mid])  # the upper median: one partial sort, no interpolation
+
+
+def quantiles(v: np.ndarray, qs: tuple[float, ...]) -> np.ndarray:
+    """Nearest-rank quantiles (0..1) of a non-empty array by one partial sort: np.percentile
+    sorts and interpolates, several times slower on the few thousand pixels of a region."""
+    v = np.asarray(v).ravel()
+    ks = [min(v.size - 1, max(0, int(round(q * (v.size - 1))))) for q in qs]
+    return np.partition(v, ks)[ks]

@@ -37,6 +37,11 @@ class CameraPose:
     def _origin(self) -> np.ndarray:
         return np.array([self.x_m, self.y_m, self.height_m])
 
+    @property
+    def origin(self) -> np.ndarray:
+        """t such that base = R @ optical + t: the camera's position on the robot."""
+        return self._origin
+
     def to_base(self, p_opt: np.ndarray) -> np.ndarray:
         return np.asarray(p_opt, float) @ self._rotation.T + self._origin
 

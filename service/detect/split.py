@@ -23,8 +23,19 @@ def ground_xy(pix: np.ndarray, depth_m: np.ndarray, k: Intrinsics, pose: CameraP
     ok = np.isfinite(d)
     pix, d = pix[ok], d[ok]
     v, u = np.divmod(pix, depth_m.shape[1])
-    opt = np.stack([(u - k.cx) / k.fx * d, (v - k.cy) / k.fy * d, d], axis=1)
-    return pose.to_base(opt)[:, :2], pix
+    # base = R @ (a d, b d, d) + t, and only x, y of it are needed
+    r, t = pose.rotation(), pose.origin
+    a, b = (u - k.cx) / k.fx, (v - k.cy) / k.fy
+    gx = d * (r[0, 0] * a + r[0, 1] * b + r[0, 2]) + t[0]
+    gy = d * (r[1, 0] * a + r[1, 1] * b + r[1, 2]) + t[1]
+    return np.stack([gx, gy], axis=1), pix
+
+
+def _nearest(xy: np.ndarray, people_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each point: the index of the nearest person, and whether they are within BODY_RADIUS_M."""
+    dist2 = (xy[:, None, 0] - people_xy[None, :, 0]) ** 2 + (xy[:, None, 1] - people_xy[None, :, 1]) ** 2
+    owner = np.argmin(dist2, axis=1)
+    return owner, dist2[np.arange(owner.size), owner] < BODY_RADIUS_M**2
 
 
 def split_by_tracks(region: np.ndarray, depth_m: np.ndarray, k: Intrinsics, pose: CameraPose,
@@ -33,22 +44,20 @@ def split_by_tracks(region: np.ndarray, depth_m: np.ndarray, k: Intrinsics, pose
     fewer than two. ``people_xy`` [T, 2]: where the tracked people should be now (base frame)."""
     if people_xy.shape[0] < 2 or region.size < 2 * min_pixels:
         return [region]
-    sample = region[:: max(1, region.size // 4000)]
-    xy, pix = ground_xy(sample, depth_m, k, pose)
-    if pix.size < 2 * min_pixels:
+    # decided on a sparse sample, against only the people the region comes near at all
+    xy, pix = ground_xy(region[:: max(1, region.size // 600)], depth_m, k, pose)
+    if pix.size < 20:
         return [region]
-    # only people whose predicted place the region reaches at all
-    dist = np.hypot(xy[:, None, 0] - people_xy[None, :, 0], xy[:, None, 1] - people_xy[None, :, 1])
-    owner = np.argmin(dist, axis=1)
-    near = dist[np.arange(owner.size), owner] < BODY_RADIUS_M
-    counts = np.bincount(owner[near], minlength=people_xy.shape[0])
-    held = np.flatnonzero(counts >= MIN_SHARE * pix.size)
+    lo, hi = xy.min(axis=0) - BODY_RADIUS_M, xy.max(axis=0) + BODY_RADIUS_M
+    cand = np.flatnonzero(((people_xy >= lo) & (people_xy <= hi)).all(axis=1))
+    if cand.size < 2:
+        return [region]
+    owner, near = _nearest(xy, people_xy[cand])
+    counts = np.bincount(owner[near], minlength=cand.size)
+    held = cand[counts >= MIN_SHARE * pix.size]
     if held.size < 2:
         return [region]
-    # the cut is decided on the sample; every pixel of the region follows its nearest person
+    # every pixel of the region follows its nearest person; pixels near nobody go to no one
     xy_all, pix_all = ground_xy(region, depth_m, k, pose)
-    sub = people_xy[held]
-    dist = np.hypot(xy_all[:, None, 0] - sub[None, :, 0], xy_all[:, None, 1] - sub[None, :, 1])
-    owner = np.argmin(dist, axis=1)
-    near = dist[np.arange(owner.size), owner] < BODY_RADIUS_M
+    owner, near = _nearest(xy_all, people_xy[held])
     return [pix_all[near & (owner == j)] for j in range(held.size)]

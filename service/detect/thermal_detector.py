@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 from schemas.messages import Intrinsics
-from service.detect.boxes import sample_median
+from service.detect.boxes import quantiles, sample_median
 from service.detect.camera import CameraPose
 from service.detect.onnx_detector import Detections
 
@@ -195,13 +195,14 @@ class ThermalDetector:
         if ok.sum() < 2 * min_pixels:
             return [pix]
         v = d[ok]
-        lo, hi = float(np.percentile(v, 2)), float(np.percentile(v, 98))
+        lo, hi = (float(q) for q in quantiles(v[:: max(1, v.size // 1000)], (0.02, 0.98)))
         if hi - lo < self.cfg.depth_gap_m:
             return [pix]
         # Depth histogram in 10 cm bins: two people are two modes with (almost) nothing between;
         # a few mixed pixels at their boundary must not bridge the gap.
-        bins = np.arange(lo, hi + 0.1, 0.1)
-        hist, edges = np.histogram(v, bins=bins)
+        edges = np.arange(lo, hi + 0.1, 0.1)
+        idx = np.floor((v - lo) / 0.1).astype(np.intp)
+        hist = np.bincount(idx[(idx >= 0) & (idx < edges.size - 1)], minlength=edges.size - 1)
         sparse = hist <= max(2, 0.01 * v.size)
         best, run, start = (0, 0), 0, 0
         for b, empty in enumerate(sparse):
@@ -225,11 +226,13 @@ class ThermalDetector:
         # background where a walker was when the thermal frame was taken), or someone far behind,
         # small in the image. Only the last is a solid blob, tall, and at one depth.
         small, big = (near, far) if near.size < far.size else (far, near)
+        if _height_m(small, depth_m, k) < SPLIT_MIN_HEIGHT_M:
+            return [pix]  # not even all of it is tall enough
         body = _solid_part(small, depth_m.shape[1], min_pixels)
         if body is None or _height_m(body, depth_m, k) < SPLIT_MIN_HEIGHT_M:
             return [pix]
         bd = depth_m.ravel()[body]
-        p10, p90 = np.percentile(bd[np.isfinite(bd)], (10, 90))
+        p10, p90 = quantiles(bd[np.isfinite(bd)], (0.1, 0.9))
         if p90 - p10 > BODY_DEPTH_SPREAD_M:
             return [pix]
         return [q for p in (big, body) for q in self._split_by_depth(p, depth_m, k, min_pixels, depth_left - 1)]
