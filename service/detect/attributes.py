@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 from schemas.messages import Intrinsics
-from service.detect.boxes import sample_median
+from service.detect.boxes import sample_median, spread
 from service.detect.camera import CameraPose
 
 TORSO_BAND_M = (0.95, 1.40)  # height above the floor where the torso is, for most adults
@@ -139,7 +139,7 @@ def _region_pixels(m: Measurement, region: np.ndarray, depth_m: np.ndarray, k: I
                    pose: CameraPose) -> Pixels | None:
     """The region's pixels with depth, above the floor; the box becomes the region's extent."""
     wid = depth_m.shape[1]
-    r = region[:: max(1, region.size // 3000)]
+    r = spread(region, 3000)
     d = depth_m.ravel()[r]
     ok = np.isfinite(d)
     if ok.sum() < 10:
@@ -174,7 +174,7 @@ def _body_centre(d: np.ndarray, xo: np.ndarray, yo: np.ndarray, base_z: np.ndarr
 def _person_depth(box: np.ndarray, depth_m: np.ndarray, region: np.ndarray | None) -> float | None:
     """The person's depth: median over their warm region, else the near mode of the box's core."""
     if region is not None and region.size >= 10:
-        d = sample_median(depth_m.ravel()[region[:: max(1, region.size // 2048)]])
+        d = sample_median(depth_m.ravel()[spread(region, 2048)])
         if np.isfinite(d):
             return d
     hgt, wid = depth_m.shape

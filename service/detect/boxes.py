@@ -78,3 +78,17 @@ def quantiles(v: np.ndarray, qs: tuple[float, ...]) -> np.ndarray:
     v = np.asarray(v).ravel()
     ks = [min(v.size - 1, max(0, int(round(q * (v.size - 1))))) for q in qs]
     return np.partition(v, ks)[ks]
+
+
+_GOLDEN = 0.6180339887498949
+
+
+def spread(a: np.ndarray, m: int) -> np.ndarray:
+    """At most ``m`` elements of ``a``, spread over all of it. A region's pixels are row-major
+    flat indices, so every n-th of them can fall in the same few columns; a golden-ratio
+    sequence of positions does not line up with any row width."""
+    if a.size <= m:
+        return a
+    idx = (np.arange(m) * _GOLDEN % 1.0 * a.size).astype(np.intp)
+    idx.sort()
+    return a[idx]

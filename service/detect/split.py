@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from schemas.messages import Intrinsics
+from service.detect.boxes import spread
 from service.detect.camera import CameraPose
 
 BODY_RADIUS_M = 0.45  # a pixel this close (on the ground) to a predicted person may be theirs
@@ -45,7 +46,7 @@ def split_by_tracks(region: np.ndarray, depth_m: np.ndarray, k: Intrinsics, pose
     if people_xy.shape[0] < 2 or region.size < 2 * min_pixels:
         return [region]
     # decided on a sparse sample, against only the people the region comes near at all
-    xy, pix = ground_xy(region[:: max(1, region.size // 600)], depth_m, k, pose)
+    xy, pix = ground_xy(spread(region, 600), depth_m, k, pose)
     if pix.size < 20:
         return [region]
     lo, hi = xy.min(axis=0) - BODY_RADIUS_M, xy.max(axis=0) + BODY_RADIUS_M

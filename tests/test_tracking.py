@@ -1,0 +1,100 @@
+"""The tracker's and the detector's handling of people who hide, cross and touch.
+
+Each test builds the situation that once cost an identity or a person on the simulated scene.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from schemas.messages import Intrinsics
+from service.config import SimScene
+from service.detect.attributes import Measurement
+from service.detect.boxes import iou_matrix, quantiles
+from service.detect.camera import CameraPose
+from service.detect.kalman import MAX_SPEED_MPS, GroundKalman
+from service.detect.split import split_by_tracks
+from service.detect.thermal_detector import ThermalDetector
+from service.detect.tracker import Tracker
+from service.evaluate.sim_run import SimChain, default_pipeline
+
+FRAME_NS = 33_333_333
+K = Intrinsics(fx=525.0, fy=525.0, cx=320.0, cy=240.0)
+
+
+def _det(x: float, y: float, box_x: float = 100.0) -> Measurement:
+    return Measurement(box=np.array([box_x, 100.0, 60.0, 180.0]), score=0.9, sources=["t"], distance_m=float(np.hypot(x, y)),
+                       position_m=np.array([x, y, 1.0]))
+
+
+def test_a_track_that_lost_its_person_does_not_take_a_detection_from_one_that_knows() -> None:
+    t = Tracker(min_hits=2, timeout_s=4.0, jerk_sigma=12.0)
+    stamp = 0
+    for _ in range(10):  # A at y = 0, B at y = 1.2, both seen
+        t.update([_det(3.0, 0.0, 100), _det(3.0, 1.2, 300)], stamp)
+        stamp += FRAME_NS
+    a, b = sorted(t.tracks, key=lambda tr: tr.kf.position[1])
+    for _ in range(60):  # A hidden for 2 s: its filter grows uncertain
+        t.update([_det(3.0, 1.2, 300)], stamp)
+        stamp += FRAME_NS
+    # B steps 20 cm aside: far in B's tight gate terms, close in A's wide ones
+    t.update([_det(3.0, 1.0, 300)], stamp)
+    assert b.time_since_update_s == 0.0 and a.time_since_update_s > 1.9
+    assert np.hypot(*(b.kf.position - [3.0, 1.0])) < 0.15
+
+
+def test_a_hidden_person_comes_back_to_their_own_track_not_a_new_one() -> None:
+    t = Tracker(min_hits=2, timeout_s=4.0, jerk_sigma=12.0)
+    stamp = 0
+    for i in range(20):
+        t.update([_det(4.0, -1.0 + 0.04 * i)], stamp)  # walking left at 1.2 m/s
+        stamp += FRAME_NS
+    (first,) = t.tracks
+    for _ in range(45):  # 1.5 s behind someone
+        t.update([], stamp)
+        stamp += FRAME_NS
+    # the filter did not run away while coasting
+    assert np.hypot(*first.kf.velocity) <= MAX_SPEED_MPS
+    t.update([_det(4.0, 0.9)], stamp)  # where a walker would be
+    assert [tr.id for tr in t.tracks] == [first.id] and first.time_since_update_s == 0.0
+
+
+def test_coasting_acceleration_fades() -> None:
+    kf = GroundKalman(np.zeros(2), 0.05, jerk_sigma=12.0)
+    kf.x[4:6] = [1.5, 0.0]  # speeding up when last seen
+    for _ in range(90):
+        kf.predict(1 / 30)
+    assert abs(kf.x[4]) < 0.1  # after 3 s the person is no longer accelerating
+    assert np.hypot(*kf.velocity) <= MAX_SPEED_MPS
+
+
+def test_a_warm_region_holding_two_tracked_people_is_cut_between_them() -> None:
+    pose = CameraPose(height_m=1.0)
+    depth = np.full((480, 640), 8.0, np.float32)  # a wall
+    depth[100:400, 250:330] = 3.0  # person A, in front
+    depth[100:400, 300:380] = np.where(depth[100:400, 300:380] == 3.0, 3.0, 3.3)  # B, half behind A
+    region = np.flatnonzero((depth < 4).ravel())  # the warm region: both people
+    xa = ((250 + 330) / 2 - K.cx) / K.fx * 3.0
+    xb = ((330 + 380) / 2 - K.cx) / K.fx * 3.3
+    people = np.array([[3.1, -xa], [3.4, -xb], [6.0, 3.0]])  # base frame: y is left
+    parts = split_by_tracks(region, depth, K, pose, people, min_pixels=200)
+    assert len(parts) == 2
+    cols = [np.divmod(p, 640)[1] for p in parts]
+    assert np.median(cols[0]) < 300 < np.median(cols[1])
+    # one person predicted there: the region stays whole
+    assert len(split_by_tracks(region, depth, K, pose, people[[0, 2]], min_pixels=200)) == 1
+
+
+def test_a_small_far_person_beside_a_near_one_is_found() -> None:
+    # seed 1 at 4.7 s: a walker at 5.4 m stands just beside one at 2.1 m in the thermal image
+    chain = SimChain(SimScene(seed=1))
+    step = chain.frame(141)
+    far = next(g for g in step.truth.people if g.distance_m > 5.0 and g.visible_fraction > 0.9)
+    f = step.fused
+    det, _, _ = ThermalDetector().detect(f.thermal_c, f.depth_m, f.intrinsics, pose=default_pipeline().pose)
+    assert iou_matrix(np.array([far.boxes["rgbd"]]), det.boxes).max() >= 0.5
+
+
+def test_quantiles_match_numpy_nearest_rank() -> None:
+    v = np.random.default_rng(0).normal(size=1001)
+    assert np.allclose(quantiles(v, (0.02, 0.5, 0.98)), np.percentile(v, (2, 50, 98), method="nearest"))
