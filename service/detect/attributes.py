@@ -74,13 +74,12 @@ def measure(box: np.ndarray, score: float, sources: list[str], depth_m: np.ndarr
         m.degraded.append("depth")
     else:
         d, xo, yo, base_z, flat = own
-        m.pixels = int(flat.size) if region_only else m.pixels
         if d.size:
             p = _body_centre(d, xo, yo, base_z)
             m.distance_m = float(np.linalg.norm(p))
             m.position_m = pose.to_base(p[None])[0]
-        if region is None or region_only:
-            region = flat
+        if region is None:
+            region = flat  # temperature from the person's own pixels
     if thermal_c is not None and region is not None and region.size:
         t = thermal_c.ravel()[region]
         t = t[np.isfinite(t)]
@@ -152,6 +151,7 @@ def _region_pixels(m: Measurement, region: np.ndarray, depth_m: np.ndarray, k: I
     r, d, u, rows, base_z = r[keep], d[keep], u[keep], rows[keep], base_z[keep]
     ys, xs = np.divmod(region, wid)
     m.box = np.array([xs.min(), ys.min(), xs.max() - xs.min() + 1, ys.max() - ys.min() + 1], float)
+    m.pixels = int(region.size)
     cols = (u.astype(np.float32) - np.float32(k.cx)) / np.float32(k.fx)
     return d, cols * d, rows * d, base_z, region
 

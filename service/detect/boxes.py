@@ -20,6 +20,15 @@ def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out if np.isfinite(out).all() else np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
 
 
+def covered(box: np.ndarray, by: np.ndarray) -> float:
+    """The fraction of ``box``'s area (xywh) that box ``by`` covers."""
+    x, y, w, h = (float(v) for v in box)
+    bx, bY, bw, bh = (float(v) for v in by)
+    ix = max(0.0, min(x + w, bx + bw) - max(x, bx))
+    iy = max(0.0, min(y + h, bY + bh) - max(y, bY))
+    return ix * iy / max(w * h, 1e-9)
+
+
 def nms(boxes: np.ndarray, scores: np.ndarray, iou: float) -> np.ndarray:
     """Indices kept by greedy non-maximum suppression, best score first (OpenCV's, in C++)."""
     boxes = np.asarray(boxes, float).reshape(-1, 4)

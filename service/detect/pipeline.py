@@ -14,6 +14,7 @@ import numpy as np
 from schemas import FusedFrame, LaserScan, People, Person, RadarTargets
 from service.config import DetectWorker
 from service.detect.attributes import Measurement, laser_measure, measure
+from service.detect.boxes import covered
 from service.detect.camera import CameraPose
 from service.detect.factory import RgbDetector, rgb_detector
 from service.detect.late import merge
@@ -25,8 +26,6 @@ from service.detect.tracker import Track, Tracker
 
 PUBLISH_COAST_S = 0.2  # a track missed for less than this is still published
 HIDDEN_BEHIND_M = 0.5  # ... unless someone seen this frame stands this close: it is hidden behind them
-
-
 SPLIT_MIN_PIXELS = 200  # a person cut from a shared warm region has at least this many pixels
 
 
@@ -194,10 +193,4 @@ def _hides(front: Track, back: Track) -> bool:
         return True
     if front.last is None or back.last is None or front.last.distance_m is None or back.last.distance_m is None:
         return False
-    if front.last.distance_m >= back.last.distance_m:
-        return False
-    fx, fy, fw, fh = front.box
-    bx, by, bw, bh = back.box
-    ix = max(0.0, min(fx + fw, bx + bw) - max(fx, bx))
-    iy = max(0.0, min(fy + fh, by + bh) - max(fy, by))
-    return ix * iy >= 0.5 * max(bw * bh, 1e-9)
+    return front.last.distance_m < back.last.distance_m and covered(back.box, front.box) >= 0.5

@@ -25,6 +25,8 @@ MAX_COST = 1e6
 BIRTH_CLEARANCE_M = 0.6  # no track is born this close to a live one
 LOST_AFTER_S = 0.3  # a track missed this long has lost its person (for now)
 SEEN_WITHIN_S = 0.1  # a track updated this recently knows where its person is
+ROBUST_CHI2 = 6.0  # beyond this squared innovation a measurement counts for less (95 % for 2 dof)
+HIDDEN_DRIFT_MPS = 1.0  # how fast a hidden person's place becomes uncertain, if they stopped or turned
 
 
 def position_sigma(distance_m: float | None) -> float:
@@ -132,14 +134,21 @@ class Tracker:
             seen = np.array([_last_xy(tracks[i]) for i in ti])
             reach = WALK_GATE_MPS * np.array([tracks[i].time_since_update_s for i in ti]) + WALK_GATE_MARGIN_M
             walk = np.hypot(z[None, :, 0] - seen[:, None, 0], z[None, :, 1] - seen[:, None, 1])
-            ok = (m2 <= GATE_CHI2) & (walk <= reach[:, None])
-            # A track that has lost its person does not take a detection on top of someone seen
-            # a moment ago: that is a piece of them (as for births, _crowded).
-            lost = np.array([tracks[i].time_since_update_s > LOST_AFTER_S for i in ti])
-            if lost.any():
-                ok[lost] &= ~self._near_seen(z)[None, :]
             with np.errstate(divide="ignore", invalid="ignore"):
                 nll = m2 + np.log(np.maximum(det, 1e-12))
+            ok = (m2 <= GATE_CHI2) & (walk <= reach[:, None])
+            lost = np.array([tracks[i].time_since_update_s > LOST_AFTER_S for i in ti])
+            if lost.any():
+                # A person hidden for a while either walked on (the filter's prediction) or
+                # stopped or turned (near where last seen): the likelier of the two.
+                since = np.array([tracks[i].time_since_update_s for i in ti])[lost]
+                var = r[None, :] + (HIDDEN_DRIFT_MPS * since[:, None]) ** 2
+                m2_seen = walk[lost] ** 2 / var
+                nll[lost] = np.minimum(nll[lost], m2_seen + 2.0 * np.log(var))
+                ok[lost] |= (m2_seen <= GATE_CHI2) & (walk[lost] <= reach[lost, None])
+                # ... and does not take a detection on top of someone seen a moment ago: that is
+                # a piece of them (as for births, _crowded).
+                ok[lost] &= ~self._near_seen(z)[None, :]
             sub = np.where(ok, nll + 2.0 * (1.0 - ious[np.ix_(ti, di)]), MAX_COST)
             cost[np.ix_(ti, di)] = sub
         return cost
@@ -169,6 +178,11 @@ class Tracker:
             if t.kf is None:
                 t.kf = GroundKalman(d.ground_xy, sigma, self.accel_sigma, self.jerk_sigma)
             else:
+                m2 = t.kf.mahalanobis(d.ground_xy, sigma)
+                if m2 > ROBUST_CHI2:
+                    # an unlikely jump (half the person hidden, depth from what is behind them):
+                    # trusted less, so one bad frame does not throw the velocity off (Huber)
+                    sigma *= float(np.sqrt(m2 / ROBUST_CHI2))
                 t.kf.update(d.ground_xy, sigma)
         frame_dt = max((stamp_ns - t.last_ns) / 1e9, 1e-3)
         v_img = (d.box[:2] + d.box[2:] / 2 - t.box_centre) / frame_dt

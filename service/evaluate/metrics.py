@@ -9,7 +9,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from schemas import People, SimTruth
-from service.detect.boxes import iou_matrix
+from service.detect.boxes import covered, iou_matrix
 
 
 @dataclass
@@ -106,14 +106,4 @@ def score_frame(s: Score, people: People, truth: SimTruth, dt: float, min_d: flo
 def _on_unscored(box, gts, want) -> bool:
     """A detection mostly on a person who is not scored (partly hidden, out of range) is neither
     right nor wrong: its box is of the visible part, which the truth box may not match."""
-    x, y, w, h = box
-    area = max(w * h, 1e-9)
-    for g, wanted in zip(gts, want):
-        if wanted:
-            continue
-        gx, gy, gw, gh = g.boxes["rgbd"]
-        ix = max(0.0, min(x + w, gx + gw) - max(x, gx))
-        iy = max(0.0, min(y + h, gy + gh) - max(y, gy))
-        if ix * iy / area >= 0.5:
-            return True
-    return False
+    return any(not wanted and covered(box, g.boxes["rgbd"]) >= 0.5 for g, wanted in zip(gts, want))
