@@ -98,3 +98,4 @@ def test_a_small_far_person_beside_a_near_one_is_found() -> None:
 def test_quantiles_match_numpy_nearest_rank() -> None:
     v = np.random.default_rng(0).normal(size=1001)
     assert np.allclose(quantiles(v, (0.02, 0.5, 0.98)), np.percentile(v, (2, 50, 98), method="nearest"))
+
