@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 from schemas.messages import Intrinsics
-from service.detect.boxes import quantiles, sample_median
+from service.detect.boxes import quantiles, sample_median, spread
 from service.detect.camera import CameraPose
 from service.detect.onnx_detector import Detections
 
@@ -195,7 +195,7 @@ class ThermalDetector:
         if ok.sum() < 2 * min_pixels:
             return [pix]
         v = d[ok]
-        lo, hi = (float(q) for q in quantiles(v[:: max(1, v.size // 1000)], (0.02, 0.98)))
+        lo, hi = (float(q) for q in quantiles(spread(v, 1000), (0.02, 0.98)))
         if hi - lo < self.cfg.depth_gap_m:
             return [pix]
         # Depth histogram in 10 cm bins: two people are two modes with (almost) nothing between;

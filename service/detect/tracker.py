@@ -1,9 +1,11 @@
 """Multi-person tracker: Kalman per person on the ground, two-stage association as ByteTrack.
 
-High-score detections are matched first (Hungarian, on ground distance gated by the filter's
-uncertainty, with box overlap to break ties); then low-score detections may extend tracks that
-are still unmatched, but never start one. A track is confirmed after ``min_hits`` hits and
-dies after ``timeout_s`` without one.
+High-score detections are matched first (Hungarian, on the ground: negative log-likelihood
+gated by chi-square and by how far a person can have walked since last seen, with box overlap
+to break ties); then low-score detections may extend tracks that are still unmatched, but never
+start one. A track that has lost its person matches either where its filter says they went or
+where they were last seen (they may have stopped), and never on top of someone seen a moment
+ago. A track is confirmed after ``min_hits`` hits and dies after ``timeout_s`` without one.
 """
 
 from __future__ import annotations
