@@ -19,6 +19,7 @@ TORSO_BAND_M = (0.95, 1.40)  # height above the floor where the torso is, for mo
 TRUNK_HALF_WIDTH_M = 0.12
 DEPTH_TOLERANCE_M = 0.35
 TEMPERATURE_PERCENTILE = 98.0
+BOX_SAMPLES = 3000  # pixels sampled from a box: their medians place a person to well under a centimetre
 
 
 @dataclass
@@ -108,7 +109,7 @@ def _box_pixels(m: Measurement, region: np.ndarray | None, depth_m: np.ndarray, 
     pad = 0.25 * k.fx / d0 if refine else 0.0
     x0, y0, x1, y1 = _roi(m.box, wid, hgt, pad, 0.05 * m.box[3] if refine else 0.0)
     # A few thousand pixels measure a person as well as all of them: sample the box that finely.
-    st = max(1, int(np.ceil(np.sqrt((x1 - x0) * (y1 - y0) / 3000.0))))
+    st = max(1, int(np.ceil(np.sqrt((x1 - x0) * (y1 - y0) / BOX_SAMPLES))))
     d = depth_m[y0:y1:st, x0:x1:st]
     rows = (np.arange(y0, y1, st, dtype=np.float32) - np.float32(k.cy)) / np.float32(k.fy)
     cols = (np.arange(x0, x1, st, dtype=np.float32) - np.float32(k.cx)) / np.float32(k.fx)
@@ -138,7 +139,7 @@ def _region_pixels(m: Measurement, region: np.ndarray, depth_m: np.ndarray, k: I
                    pose: CameraPose) -> Pixels | None:
     """The region's pixels with depth, above the floor; the box becomes the region's extent."""
     wid = depth_m.shape[1]
-    r = spread(region, 3000)
+    r = spread(region, BOX_SAMPLES)
     d = depth_m.ravel()[r]
     ok = np.isfinite(d)
     if ok.sum() < 10:
@@ -157,18 +158,26 @@ def _region_pixels(m: Measurement, region: np.ndarray, depth_m: np.ndarray, k: I
 
 
 def _body_centre(d: np.ndarray, xo: np.ndarray, yo: np.ndarray, base_z: np.ndarray) -> np.ndarray:
-    """The surface point through the body's axis (optical frame), from the person's own pixels."""
+    """The surface point through the body's axis (optical frame), from the person's own pixels
+    (all with depth, so their medians need no NaN filtering)."""
     torso = (base_z >= TORSO_BAND_M[0]) & (base_z <= TORSO_BAND_M[1])
     use = torso
-    if torso.sum() >= 10:
+    if np.count_nonzero(torso) >= 10:
         # the trunk only: swinging arms beside it would make the position sway with the gait
-        centre = sample_median(xo[torso])
-        trunk = torso & (np.abs(xo - centre) < TRUNK_HALF_WIDTH_M)
-        if trunk.sum() >= 10:
+        trunk = torso & (np.abs(xo - _median(xo[torso])) < TRUNK_HALF_WIDTH_M)
+        if np.count_nonzero(trunk) >= 10:
             use = trunk
     else:
-        use = np.ones(d.shape, bool)
-    return np.array([sample_median(xo[use]), sample_median(yo[use]), sample_median(d[use])])
+        use = slice(None)
+    return np.array([_median(xo[use]), _median(yo[use]), _median(d[use])])
+
+
+def _median(v: np.ndarray) -> float:
+    """The upper median of finite values, by one partial sort (as sample_median, minus its checks)."""
+    if v.size > 2048:
+        return sample_median(v)
+    mid = v.size // 2
+    return float(np.partition(v, mid)[mid])
 
 
 def _person_depth(box: np.ndarray, depth_m: np.ndarray, region: np.ndarray | None) -> float | None:

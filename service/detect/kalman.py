@@ -69,6 +69,22 @@ class GroundKalman:
         if speed > MAX_SPEED_MPS:  # coasting on a bad velocity: keep its direction, not its size
             self.x[2:4] *= MAX_SPEED_MPS / speed
 
+    @staticmethod
+    def predict_all(filters: list["GroundKalman"], dt: float) -> None:
+        """predict(dt) for many filters of one model at once (one batched product, not one each)."""
+        if dt <= 0 or not filters:
+            return
+        first = filters[0]
+        f, q = _transition(first.x.shape[0], round(dt, 4), first.accel_sigma, first.jerk_sigma)
+        x = np.array([k.x for k in filters]) @ f.T
+        p = f @ np.array([k.P for k in filters]) @ f.T + q
+        speed = np.hypot(x[:, 2], x[:, 3])
+        fast = speed > MAX_SPEED_MPS
+        if fast.any():
+            x[fast, 2:4] *= (MAX_SPEED_MPS / speed[fast])[:, None]
+        for k, xi, pi in zip(filters, x, p):
+            k.x, k.P = xi, pi
+
     def _innovation(self, pos_sigma: float) -> tuple[float, float, float, float]:
         """S = H P H^T + R as (a, b, c, det) for [[a, b], [b, c]]."""
         r = pos_sigma**2

@@ -80,9 +80,8 @@ class Tracker:
         """Advance to ``stamp_ns`` and take this frame's detections; returns the confirmed, live tracks."""
         dt = 0.0 if self._last_ns is None else max(0.0, (stamp_ns - self._last_ns) / 1e9)
         self._last_ns = stamp_ns
+        GroundKalman.predict_all([t.kf for t in self.tracks if t.kf is not None], dt)
         for t in self.tracks:
-            if t.kf is not None:
-                t.kf.predict(dt)
             t.time_since_update_s += dt
         high = [d for d in dets if d.score >= self.high]
         low = [d for d in dets if self.low <= d.score < self.high]
@@ -125,7 +124,7 @@ class Tracker:
             z = np.array([dets[j].ground_xy for j in di])
             r = np.array([position_sigma(dets[j].distance_m) ** 2 for j in di])
             a = p[:, 0:1] + r[None, :]
-            b = np.broadcast_to(p[:, 1:2], a.shape)
+            b = p[:, 1:2]  # broadcasts against a and c below
             c = p[:, 2:3] + r[None, :]
             det = a * c - b * b
             dx = z[None, :, 0] - x[:, None, 0]
@@ -151,8 +150,9 @@ class Tracker:
                 # ... and does not take a detection on top of someone seen a moment ago: that is
                 # a piece of them (as for births, _crowded).
                 ok[lost] &= ~self._near_seen(z)[None, :]
-            sub = np.where(ok, nll + 2.0 * (1.0 - ious[np.ix_(ti, di)]), MAX_COST)
-            cost[np.ix_(ti, di)] = sub
+            if len(ti) == len(tracks) and len(di) == len(dets):  # the usual case: no fancy indexing
+                return np.where(ok, nll + 2.0 * (1.0 - ious), MAX_COST)
+            cost[np.ix_(ti, di)] = np.where(ok, nll + 2.0 * (1.0 - ious[np.ix_(ti, di)]), MAX_COST)
         return cost
 
     def _near_seen(self, z: np.ndarray) -> np.ndarray:
