@@ -31,8 +31,9 @@ def test_dashboard_shows_live_people_and_recovers_after_a_restart(tmp_path, endp
         page = browser.new_page(viewport={"width": 1400, "height": 1000})
         page.goto(f"http://127.0.0.1:{port}/?robot=dash1")
         page.wait_for_selector("#people tbody tr.person", timeout=60_000)
-        first = _rows(page)
-        assert first and all("°C" in r or "–" in r for r in first)
+        # the table is redrawn at the people rate, and a frame may hold nobody: read a full one
+        first = wait_for(lambda: _rows(page), 10, what="a table with people in it")
+        assert all("°C" in r or "–" in r for r in first), first
         wait_for(lambda: _rows(page) and _rows(page) != first, 10, what="people rows to change")
         wait_for(lambda: page.inner_text("#status") == "live", 10, what="the status badge to say live")
         wait_for(lambda: page.eval_on_selector_all("#health tbody tr", "r => r.length") >= 8, 10,
