@@ -25,7 +25,7 @@ from service.detect.thermal_detector import ThermalDetector
 from service.detect.tracker import Track, Tracker
 
 PUBLISH_COAST_S = 0.2  # a track missed for less than this is still published
-HIDDEN_BEHIND_M = 0.5  # ... unless someone seen this frame stands this close: it is hidden behind them
+HIDDEN_COVER = 0.8  # ... unless someone nearer, seen this frame, covers this much of its box
 SPLIT_MIN_PIXELS = 200  # a person cut from a shared warm region has at least this many pixels
 
 
@@ -185,12 +185,7 @@ def _published(tracks: list[Track]) -> list[Track]:
 
 
 def _hides(front: Track, back: Track) -> bool:
-    """Whether ``front`` (seen) stands where ``back`` (missed) would be: next to them on the
-    ground, or nearer the camera and covering most of their box."""
-    if front.kf is None or back.kf is None:
-        return False
-    if float(np.hypot(*(front.kf.position - back.kf.position))) < HIDDEN_BEHIND_M:
-        return True
+    """Whether ``front`` (seen) hides ``back`` (missed): nearer the camera, covering their box."""
     if front.last is None or back.last is None or front.last.distance_m is None or back.last.distance_m is None:
         return False
-    return front.last.distance_m < back.last.distance_m and covered(back.box, front.box) >= 0.5
+    return front.last.distance_m < back.last.distance_m and covered(back.box, front.box) >= HIDDEN_COVER
