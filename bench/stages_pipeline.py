@@ -91,6 +91,8 @@ def pipeline() -> dict:
                        if Path(f"/proc/{pid}/stat").exists()}
             pids = sorted(set(pids) | (parents - {os.getpid(), proc.pid}) | {proc.pid})
             rss, pss = _memory_mb(pids, "Rss"), _memory_mb(pids, "Pss")
+            by_process = {name: _memory_mb([h.pid], "Pss") for name, h in sorted(end.items())}
+            by_process["supervisor+forkserver"] = round(pss - sum(by_process.values()), 1)
     finally:
         os.killpg(proc.pid, signal.SIGTERM)
         proc.wait(10)
@@ -111,6 +113,7 @@ def pipeline() -> dict:
         "fused_frames_received_by_detect": received(det1) - received(det0),
         "rss_total_mb": rss,
         "pss_total_mb": pss,
+        "pss_by_process_mb": by_process,
         "processes": len(pids),
         "cores": os.cpu_count(),
     }
