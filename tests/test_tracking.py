@@ -99,3 +99,19 @@ def test_quantiles_match_numpy_nearest_rank() -> None:
     v = np.random.default_rng(0).normal(size=1001)
     assert np.allclose(quantiles(v, (0.02, 0.5, 0.98)), np.percentile(v, (2, 50, 98), method="nearest"))
 
+
+
+def test_a_missed_person_is_published_unless_someone_nearer_covers_them() -> None:
+    from service.detect.pipeline import _published
+    from service.detect.tracker import Track
+
+    def track(tid: int, x: float, box_x: float, since: float) -> Track:
+        m = _det(x, 0.0, box_x)
+        kf = GroundKalman(m.ground_xy, 0.05)
+        return Track(id=tid, kf=kf, box=m.box, first_ns=0, last_ns=0, last=m, confirmed=True, time_since_update_s=since)
+
+    front = track(1, 2.0, 100, 0.0)
+    behind = track(2, 4.0, 105, 0.1)  # missed for a moment, its box inside the nearer person's
+    beside = track(3, 4.0, 130, 0.1)  # missed, but half of its box is clear
+    gone = track(4, 4.0, 400, 0.5)  # missed too long
+    assert [t.id for t in _published([front, behind, beside, gone])] == [1, 3]
