@@ -149,7 +149,7 @@ def _region_pixels(m: Measurement, region: np.ndarray, depth_m: np.ndarray, k: I
     rows = (v.astype(np.float32) - np.float32(k.cy)) / np.float32(k.fy)
     base_z = pose.height_m - d * pose.height_slope(rows)
     keep = base_z > 0.08
-    r, d, u, rows, base_z = r[keep], d[keep], u[keep], rows[keep], base_z[keep]
+    d, u, rows, base_z = d[keep], u[keep], rows[keep], base_z[keep]
     ys, xs = np.divmod(region, wid)
     m.box = np.array([xs.min(), ys.min(), xs.max() - xs.min() + 1, ys.max() - ys.min() + 1], float)
     m.pixels = int(region.size)

@@ -45,10 +45,6 @@ class CameraPose:
     def to_base(self, p_opt: np.ndarray) -> np.ndarray:
         return np.asarray(p_opt, float) @ self._rotation.T + self._origin
 
-    def height_of(self, y_opt: np.ndarray, z_opt: np.ndarray) -> np.ndarray:
-        """Base-frame height of optical points, without building them: h - (sin p z + cos p y)."""
-        return self.height_m - (math.sin(self.pitch_rad) * z_opt + math.cos(self.pitch_rad) * y_opt)
-
     def height_slope(self, rows: np.ndarray) -> np.ndarray:
         """Per image row (y/z in the optical frame): base height = h - depth * slope."""
         return np.float32(math.sin(self.pitch_rad)) + np.float32(math.cos(self.pitch_rad)) * rows
