@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 from schemas.messages import Intrinsics
-from service.detect.boxes import sample_median, spread
+from service.detect.boxes import region_box, sample_median, spread
 from service.detect.camera import CameraPose
 
 TORSO_BAND_M = (0.95, 1.40)  # height above the floor where the torso is, for most adults
@@ -150,8 +150,7 @@ def _region_pixels(m: Measurement, region: np.ndarray, depth_m: np.ndarray, k: I
     base_z = pose.height_m - d * pose.height_slope(rows)
     keep = base_z > 0.08
     d, u, rows, base_z = d[keep], u[keep], rows[keep], base_z[keep]
-    ys, xs = np.divmod(region, wid)
-    m.box = np.array([xs.min(), ys.min(), xs.max() - xs.min() + 1, ys.max() - ys.min() + 1], float)
+    m.box = region_box(region, wid)
     m.pixels = int(region.size)
     cols = (u.astype(np.float32) - np.float32(k.cx)) / np.float32(k.fx)
     return d, cols * d, rows * d, base_z, region

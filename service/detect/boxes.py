@@ -20,6 +20,12 @@ def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out if np.isfinite(out).all() else np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
 
 
+def region_box(pix: np.ndarray, width: int) -> np.ndarray:
+    """The [x, y, w, h] extent of a region given as flat pixel indices of an image ``width`` wide."""
+    ys, xs = np.divmod(pix, width)
+    return np.array([xs.min(), ys.min(), xs.max() - xs.min() + 1, ys.max() - ys.min() + 1], float)
+
+
 def covered(box: np.ndarray, by: np.ndarray) -> float:
     """The fraction of ``box``'s area (xywh) that box ``by`` covers."""
     x, y, w, h = (float(v) for v in box)

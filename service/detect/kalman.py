@@ -60,14 +60,7 @@ class GroundKalman:
         self.accel_sigma, self.jerk_sigma = accel_sigma, jerk_sigma
 
     def predict(self, dt: float) -> None:
-        if dt <= 0:
-            return
-        f, q = _transition(self.x.shape[0], round(dt, 4), self.accel_sigma, self.jerk_sigma)
-        self.x = f @ self.x
-        self.P = f @ self.P @ f.T + q
-        speed = float(np.hypot(self.x[2], self.x[3]))
-        if speed > MAX_SPEED_MPS:  # coasting on a bad velocity: keep its direction, not its size
-            self.x[2:4] *= MAX_SPEED_MPS / speed
+        GroundKalman.predict_all([self], dt)
 
     @staticmethod
     def predict_all(filters: list["GroundKalman"], dt: float) -> None:
@@ -80,7 +73,7 @@ class GroundKalman:
         p = f @ np.array([k.P for k in filters]) @ f.T + q
         speed = np.hypot(x[:, 2], x[:, 3])
         fast = speed > MAX_SPEED_MPS
-        if fast.any():
+        if fast.any():  # coasting on a bad velocity: keep its direction, not its size
             x[fast, 2:4] *= (MAX_SPEED_MPS / speed[fast])[:, None]
         for k, xi, pi in zip(filters, x, p):
             k.x, k.P = xi, pi

@@ -14,7 +14,7 @@ import numpy as np
 from schemas import FusedFrame, LaserScan, People, Person, RadarTargets
 from service.config import DetectWorker
 from service.detect.attributes import Measurement, laser_measure, measure
-from service.detect.boxes import covered
+from service.detect.boxes import covered, region_box
 from service.detect.camera import CameraPose
 from service.detect.factory import RgbDetector, rgb_detector
 from service.detect.late import merge
@@ -101,8 +101,7 @@ class DetectionPipeline:
                 out_exact.append(False)
                 continue
             for part in parts:
-                ys, xs = np.divmod(part, wid)
-                boxes.append(np.array([xs.min(), ys.min(), xs.max() - xs.min() + 1, ys.max() - ys.min() + 1], float))
+                boxes.append(region_box(part, wid))
                 scores.append(det.scores[i])
                 out.append(part)
                 out_exact.append(True)

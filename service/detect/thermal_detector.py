@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 from schemas.messages import Intrinsics
-from service.detect.boxes import quantiles, sample_median, spread
+from service.detect.boxes import quantiles, region_box, sample_median, spread
 from service.detect.camera import CameraPose
 from service.detect.onnx_detector import Detections
 
@@ -152,9 +152,8 @@ class ThermalDetector:
         d = _finite_median(depth_m.ravel()[pix])
         if not np.isfinite(d):
             return False
-        ys, xs = np.divmod(pix, depth_m.shape[1])
-        return bool((xs.max() - xs.min() + 1) * d / k.fx >= self.cfg.min_width_m
-                    and (ys.max() - ys.min() + 1) * d / k.fy >= self.cfg.min_height_m)
+        _, _, w, h = region_box(pix, depth_m.shape[1])
+        return bool(w * d / k.fx >= self.cfg.min_width_m and h * d / k.fy >= self.cfg.min_height_m)
 
     def _split_side_by_side(self, pix: np.ndarray, width: int, depth_m: np.ndarray | None, k: Intrinsics,
                             min_pixels: int, depth_left: int = 2) -> list[np.ndarray]:

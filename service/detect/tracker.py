@@ -133,17 +133,17 @@ class Tracker:
                 m2 = (c * dx * dx - 2 * b * dx * dy + a * dy * dy) / det
             m2 = np.where(np.isfinite(m2) & (det > 0), m2, np.inf)
             seen = np.array([_last_xy(tracks[i]) for i in ti])
-            reach = WALK_GATE_MPS * np.array([tracks[i].time_since_update_s for i in ti]) + WALK_GATE_MARGIN_M
+            missed = np.array([tracks[i].time_since_update_s for i in ti])
+            reach = WALK_GATE_MPS * missed + WALK_GATE_MARGIN_M
             walk = np.hypot(z[None, :, 0] - seen[:, None, 0], z[None, :, 1] - seen[:, None, 1])
             with np.errstate(divide="ignore", invalid="ignore"):
                 nll = m2 + np.log(np.maximum(det, 1e-12))
             ok = (m2 <= GATE_CHI2) & (walk <= reach[:, None])
-            lost = np.array([tracks[i].time_since_update_s > LOST_AFTER_S for i in ti])
+            lost = missed > LOST_AFTER_S
             if lost.any():
                 # A person hidden for a while either walked on (the filter's prediction) or
                 # stopped or turned (near where last seen): the likelier of the two.
-                since = np.array([tracks[i].time_since_update_s for i in ti])[lost]
-                var = r[None, :] + (HIDDEN_DRIFT_MPS * since[:, None]) ** 2
+                var = r[None, :] + (HIDDEN_DRIFT_MPS * missed[lost][:, None]) ** 2
                 m2_seen = walk[lost] ** 2 / var
                 nll[lost] = np.minimum(nll[lost], m2_seen + 2.0 * np.log(var))
                 ok[lost] |= (m2_seen <= GATE_CHI2) & (walk[lost] <= reach[lost, None])
