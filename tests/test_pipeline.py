@@ -10,7 +10,7 @@ import numpy as np
 
 from schemas import FusedFrame, Health, People, SimTruth, decode
 from service.detect.boxes import iou_matrix
-from tests.conftest import session, wait_for, write_config
+from tests.conftest import MODEL, requires_model, session, wait_for, write_config
 
 
 def test_people_match_the_truth_of_the_same_frame(tmp_path, endpoint, spawn) -> None:
@@ -75,6 +75,29 @@ def test_people_match_the_truth_of_the_same_frame(tmp_path, endpoint, spawn) -> 
     assert matched / total >= 0.8
     assert np.median(dist_err) <= 0.05 and np.median(temp_err) <= 0.5
 
+
+
+@requires_model()
+def test_run_with_a_model_finds_people_with_it(tmp_path, endpoint, spawn) -> None:
+    """`fusewatch run --model M.onnx`: the live detector is the ONNX model on the RGB image."""
+    cfg = write_config(tmp_path / "c.toml", endpoint, robot="onnx")
+    spawn("run", "--config", str(cfg), "--model", str(MODEL), name="run")
+    seen: list = []
+
+    def on_people(s) -> None:
+        seen.extend(decode(s.payload.to_bytes(), People).body.people)
+
+    with session(endpoint) as z:
+        z.declare_subscriber("fusewatch/onnx/people", on_people)
+        wait_for(lambda: sum(1 for p in list(seen) if "rgbd0" in p.sources) >= 30, 120,
+                 what="30 people found by the model on rgbd0")
+        from service.bus import Bus
+
+        (_, conf), = Bus(z, "onnx", "test").get("fusewatch/onnx/q/config", timeout=3)
+    assert conf.body.config["workers"]["detect"]["detector"] == "onnx"
+    by_model = [p for p in list(seen) if "rgbd0" in p.sources]
+    assert all("thermal0" not in p.sources for p in by_model)  # the model alone, not the thermal detector
+    assert np.median([p.distance_m for p in by_model if p.distance_m is not None]) < 6.0
 
 def test_without_calibration_and_with_a_stalled_camera_it_says_so(tmp_path, endpoint, spawn) -> None:
     cfg = write_config(tmp_path / "c.toml", endpoint, robot="deg",
