@@ -63,7 +63,7 @@ class ArraySpec:
         # A little-endian dtype string ("<u2") so that any client can decode it unambiguously.
         dtype = arr.dtype.newbyteorder("<") if arr.dtype.byteorder == ">" else arr.dtype
         arr = arr.astype(dtype, copy=False)
-        return {"dtype": dtype.str, "shape": list(arr.shape), "data": memoryview(arr).cast("B") if arr.size else b""}
+        return {"dtype": dtype.str, "shape": list(arr.shape), "data": memoryview(arr.data).cast("B") if arr.size else b""}
 
     def __get_pydantic_core_schema__(self, source: Any, handler: GetCoreSchemaHandler) -> core_schema.CoreSchema:
         return core_schema.no_info_plain_validator_function(

@@ -25,7 +25,8 @@ def encode(body: Message, header: Header) -> bytes:
     """Pack a message; arrays become {dtype, shape, data} maps with raw bytes."""
     doc = {"schema": body.SCHEMA, "header": header.model_dump(), "body": body.model_dump()}
     try:
-        return msgpack.packb(doc, use_bin_type=True)
+        result: bytes = msgpack.packb(doc, use_bin_type=True)
+        return result
     except (OverflowError, TypeError, ValueError) as exc:  # e.g. an integer wider than 64 bits
         raise SchemaError(f"{body.SCHEMA}: cannot encode: {exc}") from None
 

@@ -1,7 +1,7 @@
 """Prometheus metrics from health messages: rates, drops, decode errors, stage latencies.
 
-Served by ``fusewatch run`` when ``[metrics] port`` is set, and by ``fusewatch metrics`` for
-every robot reachable on the bus.
+Served by ``fusewatch metrics`` for every robot reachable on the bus (it listens to every
+process's ``health/*``, so it can run anywhere the bus reaches).
 """
 
 from __future__ import annotations
@@ -25,12 +25,13 @@ class HealthCollector(Collector):
 
     def collect(self) -> Iterator[GaugeMetricFamily | CounterMetricFamily]:
         labels = ["robot", "process"]
+        per_key, per_stage = labels + ["key"], labels + ["stage", "quantile"]
         up = GaugeMetricFamily("fusewatch_up", "1 if the process reported alive in the last 3 s", labels=labels)
-        rin = GaugeMetricFamily("fusewatch_rate_in_hz", "messages received per second", labels=labels + ["key"])
-        rout = GaugeMetricFamily("fusewatch_rate_out_hz", "messages published per second", labels=labels + ["key"])
-        drops = CounterMetricFamily("fusewatch_drops", "messages dropped (ring overwrites, missed captures)", labels=labels + ["key"])
-        bad = CounterMetricFamily("fusewatch_decode_errors", "messages that failed to decode or validate", labels=labels + ["key"])
-        lat = GaugeMetricFamily("fusewatch_stage_latency_ms", "stage latency over the last 1000 items", labels=labels + ["stage", "quantile"])
+        rin = GaugeMetricFamily("fusewatch_rate_in_hz", "messages received per second", labels=per_key)
+        rout = GaugeMetricFamily("fusewatch_rate_out_hz", "messages published per second", labels=per_key)
+        drops = CounterMetricFamily("fusewatch_drops", "messages dropped (ring overwrites, missed captures)", labels=per_key)
+        bad = CounterMetricFamily("fusewatch_decode_errors", "messages that failed to decode or validate", labels=per_key)
+        lat = GaugeMetricFamily("fusewatch_stage_latency_ms", "stage latency over the last 1000 items", labels=per_stage)
         now = time.monotonic()
         for (robot, proc), (seen, h) in sorted(self.latest().items()):
             base = [robot, proc]

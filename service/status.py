@@ -27,7 +27,8 @@ def _rate(rates: dict[str, float]) -> str:
 
 
 def render_table(latest: dict[str, Health]) -> str:
-    rows = [("ROBOT/PROCESS", "STATUS", "PID", "UP s", "IN Hz", "OUT Hz", "DROPS", "BAD", "LATENCY p50/p99 ms", "DEGRADED / LAST ERROR")]
+    rows = [("ROBOT/PROCESS", "STATUS", "PID", "UP s", "IN Hz", "OUT Hz", "DROPS", "BAD", "LATENCY p50/p99 ms",
+             "DEGRADED / LAST ERROR")]
     for name, h in latest.items():
         lat = " ".join(f"{k}:{v.p50_ms:.2f}/{v.p99_ms:.2f}" for k, v in h.latency_ms.items()) or "-"
         note = ",".join(h.degraded) + ((" " + h.last_error) if h.last_error else "")

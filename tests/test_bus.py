@@ -72,9 +72,11 @@ def test_a_thousand_malformed_payloads_are_counted_and_the_subscriber_lives_on(e
             elif kind == 1:
                 bad.append(msgpack.packb({**good, "schema": f"Bogus/{i}"}))
             elif kind == 2:
-                bad.append(msgpack.packb({**frame, "body": {**frame["body"], "counts": {"dtype": "|O", "shape": [2, 2], "data": b"\0" * 4}}}))
+                counts = {"dtype": "|O", "shape": [2, 2], "data": b"\0" * 4}
+                bad.append(msgpack.packb({**frame, "body": {**frame["body"], "counts": counts}}))
             elif kind == 3:
-                bad.append(msgpack.packb({**frame, "body": {**frame["body"], "counts": {"dtype": "<u2", "shape": [9, 9], "data": b"\0" * 8}}}))
+                counts = {"dtype": "<u2", "shape": [9, 9], "data": b"\0" * 8}
+                bad.append(msgpack.packb({**frame, "body": {**frame["body"], "counts": counts}}))
             else:
                 bad.append(msgpack.packb(frame)[: -int(rng.integers(1, 10))])
         with session(endpoint) as s:

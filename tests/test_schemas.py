@@ -78,7 +78,8 @@ STRATEGIES = {
                         latency_ms=st.dictionaries(name, st.builds(m.StageLatency, p50_ms=finite, p99_ms=finite,
                                                                    count=st.integers(0, 1000)), max_size=2),
                         last_error=st.none() | st.text(max_size=20)),
-    m.ConfigSnapshot: st.builds(m.ConfigSnapshot, config=st.dictionaries(name, st.integers(-2**63, 2**63 - 1) | name, max_size=4)),
+    m.ConfigSnapshot: st.builds(m.ConfigSnapshot, config=st.dictionaries(name, st.integers(-2**63, 2**63 - 1) | name,
+                                                                         max_size=4)),
     m.Calibration: st.builds(m.Calibration, version=name, path=name, sections=st.dictionaries(name, finite, max_size=3)),
 }
 

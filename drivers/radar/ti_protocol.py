@@ -48,7 +48,7 @@ class FrameParser:
 
     def feed(self, data: bytes) -> list[TIFrame]:
         self.buf += data
-        out = []
+        out: list[TIFrame] = []
         while True:
             i = self.buf.find(MAGIC)
             if i < 0:

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
-
-from functools import lru_cache
 
 from drivers.sim.scene import PersonState, Walker
 

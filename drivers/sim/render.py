@@ -190,7 +190,7 @@ def draw_people(view: View, layers: Layers, states: list[PersonState], ambient: 
         fixed = np.round(uv * ONE).astype(np.int64)
         depth = z - radius
         keep = ends[:, :, 2].max(axis=1) >= 0.15
-        items = [(float(depth[i]), i) for i in np.flatnonzero(keep)]
+        items = [(float(depth[i]), int(i)) for i in np.flatnonzero(keep)]
     if glass_x is not None:
         items.append((glass_x, -1))
     if target is not None:

@@ -5,10 +5,11 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import cv2
 import numpy as np
+import zenoh
 
 from schemas import FusedFrame, Health, Message, People, RadarTargets, RangeDopplerMap, SchemaError, decode
 from service import keys
@@ -41,7 +42,7 @@ class DashState:
             r = self.robots[name] = RobotState()
         return r
 
-    def on_sample(self, sample) -> None:
+    def on_sample(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
         robot = keys.robot_of(key)
         rest = key.split("/", 2)[2] if key.count("/") >= 2 else ""
@@ -69,13 +70,13 @@ class DashState:
             r.seq += 1
             self.changed.notify_all()
 
-    def snapshot(self, robot: str | None) -> dict:
+    def snapshot(self, robot: str | None) -> dict[str, Any]:
         """A JSON-ready view of one robot (or the first one known)."""
         now = time.time_ns()
         with self.lock:
             names = sorted(self.robots)
             name = robot if robot in self.robots else (names[0] if names else None)
-            out: dict = {"robots": names, "robot": name, "now_ns": now}
+            out: dict[str, Any] = {"robots": names, "robot": name, "now_ns": now}
             if name is None:
                 return out
             r = self.robots[name]

@@ -43,9 +43,10 @@ def nms(boxes: np.ndarray, scores: np.ndarray, iou: float) -> np.ndarray:
     if ok.all() and boxes.shape[0] and scores.min() >= 0:
         import cv2
 
-        keep = cv2.dnn.NMSBoxes(boxes.tolist(), scores.tolist(), score_threshold=0.0, nms_threshold=float(iou))
-        keep = np.asarray(keep, np.int64).reshape(-1)
-        return keep[np.argsort(-scores[keep], kind="stable")]
+        kept = cv2.dnn.NMSBoxes(boxes.tolist(), scores.tolist(), score_threshold=0.0, nms_threshold=float(iou))
+        keep = np.asarray(kept, np.int64).reshape(-1)
+        result: np.ndarray = keep[np.argsort(-scores[keep], kind="stable")]
+        return result
     return _nms_numpy(boxes, scores, iou)
 
 

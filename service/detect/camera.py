@@ -31,7 +31,8 @@ class CameraPose:
         pitch = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])  # positive pitch looks down
         cy, sy = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
         yaw = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-        return yaw @ pitch @ o2b
+        result: np.ndarray = yaw @ pitch @ o2b
+        return result
 
     @cached_property
     def _origin(self) -> np.ndarray:
@@ -43,11 +44,13 @@ class CameraPose:
         return self._origin
 
     def to_base(self, p_opt: np.ndarray) -> np.ndarray:
-        return np.asarray(p_opt, float) @ self._rotation.T + self._origin
+        result: np.ndarray = np.asarray(p_opt, float) @ self._rotation.T + self._origin
+        return result
 
     def height_slope(self, rows: np.ndarray) -> np.ndarray:
         """Per image row (y/z in the optical frame): base height = h - depth * slope."""
         return np.float32(math.sin(self.pitch_rad)) + np.float32(math.cos(self.pitch_rad)) * rows
 
     def to_optical(self, p_base: np.ndarray) -> np.ndarray:
-        return (np.asarray(p_base, float) - self._origin) @ self._rotation
+        result: np.ndarray = (np.asarray(p_base, float) - self._origin) @ self._rotation
+        return result

@@ -7,8 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from service.config import DetectWorker
+from service.detect.detections import Detections
 from service.detect.hog import HogDetector
-from service.detect.onnx_detector import Detections, OnnxDetector
+from service.detect.onnx_detector import OnnxDetector
 
 
 @dataclass

@@ -6,13 +6,13 @@ import cv2
 import numpy as np
 
 from service.detect.boxes import nms
-from service.detect.onnx_detector import Detections
+from service.detect.detections import Detections
 
 
 class HogDetector:
     def __init__(self, score_threshold: float = 0.3, nms_iou: float = 0.45, scale: float = 1.05) -> None:
         self.hog = cv2.HOGDescriptor()
-        self.hog.setSVMDetector(cv2.HOGDescriptor_getDefaultPeopleDetector())
+        self.hog.setSVMDetector(np.asarray(cv2.HOGDescriptor.getDefaultPeopleDetector(), np.float32))
         self.score_threshold, self.nms_iou, self.scale = score_threshold, nms_iou, scale
 
     def detect(self, image: np.ndarray) -> Detections:

@@ -63,7 +63,7 @@ class GroundKalman:
         GroundKalman.predict_all([self], dt)
 
     @staticmethod
-    def predict_all(filters: list["GroundKalman"], dt: float) -> None:
+    def predict_all(filters: list[GroundKalman], dt: float) -> None:
         """predict(dt) for many filters of one model at once (one batched product, not one each)."""
         if dt <= 0 or not filters:
             return

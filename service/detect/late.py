@@ -10,25 +10,28 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from service.detect.boxes import iou_matrix
-from service.detect.onnx_detector import Detections
+from service.detect.detections import Detections
+
+Merged = tuple[np.ndarray, float, list[str], int, int]
 
 
-def merge(a: Detections, b: Detections, names: tuple[str, str], iou: float = 0.4) -> list[tuple[np.ndarray, float, list[str], int, int]]:
+def merge(a: Detections, b: Detections, names: tuple[str, str], iou: float = 0.4) -> list[Merged]:
     """Merged detections as (box, score, sources, index in a or -1, index in b or -1)."""
-    out: list[tuple[np.ndarray, float, list[str], int, int]] = []
+    out: list[Merged] = []
     used_a: set[int] = set()
     used_b: set[int] = set()
     if len(a) and len(b):
         ov = iou_matrix(a.boxes, b.boxes)
         rows, cols = linear_sum_assignment(-ov)
-        for i, j in zip(rows, cols):
+        for r, c in zip(rows, cols, strict=True):
+            i, j = int(r), int(c)
             if ov[i, j] < iou:
                 continue
             sa, sb = float(a.scores[i]), float(b.scores[j])
             box = (a.boxes[i] * sa + b.boxes[j] * sb) / (sa + sb)
-            out.append((box, 1.0 - (1.0 - sa) * (1.0 - sb), [names[0], names[1]], int(i), int(j)))
-            used_a.add(int(i))
-            used_b.add(int(j))
+            out.append((box, 1.0 - (1.0 - sa) * (1.0 - sb), [names[0], names[1]], i, j))
+            used_a.add(i)
+            used_b.add(j)
     for i in range(len(a)):
         if i not in used_a:
             out.append((a.boxes[i], float(a.scores[i]), [names[0]], i, -1))

@@ -10,30 +10,17 @@ The layout is found from the model's output shape once, at construction:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from service.detect.boxes import clip_boxes, nms
+from service.detect.detections import Detections
 from service.errors import ConfigError
 
 STRIDES = (8, 16, 32)
 PERSON = 0
-
-
-@dataclass
-class Detections:
-    boxes: np.ndarray  # [N, 4] xywh, image pixels
-    scores: np.ndarray  # [N]
-
-    @staticmethod
-    def empty() -> "Detections":
-        return Detections(np.zeros((0, 4)), np.zeros(0))
-
-    def __len__(self) -> int:
-        return int(self.scores.shape[0])
 
 
 def letterbox_blob(image: np.ndarray, size: int, rgb01: bool, out: np.ndarray | None = None) -> tuple[np.ndarray, float]:
@@ -131,7 +118,8 @@ class OnnxDetector:
         return self._blob, r
 
     def infer(self, blob: np.ndarray) -> np.ndarray:
-        return self.session.run(None, {self.input_name: blob})[0]
+        result: np.ndarray = self.session.run(None, {self.input_name: blob})[0]
+        return result
 
     def decode(self, raw: np.ndarray, ratio: float, width: int, height: int) -> Detections:
         out = raw[0]

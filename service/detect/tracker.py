@@ -162,14 +162,15 @@ class Tracker:
         if not seen.size:
             return np.zeros(z.shape[0], bool)
         dist = np.hypot(z[:, None, 0] - seen[None, :, 0], z[:, None, 1] - seen[None, :, 1])
-        return dist.min(axis=1) < BIRTH_CLEARANCE_M
+        result: np.ndarray = dist.min(axis=1) < BIRTH_CLEARANCE_M
+        return result
 
     def _match(self, tracks: list[int], dets: list[Measurement]) -> tuple[list[tuple[int, int]], list[int], list[int]]:
         if not tracks or not dets:
             return [], tracks, list(range(len(dets)))
         cost = self._costs([self.tracks[ti] for ti in tracks], dets)
         rows, cols = linear_sum_assignment(cost)
-        pairs = [(tracks[r], c) for r, c in zip(rows, cols) if cost[r, c] < MAX_COST]
+        pairs = [(tracks[r], int(c)) for r, c in zip(rows, cols, strict=True) if cost[r, c] < MAX_COST]
         used_t = {p[0] for p in pairs}
         used_d = {p[1] for p in pairs}
         return pairs, [t for t in tracks if t not in used_t], [i for i in range(len(dets)) if i not in used_d]

@@ -10,8 +10,8 @@ import cv2
 import numpy as np
 
 from service.detect.boxes import iou_matrix, nms
+from service.detect.detections import Detections, ImageDetector
 from service.detect.late import merge
-from service.detect.onnx_detector import Detections
 from service.fusion.unified import Form, parse_form
 
 LOW_SCORE = 0.05  # keep low-score boxes for AP; F1 is taken at the operating threshold
@@ -33,7 +33,9 @@ def read_voc(path: Path) -> np.ndarray:
         if (obj.findtext("name") or "").strip().lower() != "person":
             continue
         b = obj.find("bndbox")
-        x0, y0, x1, y1 = (float(b.findtext(k)) for k in ("xmin", "ymin", "xmax", "ymax"))
+        if b is None:
+            raise ValueError(f"{path}: an object has no bndbox")
+        x0, y0, x1, y1 = (float(b.findtext(k) or "nan") for k in ("xmin", "ymin", "xmax", "ymax"))
         out.append((x0, y0, x1 - x0, y1 - y0))
     return np.asarray(out, float).reshape(-1, 4)
 
@@ -77,7 +79,7 @@ def unify_u8(form: Form, color: np.ndarray, thermal: np.ndarray) -> np.ndarray:
     raise ValueError(f"form {form} has no image here (datasets have no depth)")
 
 
-def detect_tiled(detector, image: np.ndarray, tiles: int = 2, overlap: float = 0.2) -> Detections:
+def detect_tiled(detector: ImageDetector, image: np.ndarray, tiles: int = 2, overlap: float = 0.2) -> Detections:
     """The whole image and a grid of overlapping tiles, merged by NMS: small people get more pixels."""
     h, w = image.shape[:2]
     parts = [detector.detect(image)]
@@ -98,13 +100,20 @@ def detect_tiled(detector, image: np.ndarray, tiles: int = 2, overlap: float = 0
     return Detections(boxes[keep], scores[keep])
 
 
-def run_input(detector, mode: str, visible: np.ndarray | None, infrared: np.ndarray | None, tiles: int = 1) -> Detections:
+def run_input(detector: ImageDetector, mode: str, visible: np.ndarray | None, infrared: np.ndarray | None,
+              tiles: int = 1) -> Detections:
     """Detections for one input form: rgb, thermal, fused:FORM, or late (RGB and thermal merged)."""
-    thermal = normalise_thermal(cv2.cvtColor(infrared, cv2.COLOR_BGR2GRAY)) if infrared is not None else None
     if mode == "rgb":
+        if visible is None:
+            raise ValueError("input rgb needs the visible image")
         return detect_tiled(detector, visible, tiles)
+    if infrared is None:
+        raise ValueError(f"input {mode} needs the infrared image")
+    thermal = normalise_thermal(cv2.cvtColor(infrared, cv2.COLOR_BGR2GRAY))
     if mode == "thermal":
         return detect_tiled(detector, cv2.cvtColor(thermal, cv2.COLOR_GRAY2BGR), tiles)
+    if visible is None:
+        raise ValueError(f"input {mode} needs the visible image")
     if mode.startswith("fused"):
         form = parse_form(mode.split(":", 1)[1] if ":" in mode else "gray:0.3")
         img = unify_u8(form, visible, thermal)

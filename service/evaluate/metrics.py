@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from schemas import People, SimTruth
+from schemas import People, SimTruth, TruthPerson
 from service.detect.boxes import covered, iou_matrix
 
 
@@ -48,8 +48,9 @@ class Score:
         }
 
 
-def evaluated(p_truth, min_d: float, max_d: float, min_visible: float) -> bool:
-    return p_truth.visible and p_truth.visible_fraction >= min_visible and min_d <= p_truth.distance_m <= max_d and "rgbd" in p_truth.boxes
+def evaluated(p_truth: TruthPerson, min_d: float, max_d: float, min_visible: float) -> bool:
+    return (p_truth.visible and p_truth.visible_fraction >= min_visible and min_d <= p_truth.distance_m <= max_d
+            and "rgbd" in p_truth.boxes)
 
 
 def score_frame(s: Score, people: People, truth: SimTruth, dt: float, min_d: float = 0.5, max_d: float = 6.0,
@@ -87,14 +88,14 @@ def score_frame(s: Score, people: People, truth: SimTruth, dt: float, min_d: flo
     # Identity is judged on the ground (3D MOT): where two people cross, their boxes overlap and
     # an image-box match would swap for a frame even when the tracks do not.
     ground = [(i, g) for i, g in enumerate(gts) if want[i]]
-    placed = [(j, d) for j, d in enumerate(dets) if d.position_m is not None]
+    placed = [(j, d.position_m) for j, d in enumerate(dets) if d.position_m is not None]
     if ground and placed:
-        dist = np.array([[math.dist(g.position_m[:2], d.position_m[:2]) for _, d in placed] for _, g in ground])
+        dist = np.array([[math.dist(g.position_m[:2], xyz[:2]) for _, xyz in placed] for _, g in ground])
         rows, cols = linear_sum_assignment(dist)
         for r, c in zip(rows, cols):
             if dist[r, c] > 0.5:
                 continue
-            g, d = ground[r][1], placed[c][1]
+            g, d = ground[r][1], dets[placed[c][0]]
             prev = s._last_id.get(g.id)
             if prev is not None and prev != d.id:
                 s.id_switches += 1
@@ -103,7 +104,7 @@ def score_frame(s: Score, people: People, truth: SimTruth, dt: float, min_d: flo
     s.fp += sum(1 for c in range(len(dets)) if c not in matched_d and not _on_unscored(dets[c].bbox, gts, want))
 
 
-def _on_unscored(box, gts, want) -> bool:
+def _on_unscored(box: tuple[float, float, float, float], gts: list[TruthPerson], want: list[bool]) -> bool:
     """A detection mostly on a person who is not scored (partly hidden, out of range) is neither
     right nor wrong: its box is of the visible part, which the truth box may not match."""
-    return any(not wanted and covered(box, g.boxes["rgbd"]) >= 0.5 for g, wanted in zip(gts, want))
+    return any(not wanted and covered(np.asarray(box), np.asarray(g.boxes["rgbd"])) >= 0.5 for g, wanted in zip(gts, want))

@@ -8,7 +8,7 @@ from typing import Any
 from schemas import FusedFrame, LaserScan, People, RadarTargets
 
 
-def _fx():
+def _fx() -> Any:
     try:
         import foxglove.messages as fm
     except ImportError:  # pragma: no cover - the extra is installed with the tests
@@ -51,10 +51,12 @@ def people_scene(p: People, stamp_ns: int) -> Any:
         label = f"#{person.id}"
         if person.temperature_c is not None:
             label += f" {person.temperature_c:.1f}°C"
-        texts = [fm.TextPrimitive(pose=fm.Pose(position=fm.Vector3(x=x, y=y, z=z + 0.5), orientation=fm.Quaternion(w=1.0)),
-                                  billboard=True, font_size=14, scale_invariant=True, color=fm.Color(r=1, g=1, b=1, a=1), text=label)]
+        pose = fm.Pose(position=fm.Vector3(x=x, y=y, z=z + 0.5), orientation=fm.Quaternion(w=1.0))
+        texts = [fm.TextPrimitive(pose=pose, billboard=True, font_size=14, scale_invariant=True,
+                                  color=fm.Color(r=1, g=1, b=1, a=1), text=label)]
         entities.append(fm.SceneEntity(timestamp=timestamp(stamp_ns), frame_id="base", id=f"person-{person.id}",
-                                       lifetime=fm.Duration(sec=0, nsec=500_000_000), spheres=spheres, arrows=arrows, texts=texts))
+                                       lifetime=fm.Duration(sec=0, nsec=500_000_000), spheres=spheres, arrows=arrows,
+                                       texts=texts))
     return fm.SceneUpdate(entities=entities)
 
 

@@ -15,6 +15,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
+from typing import Any
 
 import cv2
 import numpy as np
@@ -194,7 +195,8 @@ def table(f: Fit) -> str:
         rs = [f.rows[i] for i in idx]
         fitv = float(np.mean([m.v(r.distance_m) for r in rs]))
         eq2 = float(np.mean([f.rows[i].v_px - f.paper_eq2_residuals_px[i] for i in idx]))
-        lines.append(f"{dist:10.2f}   {np.mean([r.magnification for r in rs]):13.4f}   {np.mean([r.rotation_rad for r in rs]):14.4f}"
+        lines.append(f"{dist:10.2f}   {np.mean([r.magnification for r in rs]):13.4f}"
+                     f"   {np.mean([r.rotation_rad for r in rs]):14.4f}"
                      f"   {np.mean([r.h_px for r in rs]):13.2f}   {np.mean([r.v_px for r in rs]):11.2f}   {fitv:8.2f}"
                      f"   {eq2:9.2f}   {np.mean([r.seconds for r in rs]):6.3f}")
     lines.append(f"{'mean':>10}   {m.magnification:13.4f}   {m.rotation_rad:14.4f}   {m.h_px:13.2f}"
@@ -205,7 +207,7 @@ def table(f: Fit) -> str:
     return "\n".join(lines)
 
 
-def document(f: Fit, rig: str, sensors: dict[str, str]) -> dict:
+def document(f: Fit, rig: str, sensors: dict[str, str]) -> dict[str, Any]:
     now = datetime.now(timezone.utc).replace(microsecond=0)
     version = now.strftime("%Y%m%dT%H%M%SZ") + f"-{abs(hash((f.model.h_px, f.model.v_inf_px))) % 65536:04x}"
     return {
@@ -218,7 +220,7 @@ def document(f: Fit, rig: str, sensors: dict[str, str]) -> dict:
 
 
 def checkerboard(rgb_images: list[np.ndarray], thermal_images: list[np.ndarray], pattern: tuple[int, int],
-                 square_m: float) -> dict:
+                 square_m: float) -> dict[str, Any]:
     """The standard route, for rigs with a heated checkerboard: intrinsics of both cameras and the
     thermal-from-RGB extrinsics (OpenCV calibrateCamera + stereoCalibrate), for the same file."""
     obj = np.zeros((pattern[0] * pattern[1], 3), np.float32)
@@ -226,7 +228,7 @@ def checkerboard(rgb_images: list[np.ndarray], thermal_images: list[np.ndarray],
     objs, rgb_pts, th_pts = [], [], []
     for rgb, th in zip(rgb_images, thermal_images):
         g = cv2.cvtColor(rgb, cv2.COLOR_BGR2GRAY) if rgb.ndim == 3 else rgb
-        t8 = cv2.normalize(th, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8) if th.dtype != np.uint8 else th
+        t8 = cv2.normalize(th, np.empty_like(th), 0, 255, cv2.NORM_MINMAX).astype(np.uint8) if th.dtype != np.uint8 else th
         ok1, c1 = cv2.findChessboardCorners(g, pattern)
         # a heated board's warm squares are bright in thermal: try it inverted, then as it is
         ok2, c2 = cv2.findChessboardCorners(255 - t8, pattern)

@@ -43,7 +43,8 @@ class ThermalModel:
     def offset(self, d_m: float) -> np.ndarray:
         """The translation at distance d: (I - R) m c_th ... folded into one vector."""
         a = self.linear()
-        return -a @ self.center + self.magnification * self.center + np.array([self.h_px, self.v(d_m)])
+        result: np.ndarray = -a @ self.center + self.magnification * self.center + np.array([self.h_px, self.v(d_m)])
+        return result
 
     def affine(self, d_m: float) -> np.ndarray:
         """2x3 matrix mapping thermal pixels to RGB pixels for things at distance d."""
@@ -54,14 +55,16 @@ class ThermalModel:
         a = self.linear()
         base = (p - self.center) @ a.T + self.magnification * self.center
         d = np.broadcast_to(np.asarray(d_m, float), (p.shape[0],))
-        return base + np.stack([np.full_like(d, self.h_px), self.v_inf_px - self.c_pxm / d], axis=1)
+        result: np.ndarray = base + np.stack([np.full_like(d, self.h_px), self.v_inf_px - self.c_pxm / d], axis=1)
+        return result
 
     def rgb_to_thermal(self, p_rgb: np.ndarray, d_m: np.ndarray | float) -> np.ndarray:
         p = np.atleast_2d(p_rgb).astype(float)
         d = np.broadcast_to(np.asarray(d_m, float), (p.shape[0],))
         shifted = p - np.stack([np.full_like(d, self.h_px), self.v_inf_px - self.c_pxm / d], axis=1)
         shifted -= self.magnification * self.center
-        return shifted @ self._inverse.T + self.center
+        result: np.ndarray = shifted @ self._inverse.T + self.center
+        return result
 
     @cached_property
     def _inverse(self) -> np.ndarray:
@@ -71,7 +74,7 @@ class ThermalModel:
         return {k: float(v) for k, v in asdict(self).items()}
 
     @classmethod
-    def from_dict(cls, d: dict[str, float]) -> "ThermalModel":
+    def from_dict(cls, d: dict[str, float]) -> ThermalModel:
         return cls(rotation_rad=float(d["rotation_rad"]), magnification=float(d["magnification"]),
                    h_px=float(d["h_px"]), v_inf_px=float(d["v_inf_px"]), c_pxm=float(d["c_pxm"]),
                    thermal_width=int(d.get("thermal_width", 320)), thermal_height=int(d.get("thermal_height", 240)))

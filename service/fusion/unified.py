@@ -74,7 +74,8 @@ def thermal_u8(thermal_c: np.ndarray | None, shape: tuple[int, int]) -> np.ndarr
         return np.zeros(shape, np.uint8)
     scale = 255.0 / (T_MAX_C - T_MIN_C)
     t = cv2.convertScaleAbs(np.nan_to_num(thermal_c, nan=T_MIN_C), alpha=scale, beta=-T_MIN_C * scale)
-    return t
+    result: np.ndarray = t
+    return result
 
 
 def unify(form: Form, color: np.ndarray, thermal_c: np.ndarray | None, depth_m: np.ndarray | None = None) -> np.ndarray | None:

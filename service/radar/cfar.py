@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 from scipy import ndimage
 
@@ -28,10 +30,11 @@ def _ring_mean(power: np.ndarray, guard: int, train: int) -> np.ndarray:
     """Mean over the training ring around each cell (Doppler wraps, range reflects)."""
     outer = 2 * (guard + train) + 1
     inner = 2 * guard + 1
-    mode = ("wrap", "reflect")  # axis 0 Doppler, axis 1 range
+    mode: list[Literal["wrap", "reflect"]] = ["wrap", "reflect"]  # axis 0 Doppler, axis 1 range
     big = ndimage.uniform_filter(power, size=outer, mode=mode) * outer**2
     small = ndimage.uniform_filter(power, size=inner, mode=mode) * inner**2
-    return (big - small) / (outer**2 - inner**2)
+    result: np.ndarray = (big - small) / (outer**2 - inner**2)
+    return result
 
 
 def ca_cfar_2d(power: np.ndarray, guard: int, train: int, threshold_db: float) -> tuple[np.ndarray, np.ndarray]:
@@ -40,7 +43,8 @@ def ca_cfar_2d(power: np.ndarray, guard: int, train: int, threshold_db: float) -
     return power > (10 ** (threshold_db / 10)) * noise, noise
 
 
-def os_cfar_2d(power: np.ndarray, guard: int, train: int, threshold_db: float, rank: float = 0.75) -> tuple[np.ndarray, np.ndarray]:
+def os_cfar_2d(power: np.ndarray, guard: int, train: int, threshold_db: float,
+               rank: float = 0.75) -> tuple[np.ndarray, np.ndarray]:
     """Ordered-statistic CFAR: the noise is the ``rank`` quantile of the training ring."""
     outer = 2 * (guard + train) + 1
     fp = np.ones((outer, outer), bool)

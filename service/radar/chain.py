@@ -191,7 +191,8 @@ class RadarChain:
             # steering phase equals the phase between the elements; solve for it directly.
             dpos = self._spacing(steer)
             phase = np.angle(x[:, 1] * np.conj(x[:, 0]))
-            return np.arcsin(np.clip(phase / (2 * np.pi * dpos), -1, 1))
+            result: np.ndarray = np.arcsin(np.clip(phase / (2 * np.pi * dpos), -1, 1))
+            return result
         if self.config.angle_method == "bartlett":
             spec = np.abs(np.einsum("ae,ne->na", steer.conj(), x)) ** 2
         else:
@@ -201,7 +202,8 @@ class RadarChain:
             rinv = np.linalg.inv(r)
             denom = np.real(np.einsum("ae,nef,af->na", steer.conj(), rinv, steer))
             spec = 1.0 / np.maximum(denom, 1e-20)
-        return ANGLE_GRID[np.argmax(spec, axis=1)]
+        angles: np.ndarray = ANGLE_GRID[np.argmax(spec, axis=1)]
+        return angles
 
     def _spacing(self, steer: np.ndarray) -> float:
         return self._row_spacing if steer is self.a_row else self._col_spacing

@@ -11,7 +11,7 @@ from typing import Any
 from schemas import Envelope, People
 from schemas.codec import to_jsonable
 from service import keys
-from service.bus import add_bus_args
+from service.arguments import add_bus_args, tool_process
 
 
 def render_people(env: Envelope[Any]) -> list[str]:
@@ -26,15 +26,15 @@ def render_people(env: Envelope[Any]) -> list[str]:
 
         heading = math.degrees(p.heading_rad) if p.heading_rad is not None else None
         rows.append(f"  {p.id:<4} {f(p.distance_m, '6.2f'):>6}  {f(p.temperature_c, '7.1f'):>7}  {f(p.speed_mps, '9.2f'):>9}"
-                    f"  {f(heading, '9.0f'):>9}  {','.join(p.sources)}" + (f"  degraded: {','.join(p.degraded)}" if p.degraded else ""))
+                    f"  {f(heading, '9.0f'):>9}  {','.join(p.sources)}"
+                    + (f"  degraded: {','.join(p.degraded)}" if p.degraded else ""))
     return rows
 
 
 def cmd_query(args: argparse.Namespace) -> int:
-    from service.cli import _tool_node
 
     selector = args.keyexpr
-    with _tool_node(args, "query") as node:
+    with tool_process(args, "query") as node:
         time.sleep(0.3)  # let the session learn its peers' routes
         expected: set[str] = set()
         try:
@@ -51,7 +51,8 @@ def cmd_query(args: argparse.Namespace) -> int:
         robot = keys.robot_of(key)
         answered.add(robot)
         if isinstance(env, str):
-            print(json.dumps({"key": key, "robot": robot, "error": env}) if args.json else f"== {robot or '?'}  {key}: error: {env}")
+            print(json.dumps({"key": key, "robot": robot, "error": env}) if args.json
+                  else f"== {robot or '?'}  {key}: error: {env}")
             continue
         if args.json:
             print(json.dumps({"key": key, "robot": robot, "schema": env.schema, "header": env.header.model_dump(),

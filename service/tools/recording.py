@@ -58,7 +58,7 @@ class Recorder:
             self._f.flush()
 
     def close(self) -> None:
-        self._writer.finish()
+        self._writer.finish()  # type: ignore[no-untyped-call]  # mcap's writer is unannotated
         self._f.close()
 
 

@@ -8,7 +8,6 @@ For a fleet that runs the Rust ``zenohd`` instead, deploy/zenoh-router.json5 is 
 from __future__ import annotations
 
 import argparse
-
 import signal
 import threading
 
