@@ -15,23 +15,32 @@ def _ten_people_frames(n: int):
     return [chain.frame(k, with_truth=False) for k in range(n)]
 
 
+def _people(detect, f, offset_ns: int):
+    """The detection step on one simulated frame, as the worker runs it; later loops shifted in time."""
+    from service import keys
+    from service.evaluate.sim_run import deliver
+
+    return deliver(detect, keys.fused("rgbd0"), f.fused, f.stamp_ns + offset_ns)[0].body
+
+
 @register("detect", iterations=300)
 def detect_thermal():
     """Thermal detector + attributes + tracking + People message (no model), 10 people."""
     from schemas import Header, encode
-    from service.evaluate.sim_run import default_pipeline
+    from service.evaluate.sim_run import detect_step
 
     frames = _ten_people_frames(60)
-    pipe = default_pipeline()
-    state = {"i": 0}
+    detect = detect_step()
+    state = {"i": 0, "people": 0}
 
     def step():
         f = frames[state["i"] % len(frames)]
         state["i"] += 1
-        people = pipe.step(f.fused, f.stamp_ns + 2_000_000_000 * (state["i"] // len(frames)))
+        people = _people(detect, f, 2_000_000_000 * (state["i"] // len(frames)))
+        state["people"] = len(people.people)
         return encode(people, Header())
 
-    return step, {"people_per_frame": lambda: len(pipe.step(frames[0].fused, frames[0].stamp_ns).people)}
+    return step, {"people_per_frame": lambda: state["people"]}
 
 
 @register("detect_onnx_overhead", iterations=120)
@@ -40,14 +49,14 @@ def detect_onnx_overhead():
     from pathlib import Path
 
     from schemas import Header, encode
-    from service.evaluate.sim_run import default_pipeline
+    from service.evaluate.sim_run import detect_step
 
     model = Path(__file__).resolve().parents[1].parent / "shared" / "models" / "yolox_nano.onnx"
     if not model.is_file():
         return (lambda: None), {"skipped": f"no model at {model}"}
     frames = _ten_people_frames(30)
-    pipe = default_pipeline(detector="onnx", model=str(model))
-    det = pipe.rgb.impl  # type: ignore[union-attr]
+    detect = detect_step(detector="onnx", model=str(model))
+    det = detect.pipeline.rgb.impl  # type: ignore[union-attr]
     infer = det.infer
     spent = {"infer": 0.0}
 
@@ -65,7 +74,7 @@ def detect_onnx_overhead():
         state["i"] += 1
         before = spent["infer"]
         t0 = time.perf_counter()
-        people = pipe.step(f.fused, f.stamp_ns + 2_000_000_000 * (state["i"] // len(frames)))
+        people = _people(detect, f, 2_000_000_000 * (state["i"] // len(frames)))
         encode(people, Header())
         # busy-wait out the inference so the harness times only the overhead
         overhead = (time.perf_counter() - t0) - (spent["infer"] - before)

@@ -3,22 +3,21 @@
 from __future__ import annotations
 
 import cv2
-import numpy as np
 
 from bench.harness import register
 
 
 def _frames():
-    from drivers.sim.frames import make_cache, rgbd_frame, thermal_frame
+    from drivers.sim.frames import make_cache, rgbd_frame, thermal_frame, thermal_message
     from drivers.sim.render import rgb_view, thermal_view
     from drivers.sim.scene import build_scene
+    from schemas.messages import mm_to_m
     from service.config import SimScene
-    from service.fusion.register import depth_to_m
 
     scene = build_scene(SimScene())
     color, depth, _ = rgbd_frame(scene, make_cache(rgb_view(), scene, True, False), 3.0, 0)
     counts, _ = thermal_frame(scene, make_cache(thermal_view(), scene, False, True), 3.0, 0)
-    return color, depth_to_m(depth, "mm"), counts.astype(np.float32) * np.float32(0.01) - np.float32(273.15)
+    return color, mm_to_m(depth), thermal_message(counts).celsius()
 
 
 @register("fusion", iterations=1000)

@@ -6,6 +6,7 @@ z forward); published positions use the robot base frame (x forward, y left, z u
 
 from __future__ import annotations
 
+import functools
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -25,6 +26,15 @@ AnyImage = Annotated[np.ndarray, ArraySpec(("uint8", "float32"), (2, 3))]
 AdcCube = Annotated[np.ndarray, ArraySpec(("complex64", "float32"), (3,))]
 F32Vector = Annotated[np.ndarray, ArraySpec(("float32",), (1,))]
 F32Points = Annotated[np.ndarray, ArraySpec(("float32",), (2,))]
+
+
+def vec3(v: Any) -> Vec3:
+    """Three numbers (a numpy row, a list) as the plain float triple a message field holds."""
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+def box4(v: Any) -> Box:
+    return (float(v[0]), float(v[1]), float(v[2]), float(v[3]))
 
 
 class Intrinsics(Model):
@@ -49,12 +59,43 @@ class ThermalFrame(Message):
 
 
 class KinectDepthModel(Model):
-    """Kinect raw 11-bit depth to metres: d = k3 * tan(r / k2 + k1) (DESIGN.md's working form)."""
+    """Kinect raw 11-bit depth to metres: d = k3 * tan(r / k2 + k1) (DESIGN.md's working form).
+
+    The one home of the Kinect model: the fusion worker decodes with the model each frame
+    carries, and the simulated Kinect encodes with its inverse.
+    """
 
     k1: Float = 1.1863
     k2: Float = 2842.5
     k3: Float = 0.1236
     invalid_raw: int = 2047
+    max_m: Float = Field(12.0, gt=0, description="readings beyond this are no reading")
+
+    def to_m(self, raw: np.ndarray) -> np.ndarray:
+        """Raw values to float32 metres by table lookup; NaN where there was no reading."""
+        lut = _kinect_lut(self.k1, self.k2, self.k3, self.invalid_raw, self.max_m)
+        result: np.ndarray = lut[np.minimum(raw, lut.size - 1)]
+        return result
+
+    def from_m(self, z: np.ndarray) -> np.ndarray:
+        """Metres to raw values (float; rounding and the invalid value are the caller's)."""
+        return self.k2 * (np.arctan(z / self.k3) - self.k1)
+
+
+@functools.lru_cache(maxsize=8)
+def _kinect_lut(k1: float, k2: float, k3: float, invalid: int, max_m: float) -> np.ndarray:
+    raw = np.arange(2048, dtype=np.float64)
+    d = k3 * np.tan(raw / k2 + k1)
+    d[(raw >= invalid) | (d <= 0) | (d > max_m)] = np.nan
+    return d.astype(np.float32)
+
+
+def mm_to_m(depth: np.ndarray) -> np.ndarray:
+    """uint16 millimetres to float32 metres, NaN where there was no reading (0)."""
+    d = depth.astype(np.float32)
+    d *= np.float32(0.001)
+    d[depth == 0] = np.nan
+    return d
 
 
 class RGBDFrame(Message):
@@ -68,16 +109,10 @@ class RGBDFrame(Message):
     intrinsics: Intrinsics
 
     def depth_m(self) -> np.ndarray:
-        """Depth in metres, float32, NaN where the sensor had no reading."""
+        """Depth in metres, float32, NaN where the sensor had no reading (with the frame's own model)."""
         if self.depth_encoding == "mm":
-            d = self.depth.astype(np.float32) * np.float32(0.001)
-            d[self.depth == 0] = np.nan
-            return d
-        model = self.kinect_model or KinectDepthModel()
-        raw = self.depth.astype(np.float32)
-        d = np.float32(model.k3) * np.tan(raw / np.float32(model.k2) + np.float32(model.k1))
-        d[(self.depth >= model.invalid_raw) | (d <= 0)] = np.nan
-        return d
+            return mm_to_m(self.depth)
+        return (self.kinect_model or KinectDepthModel()).to_m(self.depth)
 
 
 class ToFFrame(Message):

@@ -7,15 +7,14 @@ overwrites counted as drops, because a worker that falls behind must skip frames
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import json
 import logging
 import threading
 import time
-from collections import defaultdict, deque
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from collections import deque
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
 
 import zenoh
@@ -23,18 +22,11 @@ import zenoh
 from schemas import Envelope, Header, Message, SchemaError, decode, encode
 from service import keys
 from service.config import FusewatchConfig
+from service.runtime.health import Counters
 
 logger = logging.getLogger(__name__)
 
 M = TypeVar("M", bound=Message)
-
-
-def add_bus_args(parser: argparse.ArgumentParser) -> None:
-    """The arguments every command shares."""
-    parser.add_argument("--config", "-c", metavar="FILE", help="configuration TOML (default: the simulated scene)")
-    parser.add_argument("--connect", "-e", metavar="ENDPOINT", action="append",
-                        help="zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
-    parser.add_argument("--robot", metavar="NAME", help="robot name (overrides the configuration)")
 
 
 def zenoh_config(
@@ -73,23 +65,6 @@ def supervisor_config(cfg: FusewatchConfig, connect: list[str] | None = None) ->
     )
 
 
-@dataclass
-class Counters:
-    """What a process counts about its traffic; read by the health reporter."""
-
-    received: dict[str, int] = field(default_factory=lambda: defaultdict(int))
-    published: dict[str, int] = field(default_factory=lambda: defaultdict(int))
-    drops: dict[str, int] = field(default_factory=lambda: defaultdict(int))
-    decode_errors: dict[str, int] = field(default_factory=lambda: defaultdict(int))
-    last_error: str | None = None
-    lock: threading.Lock = field(default_factory=threading.Lock)
-
-    def bad(self, key: str, why: str) -> None:
-        with self.lock:
-            self.decode_errors[key] += 1
-            self.last_error = f"{key}: {why}"
-
-
 class Publisher(Generic[M]):
     """Publishes one message type on one key, numbering and stamping the headers."""
 
@@ -103,7 +78,9 @@ class Publisher(Generic[M]):
     def has_subscribers(self) -> bool:
         """Whether anyone subscribes to this key now: a simulator may skip work nobody sees."""
         try:
-            return bool(self._pub.matching_status.matching)
+            # the stub says bool; the wheel returns a MatchingStatus (checked on 1.10)
+            status: Any = self._pub.matching_status
+            return bool(status.matching)
         except zenoh.ZError:
             return True
 
@@ -113,8 +90,7 @@ class Publisher(Generic[M]):
         header = Header(robot=self.bus.robot, source=self.bus.process, frame_id=frame_id,
                         seq=next(self._seq), stamp_ns=stamp_ns, stages=stages)
         self._pub.put(encode(body, header))
-        with self.bus.counters.lock:
-            self.bus.counters.published[self.suffix] += 1
+        self.bus.counters.sent(self.suffix)
         return header
 
 
@@ -213,12 +189,12 @@ class Bus:
                 except SchemaError as exc:
                     self.counters.bad(k, str(exc))
                     out.append((k, f"bad reply: {exc}"))
-            else:
+            elif reply.err is not None:
                 out.append(("", reply.err.payload.to_string()))
         return out
 
     def queryable(self, suffix: str,
-                  answer: Callable[[str], tuple[Message, Header] | list[tuple[Message, Header]] | None]) -> Any:
+                  answer: Callable[[str], tuple[Message, Header] | Sequence[tuple[Message, Header]] | None]) -> Any:
         """Serve ``suffix``; ``answer(parameters)`` returns the (message, header) to reply, a list of
         them (one reply each), or None for nothing. A ValueError it raises is the asker's error.
 

@@ -7,56 +7,34 @@ import json
 import logging
 import sys
 from pathlib import Path
-from typing import Any
 
-from service.bus import add_bus_args
+from service.arguments import add_bus_args, config_from_args, overrides, tool_process
 from service.config import FusewatchConfig, load_config
 from service.errors import ConfigError, FusewatchError
 
 logger = logging.getLogger("fusewatch")
 
 
-def _config(args: argparse.Namespace, **overrides: Any) -> FusewatchConfig:
-    return load_config(getattr(args, "config", None), {"robot": getattr(args, "robot", None), **overrides})
-
-
-def _tool_node(args: argparse.Namespace, name: str) -> Any:
-    """A Node for a command-line tool: connects to --connect or the configured supervisor."""
-    from service.node import Node
-
-    return Node(name, _config(args), args.connect)
-
-
 def cmd_run(args: argparse.Namespace) -> int:
     from service.supervisor import Supervisor
 
-    cfg = _config(args)
-    if args.listen:
-        cfg.zenoh.listen = args.listen
-    if args.model:
-        cfg.workers.detect.model = args.model
-        cfg.workers.detect.detector = "onnx"
+    ov = overrides(args)
+    cfg = ov.load()
     check_files(cfg)
-    return Supervisor(cfg, args.config, args.connect, args.listen, args.model).run()
+    return Supervisor(cfg, ov, args.connect).run()
 
 
 def cmd_node(args: argparse.Namespace) -> int:
-    from service.nodes import run_node
+    from service.runtime.runner import run_process
 
-    cfg = _config(args)
-    if args.listen:
-        cfg.zenoh.listen = args.listen
-    if args.model:
-        cfg.workers.detect.model = args.model
-        cfg.workers.detect.detector = "onnx"
-    return run_node(args.name, cfg, args.connect)
+    return run_process(args.name, config_from_args(args), args.connect)
 
 
 def cmd_status(args: argparse.Namespace) -> int:
     from service.status import collect, render_json, render_table
 
-    robot = "*" if args.all else (args.robot or _config(args).robot)
-    with _tool_node(args, "status") as node:
+    robot = "*" if args.all else (args.robot or config_from_args(args).robot)
+    with tool_process(args, "status") as node:
         latest = collect(node.bus, robot, args.wait)
     latest.pop(f"{node.cfg.robot}/status", None)
     if not latest:
@@ -98,7 +76,7 @@ def cmd_config_check(args: argparse.Namespace) -> int:
 
 
 def cmd_config_show(args: argparse.Namespace) -> int:
-    print(json.dumps(json.loads(_config(args).model_dump_json()), indent=2))
+    print(json.dumps(json.loads(config_from_args(args).model_dump_json()), indent=2))
     return 0
 
 

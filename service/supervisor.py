@@ -17,17 +17,20 @@ import sys
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import zenoh
 
 from schemas import ConfigSnapshot, Header, Health
 from service import keys
+from service.arguments import Overrides
 from service.bus import Bus, supervisor_config
 from service.config import FusewatchConfig
-from service.node import setup_process
+from service.errors import ConfigError, FusewatchError
 from service.queries import serve_config_and_health
+from service.runtime.process import setup_process
+from service.runtime.runner import run_process
 from service.sdnotify import Notifier
 
 logger = logging.getLogger(__name__)
@@ -41,7 +44,7 @@ STOP_GRACE_S = 3.5
 # are then shared by every process instead of repeated in each (about 400 MB less for the
 # default pipeline, whose nine processes would otherwise each import numpy, OpenCV, Zenoh...).
 PRELOAD = ["numpy", "cv2", "zenoh", "pydantic", "msgpack", "scipy.fft", "scipy.optimize", "scipy.ndimage",
-           "schemas", "service.node", "service.nodes", "service.config", "service.fusion.register",
+           "schemas", "service.runtime.runner", "service.config", "service.fusion.register",
            "service.fusion.worker", "service.radar.worker", "service.detect.worker", "drivers.sim.render",
            "drivers.sim.frames", "drivers.sim.radar"]
 
@@ -54,23 +57,12 @@ def _set_name(name: str) -> None:
         pass
 
 
-def child_main(name: str, config_path: str | None, robot: str, connect: list[str], listen: list[str] | None,
-               model: str | None, epoch_ns: int) -> None:
+def child_main(name: str, ov: Overrides, connect: list[str], epoch_ns: int) -> None:
     """What a child process runs: the same as ``fusewatch node NAME``."""
     os.environ["FUSEWATCH_SIM_EPOCH_NS"] = str(epoch_ns)
     _set_name(name)
-    from service.config import load_config
-    from service.errors import ConfigError, FusewatchError
-    from service.nodes import run_node
-
     try:
-        cfg = load_config(config_path, {"robot": robot})
-        if listen:
-            cfg.zenoh.listen = listen
-        if model:
-            cfg.workers.detect.model = model
-            cfg.workers.detect.detector = "onnx"
-        code = run_node(name, cfg, connect)
+        code = run_process(name, ov.load(), connect)
     except ConfigError as exc:
         print("\n".join(exc.problems), file=sys.stderr, flush=True)
         code = 1
@@ -105,19 +97,19 @@ def local_endpoints(listen: list[str]) -> list[str]:
 
 
 class Supervisor:
-    def __init__(self, cfg: FusewatchConfig, config_path: str | None, connect: list[str] | None,
-                 listen: list[str] | None = None, model: str | None = None) -> None:
-        self.cfg, self.config_path, self.connect = cfg, config_path, connect
+    def __init__(self, cfg: FusewatchConfig, ov: Overrides, connect: list[str] | None) -> None:
+        self.cfg, self.connect = cfg, connect
         self.stop = setup_process("supervisor")
         self.notifier = Notifier()
         self.latest_health: dict[str, tuple[Header, Health]] = {}
         self.started = time.monotonic()
         self._lock = threading.Lock()
         endpoints = local_endpoints(cfg.zenoh.listen)
-        path = str(Path(config_path).resolve()) if config_path else None
+        # children load the same file, with the same overrides, wherever they start
+        child_ov = replace(ov, config=str(Path(ov.config).resolve()) if ov.config else None, robot=cfg.robot)
         # Every sim driver renders the same scene; they agree on its time zero through this.
         epoch = cfg.sim.epoch_ns or time.time_ns()
-        self.children = [MonitoredProcess(name, (name, path, cfg.robot, endpoints, listen, model, epoch))
+        self.children = [MonitoredProcess(name, (name, child_ov, endpoints, epoch))
                          for name in cfg.processes()]
         # Two malloc arenas are plenty for processes that are a loop and a health thread (glibc
         # would make up to 8 per core). The fork server reads this at start; children inherit it.

@@ -15,13 +15,14 @@ from drivers.sim import rig
 from drivers.sim.frames import make_cache, rgbd_frame
 from drivers.sim.render import Layers, draw_people, rgb_view, thermal_view
 from drivers.sim.scene import build_scene
+from schemas.messages import KinectDepthModel, mm_to_m
 from service.config import SimScene
 from service.errors import CalibrationError
 from service.fusion.calibrate import Skipped, fit, measure_pair
 from service.fusion.calibration import load_calibration
 from service.fusion.model import PAPER_TABLE2, SIM_RIG, ThermalModel
 from service.fusion.pairing import NearestBuffer
-from service.fusion.register import Registrar, depth_to_m, kinect_lut
+from service.fusion.register import Registrar
 from service.fusion.unified import all_forms, parse_form, unify
 from service.tools.calibrate import sim_pairs
 from tests.conftest import ROOT
@@ -55,7 +56,7 @@ def test_registered_thermal_lands_on_the_true_person_pixels(calibrated) -> None:
         _, depth, ids = rgbd_frame(scene, rc, t, i)
         tids = np.zeros((240, 320), np.uint8)
         draw_people(thermal_view(), Layers(ids=tids), scene.people(t), scene.ambient_c)
-        warped = reg.warp(tids.astype(np.float32), depth_to_m(depth, "mm"), cv2.INTER_NEAREST)
+        warped = reg.warp(tids.astype(np.float32), mm_to_m(depth), cv2.INTER_NEAREST)
         for pid in np.unique(ids[ids > 0]):
             # distance from each registered thermal pixel of the person to the person's RGB pixels
             to_person = cv2.distanceTransform((ids != pid).astype(np.uint8), cv2.DIST_L2, 3)
@@ -105,9 +106,8 @@ def test_registration_uses_depth_per_pixel() -> None:
 
 
 def test_kinect_raw_lookup_matches_the_model() -> None:
-    lut = kinect_lut()
     raw = np.array([[600, 800, 1000, 2047]], np.uint16)
-    d = depth_to_m(raw, "kinect_raw", lut)
+    d = KinectDepthModel().to_m(raw)
     assert d[0, 0] == pytest.approx(0.1236 * math.tan(600 / 2842.5 + 1.1863), rel=1e-5)
     assert math.isnan(d[0, 3])
 
@@ -177,7 +177,8 @@ def _board_view(k: np.ndarray, rvec: np.ndarray, tvec: np.ndarray, size: tuple[i
             if (i + j) % 2 == 0:
                 board[j * 40:(j + 1) * 40, i * 40:(i + 1) * 40] = 255
     board = cv2.copyMakeBorder(board, 40, 40, 40, 40, cv2.BORDER_CONSTANT, value=255)
-    corners = np.array([[-sq, -sq, 0], [(nx + 1) * sq, -sq, 0], [(nx + 1) * sq, (ny + 1) * sq, 0], [-sq, (ny + 1) * sq, 0]], np.float32)
+    corners = np.array([[-sq, -sq, 0], [(nx + 1) * sq, -sq, 0], [(nx + 1) * sq, (ny + 1) * sq, 0], [-sq, (ny + 1) * sq, 0]],
+                       np.float32)
     img_pts, _ = cv2.projectPoints(corners, rvec, tvec, k, None)
     src = np.array([[0, 0], [board.shape[1], 0], [board.shape[1], board.shape[0]], [0, board.shape[0]]], np.float32)
     h = cv2.getPerspectiveTransform(src, img_pts.reshape(4, 2).astype(np.float32))

@@ -9,7 +9,7 @@ import pytest
 
 from drivers.sim import rig
 from drivers.sim.body import body_capsules, leg_points, torso_center
-from drivers.sim.frames import laser_scan, LASER_ANGLES, make_cache, rgbd_frame, thermal_frame, truth, kinect_raw_to_m
+from drivers.sim.frames import KINECT, LASER_ANGLES, laser_scan, make_cache, rgbd_frame, thermal_frame, truth
 from drivers.sim.radar_cube import ChirpParams, base_to_radar, radar_cube
 from drivers.sim.render import rgb_view, thermal_view
 from drivers.sim.scene import Scene, Walker, build_scene, walker_state
@@ -41,13 +41,21 @@ def test_a_person_at_two_metres_reads_two_metres_at_their_centre() -> None:
 
 
 def test_kinect_raw_depth_decodes_to_the_same_metres() -> None:
+    """The simulated Kinect's raw frames, decoded by the fusion worker with the model they carry."""
+    from schemas import RGBDFrame
+    from service.fusion.fuse import Fuser
+    from service.fusion.unified import parse_form
+
     scene = lone_walker(3.0)
     cache = make_cache(rgb_view(), scene, True, False)
     _, mm, ids = rgbd_frame(scene, cache, 0.0, 0, "mm")
-    _, raw, _ = rgbd_frame(scene, cache, 0.0, 0, "kinect_raw")
+    color, raw, _ = rgbd_frame(scene, cache, 0.0, 0, "kinect_raw")
     person = ids == 1
     assert np.all(raw <= 2047)
-    err = np.abs(kinect_raw_to_m(raw[person].astype(float)) - mm[person] / 1000.0)
+    frame = RGBDFrame(color=color, depth=raw, depth_encoding="kinect_raw", kinect_model=KINECT,
+                      intrinsics=rig.RGB_INTRINSICS)
+    fused = Fuser(None, parse_form("none"), 80.0).fuse(0, frame, {})
+    err = np.abs(fused.depth_m[person] - mm[person] / 1000.0)
     assert np.median(err) < 0.01  # raw steps are about 1 cm at 3 m
 
 

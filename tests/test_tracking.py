@@ -16,7 +16,7 @@ from service.detect.kalman import MAX_SPEED_MPS, GroundKalman
 from service.detect.split import split_by_tracks
 from service.detect.thermal_detector import ThermalDetector
 from service.detect.tracker import Tracker
-from service.evaluate.sim_run import SimChain, default_pipeline
+from service.evaluate.sim_run import SimChain, detect_step
 
 FRAME_NS = 33_333_333
 K = Intrinsics(fx=525.0, fy=525.0, cx=320.0, cy=240.0)
@@ -91,7 +91,7 @@ def test_a_small_far_person_beside_a_near_one_is_found() -> None:
     step = chain.frame(141)
     far = next(g for g in step.truth.people if g.distance_m > 5.0 and g.visible_fraction > 0.9)
     f = step.fused
-    det, _, _ = ThermalDetector().detect(f.thermal_c, f.depth_m, f.intrinsics, pose=default_pipeline().pose)
+    det, _, _ = ThermalDetector().detect(f.thermal_c, f.depth_m, f.intrinsics, pose=detect_step().pipeline.pose)
     assert iou_matrix(np.array([far.boxes["rgbd"]]), det.boxes).max() >= 0.5
 
 

@@ -8,24 +8,41 @@ optionally ``num_tx``, ``rx_positions_lambda`` and ``complex`` (true: I/Q pairs;
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
+from pydantic import Field
 
 from schemas import RadarCube
 from service import keys
-from service.config.sensors import RadarCubeFile
+from service.config.kinds import SensorSpec, driver
 from service.errors import DriverError
-from service.node import Node
+from service.runtime import Context, Emit, Output, Step
+
+if TYPE_CHECKING:
+    from service.config.models import FusewatchConfig
 
 REQUIRED = ("rx", "chirps", "samples", "carrier_hz", "bandwidth_hz", "sample_rate_hz", "chirp_duration_s", "chirp_period_s")
 
 
-def load(path: Path) -> tuple[np.ndarray, dict]:
+@driver(sensor="radar")
+class RadarCubeFile(SensorSpec):
+    """ADC recordings: interleaved I/Q files with a parameter file, replayed as RadarCube."""
+
+    kind: Literal["radar_cube_file"] = "radar_cube_file"
+    path: str
+    rate_hz: float = Field(10.0, gt=0)
+    loop: bool = True
+
+    def step(self, cfg: FusewatchConfig) -> Step:
+        return CubeFileStep(self)
+
+
+def load(path: Path) -> tuple[np.ndarray, dict[str, Any]]:
     meta_path = path.with_suffix(".json")
     try:
-        meta = json.loads(meta_path.read_text())
+        meta: dict[str, Any] = json.loads(meta_path.read_text())
     except FileNotFoundError:
         raise DriverError(f"{meta_path}: (file): no such parameter file beside {path.name}") from None
     missing = [k for k in REQUIRED if k not in meta]
@@ -37,26 +54,32 @@ def load(path: Path) -> tuple[np.ndarray, dict]:
     if frames == 0:
         raise DriverError(f"{path}: holds {raw.size} values, less than one frame of {per}")
     raw = raw[: frames * per]
-    if meta.get("complex", True):
-        cubes = (raw[0::2] + 1j * raw[1::2]).astype(np.complex64)
-    else:
-        cubes = raw
+    cubes = (raw[0::2] + 1j * raw[1::2]).astype(np.complex64) if meta.get("complex", True) else raw
     return cubes.reshape(frames, meta["rx"], meta["chirps"], meta["samples"]), meta
 
 
-def run(node: Node, spec: RadarCubeFile) -> None:
-    cubes, meta = load(Path(spec.path))
-    pub = node.bus.publisher(keys.raw("radar", spec.name), RadarCube)
-    positions = meta.get("rx_positions_lambda") or [(0.5 * i, 0.0) for i in range(meta["rx"] * meta.get("num_tx", 1))]
-    i = 0
-    while not node.stop.wait(1.0 / spec.rate_hz):
-        if i >= len(cubes):
-            if not spec.loop:
-                break
-            i = 0
-        pub.put(RadarCube(adc=cubes[i], carrier_hz=meta["carrier_hz"], bandwidth_hz=meta["bandwidth_hz"],
-                          sample_rate_hz=meta["sample_rate_hz"], chirp_duration_s=meta["chirp_duration_s"],
-                          chirp_period_s=meta["chirp_period_s"], num_tx=meta.get("num_tx", 1),
-                          rx_positions_lambda=positions), time.time_ns(), frame_id=spec.name)
-        i += 1
-    node.stop.wait()
+class CubeFileStep(Step):
+    """One cube per tick, stamped with the time it is sent; at the end, again from the start or stop."""
+
+    def __init__(self, spec: RadarCubeFile) -> None:
+        super().__init__()
+        self.spec, self.rate_hz = spec, spec.rate_hz
+        self.key = keys.raw("radar", spec.name)
+        self.outputs = (Output(self.key, RadarCube),)
+        self.cubes, self.meta = load(Path(spec.path))
+        n = self.meta["rx"] * self.meta.get("num_tx", 1)
+        self.positions = self.meta.get("rx_positions_lambda") or [(0.5 * i, 0.0) for i in range(n)]
+        self.index = 0
+
+    def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
+        if self.index >= len(self.cubes):
+            if not self.spec.loop:
+                self.info["finished"] = 1
+                return []
+            self.index = 0
+        m = self.meta
+        cube = RadarCube(adc=self.cubes[self.index], carrier_hz=m["carrier_hz"], bandwidth_hz=m["bandwidth_hz"],
+                         sample_rate_hz=m["sample_rate_hz"], chirp_duration_s=m["chirp_duration_s"],
+                         chirp_period_s=m["chirp_period_s"], num_tx=m.get("num_tx", 1), rx_positions_lambda=self.positions)
+        self.index += 1
+        return [Emit(self.key, cube, ctx.now_ns, frame_id=self.spec.name)]

@@ -5,32 +5,52 @@ from __future__ import annotations
 import logging
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
+import serial
+from pydantic import Field
+from serial.tools import list_ports
 
 from drivers.radar.ti_protocol import FrameParser
 from schemas import RadarPoints
 from service import keys
-from service.config.sensors import TIMmWave
+from service.config.kinds import SensorSpec, driver
 from service.errors import DriverError
-from service.node import Node
+from service.runtime import Context, Emit, Output, Step
+
+if TYPE_CHECKING:
+    from service.config.models import FusewatchConfig
 
 logger = logging.getLogger(__name__)
 
+NO_FRAMES_AFTER_S = 1.0  # no frame for this long: the sensor is degraded
 
-def open_port(path: str, baud: int, timeout: float):
-    import serial
 
+@driver(sensor="radar")
+class TIMmWave(SensorSpec):
+    """A TI mmWave sensor (IWR1443, IWR6843 ...) over its two serial ports."""
+
+    kind: Literal["ti_mmwave"] = "ti_mmwave"
+    cli_port: str = Field(description="CLI UART, e.g. /dev/ttyACM0")
+    data_port: str = Field(description="data UART, e.g. /dev/ttyACM1")
+    cli_baud: int = Field(115200, gt=0)
+    data_baud: int = Field(921600, gt=0)
+    cfg_file: str | None = Field(None, description="chirp .cfg sent to the CLI port at start")
+
+    def step(self, cfg: FusewatchConfig) -> Step:
+        return TIMmWaveStep(self)
+
+
+def open_port(path: str, baud: int, timeout: float) -> serial.Serial:
     try:
         return serial.Serial(path, baud, timeout=timeout)
     except (serial.SerialException, OSError) as exc:
-        from serial.tools import list_ports
-
         found = [p.device for p in list_ports.comports()]
         raise DriverError(f"cannot open {path}: {exc}; serial ports found: {found or 'none'}") from None
 
 
-def send_config(cli, cfg_file: str, timeout_s: float = 2.0) -> None:
+def send_config(cli: serial.Serial, cfg_file: str, timeout_s: float = 2.0) -> None:
     """Send the chirp configuration line by line; the sensor answers each with 'Done' or an error."""
     lines = [ln.strip() for ln in Path(cfg_file).read_text().splitlines()]
     for line in lines:
@@ -47,30 +67,38 @@ def send_config(cli, cfg_file: str, timeout_s: float = 2.0) -> None:
             raise DriverError(f"{cfg_file}: no answer to {line!r} within {timeout_s} s (is {cli.port} the CLI port?)")
 
 
-def run(node: Node, spec: TIMmWave) -> None:
-    cli = open_port(spec.cli_port, spec.cli_baud, 0.1)
-    data = open_port(spec.data_port, spec.data_baud, 0.05)
-    if spec.cfg_file:
-        send_config(cli, spec.cfg_file)
-    parser = FrameParser()
-    pub = node.bus.publisher(keys.raw("radar", spec.name), RadarPoints)
-    last_frame = time.monotonic()
-    try:
-        while not node.stop.is_set():
-            chunk = data.read(4096)
-            now = time.monotonic()
-            for frame in parser.feed(chunk) if chunk else []:
-                last_frame = now
-                pub.put(RadarPoints(xyz_m=frame.xyz_m.astype(np.float32), radial_velocity_mps=frame.velocity_mps.astype(np.float32),
-                                    snr_db=frame.snr_db.astype(np.float32), frame_number=frame.frame_number),
-                        time.time_ns(), frame_id=spec.name)
-            node.bus.counters.decode_errors["uart"] = parser.bad_frames
-            node.info["frames"] = parser.frames
-            node.info["skipped_bytes"] = parser.skipped_bytes
-            if now - last_frame > 1.0:
-                node.degraded.add("no-frames")
-            else:
-                node.degraded.discard("no-frames")
-    finally:
-        cli.close()
-        data.close()
+class TIMmWaveStep(Step):
+    """Reads the data UART (50 ms at a time) and publishes each whole frame as RadarPoints."""
+
+    polls = True
+
+    def __init__(self, spec: TIMmWave) -> None:
+        super().__init__()
+        self.spec = spec
+        self.key = keys.raw("radar", spec.name)
+        self.outputs = (Output(self.key, RadarPoints),)
+        self.cli = open_port(spec.cli_port, spec.cli_baud, 0.1)
+        self.data = open_port(spec.data_port, spec.data_baud, 0.05)
+        if spec.cfg_file:
+            send_config(self.cli, spec.cfg_file)
+        self.parser = FrameParser()
+        self.last_frame = time.monotonic()
+
+    def poll(self, ctx: Context) -> list[Emit]:
+        chunk = self.data.read(4096)
+        now = time.monotonic()
+        out = []
+        for frame in self.parser.feed(chunk) if chunk else []:
+            self.last_frame = now
+            points = RadarPoints(xyz_m=frame.xyz_m.astype(np.float32), radial_velocity_mps=frame.velocity_mps.astype(np.float32),
+                                 snr_db=frame.snr_db.astype(np.float32), frame_number=frame.frame_number)
+            out.append(Emit(self.key, points, time.time_ns(), frame_id=self.spec.name))
+        self.decode_errors["uart"] = self.parser.bad_frames
+        self.info["frames"] = self.parser.frames
+        self.info["skipped_bytes"] = self.parser.skipped_bytes
+        self.flag("no-frames", now - self.last_frame > NO_FRAMES_AFTER_S)
+        return out
+
+    def close(self) -> None:
+        self.cli.close()
+        self.data.close()

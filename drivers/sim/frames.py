@@ -15,10 +15,11 @@ from drivers.sim import rig
 from drivers.sim.body import TORSO_RADIUS, leg_points, torso_center
 from drivers.sim.render import Background, Layers, View, background, draw_people
 from drivers.sim.scene import PersonState, Scene
-from schemas import SimTruth, TruthPerson
-from schemas.messages import KinectDepthModel
+from schemas import SimTruth, ThermalFrame, TruthPerson
+from schemas.messages import KinectDepthModel, vec3
 
 NOISE_BANK = 6
+KINECT = KinectDepthModel()  # the simulated Kinect's depth model, published with its frames
 
 
 @dataclass
@@ -58,12 +59,24 @@ def _layers(cache: ViewCache, color: bool, depth: bool, temp: bool) -> Layers:
 
 
 def _draw(scene: Scene, cache: ViewCache, layers: Layers, states: list[PersonState], t: float) -> None:
+    draw_scene(scene, cache.view, layers, states, t)
+
+
+def draw_scene(scene: Scene, view: View, layers: Layers, states: list[PersonState], t: float) -> None:
+    """People, and the glass pane or target board of the scenario, as ``view``'s sensor sees them."""
     room = scene.room
-    draw_people(cache.view, layers, states, scene.ambient_c, room.glass_x, room.glass_y, scene.ambient_c + 0.5,
-                scene.target(t))
+    draw_people(view, layers, states, scene.ambient_c, room.glass_x, room.glass_y, scene.ambient_c + 0.5, scene.target(t))
 
 
-def rgbd_frame(scene: Scene, cache: ViewCache, t: float, k: int, encoding: str = "mm") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def person_ids(scene: Scene, view: View, states: list[PersonState], t: float) -> np.ndarray:
+    """Which person each pixel of ``view`` sees (0: nobody); glass hides people from a thermal view."""
+    ids = np.zeros((view.size[1], view.size[0]), np.uint8)
+    draw_scene(scene, view, Layers(ids=ids), states, t)
+    return ids
+
+
+def rgbd_frame(scene: Scene, cache: ViewCache, t: float, k: int,
+               encoding: str = "mm") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Colour BGR8, depth uint16 (mm or Kinect raw), person ids of the RGB-D camera at time t."""
     states = scene.people(t)
     layers = _layers(cache, True, True, False)
@@ -79,13 +92,19 @@ def rgbd_frame(scene: Scene, cache: ViewCache, t: float, k: int, encoding: str =
     if encoding == "mm":
         depth = np.where(valid, np.round(z * 1000.0), 0).astype(np.uint16)
     else:
-        m = KinectDepthModel()
-        raw = m.k2 * (np.arctan(np.clip(z, 0.4, 8.0) / m.k3) - m.k1)
+        m = KINECT
+        raw = m.from_m(np.clip(z, 0.4, 8.0))
         depth = np.where(valid, np.clip(np.round(raw), 0, 2046), m.invalid_raw).astype(np.uint16)
     return color, depth, layers.ids
 
 
-CENTIKELVIN = 0.01
+CENTIKELVIN = 0.01  # the simulated camera's radiometric model: °C = counts * 0.01 - 273.15
+KELVIN_OFFSET_C = -273.15
+
+
+def thermal_message(counts: np.ndarray) -> ThermalFrame:
+    """Raw counts as the ThermalFrame the simulated camera publishes (its model: centikelvin)."""
+    return ThermalFrame(counts=counts, celsius_per_count=CENTIKELVIN, celsius_offset=KELVIN_OFFSET_C)
 
 
 def thermal_frame(scene: Scene, cache: ViewCache, t: float, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -95,7 +114,7 @@ def thermal_frame(scene: Scene, cache: ViewCache, t: float, k: int) -> tuple[np.
     _draw(scene, cache, layers, states, t)
     assert layers.temp is not None and layers.ids is not None
     temp = layers.temp + 0.04 * cache.depth_noise[k % NOISE_BANK]  # NETD about 40 mK
-    counts = np.clip(np.round((temp + 273.15) / CENTIKELVIN), 0, 65535).astype(np.uint16)
+    counts = np.clip(np.round((temp - KELVIN_OFFSET_C) / CENTIKELVIN), 0, 65535).astype(np.uint16)
     return counts, layers.ids
 
 
@@ -191,14 +210,9 @@ def truth(scene: Scene, t: float, rgb_ids: np.ndarray, thermal_ids: np.ndarray |
         in_fov = opt[2] > 0.3 and 0 <= u < rig.RGB_SIZE[0]
         visible_px = int(counts["rgbd"][s.id])
         people.append(TruthPerson(
-            id=s.id, distance_m=float(np.linalg.norm(p - cam)), position_m=tuple(float(x) for x in p),
+            id=s.id, distance_m=float(np.linalg.norm(p - cam)), position_m=vec3(p),
             temperature_c=s.walker.skin_c, velocity_mps=(float(s.velocity[0]), float(s.velocity[1])),
             visible=bool(in_fov and visible_px >= 150), boxes=boxes,
             visible_fraction=min(1.0, visible_px / alone_px[s.id]) if alone_px and alone_px.get(s.id) else 0.0,
         ))
     return SimTruth(scenario=scene.cfg.scenario, people=people, calibrations=rig.calibrations())
-
-
-def kinect_raw_to_m(raw: np.ndarray) -> np.ndarray:
-    m = KinectDepthModel()
-    return m.k3 * np.tan(raw / m.k2 + m.k1)

@@ -2,23 +2,38 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Literal
+
 import numpy as np
+from pydantic import Field
 
-from drivers.sim.clock import ticks
 from drivers.sim.frames import LASER_ANGLES, laser_scan
-from drivers.sim.scene import build_scene, scene_epoch_ns
+from drivers.sim.sensor import SimSensor, SimSensorStep
 from schemas import LaserScan
-from service import keys
-from service.config.sensors import SimLaser
-from service.node import Node
+from service.config.kinds import driver
+from service.runtime import Context, Emit, Step
+
+if TYPE_CHECKING:
+    from service.config.models import FusewatchConfig
 
 
-def run(node: Node, spec: SimLaser) -> None:
-    scene = build_scene(node.cfg.sim)
-    rng = np.random.default_rng(node.cfg.sim.seed + 5)
-    pub = node.bus.publisher(keys.raw("laser", spec.name), LaserScan)
-    step = float(LASER_ANGLES[1] - LASER_ANGLES[0])
-    for _, stamp, t in ticks(node, spec.rate_hz, spec.jitter_ms, scene_epoch_ns(node.cfg.sim), node.cfg.sim.seed + 4):
-        ranges = laser_scan(scene, t, rng)
-        pub.put(LaserScan(angle_min_rad=float(LASER_ANGLES[0]), angle_increment_rad=step, range_min_m=0.05,
-                          range_max_m=10.0, ranges_m=ranges), stamp, frame_id=spec.name)
+@driver(sensor="laser")
+class SimLaser(SimSensor):
+    kind: Literal["sim_laser"] = "sim_laser"
+    rate_hz: float = Field(10.0, gt=0, le=100)
+    jitter_ms: float = Field(1.0, ge=0, le=50)
+
+    def step(self, cfg: FusewatchConfig) -> Step:
+        return SimLaserStep(self, cfg)
+
+
+class SimLaserStep(SimSensorStep):
+    def __init__(self, spec: SimLaser, cfg: FusewatchConfig) -> None:
+        super().__init__(spec, cfg, "laser", LaserScan, seed=4)
+        self.rng = np.random.default_rng(cfg.sim.seed + 5)  # range noise
+
+    def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
+        stamp, t = self.clock.stamp(ctx)
+        scan = LaserScan(angle_min_rad=float(LASER_ANGLES[0]), angle_increment_rad=float(LASER_ANGLES[1] - LASER_ANGLES[0]),
+                         range_min_m=0.05, range_max_m=10.0, ranges_m=laser_scan(self.scene, t, self.rng))
+        return [Emit(self.key, scan, stamp, frame_id=self.spec.name)]

@@ -2,15 +2,30 @@
 
 from __future__ import annotations
 
-import numpy as np
+from typing import TYPE_CHECKING, Literal
 
-from drivers.sim.clock import ticks
-from drivers.sim.radar_cube import ChirpParams, radar_cube
-from drivers.sim.scene import build_scene, scene_epoch_ns
+import numpy as np
+from pydantic import Field
+
+from drivers.sim.radar_cube import NOISE_AMPLITUDE, ChirpParams, radar_cube
+from drivers.sim.sensor import SimSensor, SimSensorStep
 from schemas import RadarCube
-from service import keys
-from service.config.sensors import SimRadar
-from service.node import Node
+from service.config.kinds import driver
+from service.runtime import Context, Emit, Step
+
+if TYPE_CHECKING:
+    from service.config.models import FusewatchConfig
+
+
+@driver(sensor="radar")
+class SimRadar(SimSensor):
+    kind: Literal["sim_radar"] = "sim_radar"
+    rate_hz: float = Field(20.0, gt=0, le=100)
+    jitter_ms: float = Field(1.0, ge=0, le=50)
+    noise_db: float = Field(0.0, description="noise floor relative to the default")
+
+    def step(self, cfg: FusewatchConfig) -> Step:
+        return SimRadarStep(self, cfg)
 
 
 def cube_message(adc: np.ndarray, p: ChirpParams) -> RadarCube:
@@ -19,11 +34,14 @@ def cube_message(adc: np.ndarray, p: ChirpParams) -> RadarCube:
                      rx_positions_lambda=list(p.rx_positions_lambda))
 
 
-def run(node: Node, spec: SimRadar) -> None:
-    scene = build_scene(node.cfg.sim)
-    params = ChirpParams()
-    rng = np.random.default_rng(node.cfg.sim.seed + 6)
-    noise = 0.02 * 10 ** (spec.noise_db / 20)
-    pub = node.bus.publisher(keys.raw("radar", spec.name), RadarCube)
-    for _, stamp, t in ticks(node, spec.rate_hz, spec.jitter_ms, scene_epoch_ns(node.cfg.sim), node.cfg.sim.seed + 7):
-        pub.put(cube_message(radar_cube(scene, t, params, rng, noise), params), stamp, frame_id=spec.name)
+class SimRadarStep(SimSensorStep):
+    def __init__(self, spec: SimRadar, cfg: FusewatchConfig) -> None:
+        super().__init__(spec, cfg, "radar", RadarCube, seed=7)
+        self.params = ChirpParams()
+        self.rng = np.random.default_rng(cfg.sim.seed + 6)  # receiver noise
+        self.noise = NOISE_AMPLITUDE * 10 ** (spec.noise_db / 20)
+
+    def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
+        stamp, t = self.clock.stamp(ctx)
+        cube = radar_cube(self.scene, t, self.params, self.rng, self.noise)
+        return [Emit(self.key, cube_message(cube, self.params), stamp, frame_id=self.spec.name)]

@@ -102,6 +102,10 @@ def synthesize(pos: np.ndarray, vel: np.ndarray, amp: np.ndarray, p: ChirpParams
     return sig.astype(np.float32)
 
 
-def radar_cube(scene: Scene, t: float, p: ChirpParams, rng: np.random.Generator, noise: float = 0.02) -> np.ndarray:
+NOISE_AMPLITUDE = 0.02  # the default noise floor, in ADC units
+
+
+def radar_cube(scene: Scene, t: float, p: ChirpParams, rng: np.random.Generator,
+               noise: float = NOISE_AMPLITUDE) -> np.ndarray:
     pos, vel, amp = scatterers(scene, t)
     return synthesize(pos, vel, amp, p, rng, noise)

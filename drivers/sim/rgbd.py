@@ -3,41 +3,59 @@
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
+from pydantic import Field
 
 from drivers.sim import rig
-from drivers.sim.clock import ticks
-from drivers.sim.frames import make_cache, rgbd_frame, truth, unoccluded_pixels
-from drivers.sim.render import Layers, draw_people, rgb_view, thermal_view, tof_view
-from drivers.sim.scene import build_scene, scene_epoch_ns
+from drivers.sim.frames import KINECT, make_cache, person_ids, rgbd_frame, truth, unoccluded_pixels
+from drivers.sim.render import rgb_view, thermal_view, tof_view
+from drivers.sim.sensor import SimSensor, SimSensorStep
 from schemas import RGBDFrame, SimTruth
-from schemas.messages import KinectDepthModel
 from service import keys
-from service.config.sensors import SimRGBD
-from service.node import Node
+from service.config.kinds import driver
+from service.runtime import Context, Emit, Output, Step
+
+if TYPE_CHECKING:
+    from service.config.models import FusewatchConfig
 
 
-def run(node: Node, spec: SimRGBD) -> None:
-    scene = build_scene(node.cfg.sim)
-    cache = make_cache(rgb_view(), scene, color=True, temp=False)
-    views = {"thermal": thermal_view(), "tof": tof_view()}
-    pub = node.bus.publisher(keys.raw("rgbd", spec.name), RGBDFrame)
-    truth_pub = node.bus.publisher(keys.SIM_TRUTH, SimTruth) if spec.publish_truth else None
-    node.info["scenario"] = scene.cfg.scenario
-    for k, stamp, t in ticks(node, spec.rate_hz, spec.jitter_ms, scene_epoch_ns(node.cfg.sim), node.cfg.sim.seed + 1):
+@driver(sensor="rgbd")
+class SimRGBD(SimSensor):
+    kind: Literal["sim_rgbd"] = "sim_rgbd"
+    rate_hz: float = Field(30.0, gt=0, le=120)
+    depth_encoding: Literal["mm", "kinect_raw"] = "mm"
+    publish_truth: bool = Field(True, description="publish sim/truth for every frame")
+
+    def step(self, cfg: FusewatchConfig) -> Step:
+        return SimRGBDStep(self, cfg)
+
+
+class SimRGBDStep(SimSensorStep):
+    def __init__(self, spec: SimRGBD, cfg: FusewatchConfig) -> None:
+        super().__init__(spec, cfg, "rgbd", RGBDFrame, seed=1)
+        self.spec: SimRGBD = spec
+        if spec.publish_truth:
+            self.outputs += (Output(keys.SIM_TRUTH, SimTruth),)
+        self.cache = make_cache(rgb_view(), self.scene, color=True, temp=False)
+        self.views = {"thermal": thermal_view(), "tof": tof_view()}
+        self.info["scenario"] = self.scene.cfg.scenario
+
+    def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
+        stamp, t = self.clock.stamp(ctx)
         t0 = time.perf_counter()
-        color, depth, ids = rgbd_frame(scene, cache, t, k, spec.depth_encoding)
-        frame = RGBDFrame(color=color, depth=depth, depth_encoding=spec.depth_encoding,
-                          kinect_model=KinectDepthModel() if spec.depth_encoding == "kinect_raw" else None,
+        color, depth, ids = rgbd_frame(self.scene, self.cache, t, tick, self.spec.depth_encoding)
+        frame = RGBDFrame(color=color, depth=depth, depth_encoding=self.spec.depth_encoding,
+                          kinect_model=KINECT if self.spec.depth_encoding == "kinect_raw" else None,
                           intrinsics=rig.RGB_INTRINSICS)
-        node.observe("render", time.perf_counter() - t0)
-        pub.put(frame, stamp, frame_id=spec.name)
-        if truth_pub is not None and truth_pub.has_subscribers:  # truth costs a few ms: only when wanted
-            other = {}
-            states = scene.people(t)
-            for name, view in views.items():
-                other[name] = np.zeros((view.size[1], view.size[0]), np.uint8)
-                draw_people(view, Layers(ids=other[name]), states, scene.ambient_c)
-            tr = truth(scene, t, ids, other["thermal"], other["tof"], unoccluded_pixels(scene, cache, t))
-            truth_pub.put(tr, stamp, frame_id=spec.name)
+        ctx.observe("render", time.perf_counter() - t0)
+        out = [Emit(self.key, frame, stamp, frame_id=self.spec.name)]
+        if self.spec.publish_truth and ctx.wanted(keys.SIM_TRUTH):  # truth costs a few ms: only when wanted
+            out.append(Emit(keys.SIM_TRUTH, self.truth(t, ids), stamp, frame_id=self.spec.name))
+        return out
+
+    def truth(self, t: float, ids: np.ndarray) -> SimTruth:
+        states = self.scene.people(t)
+        other = {name: person_ids(self.scene, view, states, t) for name, view in self.views.items()}
+        return truth(self.scene, t, ids, other["thermal"], other["tof"], unoccluded_pixels(self.scene, self.cache, t))

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from service.config import SimScene
+from service.config.sim import SimScene
 
 STRIDE_M = 1.4  # one full gait cycle (two steps)
 ACCEL_MPS2 = 1.2  # people speed up and slow down over about a second
@@ -155,7 +155,8 @@ def walker_state(w: Walker, t: float) -> PersonState:
     return PersonState(w.id, a + fwd * s, vel, math.atan2(facing[1], facing[0]), gait, w)
 
 
-SHIRTS = [(40, 40, 180), (170, 90, 30), (40, 140, 40), (30, 160, 200), (150, 60, 150), (200, 200, 200), (50, 50, 60), (30, 100, 220)]
+SHIRTS = [(40, 40, 180), (170, 90, 30), (40, 140, 40), (30, 160, 200), (150, 60, 150), (200, 200, 200), (50, 50, 60),
+          (30, 100, 220)]
 PANTS = [(90, 50, 30), (40, 40, 40), (120, 110, 100), (60, 40, 30), (140, 120, 60)]
 SKINS = [(140, 170, 225), (110, 145, 200), (70, 100, 150), (160, 190, 235), (90, 120, 170)]
 HAIR = [(20, 20, 25), (30, 50, 80), (20, 30, 40), (120, 160, 200)]

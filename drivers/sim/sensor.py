@@ -1,37 +1,56 @@
-"""Pacing a simulated sensor: ticks at its rate, capture stamps with its own clock jitter."""
+"""What every simulated sensor shares: a rate and a capture clock with its own jitter, the one
+simulated scene, and a key raw/<sensor>/<name> it publishes one kind of message on."""
 
 from __future__ import annotations
 
-import time
-from collections.abc import Iterator
+from typing import TYPE_CHECKING
 
 import numpy as np
+from pydantic import Field
 
-from service.node import Node
+from drivers.sim.scene import build_scene, scene_epoch_ns
+from schemas import Message
+from service import keys
+from service.config.kinds import SensorSpec
+from service.runtime import Context, Output, Step
+
+if TYPE_CHECKING:
+    from service.config.models import FusewatchConfig
 
 
-def ticks(node: Node, rate_hz: float, jitter_ms: float, epoch_ns: int, seed: int) -> Iterator[tuple[int, int, float]]:
-    """Yield (frame number, capture stamp ns, scene time s) at ``rate_hz`` until the node stops.
+class CaptureClock:
+    """Capture stamps: the tick the runner calls the sensor on, with the sensor's clock jitter,
+    never in the future; and the scene time they correspond to."""
 
-    A tick that is late by more than a period is skipped and counted, as a real sensor drops a
-    frame its host did not read in time.
+    def __init__(self, jitter_ms: float, seed: int, epoch_ns: int) -> None:
+        self.jitter_ms, self.epoch_ns = jitter_ms, epoch_ns
+        self.rng = np.random.default_rng(seed)
+
+    def stamp(self, ctx: Context) -> tuple[int, float]:
+        """(capture stamp ns, scene time s) of the tick ``ctx`` is for."""
+        j = self.jitter_ms
+        jitter = int(np.clip(self.rng.normal(0.0, j), -3 * j, 3 * j) * 1e6) if j > 0 else 0
+        stamp = min(ctx.tick_ns + jitter, ctx.now_ns)
+        return stamp, (stamp - self.epoch_ns) / 1e9
+
+
+class SimSensor(SensorSpec):
+    """The fields every simulated sensor has; each kind sets its own default rate."""
+
+    rate_hz: float = Field(10.0, gt=0, le=120)
+    jitter_ms: float = Field(1.0, ge=0, le=50, description="capture clock jitter")
+
+
+class SimSensorStep(Step):
+    """A simulated sensor's step: ticks at its rate over the scene of the configuration.
+
+    ``seed`` tells the sensors' random streams apart (each is the scene's seed plus its own).
     """
-    period_ns = int(1e9 / rate_hz)
-    rng = np.random.default_rng(seed)
-    k = 0
-    next_ns = time.time_ns()
-    while not node.stop.is_set():
-        delay = (next_ns - time.time_ns()) / 1e9
-        if delay > 0 and node.stop.wait(delay):
-            return
-        jitter = int(np.clip(rng.normal(0.0, jitter_ms), -3 * jitter_ms, 3 * jitter_ms) * 1e6) if jitter_ms > 0 else 0
-        stamp = min(next_ns + jitter, time.time_ns())  # a capture is never stamped in the future
-        yield k, stamp, (stamp - epoch_ns) / 1e9
-        k += 1
-        next_ns += period_ns
-        behind = time.time_ns() - next_ns
-        if behind > period_ns:
-            skipped = behind // period_ns
-            node.bus.counters.drops["capture"] += int(skipped)
-            next_ns += skipped * period_ns
-            k += int(skipped)
+
+    def __init__(self, spec: SimSensor, cfg: FusewatchConfig, sensor: str, message: type[Message], seed: int) -> None:
+        super().__init__()
+        self.spec, self.rate_hz = spec, spec.rate_hz
+        self.key = keys.raw(sensor, spec.name)
+        self.outputs: tuple[Output, ...] = (Output(self.key, message),)
+        self.scene = build_scene(cfg.sim)
+        self.clock = CaptureClock(spec.jitter_ms, cfg.sim.seed + seed, scene_epoch_ns(cfg.sim))

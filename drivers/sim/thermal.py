@@ -3,23 +3,39 @@
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING, Literal
 
-from drivers.sim.clock import ticks
-from drivers.sim.frames import CENTIKELVIN, make_cache, thermal_frame
+from pydantic import Field
+
+from drivers.sim.frames import make_cache, thermal_frame, thermal_message
 from drivers.sim.render import thermal_view
-from drivers.sim.scene import build_scene, scene_epoch_ns
+from drivers.sim.sensor import SimSensor, SimSensorStep
 from schemas import ThermalFrame
-from service import keys
-from service.config.sensors import SimThermal
-from service.node import Node
+from service.config.kinds import driver
+from service.runtime import Context, Emit, Step
+
+if TYPE_CHECKING:
+    from service.config.models import FusewatchConfig
 
 
-def run(node: Node, spec: SimThermal) -> None:
-    scene = build_scene(node.cfg.sim)
-    cache = make_cache(thermal_view(), scene, color=False, temp=True)
-    pub = node.bus.publisher(keys.raw("thermal", spec.name), ThermalFrame)
-    for k, stamp, t in ticks(node, spec.rate_hz, spec.jitter_ms, scene_epoch_ns(node.cfg.sim), node.cfg.sim.seed + 2):
+@driver(sensor="thermal")
+class SimThermal(SimSensor):
+    kind: Literal["sim_thermal"] = "sim_thermal"
+    rate_hz: float = Field(8.7, gt=0, le=60)
+    jitter_ms: float = Field(2.0, ge=0, le=50)
+
+    def step(self, cfg: FusewatchConfig) -> Step:
+        return SimThermalStep(self, cfg)
+
+
+class SimThermalStep(SimSensorStep):
+    def __init__(self, spec: SimThermal, cfg: FusewatchConfig) -> None:
+        super().__init__(spec, cfg, "thermal", ThermalFrame, seed=2)
+        self.cache = make_cache(thermal_view(), self.scene, color=False, temp=True)
+
+    def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
+        stamp, t = self.clock.stamp(ctx)
         t0 = time.perf_counter()
-        counts, _ = thermal_frame(scene, cache, t, k)
-        node.observe("render", time.perf_counter() - t0)
-        pub.put(ThermalFrame(counts=counts, celsius_per_count=CENTIKELVIN, celsius_offset=-273.15), stamp, frame_id=spec.name)
+        counts, _ = thermal_frame(self.scene, self.cache, t, tick)
+        ctx.observe("render", time.perf_counter() - t0)
+        return [Emit(self.key, thermal_message(counts), stamp, frame_id=self.spec.name)]

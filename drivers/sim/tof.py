@@ -2,24 +2,43 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Literal
+
+from pydantic import Field
+
 from drivers.sim import rig
-from drivers.sim.clock import ticks
 from drivers.sim.frames import make_cache, tof_frame
 from drivers.sim.render import tof_view
-from drivers.sim.scene import build_scene, scene_epoch_ns
+from drivers.sim.sensor import SimSensor, SimSensorStep
 from schemas import ToFFrame
-from service import keys
-from service.config.sensors import SimToF
-from service.node import Node
+from service.config.kinds import driver
+from service.runtime import Context, Emit, Step
+
+if TYPE_CHECKING:
+    from service.config.models import FusewatchConfig
 
 
-def run(node: Node, spec: SimToF) -> None:
-    scene = build_scene(node.cfg.sim)
-    cache = make_cache(tof_view(), scene, color=False, temp=False)
-    pub = node.bus.publisher(keys.raw("tof", spec.name), ToFFrame)
-    for k, stamp, t in ticks(node, spec.rate_hz, spec.jitter_ms, scene_epoch_ns(node.cfg.sim), node.cfg.sim.seed + 3):
-        if not pub.has_subscribers:  # nobody uses the ToF camera now: skip the rendering
-            node.info["idle_frames"] = int(node.info.get("idle_frames", 0)) + 1
-            continue
-        depth, amp = tof_frame(scene, cache, t, k)
-        pub.put(ToFFrame(depth_m=depth, amplitude=amp, intrinsics=rig.TOF_INTRINSICS), stamp, frame_id=spec.name)
+@driver(sensor="tof")
+class SimToF(SimSensor):
+    kind: Literal["sim_tof"] = "sim_tof"
+    rate_hz: float = Field(35.0, gt=0, le=120)
+    jitter_ms: float = Field(1.0, ge=0, le=50)
+
+    def step(self, cfg: FusewatchConfig) -> Step:
+        return SimToFStep(self, cfg)
+
+
+class SimToFStep(SimSensorStep):
+    def __init__(self, spec: SimToF, cfg: FusewatchConfig) -> None:
+        super().__init__(spec, cfg, "tof", ToFFrame, seed=3)
+        self.cache = make_cache(tof_view(), self.scene, color=False, temp=False)
+        self.info["idle_frames"] = 0
+
+    def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
+        stamp, t = self.clock.stamp(ctx)
+        if not ctx.wanted(self.key):  # nobody uses the ToF camera now: skip the rendering
+            self.info["idle_frames"] = int(self.info["idle_frames"]) + 1
+            return []
+        depth, amp = tof_frame(self.scene, self.cache, t, tick)
+        return [Emit(self.key, ToFFrame(depth_m=depth, amplitude=amp, intrinsics=rig.TOF_INTRINSICS), stamp,
+                     frame_id=self.spec.name)]

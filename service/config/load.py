@@ -8,6 +8,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from service.config.kinds import drivers
 from service.config.models import FusewatchConfig
 from service.errors import ConfigError
 
@@ -22,7 +23,7 @@ def _loc(loc: tuple[Any, ...]) -> str:
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
-        elif part in ("sim_rgbd", "sim_thermal", "sim_radar", "sim_tof", "sim_laser", "ti_mmwave", "radar_cube_file"):
+        elif part in drivers():
             continue  # discriminator tags pydantic adds to the path; the index already says which
         else:
             out += ("." if out else "") + str(part)

@@ -1,20 +1,52 @@
 """The whole configuration and its cross-field checks."""
 
-from pydantic import Field, model_validator
+import functools
+import operator
+from typing import Annotated, Any
+
+from pydantic import Field, SerializeAsAny, TypeAdapter, field_validator, model_validator
 
 from service.config.base import ConfigModel
-from service.config.sensors import SENSOR_CLASS, SensorConfig, default_sensors
+from service.config.kinds import SensorSpec, drivers, sensor_class
 from service.config.sim import SimScene
 from service.config.workers import DetectWorker, FusionWorker, RadarWorker, Workers
 from service.config.zenoh import ZenohSettings
+
+
+@functools.cache
+def sensor_list() -> TypeAdapter[list[SensorSpec]]:
+    """``[[sensors]]``: one config class per driver kind, told apart by ``kind``. Built on first use,
+    not at import: the driver modules the registry imports import configuration modules too."""
+    union = functools.reduce(operator.or_, (k.spec for k in drivers().values()))
+    return TypeAdapter(list[Annotated[union, Field(discriminator="kind")]])  # type: ignore[valid-type]
+
+
+# The default robot: every simulated sensor (the simulated scene runs with no hardware).
+DEFAULT_SENSORS: list[dict[str, Any]] = [
+    {"kind": "sim_rgbd", "name": "rgbd0"},
+    {"kind": "sim_thermal", "name": "thermal0"},
+    {"kind": "sim_radar", "name": "radar0"},
+    {"kind": "sim_tof", "name": "tof0"},
+    {"kind": "sim_laser", "name": "laser0"},
+]
+PROCESS_NAMES_TAKEN = ("supervisor",)
+
+
+def default_sensors() -> list[SensorSpec]:
+    return [drivers()[d["kind"]].spec.model_validate(d) for d in DEFAULT_SENSORS]
 
 
 class FusewatchConfig(ConfigModel):
     robot: str = Field("robot1", pattern=r"^[A-Za-z0-9_\-]+$", description="robot name, the second key element")
     zenoh: ZenohSettings = Field(default_factory=ZenohSettings)
     sim: SimScene = Field(default_factory=SimScene)
-    sensors: list[SensorConfig] = Field(default_factory=default_sensors)
+    sensors: list[SerializeAsAny[SensorSpec]] = Field(default_factory=lambda: default_sensors())
     workers: Workers = Field(default_factory=Workers)
+
+    @field_validator("sensors", mode="before")
+    @classmethod
+    def _sensor_kinds(cls, value: Any) -> Any:
+        return sensor_list().validate_python(value)
 
     @model_validator(mode="after")
     def _checks(self) -> "FusewatchConfig":
@@ -22,22 +54,18 @@ class FusewatchConfig(ConfigModel):
         check_workers_name_sensors(self)
         return self
 
-    def sensor(self, name: str) -> SensorConfig | None:
+    def sensor(self, name: str) -> SensorSpec | None:
         return next((s for s in self.sensors if s.name == name and s.enabled), None)
 
     def processes(self) -> list[str]:
         """Names of every process the supervisor starts: enabled drivers, then enabled workers."""
-        names = [s.name for s in self.sensors if s.enabled]
-        for worker in ("fusion", "radar", "detect"):
-            if getattr(self.workers, worker).enabled:
-                names.append(worker)
-        return names
+        return [s.name for s in self.sensors if s.enabled] + self.workers.enabled()
 
 
 def check_sensor_names_unique(cfg: FusewatchConfig) -> None:
     seen: set[str] = set()
     for s in cfg.sensors:
-        if s.name in seen or s.name in ("fusion", "radar", "detect", "supervisor"):
+        if s.name in seen or s.name in Workers.model_fields or s.name in PROCESS_NAMES_TAKEN:
             raise ValueError(f"sensor name {s.name!r} is used twice or is a worker's name")
         seen.add(s.name)
 
@@ -47,8 +75,8 @@ def check_workers_name_sensors(cfg: FusewatchConfig) -> None:
         s = cfg.sensor(name)
         if s is None:
             raise ValueError(f"workers.{worker}.{field} names sensor {name!r}, which is not configured and enabled")
-        if SENSOR_CLASS[s.kind] != cls:
-            raise ValueError(f"workers.{worker}.{field} names {name!r}, a {SENSOR_CLASS[s.kind]} sensor, not {cls}")
+        if sensor_class(s.kind) != cls:
+            raise ValueError(f"workers.{worker}.{field} names {name!r}, a {sensor_class(s.kind)} sensor, not {cls}")
 
     if cfg.workers.fusion.enabled:
         need("fusion", "rgbd", cfg.workers.fusion.rgbd, "rgbd")
@@ -58,4 +86,4 @@ def check_workers_name_sensors(cfg: FusewatchConfig) -> None:
         need("radar", "radar", cfg.workers.radar.radar, "radar")
 
 
-__all__ = ["DetectWorker", "FusewatchConfig", "FusionWorker", "RadarWorker", "SensorConfig", "SimScene", "Workers", "ZenohSettings"]
+__all__ = ["DetectWorker", "FusewatchConfig", "FusionWorker", "RadarWorker", "SimScene", "Workers", "ZenohSettings"]

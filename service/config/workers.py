@@ -10,9 +10,15 @@ class FusionWorker(ConfigModel):
     rgbd: str = Field("rgbd0", description="RGB-D sensor name")
     thermal: str = Field("thermal0", description="thermal sensor name")
     calibration: str | None = Field(None, description="calibration file written by `fusewatch calibrate thermal`")
-    sim_truth_calibration: bool = Field(True, description="with a simulated thermal camera and no file, use the simulator's true rig")
-    max_skew_ms: float = Field(80.0, gt=0, le=1000, description="largest RGB-D/thermal capture skew to pair")
+    sim_truth_calibration: bool = Field(
+        True, description="with a simulated thermal camera and no file, use the simulator's true rig")
+    # The newest thermal frame is up to one thermal period old when an RGB-D frame arrives (the
+    # fusion worker does not hold frames back to wait for the next): 130 ms covers an 8 Hz camera,
+    # and the pairing never allows less than the thermal camera's measured period.
+    max_skew_ms: float = Field(130.0, gt=0, le=1000,
+                               description="largest RGB-D/thermal capture skew to pair (at least one thermal period)")
     unified: str = Field("gray:0.3", description="unified image form, e.g. gray:0.3, color:0.5, rgbdt, rgbt, none")
+    stale_after_s: float = Field(1.0, gt=0, le=30, description="an input quiet for this long is degraded")
 
     @field_validator("unified")
     @classmethod
@@ -48,6 +54,7 @@ class RadarWorker(ConfigModel):
     angle_method: Literal["capon", "bartlett"] = "capon"
     max_range_m: float = Field(4.5, gt=0, le=100)
     rdmap_every: int = Field(10, ge=0, description="publish the range-Doppler map every Nth frame; 0 = never")
+    stale_after_s: float = Field(1.0, gt=0, le=30, description="the radar quiet for this long is degraded")
 
 
 class CameraMount(ConfigModel):
@@ -76,8 +83,10 @@ class DetectWorker(ConfigModel):
     nms_iou: float = Field(0.45, gt=0, le=1)
     threads: int = Field(1, ge=1, le=16)
     min_hits: int = Field(3, ge=1, le=30, description="track births after this many hits")
-    track_timeout_s: float = Field(4.0, gt=0, le=30, description="a track lives this long without detections (people hidden behind others come back)")
-    jerk_sigma: float | None = Field(12.0, gt=0, le=100, description="tracker: constant-acceleration model with this white jerk (m/s³); none = constant velocity")
+    track_timeout_s: float = Field(4.0, gt=0, le=30,
+        description="a track lives this long without detections (people hidden behind others come back)")
+    jerk_sigma: float | None = Field(12.0, gt=0, le=100,
+        description="tracker: constant-acceleration model with this white jerk (m/s³); none = constant velocity")
     history_s: float = Field(120.0, gt=0, le=3600, description="q/people/history buffer length")
     stale_after_s: float = Field(1.0, gt=0, le=30, description="a source older than this is degraded")
     laser: str | None = "laser0"
@@ -89,6 +98,12 @@ class DetectWorker(ConfigModel):
 
 
 class Workers(ConfigModel):
+    """Every worker's section; the field name is the process name and the worker's registry name."""
+
     fusion: FusionWorker = Field(default_factory=FusionWorker)
     radar: RadarWorker = Field(default_factory=RadarWorker)
     detect: DetectWorker = Field(default_factory=DetectWorker)
+
+    def enabled(self) -> list[str]:
+        """Names of the enabled workers, in the order they start (upstream first)."""
+        return [name for name in type(self).model_fields if getattr(self, name).enabled]

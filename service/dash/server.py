@@ -16,7 +16,7 @@ from importlib import resources
 from urllib.parse import parse_qs, urlparse
 
 from service.dash.state import DashState
-from service.node import Node
+from service.runtime.process import Process
 
 logger = logging.getLogger(__name__)
 
@@ -77,7 +77,7 @@ def make_handler(state: DashState, page: bytes, stop: threading.Event) -> type[B
     return Handler
 
 
-def run_dash(node: Node, port: int, host: str = "127.0.0.1") -> None:
+def run_dash(node: Process, port: int, host: str = "127.0.0.1") -> None:
     state = DashState()
     for k in KEYS:
         node.bus.session.declare_subscriber(f"fusewatch/*/{k}", state.on_sample)

@@ -1,4 +1,4 @@
-"""A bounded in-memory history of People messages, for q/people/history."""
+"""A bounded in-memory history of published People, for q/people/history."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import threading
 import time
 from collections import deque
 
-from schemas import Header, People
+from service.runtime import Emit
 
 
 def parse_window(parameters: str, now_ns: int | None = None) -> tuple[int, int, int]:
@@ -36,22 +36,27 @@ def parse_window(parameters: str, now_ns: int | None = None) -> tuple[int, int, 
 
 
 class PeopleHistory:
+    """The People messages published in the last ``keep_s`` seconds of capture time.
+
+    Written by the step, read by queries in Zenoh's threads: hence the lock.
+    """
+
     def __init__(self, keep_s: float) -> None:
         self.keep_ns = int(keep_s * 1e9)
-        self._items: deque[tuple[Header, People]] = deque()
+        self._items: deque[Emit] = deque()
         self._lock = threading.Lock()
 
-    def add(self, header: Header, people: People) -> None:
+    def add(self, item: Emit) -> None:
         with self._lock:
-            self._items.append((header, people))
-            while self._items and self._items[0][0].stamp_ns < header.stamp_ns - self.keep_ns:
+            self._items.append(item)
+            while self._items and self._items[0].stamp_ns < item.stamp_ns - self.keep_ns:
                 self._items.popleft()
 
-    def latest(self) -> tuple[Header, People] | None:
+    def latest(self) -> Emit | None:
         with self._lock:
             return self._items[-1] if self._items else None
 
-    def window(self, since_ns: int, until_ns: int, limit: int) -> list[tuple[Header, People]]:
+    def window(self, since_ns: int, until_ns: int, limit: int) -> list[Emit]:
         with self._lock:
-            items = [it for it in self._items if since_ns <= it[0].stamp_ns <= until_ns]
+            items = [it for it in self._items if since_ns <= it.stamp_ns <= until_ns]
         return items[-limit:]

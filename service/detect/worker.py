@@ -1,83 +1,82 @@
-"""Detection worker: fused frames (+ radar targets) -> People on ``people``; serves q/people.
+"""Detection worker: fused frames (+ radar targets, laser scans) -> People on ``people`` and
+obstacles on ``obstacles``; serves q/people and q/people/history.
 
-Loop: radar targets and laser scans are kept as the latest of each; every fused frame runs the
-pipeline and publishes. A source that goes quiet is reported in health and in each person's
-``degraded``.
+Radar targets and laser scans are kept as the latest of each; every fused frame runs the
+pipeline. A source that goes quiet is reported in health (by the runner) and in each person's
+``degraded``, and is not used while it is stale.
 """
 
 from __future__ import annotations
 
-import logging
 import math
 import time
+from collections.abc import Mapping
 
-from schemas import FusedFrame, Header, LaserScan, Obstacle, Obstacles, People, RadarTargets
+from schemas import FusedFrame, Header, LaserScan, Message, Obstacle, Obstacles, People, RadarTargets
 from service import keys
+from service.config import DetectWorker, FusewatchConfig
+from service.config.kinds import worker
 from service.detect.camera import CameraPose
 from service.detect.history import PeopleHistory, parse_window
 from service.detect.pipeline import DetectionPipeline
-from service.node import Node
+from service.runtime import Answer, Context, Emit, Input, Output, Step
 
-logger = logging.getLogger(__name__)
-
-
-def run(node: Node) -> None:
-    dc = node.cfg.workers.detect
-    rgbd = node.cfg.workers.fusion.rgbd
-    pose = CameraPose(**dc.camera.model_dump())
-    lm = dc.laser_mount
-    pipeline = DetectionPipeline(dc, pose, rgb_name=rgbd, thermal_name=node.cfg.workers.fusion.thermal,
-                                 laser_pose=CameraPose(x_m=lm.x_m, y_m=lm.y_m, height_m=lm.z_m, yaw_rad=lm.yaw_rad))
-    fused_sub = node.bus.subscribe(keys.fused(rgbd), FusedFrame, depth=1)
-    radar_sub = node.bus.subscribe(keys.RADAR_TARGETS, RadarTargets, depth=4) if dc.radar_targets else None
-    laser_sub = node.bus.subscribe(keys.raw("laser", dc.laser), LaserScan, depth=2) if dc.laser else None
-    pub = node.bus.publisher(keys.PEOPLE, People)
-    obstacles_pub = node.bus.publisher(keys.OBSTACLES, Obstacles)
-    history = PeopleHistory(dc.history_s)
-    radar: RadarTargets | None = None
-    scan: LaserScan | None = None
-    last_seen: dict[str, float] = {}
-    start = time.monotonic()
-
-    def latest(_params: str):
-        item = history.latest()
-        return (item[1], item[0]) if item else (People(people=[]), Header(robot=node.cfg.robot, source=node.name, stamp_ns=time.time_ns()))
-
-    def window(params: str) -> list[tuple[People, Header]]:
-        return [(people, header) for header, people in history.window(*parse_window(params))]
-
-    node.bus.queryable(keys.Q_PEOPLE, latest)
-    node.bus.queryable(keys.Q_PEOPLE_HISTORY, window)
-
-    while not node.stop.is_set():
-        for ev in node.bus.events(timeout=0.5):
-            last_seen[ev.sub.name] = time.monotonic()
-            if ev.sub is radar_sub:
-                radar = ev.body
-                continue
-            if ev.sub is laser_sub:
-                scan = ev.body
-                continue
-            frame: FusedFrame = ev.body
-            stale = _stale(node, last_seen, start, radar_sub, laser_sub, frame)
-            people = pipeline.step(frame, ev.header.stamp_ns, radar if "radar" not in stale else None, stale,
-                                   scan if "laser" not in stale else None)
-            header = pub.put(people, ev.header.stamp_ns, frame_id=ev.header.frame_id, stages=ev.header.stages)
-            history.add(header, people)
-            obstacles_pub.put(obstacles(people, dc), ev.header.stamp_ns)
-            t = pipeline.times
-            node.observe("detect", t.detect_s)
-            node.observe("attributes", t.attributes_s)
-            node.observe("track", t.track_s)
-            node.observe("capture_to_people", (time.time_ns() - ev.header.stamp_ns) / 1e9)
-            node.info["people"] = len(people.people)
-        if time.monotonic() - last_seen.get(fused_sub.name, start) > dc.stale_after_s:
-            node.degraded.add("fused-stale")
-        else:
-            node.degraded.discard("fused-stale")
+OPTIONAL_SOURCES = ("radar", "laser")  # used when they are fresh; the frame's thermal is checked per frame
 
 
-def obstacles(people: People, dc) -> Obstacles:
+class DetectStep(Step):
+    def __init__(self, dc: DetectWorker, rgbd: str, thermal: str) -> None:
+        super().__init__()
+        self.dc = dc
+        lm = dc.laser_mount
+        self.pipeline = DetectionPipeline(dc, CameraPose(**dc.camera.model_dump()), rgb_name=rgbd, thermal_name=thermal,
+                                          laser_pose=CameraPose(x_m=lm.x_m, y_m=lm.y_m, height_m=lm.z_m, yaw_rad=lm.yaw_rad))
+        limit = dc.stale_after_s
+        inputs = [Input(keys.fused(rgbd), (FusedFrame,), depth=1, source="fused", stale_after_s=limit)]
+        if dc.radar_targets:
+            inputs.append(Input(keys.RADAR_TARGETS, (RadarTargets,), depth=4, source="radar", stale_after_s=limit))
+        if dc.laser:
+            inputs.append(Input(keys.raw("laser", dc.laser), (LaserScan,), depth=2, source="laser", stale_after_s=limit))
+        self.inputs = tuple(inputs)
+        self.outputs = (Output(keys.PEOPLE, People), Output(keys.OBSTACLES, Obstacles))
+        self.history = PeopleHistory(dc.history_s)
+        self.radar: RadarTargets | None = None
+        self.scan: LaserScan | None = None
+
+    def on_message(self, key: str, header: Header, body: Message, ctx: Context) -> list[Emit]:
+        if isinstance(body, RadarTargets):
+            self.radar = body
+            return []
+        if isinstance(body, LaserScan):
+            self.scan = body
+            return []
+        assert isinstance(body, FusedFrame)
+        stale = (["thermal"] if body.thermal_c is None else []) + [s for s in OPTIONAL_SOURCES if s in ctx.stale]
+        self.flag("thermal-stale", body.thermal_c is None)
+        people = self.pipeline.step(body, header.stamp_ns, None if "radar" in stale else self.radar, stale,
+                                    None if "laser" in stale else self.scan)
+        t = self.pipeline.times
+        ctx.observe("detect", t.detect_s)
+        ctx.observe("attributes", t.attributes_s)
+        ctx.observe("track", t.track_s)
+        ctx.observe("capture_to_people", (time.time_ns() - header.stamp_ns) / 1e9)
+        self.info["people"] = len(people.people)
+        out = Emit(keys.PEOPLE, people, header.stamp_ns, header.frame_id, header.stages)
+        self.history.add(out)
+        return [out, Emit(keys.OBSTACLES, obstacles(people, self.dc), header.stamp_ns)]
+
+    def queries(self) -> Mapping[str, Answer]:
+        def latest(_params: str) -> list[Emit]:
+            item = self.history.latest()
+            return [item if item is not None else Emit(keys.PEOPLE, People(people=[]), time.time_ns())]
+
+        def window(params: str) -> list[Emit]:
+            return self.history.window(*parse_window(params))
+
+        return {keys.Q_PEOPLE: latest, keys.Q_PEOPLE_HISTORY: window}
+
+
+def obstacles(people: People, dc: DetectWorker) -> Obstacles:
     """People as circular virtual obstacles (camera-laser-fusion-amr-fleet.txt): in the fleet's map
     frame when the robot's pose is configured, else in the base frame."""
     pose = dc.map_pose
@@ -94,19 +93,6 @@ def obstacles(people: People, dc) -> Obstacles:
     return Obstacles(frame="map" if pose else "base", obstacles=out)
 
 
-def _stale(node: Node, last_seen: dict[str, float], start: float, radar_sub, laser_sub, frame: FusedFrame) -> list[str]:
-    """Expected sources that are missing or quiet, for health and for each person."""
-    now = time.monotonic()
-    limit = node.cfg.workers.detect.stale_after_s
-    out = []
-    if frame.thermal_c is None:
-        out.append("thermal")
-    for name, sub in (("radar", radar_sub), ("laser", laser_sub)):
-        if sub is not None and now - last_seen.get(sub.name, start) > limit:
-            out.append(name)
-    for name in ("thermal", "radar", "laser"):
-        if name in out:
-            node.degraded.add(f"{name}-stale")
-        else:
-            node.degraded.discard(f"{name}-stale")
-    return out
+@worker("detect")
+def build(cfg: FusewatchConfig) -> Step:
+    return DetectStep(cfg.workers.detect, cfg.workers.fusion.rgbd, cfg.workers.fusion.thermal)

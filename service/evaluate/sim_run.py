@@ -1,33 +1,31 @@
 """The whole sensing chain on the simulated scene, in one process and in simulated time.
 
-Frames are made by the same functions the sim drivers use, fused by the fusion worker's code,
-and detected by the detection pipeline, with the thermal camera at its own rate (so the
-RGB-D / thermal skew is as in the live system). Used by tests, benchmarks and ``fusewatch eval --sim``.
+The simulated drivers' steps make the frames, the fusion worker's step fuses them, the radar
+worker's step turns cubes into targets and the detection worker's step finds people: the very
+objects the live processes run, called here on a simulated clock (the thermal camera at its own
+rate, so the RGB-D / thermal skew is as in the live system). Used by the tests, the benchmarks
+and ``fusewatch eval --sim``.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Any
 
-import numpy as np
+from drivers.sim.radar import SimRadar
+from drivers.sim.rgbd import SimRGBD
+from drivers.sim.thermal import SimThermal
+from schemas import FusedFrame, Header, Message, People, RadarTargets, SimTruth
+from service import keys
+from service.config import DetectWorker, FusewatchConfig, FusionWorker, RadarWorker, SimScene, Workers
+from service.detect.worker import DetectStep
+from service.evaluate.metrics import Score, score_frame
+from service.fusion.worker import FusionStep, resolve_calibration
+from service.radar.worker import RadarStep
+from service.runtime import Context, Emit, Step
 
-from drivers.sim import rig
-from drivers.sim.frames import make_cache, rgbd_frame, thermal_frame, truth, unoccluded_pixels
-from drivers.sim.radar_cube import ChirpParams, radar_cube
-from drivers.sim.render import Layers, draw_people, rgb_view, thermal_view
-from drivers.sim.scene import build_scene
-from schemas import FusedFrame, People, RadarTargets, SimTruth
-from service.config import DetectWorker, SimScene
-from service.detect.pipeline import DetectionPipeline
-from service.fusion.model import SIM_RIG
-from service.fusion.register import Registrar, depth_to_m
-from service.fusion.unified import parse_form, unify
-from service.radar.chain import ChainConfig, RadarChain
-from service.radar.worker import cube_params, to_message
-from service.config.workers import RadarMount
-from drivers.sim.radar import cube_message
+EPOCH_NS = 1_000_000_000  # scene time zero on the simulated clock
 
 
 @dataclass
@@ -39,58 +37,91 @@ class SimStep:
     people: People | None = None
 
 
+def deliver(step: Step, key: str, body: Message, stamp_ns: int, stages: dict[str, int] | None = None) -> list[Emit]:
+    """Hand one message to a step as the runner would, at simulated time ``stamp_ns``."""
+    return step.on_message(key, Header(stamp_ns=stamp_ns, stages=stages or {}), body, Context(now_ns=stamp_ns))
+
+
+def tick(step: Step, k: int, stamp_ns: int, wanted: bool = True) -> list[Emit]:
+    return step.on_tick(k, Context(now_ns=stamp_ns, tick_ns=stamp_ns, wanted=lambda _key: wanted))
+
+
+def _only(emits: list[Emit], key: str) -> Message:
+    return next(e.body for e in emits if e.key == key)
+
+
 class SimChain:
     def __init__(self, scene: SimScene, rgb_hz: float = 30.0, thermal_hz: float = 8.7, radar: bool = False,
                  form: str = "gray:0.3") -> None:
-        self.scene = build_scene(scene)
-        self.rgb_cache = make_cache(rgb_view(), self.scene, color=True, temp=False)
-        self.th_cache = make_cache(thermal_view(), self.scene, color=False, temp=True)
-        self.registrar = Registrar(SIM_RIG, rig.RGB_SIZE)
-        self.rgb_hz, self.thermal_hz = rgb_hz, thermal_hz
-        self.form = parse_form(form)
+        self.cfg = FusewatchConfig(sim=scene.model_copy(update={"epoch_ns": EPOCH_NS}),
+                                   workers=Workers(fusion=FusionWorker(unified=form)))
+        self.rgbd = SimRGBD(name="rgbd0", rate_hz=rgb_hz, jitter_ms=0.0).step(self.cfg)
+        self.thermal = SimThermal(name="thermal0", rate_hz=thermal_hz, jitter_ms=0.0).step(self.cfg)
+        self.fusion = FusionStep(self.cfg.workers.fusion, resolve_calibration(self.cfg))
         self.radar = radar
-        self.chirp = ChirpParams()
-        self.rng = np.random.default_rng(scene.seed)
-        self._thermal: tuple[float, np.ndarray] | None = None
-        self.radar_chain: RadarChain | None = None
+        self.radar_sensor = SimRadar(name="radar0", jitter_ms=0.0).step(self.cfg) if radar else None
+        self.radar_worker = RadarStep(RadarWorker(rdmap_every=0))
+        self.scene = self.rgbd.scene  # type: ignore[attr-defined]
+        self.rgb_hz, self.thermal_hz = rgb_hz, thermal_hz
+        self._thermal_tick = -1
 
-    def thermal_at(self, t: float) -> tuple[float, np.ndarray]:
-        """The latest thermal frame captured at or before t (the camera ticks at its own rate)."""
-        tt = math.floor(t * self.thermal_hz) / self.thermal_hz
-        if self._thermal is None or self._thermal[0] != tt:
-            counts, _ = thermal_frame(self.scene, self.th_cache, tt, int(tt * self.thermal_hz))
-            self._thermal = (tt, counts.astype(np.float32) * np.float32(0.01) - np.float32(273.15))
-        return self._thermal
+    def stamp_ns(self, t: float) -> int:
+        return EPOCH_NS + round(t * 1e9)
+
+    def _thermal_up_to(self, t: float) -> None:
+        """Deliver the thermal frames captured by scene time t (the camera ticks at its own rate)."""
+        k = int(t * self.thermal_hz + 1e-9)
+        if k != self._thermal_tick:
+            self._thermal_tick = k
+            stamp = self.stamp_ns(k / self.thermal_hz)
+            frame = _only(tick(self.thermal, k, stamp), keys.raw("thermal", "thermal0"))
+            deliver(self.fusion, keys.raw("thermal", "thermal0"), frame, stamp)
 
     def frame(self, k: int, with_truth: bool = True) -> SimStep:
         t = k / self.rgb_hz
-        color, depth, ids = rgbd_frame(self.scene, self.rgb_cache, t, k)
-        d = depth_to_m(depth, "mm")
-        tt, tc = self.thermal_at(t)
-        thermal = self.registrar.warp(tc, d)
-        fused = FusedFrame(color=color, depth_m=d, thermal_c=thermal, unified=unify(self.form, color, thermal, d),
-                           unified_form=str(self.form), intrinsics=rig.RGB_INTRINSICS, calibration_version="sim-truth",
-                           thermal_stamp_ns=int(tt * 1e9), skew_ns=int((tt - t) * 1e9))
-        tr = SimTruth(people=[])
-        if with_truth:
-            tids = np.zeros((rig.THERMAL_SIZE[1], rig.THERMAL_SIZE[0]), np.uint8)
-            draw_people(thermal_view(), Layers(ids=tids), self.scene.people(t), self.scene.ambient_c)
-            tr = truth(self.scene, t, ids, tids, None, unoccluded_pixels(self.scene, self.rgb_cache, t))
-        return SimStep(t, int(t * 1e9), fused, tr)
+        stamp = self.stamp_ns(t)
+        self._thermal_up_to(t)
+        out = tick(self.rgbd, k, stamp, wanted=with_truth)
+        fused = _only(deliver(self.fusion, keys.raw("rgbd", "rgbd0"), _only(out, keys.raw("rgbd", "rgbd0")), stamp),
+                      keys.fused("rgbd0"))
+        truth = _only(out, keys.SIM_TRUTH) if with_truth else SimTruth(people=[])
+        assert isinstance(fused, FusedFrame) and isinstance(truth, SimTruth)
+        return SimStep(t, stamp, fused, truth)
 
     def radar_targets(self, t: float) -> RadarTargets:
-        msg = cube_message(radar_cube(self.scene, t, self.chirp, self.rng), self.chirp)
-        if self.radar_chain is None:
-            self.radar_chain = RadarChain(cube_params(msg), ChainConfig())
-        return to_message(self.radar_chain.process(msg.adc).targets, RadarMount())
+        assert self.radar_sensor is not None
+        stamp = self.stamp_ns(t)
+        cube = _only(tick(self.radar_sensor, 0, stamp), keys.raw("radar", "radar0"))
+        targets = _only(deliver(self.radar_worker, keys.raw("radar", "radar0"), cube, stamp), keys.RADAR_TARGETS)
+        assert isinstance(targets, RadarTargets)
+        return targets
 
-    def run(self, pipeline: DetectionPipeline, frames: int, start: int = 0) -> Iterator[SimStep]:
+    def run(self, detect: DetectStep, frames: int, start: int = 0) -> Iterator[SimStep]:
         for k in range(start, start + frames):
             step = self.frame(k)
-            radar = self.radar_targets(step.t) if self.radar else None
-            step.people = pipeline.step(step.fused, step.stamp_ns, radar)
+            if self.radar:
+                deliver(detect, keys.RADAR_TARGETS, self.radar_targets(step.t), step.stamp_ns)
+            people = _only(deliver(detect, keys.fused("rgbd0"), step.fused, step.stamp_ns), keys.PEOPLE)
+            assert isinstance(people, People)
+            step.people = people
             yield step
 
 
-def default_pipeline(**overrides: object) -> DetectionPipeline:
-    return DetectionPipeline(DetectWorker(**overrides))
+def detect_step(**overrides: Any) -> DetectStep:
+    """The detection worker's step as the default configuration builds it (no laser), with
+    ``overrides`` of its [workers.detect] section."""
+    dc = DetectWorker(**{"laser": None, **overrides})
+    return DetectStep(dc, "rgbd0", "thermal0")
+
+
+def score_scene(scene: SimScene, frames: int, score: Score | None = None, warmup_s: float = 0.5,
+                **overrides: Any) -> Score:
+    """Every frame's people scored against the truth of that frame (tracks are born during the
+    first ``warmup_s``); identities are per scene. ``overrides`` go to [workers.detect]."""
+    chain = SimChain(scene)
+    s = score or Score()
+    s._last_id.clear()
+    for step in chain.run(detect_step(**overrides), frames):
+        if step.t >= warmup_s and step.people is not None:
+            score_frame(s, step.people, step.truth, 1 / chain.rgb_hz)
+    return s

@@ -70,25 +70,3 @@ class Registrar:
         if self.step > 1:
             out = cv2.resize(out, self.size, interpolation=interpolation)
         return out
-
-
-def depth_to_m(depth: np.ndarray, encoding: str, lut: np.ndarray | None = None) -> np.ndarray:
-    """uint16 depth to float32 metres, NaN where there was no reading.
-
-    ``lut`` (from :func:`kinect_lut`) turns Kinect raw values into metres by table lookup.
-    """
-    if encoding == "mm":
-        d = depth.astype(np.float32)
-        d *= np.float32(0.001)
-        d[depth == 0] = np.nan
-        return d
-    if lut is None:
-        lut = kinect_lut()
-    return lut[np.minimum(depth, 2047)]
-
-
-def kinect_lut(k1: float = 1.1863, k2: float = 2842.5, k3: float = 0.1236, invalid: int = 2047) -> np.ndarray:
-    raw = np.arange(2048, dtype=np.float64)
-    d = k3 * np.tan(raw / k2 + k1)
-    d[(raw >= invalid) | (d <= 0) | (d > 12)] = np.nan
-    return d.astype(np.float32)

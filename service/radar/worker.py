@@ -11,12 +11,15 @@ import time
 
 import numpy as np
 
-from schemas import RadarCube, RadarPoints, RadarTarget, RadarTargets, RangeDopplerMap
+from schemas import Header, Message, RadarCube, RadarPoints, RadarTarget, RadarTargets, RangeDopplerMap
+from schemas.messages import vec3
 from service import keys
+from service.config import FusewatchConfig
+from service.config.kinds import worker
 from service.config.workers import RadarMount, RadarWorker
-from service.node import Node
 from service.radar.chain import ChainConfig, CubeParams, RadarChain, Targets
 from service.radar.cluster import dbscan
+from service.runtime import Context, Emit, Input, Output, Step
 
 
 def chain_config(rc: RadarWorker) -> ChainConfig:
@@ -30,7 +33,7 @@ def cube_params(msg: RadarCube) -> CubeParams:
     return CubeParams(carrier_hz=msg.carrier_hz, bandwidth_hz=msg.bandwidth_hz, sample_rate_hz=msg.sample_rate_hz,
                       chirp_duration_s=msg.chirp_duration_s, chirp_period_s=msg.chirp_period_s, rx=rx,
                       chirps=chirps, samples=samples, real=msg.adc.dtype == np.float32, num_tx=msg.num_tx,
-                      positions_lambda=tuple(tuple(p) for p in msg.rx_positions_lambda))
+                      positions_lambda=tuple((float(p[0]), float(p[1])) for p in msg.rx_positions_lambda))
 
 
 def radar_to_base(xyz: np.ndarray, mount: RadarMount) -> np.ndarray:
@@ -45,7 +48,7 @@ def to_message(t: Targets, mount: RadarMount) -> RadarTargets:
     return RadarTargets(targets=[
         RadarTarget(range_m=float(t.range_m[i]), radial_velocity_mps=float(t.radial_velocity_mps[i]),
                     azimuth_rad=float(t.azimuth_rad[i]), elevation_rad=float(t.elevation_rad[i]),
-                    xyz_m=tuple(float(v) for v in t.xyz_m[i]), base_xyz_m=tuple(float(v) for v in base[i]),
+                    xyz_m=vec3(t.xyz_m[i]), base_xyz_m=vec3(base[i]),
                     snr_db=float(t.snr_db[i]), cells=int(t.cells[i]))
         for i in range(len(t))
     ])
@@ -69,42 +72,45 @@ def points_to_targets(msg: RadarPoints, eps_m: float) -> Targets:
                    snr_db=np.array([snr[labels == k].max() for k in range(n)]), cells=np.bincount(labels, minlength=n))
 
 
-def run(node: Node) -> None:
-    rc = node.cfg.workers.radar
-    node.bus.subscribe(keys.raw("radar", rc.radar), None, depth=2)  # cubes or on-chip points
-    pub = node.bus.publisher(keys.RADAR_TARGETS, RadarTargets)
-    rd_pub = node.bus.publisher(keys.RADAR_RDMAP, RangeDopplerMap)
-    chains: dict[CubeParams, RadarChain] = {}
-    cfg = chain_config(rc)
-    frames = 0
-    last = time.monotonic()
-    while not node.stop.is_set():
-        for ev in node.bus.events(timeout=0.5):
-            last = time.monotonic()
-            t0 = time.perf_counter()
-            if isinstance(ev.body, RadarCube):
-                params = cube_params(ev.body)
-                chain = chains.get(params)
-                if chain is None:
-                    chain = chains[params] = RadarChain(params, cfg)
-                out = chain.process(ev.body.adc)
-                targets = out.targets
-                frames += 1
-                if rc.rdmap_every and frames % rc.rdmap_every == 0:
-                    db = 10 * np.log10(np.fft.fftshift(out.power, axes=0) / out.noise)
-                    rd_pub.put(RangeDopplerMap(power_db=db.astype(np.float32),
-                                               range_resolution_m=params.range_resolution_m,
-                                               velocity_resolution_mps=params.velocity_resolution_mps),
-                               ev.header.stamp_ns, frame_id=ev.header.frame_id)
-            elif isinstance(ev.body, RadarPoints):
-                targets = points_to_targets(ev.body, rc.eps_m)
-            else:
-                node.bus.counters.bad(str(ev.sub.name), f"unexpected {type(ev.body).__name__}")
-                continue
-            node.observe("chain", time.perf_counter() - t0)
-            pub.put(to_message(targets, rc.mount), ev.header.stamp_ns, frame_id=ev.header.frame_id,
-                    stages=ev.header.stages)
-        if time.monotonic() - last > node.cfg.workers.detect.stale_after_s:
-            node.degraded.add("radar-stale")
+class RadarStep(Step):
+    """Cubes through the chain (one per cube shape and parameters), or an on-chip point cloud
+    grouped; both published as RadarTargets, and every ``rdmap_every``-th map for display."""
+
+    def __init__(self, rc: RadarWorker) -> None:
+        super().__init__()
+        self.rc = rc
+        self.chain_cfg = chain_config(rc)
+        self.chains: dict[CubeParams, RadarChain] = {}
+        self.frames = 0
+        self.inputs = (Input(keys.raw("radar", rc.radar), (RadarCube, RadarPoints), depth=2, source="radar",
+                             stale_after_s=rc.stale_after_s),)
+        self.outputs = (Output(keys.RADAR_TARGETS, RadarTargets), Output(keys.RADAR_RDMAP, RangeDopplerMap))
+
+    def on_message(self, key: str, header: Header, body: Message, ctx: Context) -> list[Emit]:
+        t0 = time.perf_counter()
+        out = []
+        if isinstance(body, RadarCube):
+            params = cube_params(body)
+            chain = self.chains.get(params)
+            if chain is None:
+                chain = self.chains[params] = RadarChain(params, self.chain_cfg)
+            result = chain.process(body.adc)
+            targets = result.targets
+            self.frames += 1
+            if self.rc.rdmap_every and self.frames % self.rc.rdmap_every == 0:
+                db = 10 * np.log10(np.fft.fftshift(result.power, axes=0) / result.noise)
+                rd = RangeDopplerMap(power_db=db.astype(np.float32), range_resolution_m=params.range_resolution_m,
+                                     velocity_resolution_mps=params.velocity_resolution_mps)
+                out.append(Emit(keys.RADAR_RDMAP, rd, header.stamp_ns, header.frame_id))
         else:
-            node.degraded.discard("radar-stale")
+            assert isinstance(body, RadarPoints)
+            targets = points_to_targets(body, self.rc.eps_m)
+        ctx.observe("chain", time.perf_counter() - t0)
+        out.insert(0, Emit(keys.RADAR_TARGETS, to_message(targets, self.rc.mount), header.stamp_ns, header.frame_id,
+                           header.stages))
+        return out
+
+
+@worker("radar")
+def build(cfg: FusewatchConfig) -> Step:
+    return RadarStep(cfg.workers.radar)

@@ -4,20 +4,23 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
-from service.bus import add_bus_args
+from service.arguments import add_bus_args, config_from_args
+
+Pair = tuple[str, np.ndarray, np.ndarray, np.ndarray]  # name, colour, depth m, thermal °C
 
 
-def sim_pairs(seed: int, per_distance: int):
+def sim_pairs(seed: int, per_distance: int) -> Iterator[Pair]:
     """Pairs of the simulator's target scene: every distance, ``per_distance`` poses each."""
-    from drivers.sim.frames import make_cache, rgbd_frame, thermal_frame
+    from drivers.sim.frames import make_cache, rgbd_frame, thermal_frame, thermal_message
     from drivers.sim.render import rgb_view, thermal_view
     from drivers.sim.scene import TARGET_DISTANCES, TARGET_DWELL_S, build_scene
+    from schemas.messages import mm_to_m
     from service.config import SimScene
-    from service.fusion.register import depth_to_m
 
     scene = build_scene(SimScene(scenario="target", seed=seed))
     rc, tc = make_cache(rgb_view(), scene, True, False), make_cache(thermal_view(), scene, False, True)
@@ -27,26 +30,24 @@ def sim_pairs(seed: int, per_distance: int):
             t = (cycle * n + i) * TARGET_DWELL_S + TARGET_DWELL_S / 2
             color, depth, _ = rgbd_frame(scene, rc, t, cycle * n + i)
             counts, _ = thermal_frame(scene, tc, t, cycle * n + i)
-            yield (f"sim t={t:.0f}s d={TARGET_DISTANCES[i]}m", color, depth_to_m(depth, "mm"),
-                   counts.astype(np.float32) * 0.01 - 273.15)
+            yield (f"sim t={t:.0f}s d={TARGET_DISTANCES[i]}m", color, mm_to_m(depth), thermal_message(counts).celsius())
 
 
-def recorded_pairs(path: Path, rgbd_key: str, thermal_key: str, max_skew_ms: float):
+def recorded_pairs(path: Path, rgbd_key: str, thermal_key: str, max_skew_ms: float) -> Iterator[Pair]:
     """RGB-D / thermal pairs from an MCAP recording, nearest in capture time."""
     from schemas import RGBDFrame, ThermalFrame, decode
-    from service.fusion.register import depth_to_m
     from service.tools.recording import read_recording
 
     thermal: list[tuple[int, np.ndarray]] = []
     rgbd: list[tuple[int, RGBDFrame]] = []
     for rec in read_recording(path):
         if rec.key.endswith(thermal_key):
-            env = decode(rec.payload, ThermalFrame)
-            thermal.append((env.header.stamp_ns, env.body.celsius()))
+            th = decode(rec.payload, ThermalFrame)
+            thermal.append((th.header.stamp_ns, th.body.celsius()))
         elif rec.key.endswith(rgbd_key):
-            env = decode(rec.payload, RGBDFrame)
-            rgbd.append((env.header.stamp_ns, env.body))
-    used = set()
+            rg = decode(rec.payload, RGBDFrame)
+            rgbd.append((rg.header.stamp_ns, rg.body))
+    used: set[int] = set()
     for stamp, frame in rgbd:
         if not thermal:
             break
@@ -54,16 +55,15 @@ def recorded_pairs(path: Path, rgbd_key: str, thermal_key: str, max_skew_ms: flo
         if abs(thermal[j][0] - stamp) > max_skew_ms * 1e6 or j in used:
             continue
         used.add(j)
-        yield f"{path.name}@{stamp}", frame.color, depth_to_m(frame.depth, frame.depth_encoding), thermal[j][1]
+        yield f"{path.name}@{stamp}", frame.color, frame.depth_m(), thermal[j][1]
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    from service.cli import _config
     from service.errors import CalibrationError
     from service.fusion.calibrate import Skipped, document, fit, measure_pair, table
     from service.fusion.calibration import write_calibration
 
-    cfg = _config(args)
+    cfg = config_from_args(args)
     fc = cfg.workers.fusion
     if args.sim:
         pairs = sim_pairs(cfg.sim.seed, args.per_distance)

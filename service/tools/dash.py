@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import argparse
 
-from service.bus import add_bus_args
+from service.arguments import add_bus_args, tool_process
 
 
 def cmd_dash(args: argparse.Namespace) -> int:
-    from service.cli import _tool_node
     from service.dash.server import run_dash
 
-    with _tool_node(args, "dash") as node:
+    with tool_process(args, "dash") as node:
         run_dash(node, args.port, args.host)
     return 0
 

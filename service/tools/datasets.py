@@ -22,7 +22,7 @@ from schemas import Message, RadarCube, RadarPoints, RGBDFrame, ThermalFrame
 from schemas.messages import Intrinsics
 from service import keys
 from service.errors import FusewatchError
-from service.node import Node
+from service.runtime.process import Process
 
 DISPLAY_MIN_C, DISPLAY_SPAN_C = 15.0, 25.0
 C = 299_792_458.0
@@ -102,7 +102,7 @@ def dataset_source(root: Path) -> tuple[Iterator[tuple[str, Message, str]], floa
                          "an ifxdaq radar.npy, or a TI fHist .mat)")
 
 
-def replay_dataset(node: Node, root: Path, rate: float, fast: bool, loop: bool) -> int:
+def replay_dataset(node: Process, root: Path, rate: float, fast: bool, loop: bool) -> int:
     sent = 0
     pubs: dict[str, object] = {}
     while True:

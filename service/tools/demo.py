@@ -8,13 +8,12 @@ import subprocess
 import sys
 import time
 
-from service.bus import add_bus_args
+from service.arguments import add_bus_args, config_from_args
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from service.cli import _config
 
-    cfg = _config(args)
+    cfg = config_from_args(args)
     endpoint = cfg.zenoh.listen[0]
     base = [sys.executable, "-m", "service.cli"]
     common = (["--config", args.config] if args.config else []) + (["--robot", args.robot] if args.robot else [])

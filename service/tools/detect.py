@@ -7,11 +7,15 @@ import json
 from pathlib import Path
 
 import cv2
+import numpy as np
+
+from service.detect.detections import ImageDetector
+from service.errors import FusewatchError
 
 DEFAULT_MODEL = Path(__file__).resolve().parents[2].parent / "shared" / "models" / "yolox_nano.onnx"
 
 
-def _detector(model: str | None, threshold: float):
+def _detector(model: str | None, threshold: float) -> ImageDetector:
     from service.detect.hog import HogDetector
     from service.detect.onnx_detector import OnnxDetector
 
@@ -20,13 +24,11 @@ def _detector(model: str | None, threshold: float):
     return HogDetector(score_threshold=threshold)
 
 
-def _read(path: str | None):
+def _read(path: str | None) -> np.ndarray | None:
     if path is None:
         return None
     img = cv2.imread(path, cv2.IMREAD_COLOR)
     if img is None:
-        from service.errors import FusewatchError
-
         raise FusewatchError(f"{path}: cannot read the image")
     return img
 
@@ -36,8 +38,6 @@ def cmd_detect(args: argparse.Namespace) -> int:
 
     vis, ir = _read(args.visible), _read(args.thermal)
     if args.input != "rgb" and ir is None:
-        from service.errors import FusewatchError
-
         raise FusewatchError(f"--input {args.input} needs --thermal")
     det = run_input(_detector(args.model, args.threshold), args.input, vis, ir, args.tiles)
     people = [{"bbox": [round(float(v), 1) for v in b], "confidence": round(float(s), 4)}
@@ -50,14 +50,40 @@ def cmd_detect(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_eval_sim(args: argparse.Namespace) -> int:
+    """The people record on the simulated scene, scored against its truth, per seed and over all."""
+    from service.config import SimScene
+    from service.evaluate.metrics import Score
+    from service.evaluate.sim_run import score_scene
+
+    total = Score()
+    frames = int(args.seconds * 30)
+    for seed in args.seeds:
+        s = score_scene(SimScene(scenario=args.scenario, seed=seed), frames)
+        for name in ("tp", "fp", "fn", "id_switches"):
+            setattr(total, name, getattr(total, name) + getattr(s, name))
+        for name in ("distance_err", "temperature_err", "speed_err", "heading_err"):
+            getattr(total, name).extend(getattr(s, name))
+        total.track_seconds += s.track_seconds
+        _print_row({"scenario": args.scenario, "seed": seed, **s.summary()}, args.json)
+    _print_row({"scenario": args.scenario, "seed": "all", **total.summary()}, args.json)
+    return 0
+
+
+def _print_row(row: dict[str, object], as_json: bool) -> None:
+    print(json.dumps(row) if as_json else "  ".join(f"{k} {v}" for k, v in row.items()), flush=True)
+
+
 def cmd_eval(args: argparse.Namespace) -> int:
     from service.evaluate.dataset import LOW_SCORE, run_input, samples, score
     from service.fusion.unified import all_forms
 
+    if args.sim:
+        return cmd_eval_sim(args)
+    if args.dataset is None:
+        raise FusewatchError("give a dataset folder, or --sim for the simulated scene")
     data = samples(Path(args.dataset))
     if not data:
-        from service.errors import FusewatchError
-
         raise FusewatchError(f"{args.dataset}: no Annotations/*.xml with visible/ or infrared/ images")
     det = _detector(args.model, LOW_SCORE)
     paired = [s for s in data if s.visible is not None and s.infrared is not None]
@@ -66,14 +92,16 @@ def cmd_eval(args: argparse.Namespace) -> int:
     rows = []
     for mode in modes:
         use = [s for s in (data if mode == "thermal" else paired) if (mode != "thermal" or s.infrared is not None)]
-        dets = [run_input(det, mode, _read(str(s.visible)) if s.visible else None, _read(str(s.infrared)), args.tiles) for s in use]
+        dets = [run_input(det, mode, _read(str(s.visible)) if s.visible else None, _read(str(s.infrared)), args.tiles)
+                for s in use]
         pr = score(dets, [s.boxes for s in use])
         rows.append({"input": mode, "images": len(use), "precision": round(pr.precision, 3), "recall": round(pr.recall, 3),
                      "f1": round(pr.f1, 3), "ap50": round(pr.ap, 3)})
         if args.json:
             print(json.dumps(rows[-1]), flush=True)
         else:
-            print(f"{mode:16s} images {len(use):3d}  P {pr.precision:.3f}  R {pr.recall:.3f}  F1 {pr.f1:.3f}  AP50 {pr.ap:.3f}", flush=True)
+            print(f"{mode:16s} images {len(use):3d}  P {pr.precision:.3f}  R {pr.recall:.3f}  F1 {pr.f1:.3f}"
+                  f"  AP50 {pr.ap:.3f}", flush=True)
     return 0
 
 
@@ -90,8 +118,12 @@ def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_detect)
 
-    e = sub.add_parser("eval", help="precision, recall, F1 and AP50 per input form on a VOC dataset")
-    e.add_argument("dataset")
+    e = sub.add_parser("eval", help="P, R, F1 and AP50 per input form on a VOC dataset; or --sim")
+    e.add_argument("dataset", nargs="?", help="a folder of Annotations/*.xml with visible/ and infrared/ images")
+    e.add_argument("--sim", action="store_true", help="score the people record on the simulated scene instead")
+    e.add_argument("--scenario", default="default", help="with --sim: default, dark, glass, far, empty")
+    e.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5, 6, 7, 8], help="with --sim")
+    e.add_argument("--seconds", type=float, default=30.0, help="with --sim: scene length per seed")
     e.add_argument("--model", default=str(DEFAULT_MODEL) if DEFAULT_MODEL.is_file() else None)
     e.add_argument("--inputs", nargs="*", help="input forms to evaluate (default: all)")
     e.add_argument("--tiles", type=int, default=1)

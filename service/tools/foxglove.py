@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from service.bus import add_bus_args
+from service.arguments import add_bus_args, tool_process
 
 
 def convert_recording(src: Path, dst: Path) -> int:
@@ -44,12 +44,11 @@ def cmd_foxglove(args: argparse.Namespace) -> int:
 
     from schemas import Envelope
     from service import keys
-    from service.cli import _tool_node
     from service.foxglove.bridge import FoxgloveSink
 
     server = foxglove.start_server(host=args.host, port=args.port, name="fusewatch")
     sink = FoxgloveSink()
-    with _tool_node(args, "foxglove") as node:
+    with tool_process(args, "foxglove") as node:
         # Rings, not callbacks: converting a fused frame to JPEG must not run in Zenoh's thread,
         # and a slow viewer skips frames instead of queueing them.
         for k, depth in (("people", 8), ("fused/*", 1), ("radar/targets", 4), ("raw/laser/*", 2)):

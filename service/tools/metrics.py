@@ -4,24 +4,25 @@ from __future__ import annotations
 
 import argparse
 
-from service.bus import add_bus_args
+import zenoh
+
+from service.arguments import add_bus_args, tool_process
 
 
 def cmd_metrics(args: argparse.Namespace) -> int:
     from schemas import Health, SchemaError, decode
     from service import keys
-    from service.cli import _tool_node
     from service.metrics import HealthBook, serve
 
     book = HealthBook()
 
-    def on_health(sample) -> None:
+    def on_health(sample: zenoh.Sample) -> None:
         try:
             book.add(keys.robot_of(str(sample.key_expr)), decode(sample.payload.to_bytes(), Health).body)
         except SchemaError:
             pass
 
-    with _tool_node(args, "metrics") as node:
+    with tool_process(args, "metrics") as node:
         node.bus.session.declare_subscriber("fusewatch/*/health/*", on_health)
         serve(book, args.port, args.host)
         print(f"fusewatch metrics: http://{args.host}:{args.port}/metrics", flush=True)

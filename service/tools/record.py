@@ -10,8 +10,9 @@ from collections import deque
 from pathlib import Path
 
 import msgpack
+import zenoh
 
-from service.bus import add_bus_args
+from service.arguments import add_bus_args, tool_process
 
 DEFAULT_KEYS = ["raw/**", "fused/**", "radar/**", "people", "obstacles", "sim/truth", "health/*"]
 
@@ -25,15 +26,14 @@ def _schema_of(payload: bytes) -> str:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
-    from service.cli import _tool_node
     from service.tools.recording import Recorder
 
-    node_cm = _tool_node(args, "recorder")
+    node_cm = tool_process(args, "recorder")
     keys = args.keys or DEFAULT_KEYS
     queue: deque[tuple[str, bytes, int]] = deque()
     lock = threading.Condition()
 
-    def on_sample(sample) -> None:
+    def on_sample(sample: zenoh.Sample) -> None:
         with lock:
             queue.append((str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
             lock.notify()

@@ -7,17 +7,19 @@ import sys
 import time
 from pathlib import Path
 
-from service.bus import add_bus_args
+import zenoh
+
+from service.arguments import add_bus_args, tool_process
+from service.runtime.process import Process
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from service.cli import _tool_node
     from service.errors import FusewatchError
 
     src = Path(args.source)
     if not src.exists():
         raise FusewatchError(f"{src}: no such file or folder")
-    with _tool_node(args, "replay") as node:
+    with tool_process(args, "replay") as node:
         # Let subscribers' interest reach us before the first message: wait for a peer, then a beat.
         deadline = time.monotonic() + 5.0
         while time.monotonic() < deadline and not (list(node.bus.session.info.peers_zid())
@@ -34,10 +36,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
-def replay_mcap(node, path: Path, rate: float, fast: bool, loop: bool, robot: str | None) -> int:
+def replay_mcap(node: Process, path: Path, rate: float, fast: bool, loop: bool, robot: str | None) -> int:
     from service.tools.recording import read_recording
 
-    pubs: dict[str, object] = {}
+    pubs: dict[str, zenoh.Publisher] = {}
     sent = 0
     while True:
         t0_log = None

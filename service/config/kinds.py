@@ -1,0 +1,128 @@
+"""The one registry of process kinds: every sensor driver and every worker is found here.
+
+A driver is one module under drivers/ that declares its configuration (a ``SensorSpec`` with a
+``kind`` literal) and its step, and registers the spec with ``@driver(sensor=...)``; adding a
+driver touches its own folder and nothing else. A worker is a ``service/<part>/worker.py`` that
+registers a step factory with ``@worker(name)``; its configuration is a field of ``Workers``.
+Configuration, ``config show`` and the supervisor find kinds here.
+
+Driver modules must import ``service.config.<module>``, never the ``service.config`` package:
+they are imported while that package is being built (the sensor union needs them).
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import pkgutil
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, TypeVar
+
+from pydantic import Field
+
+from service.config.base import ConfigModel
+
+if TYPE_CHECKING:
+    from service.config.models import FusewatchConfig
+    from service.runtime.step import Step
+
+# What a driver publishes as: the <sensor> element of raw/<sensor>/<id> (DESIGN.md).
+SENSOR_CLASSES = ("thermal", "rgbd", "tof", "radar", "laser")
+
+
+class SensorSpec(ConfigModel):
+    """What every sensor in ``[[sensors]]`` has; each driver kind adds its own fields."""
+
+    name: str = Field(pattern=r"^[A-Za-z0-9_\-]+$", description="sensor id: the last key element and process name")
+    enabled: bool = True
+    kind: str
+
+    def step(self, cfg: FusewatchConfig) -> Step:
+        """The driver's step for this sensor."""
+        raise NotImplementedError(f"driver kind {self.kind!r} has no step")
+
+
+@dataclass(frozen=True)
+class DriverKind:
+    kind: str
+    sensor: str  # one of SENSOR_CLASSES
+    spec: type[SensorSpec]
+    module: str
+
+
+@dataclass(frozen=True)
+class WorkerKind:
+    name: str
+    build: Callable[[FusewatchConfig], Step]
+    module: str
+
+
+_DRIVERS: dict[str, DriverKind] = {}
+_WORKERS: dict[str, WorkerKind] = {}
+_DISCOVERED: set[str] = set()
+S = TypeVar("S", bound=type[SensorSpec])
+F = TypeVar("F", bound=Callable[["FusewatchConfig"], "Step"])
+
+
+def driver(sensor: str) -> Callable[[S], S]:
+    """Register a sensor spec class as a driver kind that publishes on raw/<sensor>/<name>."""
+    if sensor not in SENSOR_CLASSES:
+        raise ValueError(f"sensor class {sensor!r} is not one of {SENSOR_CLASSES}")
+
+    def deco(cls: S) -> S:
+        spec: type[SensorSpec] = cls
+        kind = spec.model_fields["kind"].default
+        if not isinstance(kind, str):
+            raise TypeError(f"{cls.__name__} needs a default for its kind literal")
+        _DRIVERS[kind] = DriverKind(kind, sensor, cls, cls.__module__)
+        return cls
+
+    return deco
+
+
+def worker(name: str) -> Callable[[F], F]:
+    """Register a worker's step factory under the worker's name (a field of ``Workers``)."""
+
+    def deco(build: F) -> F:
+        _WORKERS[name] = WorkerKind(name, build, build.__module__)
+        return build
+
+    return deco
+
+
+def drivers() -> dict[str, DriverKind]:
+    """Every driver kind, by kind name: every module under drivers/ is imported once."""
+    import drivers as package
+
+    if "drivers" not in _DISCOVERED:  # a driver module imported directly registers itself, not the rest
+        for mod in pkgutil.walk_packages(package.__path__, "drivers."):
+            importlib.import_module(mod.name)
+        _DISCOVERED.add("drivers")
+    return _DRIVERS
+
+
+def workers() -> dict[str, WorkerKind]:
+    """Every worker kind, by name: each service/<part>/worker.py is imported once."""
+    import service as package
+
+    if "workers" not in _DISCOVERED:
+        for mod in pkgutil.iter_modules(package.__path__):
+            if mod.ispkg and importlib.util.find_spec(f"service.{mod.name}.worker") is not None:
+                importlib.import_module(f"service.{mod.name}.worker")
+        _DISCOVERED.add("workers")
+    return _WORKERS
+
+
+def sensor_class(kind: str) -> str:
+    return drivers()[kind].sensor
+
+
+def build_step(name: str, cfg: FusewatchConfig) -> Step | None:
+    """The step of configured process NAME: an enabled sensor's driver, or an enabled worker."""
+    spec = cfg.sensor(name)
+    if spec is not None:
+        return spec.step(cfg)
+    if name in cfg.workers.enabled():
+        return workers()[name].build(cfg)
+    return None

@@ -1,0 +1,60 @@
+"""Time in the runner: when an input has gone quiet, and when a periodic step's next tick is due.
+
+Both take the current time as an argument, so the runner (host clock) and the test node (a
+clock the test moves) share them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+
+class Staleness:
+    """Which watched sources have been quiet longer than their limit.
+
+    A source that has never been heard counts from the start, so a sensor that never comes up is
+    reported after its limit, not at once and not never.
+    """
+
+    def __init__(self, limits_s: Mapping[str, float], start_s: float) -> None:
+        self.limits_s = dict(limits_s)
+        self._last = dict.fromkeys(self.limits_s, start_s)
+
+    def seen(self, source: str, now_s: float) -> None:
+        if source in self._last:
+            self._last[source] = now_s
+
+    def stale(self, now_s: float) -> frozenset[str]:
+        return frozenset(s for s, t in self._last.items() if now_s - t > self.limits_s[s])
+
+
+class Ticker:
+    """The ticks of a step that runs at a fixed rate.
+
+    A tick that is late by more than a period is skipped and counted, as a real sensor drops a
+    frame its host did not read in time; the tick numbers go on counting the skipped ones.
+    """
+
+    def __init__(self, rate_hz: float, start_ns: int) -> None:
+        self.period_ns = int(1e9 / rate_hz)
+        self.next_ns = start_ns
+        self.tick = 0
+        self.skipped = 0
+
+    def wait_s(self, now_ns: int) -> float:
+        return max(0.0, (self.next_ns - now_ns) / 1e9)
+
+    def due(self, now_ns: int) -> tuple[int, int] | None:
+        """(tick number, the time it was due) when a tick is due at ``now_ns``, else None."""
+        if now_ns < self.next_ns:
+            return None
+        behind = now_ns - self.next_ns
+        if behind > self.period_ns:
+            skipped = behind // self.period_ns
+            self.skipped += skipped
+            self.tick += skipped
+            self.next_ns += skipped * self.period_ns
+        out = (self.tick, self.next_ns)
+        self.tick += 1
+        self.next_ns += self.period_ns
+        return out

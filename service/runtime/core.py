@@ -1,0 +1,83 @@
+"""Running a step, whatever carries its messages: the part the Zenoh runner and the test node share.
+
+It checks each input message against the input's schemas, tracks which watched sources are
+stale, ticks periodic steps, keeps the stage timings the step records, and builds the Health of
+the process from all of it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+from schemas import Header, Health, Message
+from service.runtime.clock import Staleness, Ticker
+from service.runtime.health import Counters, HealthReport
+from service.runtime.step import Context, Emit, Input, Step
+
+
+class StepCore:
+    """One step and its bookkeeping. ``monotonic`` and ``wall_ns`` are the clocks (tests move them)."""
+
+    def __init__(self, name: str, step: Step, counters: Counters | None = None,
+                 monotonic: Callable[[], float] = time.monotonic, wall_ns: Callable[[], int] = time.time_ns) -> None:
+        self.name, self.step = name, step
+        self.counters = counters if counters is not None else Counters()
+        self.monotonic, self.wall_ns = monotonic, wall_ns
+        self.report = HealthReport(name, self.counters, monotonic)
+        self.inputs: dict[str, Input] = {i.key: i for i in step.inputs}
+        self.outputs = {o.key: o for o in step.outputs}
+        self.staleness = Staleness({i.source: i.stale_after_s for i in step.inputs if i.source}, monotonic())
+        self.ticker = Ticker(step.rate_hz, wall_ns()) if step.rate_hz else None
+        self.wanted: Callable[[str], bool] = lambda _key: True
+
+    def context(self, tick_ns: int = 0) -> Context:
+        return Context(now_ns=self.wall_ns(), stale=self.staleness.stale(self.monotonic()), tick_ns=tick_ns,
+                       wanted=self.wanted)
+
+    def _done(self, ctx: Context, out: list[Emit]) -> list[Emit]:
+        self.report.observe(ctx.timings)
+        for e in out:
+            if e.key not in self.outputs:
+                raise KeyError(f"step {self.name} emitted on {e.key!r}, which is not one of its outputs")
+        return out
+
+    def message(self, key: str, header: Header, body: Message) -> list[Emit]:
+        """One input message (already decoded); a body of a type the input does not take is dropped."""
+        inp = self.inputs[key]
+        if inp.schemas and not isinstance(body, inp.schemas):
+            self.counters.bad(key, f"unexpected {type(body).__name__}")
+            return []
+        if inp.source:
+            self.staleness.seen(inp.source, self.monotonic())
+        ctx = self.context()
+        return self._done(ctx, self.step.on_message(key, header, body, ctx))
+
+    def wait_s(self, cap_s: float) -> float:
+        """How long the runner may wait for input before the step needs calling again."""
+        if self.step.polls:
+            return 0.0
+        if self.ticker is None:
+            return cap_s
+        return min(cap_s, self.ticker.wait_s(self.wall_ns()))
+
+    def tick(self) -> list[Emit]:
+        """The periodic call, when one is due; the device poll, for a polling step."""
+        out: list[Emit] = []
+        if self.ticker is not None:
+            due = self.ticker.due(self.wall_ns())
+            if due is not None:
+                ctx = self.context(tick_ns=due[1])
+                out += self._done(ctx, self.step.on_tick(due[0], ctx))
+        if self.step.polls:
+            ctx = self.context()
+            out += self._done(ctx, self.step.poll(ctx))
+        return out
+
+    def degraded(self) -> list[str]:
+        stale = self.staleness.stale(self.monotonic())
+        return sorted(self.step.degraded | {f"{s}-stale" for s in stale})
+
+    def health(self, alive: bool = True) -> Health:
+        drops = {"capture": self.ticker.skipped} if self.ticker is not None and self.ticker.skipped else None
+        return self.report.health(alive, self.degraded(), self.step.info, self.step.decode_errors, drops)

@@ -1,0 +1,65 @@
+"""The one runner: a step on the bus. It subscribes the step's inputs, publishes what the step
+emits, serves its queries, ticks or polls it, and reports its health, until the process stops."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+
+from schemas import Header, Message
+from service.bus import Bus, Publisher
+from service.config import FusewatchConfig
+from service.config.kinds import build_step
+from service.errors import ConfigError
+from service.runtime.core import StepCore
+from service.runtime.process import Process
+from service.runtime.step import Answer, Emit, Step
+
+logger = logging.getLogger(__name__)
+
+IDLE_WAIT_S = 0.5  # longest wait for input: how soon a stop is noticed
+
+
+def run_process(name: str, cfg: FusewatchConfig, connect: list[str] | None) -> int:
+    """Run configured process NAME (a sensor's driver or a worker) until SIGTERM or SIGINT."""
+    step = build_step(name, cfg)
+    if step is None:
+        known = [s.name for s in cfg.sensors if s.enabled] + cfg.workers.enabled()
+        raise ConfigError([f"no process named {name!r}; configured: {', '.join(known)}"])
+    with Process(name, cfg, connect) as process:
+        run_step(process, step)
+    return 0
+
+
+def run_step(process: Process, step: Step) -> None:
+    bus = process.bus
+    core = StepCore(process.name, step, bus.counters)
+    process.health = core.health
+    subs = {}
+    for inp in step.inputs:
+        schema = inp.schemas[0] if len(inp.schemas) == 1 else None
+        subs[inp.key] = bus.subscribe(inp.key, schema, depth=inp.depth)
+    pubs: dict[str, Publisher[Message]] = {o.key: bus.publisher(o.key, o.schema) for o in step.outputs}
+    core.wanted = lambda key: pubs[key].has_subscribers
+    for suffix, answer in step.queries().items():
+        bus.queryable(suffix, _replies(bus, answer))
+    try:
+        while not process.stop.is_set():
+            for ev in bus.events(timeout=core.wait_s(IDLE_WAIT_S)):
+                publish(pubs, core.message(ev.sub.name, ev.header, ev.body))
+            publish(pubs, core.tick())
+    finally:
+        step.close()
+
+
+def publish(pubs: dict[str, Publisher[Message]], emits: list[Emit]) -> None:
+    for e in emits:
+        pubs[e.key].put(e.body, e.stamp_ns, frame_id=e.frame_id, stages=dict(e.stages or {}))
+
+
+def _replies(bus: Bus, answer: Answer) -> Callable[[str], list[tuple[Message, Header]]]:
+    def on_query(params: str) -> list[tuple[Message, Header]]:
+        return [(e.body, Header(robot=bus.robot, source=bus.process, frame_id=e.frame_id, stamp_ns=e.stamp_ns,
+                                stages=dict(e.stages or {}))) for e in answer(params)]
+
+    return on_query

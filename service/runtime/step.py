@@ -1,0 +1,116 @@
+"""What a process is: a step. Typed messages in, the messages to publish out; no Zenoh here.
+
+A step declares the keys it reads (``inputs``) and writes (``outputs``). The runner (or the test
+node) calls ``on_message`` for every input message, ``on_tick`` at ``rate_hz`` (simulated
+sensors, file players), and ``poll`` in a loop for a device the step reads itself (a serial
+port, a USB camera; it must return within about 0.1 s). Each call returns the messages to
+publish as ``Emit``s and records its stage timings in the ``Context`` it is given.
+
+A step keeps its own state (buffers, tracks) and reports its own conditions in ``degraded``
+and ``info``; whether an input has gone quiet is the runner's business (``Context.stale``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+from schemas import Header, Message
+
+DEFAULT_STALE_AFTER_S = 1.0
+
+
+@dataclass(frozen=True)
+class Input:
+    """A key the step reads.
+
+    ``schemas`` are the message types accepted (any registered message when empty); ``depth``
+    is how many wait while the step is busy (the oldest are dropped and counted); a ``source``
+    name makes the runner watch the input: quiet for ``stale_after_s`` and it is stale, reported
+    in health as ``<source>-stale`` and passed to the step in ``Context.stale``.
+    """
+
+    key: str
+    schemas: tuple[type[Message], ...] = ()
+    depth: int = 2
+    source: str | None = None
+    stale_after_s: float = DEFAULT_STALE_AFTER_S
+
+
+@dataclass(frozen=True)
+class Output:
+    """A key the step writes, and the one message type it carries."""
+
+    key: str
+    schema: type[Message]
+
+
+@dataclass
+class Emit:
+    """A message to publish: on which output key, its body, and what goes into its header."""
+
+    key: str
+    body: Message
+    stamp_ns: int
+    frame_id: str = ""
+    stages: Mapping[str, int] | None = None
+
+
+@dataclass
+class Context:
+    """What the runner tells a step on each call, and where the step leaves its timings.
+
+    ``now_ns`` is the host clock; ``tick_ns`` the time a tick was due (``on_tick`` only);
+    ``stale`` the watched sources that are quiet now; ``wanted`` says whether anyone subscribes
+    to an output key, so a simulator may skip work nobody reads.
+    """
+
+    now_ns: int
+    stale: frozenset[str] = frozenset()
+    tick_ns: int = 0
+    timings: dict[str, float] = field(default_factory=dict)
+    wanted: Callable[[str], bool] = field(default=lambda _key: True)
+
+    def observe(self, stage: str, seconds: float) -> None:
+        self.timings[stage] = self.timings.get(stage, 0.0) + seconds
+
+
+# A query handler: the query's parameters in, the replies out (a ValueError is the asker's error).
+Answer = Callable[[str], Sequence[Emit]]
+
+
+class Step:
+    """Base of every driver and worker step; subclasses override what they use."""
+
+    inputs: Sequence[Input] = ()
+    outputs: Sequence[Output] = ()
+    rate_hz: float | None = None
+    polls: ClassVar[bool] = False
+
+    def __init__(self) -> None:
+        self.degraded: set[str] = set()
+        self.info: dict[str, float | int | str] = {}
+        self.decode_errors: dict[str, int] = {}
+
+    def on_message(self, key: str, header: Header, body: Message, ctx: Context) -> list[Emit]:
+        return []
+
+    def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
+        return []
+
+    def poll(self, ctx: Context) -> list[Emit]:
+        return []
+
+    def queries(self) -> Mapping[str, Answer]:
+        return {}
+
+    def flag(self, name: str, on: bool) -> None:
+        """Set or clear one of the step's own degraded conditions."""
+        if on:
+            self.degraded.add(name)
+        else:
+            self.degraded.discard(name)
+
+    def close(self) -> None:
+        """Release devices and files; called once when the process stops."""

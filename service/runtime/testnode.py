@@ -1,0 +1,81 @@
+"""Run a step without Zenoh: feed it messages, read what it publishes (in the spirit of dora's
+test node). Every message goes through the wire codec both ways, as it would on the bus, and
+the clock is the test's own, so staleness and ticks are exact."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+from schemas import Header, Health, Message, decode, encode
+from service.runtime.core import StepCore
+from service.runtime.step import Emit, Step
+
+
+class TestNode:
+    """``feed`` an input message, ``tick`` a periodic or polling step, ``query`` its queryables.
+
+    ``now_s`` is the test's clock (seconds); ``advance`` moves it. Published messages are
+    returned from each call and also kept in ``published``.
+    """
+
+    __test__ = False  # not a pytest test class
+
+    def __init__(self, step: Step, name: str = "step", robot: str = "test", now_s: float = 1_000.0) -> None:
+        self.step, self.robot, self.now_s = step, robot, now_s
+        self.core = StepCore(name, step, monotonic=lambda: self.now_s, wall_ns=lambda: int(self.now_s * 1e9))
+        self.subscribed: set[str] = {o.key for o in step.outputs}
+        self.core.wanted = lambda key: key in self.subscribed
+        self.published: list[Emit] = []
+        self._seq = 0
+
+    def advance(self, seconds: float) -> None:
+        self.now_s += seconds
+
+    def feed(self, key: str, body: Message, stamp_ns: int | None = None, frame_id: str = "") -> list[Emit]:
+        """Deliver ``body`` on input ``key`` (as received from the wire) and return what is published."""
+        if key not in self.core.inputs:
+            raise KeyError(f"{key!r} is not an input of this step; inputs: {sorted(self.core.inputs)}")
+        self._seq += 1
+        header = Header(robot=self.robot, source="test", frame_id=frame_id, seq=self._seq,
+                        stamp_ns=stamp_ns if stamp_ns is not None else int(self.now_s * 1e9))
+        env = decode(encode(body, header))
+        return self._out(self.core.message(key, env.header, env.body))
+
+    def feed_payload(self, key: str, payload: bytes) -> list[Emit]:
+        """Deliver raw bytes: what does not decode is counted and dropped, as the bus does."""
+        from schemas import SchemaError
+
+        inp = self.core.inputs[key]
+        try:
+            env = decode(payload, inp.schemas[0] if len(inp.schemas) == 1 else None)
+        except SchemaError as exc:
+            self.core.counters.bad(key, str(exc))
+            return []
+        return self._out(self.core.message(key, env.header, env.body))
+
+    def tick(self, times: int = 1) -> list[Emit]:
+        """Call the step's periodic tick (moving the clock one period each) or its poll."""
+        out: list[Emit] = []
+        for _ in range(times):
+            if self.core.ticker is not None:
+                self.now_s = max(self.now_s, self.core.ticker.next_ns / 1e9)
+            out += self._out(self.core.tick())
+        return out
+
+    def query(self, suffix: str, params: str = "") -> list[Emit]:
+        answer = self.step.queries()[suffix]
+        return [self._roundtrip(e) for e in answer(params)]
+
+    def health(self) -> Health:
+        return self.core.health()
+
+    def _roundtrip(self, e: Emit) -> Emit:
+        header = Header(robot=self.robot, source="step", frame_id=e.frame_id, stamp_ns=e.stamp_ns,
+                        stages=dict(e.stages or {}))
+        body = decode(encode(e.body, header)).body
+        return Emit(e.key, body, e.stamp_ns, e.frame_id, e.stages)
+
+    def _out(self, emits: Iterable[Emit]) -> list[Emit]:
+        out = [self._roundtrip(e) for e in emits]
+        self.published += out
+        return out
