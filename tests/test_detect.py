@@ -9,30 +9,27 @@ import sys
 import numpy as np
 import pytest
 
+from schemas import People, Person
+from service import keys
 from service.config import SimScene
+from service.detect.attributes import Measurement
 from service.detect.boxes import iou_matrix, nms, sample_median
+from service.detect.detections import Detections
 from service.detect.history import PeopleHistory, parse_window
 from service.detect.late import merge
-from service.detect.onnx_detector import Detections, OnnxDetector
+from service.detect.onnx_detector import OnnxDetector
 from service.detect.tracker import Tracker
-from service.detect.attributes import Measurement
-from service.evaluate.metrics import Score, score_frame
-from service.evaluate.sim_run import SimChain, default_pipeline
-from schemas import Header, People, Person
+from service.evaluate.metrics import Score
+from service.evaluate.sim_run import SimChain, detect_step, score_scene
+from service.runtime import Emit
 from tests.conftest import MODEL, ROOT, requires_model
 
 LLVIP = ROOT.parent / "shared" / "data" / "llvip_visible_thermal" / "annotated_pairs"
 
 
 def run_scene(scenario: str, frames: int, seed: int | None = None, score: Score | None = None, **overrides) -> Score:
-    chain = SimChain(SimScene(scenario=scenario) if seed is None else SimScene(scenario=scenario, seed=seed))
-    pipe = default_pipeline(**overrides)
-    s = score or Score()
-    s._last_id.clear()  # identities are per scene
-    for step in chain.run(pipe, frames):
-        if step.t >= 0.5:  # let tracks be born
-            score_frame(s, step.people, step.truth, 1 / 30)
-    return s
+    scene = SimScene(scenario=scenario) if seed is None else SimScene(scenario=scenario, seed=seed)
+    return score_scene(scene, frames, score, **overrides)
 
 
 @pytest.fixture(scope="module")
@@ -70,30 +67,38 @@ def test_dark_scene_is_seen_through_thermal() -> None:
 
 
 def test_glass_scene_is_seen_through_rgb_and_flagged() -> None:
+    """People behind a pane of glass (clear to light, opaque to far infrared) are found in RGB, and
+    their records say the thermal camera did not see them: not among the sources, no temperature."""
     chain = SimChain(SimScene(scenario="glass"))
-    pipe = default_pipeline(detector="late")  # thermal cannot see through glass; HOG on RGB can
-    behind = seen = 0
+    pipe = detect_step(detector="late")  # thermal cannot see through glass; HOG on RGB can
+    behind = seen = cold = 0
     sources: set[str] = set()
     for step in chain.run(pipe, 120):
         if step.t < 0.5:
             continue
+        dets = step.people.people
         for g in step.truth.people:
-            if not (g.visible and g.visible_fraction > 0.8 and g.position_m[0] > 2.0 and abs(g.position_m[1]) < 1.2):
+            # in full view of the RGB-D camera, and hidden from the thermal camera by the glass
+            if not (g.visible and g.visible_fraction > 0.8 and "rgbd" in g.boxes and "thermal" not in g.boxes):
                 continue
             behind += 1
-            dets = [p for p in step.people.people]
-            if dets and iou_matrix(np.array([g.boxes["rgbd"]]), np.array([d.bbox for d in dets])).max() >= 0.3:
+            ov = iou_matrix(np.array([g.boxes["rgbd"]]), np.array([d.bbox for d in dets]))[0] if dets else np.zeros(1)
+            if ov.max() >= 0.3:
                 seen += 1
-                best = dets[int(np.argmax(iou_matrix(np.array([g.boxes["rgbd"]]), np.array([d.bbox for d in dets]))))]
+                best = dets[int(np.argmax(ov))]
                 sources |= set(best.sources)
+                cold += best.temperature_c is None
     assert behind > 50
-    assert seen / behind >= 0.5
+    assert seen / behind >= 0.9
+    assert sources == {"rgbd0"}
+    # a reading is kept for half a second: a person who just stepped behind the pane still has one
+    assert cold / seen >= 0.85, (cold, seen, behind)
     assert "rgbd0" in sources or "rgbd" in sources
 
 
 def test_radar_targets_are_attached_to_people() -> None:
     chain = SimChain(SimScene(), radar=True)
-    pipe = default_pipeline()
+    pipe = detect_step()
     with_radar = total = 0
     for step in chain.run(pipe, 90):
         for p in step.people.people:
@@ -133,8 +138,8 @@ def test_nms_and_late_merge() -> None:
 def test_history_window_and_latest() -> None:
     h = PeopleHistory(keep_s=10)
     for i in range(30):
-        h.add(Header(stamp_ns=i * 1_000_000_000), People(people=[Person(id=1, stamp_ns=i, bbox=(0, 0, 1, 1), confidence=1)]))
-    assert h.latest()[0].stamp_ns == 29_000_000_000
+        h.add(Emit(keys.PEOPLE, People(people=[Person(id=1, stamp_ns=i, bbox=(0, 0, 1, 1), confidence=1)]), i * 1_000_000_000))
+    assert h.latest().stamp_ns == 29_000_000_000
     assert len(h.window(0, 10**20, 100)) == 11  # older than 10 s are gone
     since, until, limit = parse_window("since=-5s;limit=3", now_ns=29_000_000_000)
     assert since == 24_000_000_000 and limit == 3 and len(h.window(since, until, limit)) == 3
@@ -159,7 +164,8 @@ def test_detect_command_prints_people_json() -> None:
     vis = sorted((LLVIP / "visible").glob("*.jpg"))[0]
     ir = LLVIP / "infrared" / vis.name
     r = subprocess.run([sys.executable, "-m", "service.cli", "detect", "--visible", str(vis), "--thermal", str(ir),
-                        "--input", "late", "--model", str(MODEL), "--json"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+                        "--input", "late", "--model", str(MODEL), "--json"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     people = json.loads(r.stdout)["people"]
     assert people and all(len(p["bbox"]) == 4 and 0 < p["confidence"] <= 1 for p in people)
@@ -168,7 +174,8 @@ def test_detect_command_prints_people_json() -> None:
 @requires_model()
 def test_eval_reports_each_input_form_and_late_fusion_beats_either_alone() -> None:
     r = subprocess.run([sys.executable, "-m", "service.cli", "eval", str(LLVIP), "--model", str(MODEL), "--json",
-                        "--inputs", "rgb", "thermal", "fused:gray:0.3", "late"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+                        "--inputs", "rgb", "thermal", "fused:gray:0.3", "late"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     rows = {x["input"]: x for x in map(json.loads, r.stdout.splitlines())}
     assert set(rows) == {"rgb", "thermal", "fused:gray:0.3", "late"}
@@ -177,12 +184,11 @@ def test_eval_reports_each_input_form_and_late_fusion_beats_either_alone() -> No
 
 
 def test_without_depth_the_laser_gives_distance_and_position() -> None:
-    from drivers.sim.frames import laser_scan
+    from drivers.sim.frames import LASER_ANGLES, laser_scan
     from schemas import LaserScan
-    from drivers.sim.frames import LASER_ANGLES
 
     chain = SimChain(SimScene())
-    pipe = default_pipeline(min_hits=1)
+    pipe = detect_step(min_hits=1).pipeline
     errs = []
     for k in range(30, 60, 3):
         step = chain.frame(k)

@@ -51,7 +51,7 @@ def _roi(box: np.ndarray, width: int, height: int, pad_x: float, pad_y: float) -
 
 def measure(box: np.ndarray, score: float, sources: list[str], depth_m: np.ndarray, thermal_c: np.ndarray | None,
             k: Intrinsics, pose: CameraPose, region: np.ndarray | None = None, refine: bool = True,
-            region_only: bool = False) -> Measurement:
+            region_only: bool = False, warm_c: float | None = None) -> Measurement:
     """Measure one detection.
 
     Parameters
@@ -65,6 +65,9 @@ def measure(box: np.ndarray, score: float, sources: list[str], depth_m: np.ndarr
         detections may come from a thermal frame captured up to one thermal period earlier).
     region_only: the region is exactly the person's pixels (a region already cut from someone
         touching them): measure it alone, without looking for more of the person around it.
+    warm_c: the lowest reading that is a warm body in this frame (the thermal detector's rule): a
+        person whose warmest pixels are cooler is not seen by the thermal camera (behind glass,
+        covered up), and has no temperature rather than the glass's.
     """
     m = Measurement(box=np.asarray(box, float), score=score, sources=list(sources))
     if region_only and region is not None and region.size >= 10:
@@ -87,8 +90,10 @@ def measure(box: np.ndarray, score: float, sources: list[str], depth_m: np.ndarr
         if t.size:
             # the 98th percentile by one partial sort (np.percentile sorts and interpolates)
             kth = min(t.size - 1, int(TEMPERATURE_PERCENTILE / 100.0 * (t.size - 1) + 0.5))
-            m.temperature_c = float(np.partition(t, kth)[kth])
-            m.temperature_pixels = int(t.size)
+            warmest = float(np.partition(t, kth)[kth])
+            if warm_c is None or warmest > warm_c:
+                m.temperature_c = warmest
+                m.temperature_pixels = int(t.size)
     if thermal_c is None:
         m.degraded.append("thermal")
     return m
@@ -167,7 +172,7 @@ def _body_centre(d: np.ndarray, xo: np.ndarray, yo: np.ndarray, base_z: np.ndarr
         if np.count_nonzero(trunk) >= 10:
             use = trunk
     else:
-        use = slice(None)
+        use = np.ones(xo.shape, bool)
     return np.array([_median(xo[use]), _median(yo[use]), _median(d[use])])
 
 
@@ -192,13 +197,13 @@ def _person_depth(box: np.ndarray, depth_m: np.ndarray, region: np.ndarray | Non
     if x1 <= x0 or y1 <= y0:
         return None
     st = max(1, int(np.ceil(np.sqrt((x1 - x0) * (y1 - y0) / 1000.0))))  # a first guess: a thousand pixels do
-    d = depth_m[y0:y1:st, x0:x1:st].ravel()
-    d = d[np.isfinite(d)]
-    if d.size < 10:
+    core = depth_m[y0:y1:st, x0:x1:st].ravel()
+    core = core[np.isfinite(core)]
+    if core.size < 10:
         return None
     # The person is in front of what is behind them: take the nearer part, then its median.
-    k40 = int(0.4 * (d.size - 1))
-    near = d[d <= np.partition(d, k40)[k40] + DEPTH_TOLERANCE_M]
+    k40 = int(0.4 * (core.size - 1))
+    near = core[core <= np.partition(core, k40)[k40] + DEPTH_TOLERANCE_M]
     return sample_median(near)
 
 

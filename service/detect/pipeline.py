@@ -12,13 +12,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from schemas import FusedFrame, LaserScan, People, Person, RadarTargets
+from schemas.messages import box4, vec3
 from service.config import DetectWorker
 from service.detect.attributes import Measurement, laser_measure, measure
 from service.detect.boxes import covered, region_box
 from service.detect.camera import CameraPose
+from service.detect.detections import Detections
 from service.detect.factory import RgbDetector, rgb_detector
 from service.detect.late import merge
-from service.detect.onnx_detector import Detections
 from service.detect.radar_assoc import associate
 from service.detect.split import split_by_tracks
 from service.detect.thermal_detector import ThermalDetector
@@ -27,6 +28,8 @@ from service.detect.tracker import Track, Tracker
 PUBLISH_COAST_S = 0.2  # a track missed for less than this is still published
 HIDDEN_COVER = 0.8  # ... unless someone nearer, seen this frame, covers this much of its box
 SPLIT_MIN_PIXELS = 200  # a person cut from a shared warm region has at least this many pixels
+TEMPERATURE_READINGS = 7  # a person's temperature is the median of their last readings ...
+TEMPERATURE_MEMORY_NS = 500_000_000  # ... of the last half second: one the camera no longer sees has none
 
 
 @dataclass
@@ -62,13 +65,12 @@ class DetectionPipeline:
                                high_score=max(self.cfg.score_threshold, 0.5), low_score=min(self.cfg.score_threshold, 0.2),
                                jerk_sigma=self.cfg.jerk_sigma)
         self.times = StepTimes()
-        self._temps: dict[int, list[float]] = {}
+        self._temps: dict[int, list[tuple[int, float]]] = {}  # per track: (stamp, reading) of the last few
 
     def detections(self, f: FusedFrame, stamp_ns: int) -> list[Candidate]:
         """This frame's detections, per the configured detector."""
-        thermal_det, regions, exact = Detections.empty(), [], []
-        use_thermal = self.cfg.detector in ("thermal", "late") and f.thermal_c is not None
-        if use_thermal:
+        thermal_det, regions, exact = Detections.empty(), list[np.ndarray](), list[bool]()
+        if self.cfg.detector in ("thermal", "late") and f.thermal_c is not None:
             thermal_det, _, regions = self.thermal.detect(f.thermal_c, f.depth_m, f.intrinsics, pose=self.pose)
             thermal_det, regions, exact = self._split_merged(thermal_det, regions, f, stamp_ns)
         if self.rgb is None:
@@ -112,9 +114,10 @@ class DetectionPipeline:
         t0 = time.perf_counter()
         dets = self.detections(f, stamp_ns)
         t1 = time.perf_counter()
+        warm_c = self.thermal.warm_c(f.thermal_c) if f.thermal_c is not None else None
         ms: list[Measurement] = [
             measure(c.box, c.score, c.sources, f.depth_m, f.thermal_c, f.intrinsics, self.pose, c.region,
-                    refine=c.region is not None, region_only=c.exact)
+                    refine=c.region is not None, region_only=c.exact, warm_c=warm_c)
             for c in dets
         ]
         if laser is not None:
@@ -143,13 +146,13 @@ class DetectionPipeline:
         assert m is not None
         vel = t.kf.velocity if t.kf is not None else None
         temp = None
+        hist = self._temps.setdefault(t.id, [])
         if m.temperature_c is not None and t.time_since_update_s == 0.0:
-            hist = self._temps.setdefault(t.id, [])
-            hist.append(m.temperature_c)
-            del hist[:-7]
-        if self._temps.get(t.id):
-            h = sorted(self._temps[t.id])
-            temp = float(h[len(h) // 2])  # a short median: one frame's glint does not move it
+            hist.append((stamp_ns, m.temperature_c))
+            del hist[:-TEMPERATURE_READINGS]
+        recent = sorted(c for s, c in hist if stamp_ns - s <= TEMPERATURE_MEMORY_NS)
+        if recent:
+            temp = float(recent[len(recent) // 2])  # a short median: one frame's glint does not move it
         speed = float(np.hypot(*vel)) if vel is not None else None
         position = m.position_m
         if position is not None and t.kf is not None and t.time_since_update_s > 0:
@@ -157,9 +160,9 @@ class DetectionPipeline:
             position = np.array([t.kf.position[0], t.kf.position[1], position[2]])
         degraded = sorted(set(stale) | set(m.degraded))
         return Person(
-            id=t.id, stamp_ns=stamp_ns, bbox=tuple(float(v) for v in t.box), confidence=float(min(max(m.score, 0.0), 1.0)),
+            id=t.id, stamp_ns=stamp_ns, bbox=box4(t.box), confidence=float(min(max(m.score, 0.0), 1.0)),
             sources=sorted(set(m.sources)), distance_m=m.distance_m,
-            position_m=tuple(float(v) for v in position) if position is not None else None,
+            position_m=vec3(position) if position is not None else None,
             temperature_c=temp, temperature_pixels=m.temperature_pixels,
             velocity_mps=(float(vel[0]), float(vel[1])) if vel is not None else None, speed_mps=speed,
             heading_rad=float(math.atan2(vel[1], vel[0])) if vel is not None else None,

@@ -14,7 +14,7 @@ import numpy as np
 from schemas.messages import Intrinsics
 from service.detect.boxes import quantiles, region_box, sample_median, spread
 from service.detect.camera import CameraPose
-from service.detect.onnx_detector import Detections
+from service.detect.detections import Detections
 
 
 @dataclass(frozen=True)
@@ -54,7 +54,8 @@ def _solid_part(pix: np.ndarray, width: int, min_pixels: int) -> np.ndarray | No
     if stats[best, cv2.CC_STAT_AREA] < min_pixels:
         return None
     by, bx = np.nonzero(lab == best)
-    return (by + y0) * width + (bx + x0)
+    result: np.ndarray | None = (by + y0) * width + (bx + x0)
+    return result
 
 
 def _height_m(pix: np.ndarray, depth_m: np.ndarray, k: Intrinsics) -> float:
@@ -69,13 +70,18 @@ class ThermalDetector:
         self.cfg = config or ThermalDetectorConfig()
         self._kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))  # at half resolution
 
-    def warm_mask(self, thermal_c: np.ndarray) -> np.ndarray:
-        # the scene's typical temperature; a sparse sample is as good and 16 times cheaper
+    def warm_c(self, thermal_c: np.ndarray) -> float:
+        """The lowest reading that counts as a warm body in this frame: the scene's typical
+        temperature (its median; a sparse sample is as good and 16 times cheaper) plus a margin."""
         sample = thermal_c[::4, ::4]
         sample = sample[np.isfinite(sample)]
         ambient = float(np.median(sample)) if sample.size else 20.0
+        return ambient + self.cfg.above_ambient_c
+
+    def warm_mask(self, thermal_c: np.ndarray, warm_c: float | None = None) -> np.ndarray:
+        low = self.warm_c(thermal_c) if warm_c is None else warm_c
         t = np.nan_to_num(thermal_c, nan=-100.0)
-        mask = ((t > ambient + self.cfg.above_ambient_c) & (t < self.cfg.max_c)).astype(np.uint8)
+        mask = ((t > low) & (t < self.cfg.max_c)).astype(np.uint8)
         return cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._kernel)
 
     def detect(self, thermal_c: np.ndarray, depth_m: np.ndarray | None, k: Intrinsics,
@@ -181,7 +187,8 @@ class ThermalDetector:
         if prof[cut] > 0.35 * min(left_peak, right_peak):
             return [pix]
         left, right = pix[xs < x0 + cut], pix[xs >= x0 + cut]
-        return [q for part in (left, right) for q in self._split_side_by_side(part, width, depth_m, k, min_pixels, depth_left - 1)]
+        return [q for part in (left, right)
+                for q in self._split_side_by_side(part, width, depth_m, k, min_pixels, depth_left - 1)]
 
     def _split_by_depth(self, pix: np.ndarray, depth_m: np.ndarray | None, k: Intrinsics,
                         min_pixels: int, depth_left: int = 3) -> list[np.ndarray]:

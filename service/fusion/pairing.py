@@ -2,6 +2,9 @@
 
 Thermal runs at 8-9 Hz and RGB-D at 30 Hz, so most thermal frames serve several RGB-D frames
 (reused). A frame farther than the allowed skew is not used; every outcome is counted by reason.
+An RGB-D frame is paired as it arrives, so the newest thermal frame can be a whole thermal period
+old: the allowed skew is never less than the thermal camera's own period (measured from its
+stamps), or a slower camera would be paired with some RGB-D cameras' phases and never with others.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Generic, TypeVar
 
 T = TypeVar("T")
+PERIOD_MARGIN = 1.15  # a thermal period and its clock jitter
 
 
 @dataclass
@@ -29,6 +33,17 @@ class NearestBuffer(Generic[T]):
     counts: Counter[str] = field(default_factory=Counter)
     _used: set[int] = field(default_factory=set)
 
+    @property
+    def period_ns(self) -> int:
+        """The median interval between the buffered frames (0 until there are two)."""
+        stamps = [s for s, _ in self.items]
+        gaps = sorted(b - a for a, b in zip(stamps, stamps[1:]) if b > a)
+        return gaps[len(gaps) // 2] if gaps else 0
+
+    @property
+    def limit_ns(self) -> int:
+        return max(self.max_skew_ns, int(PERIOD_MARGIN * self.period_ns))
+
     def add(self, stamp_ns: int, item: T) -> None:
         if self.items and stamp_ns <= self.items[-1][0]:
             self.counts["thermal-out-of-order"] += 1
@@ -43,7 +58,7 @@ class NearestBuffer(Generic[T]):
             return Pairing(None, 0, 0, "no-thermal")
         s, item = min(self.items, key=lambda it: abs(it[0] - stamp_ns))
         skew = s - stamp_ns
-        if abs(skew) > self.max_skew_ns:
+        if abs(skew) > self.limit_ns:
             self.counts["skew"] += 1
             return Pairing(None, s, skew, "skew")
         outcome = "reused" if s in self._used else "paired"
