@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import re
 import shutil
+import threading
 
+import numpy as np
 import pytest
 
-from tests.conftest import free_port, wait_for, write_config
+from schemas import People, SimTruth, decode
+from service.detect.boxes import iou_matrix
+from tests.conftest import free_port, session, wait_for, write_config
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed (.ci/run installs it)")
@@ -18,6 +23,43 @@ def _rows(page) -> list[str]:
     return page.eval_on_selector_all("#people tbody tr.person", "rows => rows.map(r => r.innerText)")
 
 
+def _rows_by_id(page) -> dict[int, str]:
+    pairs = page.eval_on_selector_all("#people tbody tr.person", "rows => rows.map(r => [r.dataset.id, r.innerText])")
+    return {int(i): text for i, text in pairs}
+
+
+class ThermalView:
+    """Track ids of people the truth says the thermal camera sees, from our own subscription."""
+
+    def __init__(self) -> None:
+        self.people: dict[int, People] = {}
+        self.truth: dict[int, SimTruth] = {}
+        self.ids: set[int] = set()
+        self.lock = threading.Lock()
+
+    def on_people(self, smp) -> None:
+        env = decode(smp.payload.to_bytes(), People)
+        self._pair(env.header.stamp_ns, people=env.body)
+
+    def on_truth(self, smp) -> None:
+        env = decode(smp.payload.to_bytes(), SimTruth)
+        self._pair(env.header.stamp_ns, truth=env.body)
+
+    def _pair(self, stamp: int, people: People | None = None, truth: SimTruth | None = None) -> None:
+        with self.lock:
+            if people is not None:
+                self.people[stamp] = people
+            if truth is not None:
+                self.truth[stamp] = truth
+            p, t = self.people.get(stamp), self.truth.get(stamp)
+            if p is None or t is None or not p.people:
+                return
+            seen = [g for g in t.people if g.visible and g.visible_fraction > 0.8 and "thermal" in g.boxes and "rgbd" in g.boxes]
+            if seen:
+                ov = iou_matrix(np.array([g.boxes["rgbd"] for g in seen]), np.array([d.bbox for d in p.people]))
+                self.ids |= {p.people[j].id for j in range(len(p.people)) if ov[:, j].max() >= 0.5}
+
+
 def test_dashboard_shows_live_people_and_recovers_after_a_restart(tmp_path, endpoint, spawn) -> None:
     from playwright.sync_api import sync_playwright
 
@@ -26,14 +68,23 @@ def test_dashboard_shows_live_people_and_recovers_after_a_restart(tmp_path, endp
     port = free_port()
     dash = spawn("dash", "--connect", endpoint, "--robot", "dash1", "--port", str(port), name="dash")
     wait_for(lambda: f"http://127.0.0.1:{port}/" in dash.output(), 20, what="the dashboard to print its URL")
-    with sync_playwright() as pw:
+    view = ThermalView()
+    with session(endpoint) as z, sync_playwright() as pw:
+        z.declare_subscriber("fusewatch/dash1/people", view.on_people)
+        z.declare_subscriber("fusewatch/dash1/sim/truth", view.on_truth)
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         page = browser.new_page(viewport={"width": 1400, "height": 1000})
         page.goto(f"http://127.0.0.1:{port}/?robot=dash1")
         page.wait_for_selector("#people tbody tr.person", timeout=60_000)
         # the table is redrawn at the people rate, and a frame may hold nobody: read a full one
         first = wait_for(lambda: _rows(page), 10, what="a table with people in it")
-        assert all("°C" in r or "–" in r for r in first), first
+
+        def warm_rows() -> dict[int, str]:  # rows of people in the thermal camera's view
+            with view.lock:
+                return {i: r for i, r in _rows_by_id(page).items() if i in view.ids}
+
+        rows = wait_for(warm_rows, 20, what="a row of someone the thermal camera sees")
+        assert all(re.search(r"\b(2\d|3\d)\.\d °C", r) for r in rows.values()), rows  # skin, in °C
         wait_for(lambda: _rows(page) and _rows(page) != first, 10, what="people rows to change")
         wait_for(lambda: page.inner_text("#status") == "live", 10, what="the status badge to say live")
         wait_for(lambda: page.eval_on_selector_all("#health tbody tr", "r => r.length") >= 8, 10,

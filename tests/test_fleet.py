@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 import time
@@ -29,7 +30,10 @@ radar_targets = false
 min_hits = 1
 [workers.detect.map_pose]
 x_m = {x}
+y_m = {y}
+yaw_rad = {yaw}
 """
+POSES = {"alpha": (0.0, 0.0, 0.0), "bravo": (10.0, -2.0, 0.0), "charlie": (20.0, 5.0, math.pi / 2)}
 
 
 def query(router: str, expr: str, timeout: float = 2.0) -> tuple[list[dict], float]:
@@ -45,20 +49,44 @@ def test_three_robots_through_a_router(tmp_path, spawn) -> None:
     router = f"tcp/127.0.0.1:{rport}"
     spawn("router", "--listen", router, name="router")
     robots = {}
-    for i, name in enumerate(("alpha", "bravo", "charlie")):
+    for name in ("alpha", "bravo", "charlie"):
         cfg = tmp_path / f"{name}.toml"
-        cfg.write_text(LIGHT.format(robot=name, port=free_port(), x=10.0 * i))
+        x, y, yaw = POSES[name]
+        cfg.write_text(LIGHT.format(robot=name, port=free_port(), x=x, y=y, yaw=yaw))
         robots[name] = spawn("run", "--config", str(cfg), "--connect", router, name=name)
-    seen: dict[str, int] = {}
-    frames: dict[str, str] = {}
+    people: dict[tuple[str, int], People] = {}
+    obstacles: dict[tuple[str, int], Obstacles] = {}
+
+    def keep(store: dict, schema: type):
+        def on_sample(smp) -> None:
+            env = decode(smp.payload.to_bytes(), schema)
+            store[(str(smp.key_expr).split("/")[1], env.header.stamp_ns)] = env.body
+        return on_sample
+
+    def placed() -> set[str]:  # robots with a frame holding someone, seen as people and as obstacles
+        return {r for (r, t), p in list(people.items()) if p.people and (r, t) in obstacles}
+
     with session(router) as s:
-        s.declare_subscriber("fusewatch/*/people", lambda smp: seen.__setitem__(
-            str(smp.key_expr).split("/")[1], len(decode(smp.payload.to_bytes(), People).body.people)))
-        s.declare_subscriber("fusewatch/*/obstacles", lambda smp: frames.__setitem__(
-            str(smp.key_expr).split("/")[1], decode(smp.payload.to_bytes(), Obstacles).body.frame))
-        wait_for(lambda: set(seen) == set(robots), 90, what=f"people from every robot (have {sorted(seen)})")
-        wait_for(lambda: set(frames) == set(robots), 10, what="obstacles from every robot")
-        assert set(frames.values()) == {"map"}
+        s.declare_subscriber("fusewatch/*/people", keep(people, People))
+        s.declare_subscriber("fusewatch/*/obstacles", keep(obstacles, Obstacles))
+        try:
+            wait_for(lambda: placed() == set(robots), 90, what="people and obstacles from every robot")
+        except AssertionError as exc:
+            raise AssertionError(f"{exc}; have {sorted(placed())}, people from {sorted({r for r, _ in people})}") from None
+    # each person is an obstacle in the fleet's map: the robot's pose applied to the base position
+    for (robot, t), ppl in list(people.items()):
+        if (robot, t) not in obstacles or not ppl.people:
+            continue
+        obs = obstacles[(robot, t)]
+        assert obs.frame == "map"
+        x0, y0, yaw = POSES[robot]
+        for p in ppl.people:
+            if p.position_m is None:
+                continue
+            o = next(o for o in obs.obstacles if o.id == p.id)
+            bx, by = p.position_m[0], p.position_m[1]
+            want = (x0 + math.cos(yaw) * bx - math.sin(yaw) * by, y0 + math.sin(yaw) * bx + math.cos(yaw) * by)
+            assert math.dist(o.center_m, want) < 1e-6, (robot, o.center_m, want)
 
     replies, took = query(router, "fusewatch/*/q/people")
     assert sorted(r["robot"] for r in replies if "body" in r) == ["alpha", "bravo", "charlie"]

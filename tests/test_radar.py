@@ -158,7 +158,16 @@ def test_ifx_recording_of_a_person_breathing_gives_a_target_near_the_sensor() ->
                                                       clutter="frame_average"))
     ranges = [t for m in msgs for t in ch.process(m.adc).targets.range_m]
     assert len(ranges) > 0.5 * len(msgs)  # a target in most frames
-    assert 0.1 < float(np.median(ranges)) < 0.85
+    # Where the chain puts them must be where what moves between frames is, found here with plain
+    # numpy (range FFT, minus the mean over frames, strongest bin): the recording has no truth.
+    res = cube_params(msgs[0]).range_resolution_m
+    adc = np.stack([m.adc for m in msgs])
+    spec = np.fft.rfft(adc - adc.mean(axis=-1, keepdims=True), axis=-1)
+    moving = (np.abs(spec - spec.mean(axis=0, keepdims=True)) ** 2).mean(axis=(0, 1, 2))
+    peak_m = (int(np.argmax(moving[2:])) + 2) * res
+    assert abs(float(np.median(ranges)) - peak_m) <= 1.5 * res, (np.median(ranges), peak_m)
+    q25, q75 = np.percentile(ranges, [25, 75])
+    assert q75 - q25 <= 3 * res  # someone sitting still: the range holds from frame to frame
 
 
 # --- the TI driver --------------------------------------------------------------------------
@@ -166,7 +175,8 @@ def test_ifx_recording_of_a_person_breathing_gives_a_target_near_the_sensor() ->
 
 def test_parser_resynchronises_after_garbage_and_cut_frames() -> None:
     rng = np.random.default_rng(6)
-    frames = [build_frame(i, rng.random((i % 5 + 1, 4)), snr_db=np.full(i % 5 + 1, 12.5), stats=(1, 2, 3, 4, 5, 6)) for i in range(20)]
+    frames = [build_frame(i, rng.random((i % 5 + 1, 4)), snr_db=np.full(i % 5 + 1, 12.5), stats=(1, 2, 3, 4, 5, 6))
+              for i in range(20)]
     stream = b""
     for i, f in enumerate(frames):
         stream += rng.bytes(int(rng.integers(0, 50)))
@@ -233,7 +243,8 @@ def test_ti_driver_reads_frames_through_real_pseudo_terminals(tmp_path, endpoint
     from service.bus import zenoh_config
 
     with zenoh.open(zenoh_config("peer", listen=[endpoint])) as s:
-        s.declare_subscriber("fusewatch/ti/raw/radar/ti0", lambda smp: got.append(decode(smp.payload.to_bytes(), RadarPoints).body))
+        s.declare_subscriber("fusewatch/ti/raw/radar/ti0",
+                             lambda smp: got.append(decode(smp.payload.to_bytes(), RadarPoints).body))
         health: dict = {}
         s.declare_subscriber("fusewatch/ti/health/ti0", lambda smp: health.update(h=decode(smp.payload.to_bytes()).body))
         node = spawn("node", "ti0", "--config", str(cfg), "--connect", endpoint, name="ti")

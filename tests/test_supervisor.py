@@ -46,7 +46,7 @@ def test_run_restarts_a_killed_child_and_stops_everything_on_sigterm(tmp_path, e
         while time.monotonic() < deadline and (b"READY=1" not in notes or b"WATCHDOG=1" not in notes):
             try:
                 notes += sock.recv(4096) + b"\n"
-            except socket.timeout:
+            except TimeoutError:
                 pass
         assert b"READY=1" in notes and b"WATCHDOG=1" in notes and b"STATUS=" in notes
 
@@ -69,25 +69,29 @@ def test_run_restarts_a_killed_child_and_stops_everything_on_sigterm(tmp_path, e
 
 
 def test_restart_happened_within_two_seconds(tmp_path, endpoint, spawn) -> None:
-    """The supervisor's own record: the restarted child's pid appears within 2 s of the kill."""
+    """A killed child is running again within 2 s: the new process's own health says when it
+    started (its uptime when heard, on the same host's clock), which is after it was spawned."""
     cfg = write_config(tmp_path / "c.toml", endpoint, robot="sup2",
                        extra="[workers.fusion]\nenabled = false\n[workers.radar]\nenabled = false\n"
                              "[workers.detect]\nenabled = false\n[[sensors]]\nname = \"laser0\"\nkind = \"sim_laser\"\n")
     spawn("run", "--config", str(cfg), name="run")
     latest: dict[str, Health] = {}
+    heard: dict[int, float] = {}  # pid -> when its first health arrived, minus its uptime then
+
+    def on_health(smp) -> None:
+        h = decode(smp.payload.to_bytes(), Health).body
+        latest[h.process] = h
+        heard.setdefault(h.pid, time.monotonic() - h.uptime_s)
+
     with session(endpoint) as s:
-        s.declare_subscriber("fusewatch/sup2/health/*", lambda smp: latest.__setitem__(
-            decode(smp.payload.to_bytes(), Health).body.process, decode(smp.payload.to_bytes(), Health).body))
+        s.declare_subscriber("fusewatch/sup2/health/*", on_health)
         wait_for(lambda: "laser0" in latest and "supervisor" in latest, 30, what="laser0 health")
         victim = latest["laser0"].pid
         os.kill(victim, signal.SIGKILL)
-        t0 = time.monotonic()
-
-        def new_pid() -> bool:
-            sup = latest["supervisor"].info
-            return sup.get("pid.laser0") not in (None, victim)
-
-        wait_for(new_pid, 5, what="a new laser0 pid in the supervisor's health")
-        # supervisor health is 1 Hz: the restart itself came at most that much earlier
-        assert time.monotonic() - t0 <= 2.0 + 1.05
-        assert _alive(int(latest["supervisor"].info["pid.laser0"]))
+        killed = time.monotonic()
+        wait_for(lambda: latest["laser0"].pid != victim, 5, what="health from a new laser0")
+        started = heard[latest["laser0"].pid]
+        assert started - killed <= 2.0, f"running again {started - killed:.2f} s after the kill"
+        wait_for(lambda: latest["supervisor"].info.get("pid.laser0") == latest["laser0"].pid, 3,
+                 what="the supervisor to report the new pid")
+        assert _alive(latest["laser0"].pid)
