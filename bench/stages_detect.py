@@ -37,10 +37,10 @@ def detect_thermal():
         f = frames[state["i"] % len(frames)]
         state["i"] += 1
         people = _people(detect, f, 2_000_000_000 * (state["i"] // len(frames)))
-        state["people"] = len(people.people)
+        state["people"] += len(people.people)
         return encode(people, Header())
 
-    return step, {"people_per_frame": lambda: state["people"]}
+    return step, {"people_per_frame": lambda: round(state["people"] / max(state["i"], 1), 2)}
 
 
 @register("detect_onnx_overhead", iterations=120)

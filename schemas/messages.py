@@ -10,7 +10,7 @@ import functools
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import ConfigDict, Field
+from pydantic import ConfigDict, Field, model_validator
 
 from schemas.base import ArraySpec, Message, Model, SchemaError
 
@@ -35,6 +35,15 @@ def vec3(v: Any) -> Vec3:
 
 def box4(v: Any) -> Box:
     return (float(v[0]), float(v[1]), float(v[2]), float(v[3]))
+
+
+def same_size(model: Any, reference: str, *others: str) -> None:
+    """Images of one message that must cover the same pixels (depth registered to colour...)."""
+    size = getattr(model, reference).shape[:2]
+    for name in others:
+        img = getattr(model, name)
+        if img is not None and img.shape[:2] != size:
+            raise ValueError(f"{name} is {img.shape[1]}x{img.shape[0]}, {reference} {size[1]}x{size[0]}: they must match")
 
 
 class Intrinsics(Model):
@@ -108,6 +117,11 @@ class RGBDFrame(Message):
     kinect_model: KinectDepthModel | None = None
     intrinsics: Intrinsics
 
+    @model_validator(mode="after")
+    def _registered(self) -> RGBDFrame:
+        same_size(self, "color", "depth")
+        return self
+
     def depth_m(self) -> np.ndarray:
         """Depth in metres, float32, NaN where the sensor had no reading (with the frame's own model)."""
         if self.depth_encoding == "mm":
@@ -122,6 +136,11 @@ class ToFFrame(Message):
     depth_m: F32Image
     amplitude: F32Image
     intrinsics: Intrinsics
+
+    @model_validator(mode="after")
+    def _aligned(self) -> ToFFrame:
+        same_size(self, "depth_m", "amplitude")
+        return self
 
 
 class RadarCube(Message):
@@ -176,6 +195,11 @@ class FusedFrame(Message):
     calibration_version: str = ""
     thermal_stamp_ns: int = 0
     skew_ns: int = Field(default=0, description="thermal capture minus RGB-D capture")
+
+    @model_validator(mode="after")
+    def _registered(self) -> FusedFrame:
+        same_size(self, "color", "depth_m", "thermal_c", "unified")
+        return self
 
 
 class RadarTarget(Model):

@@ -40,13 +40,7 @@ BACKOFF_CAP_S = 10.0
 STABLE_AFTER_S = 30.0  # a process that ran this long starts again from the first back-off
 STOP_GRACE_S = 3.5
 
-# Children are forked from a server that has imported these once: their code and data pages
-# are then shared by every process instead of repeated in each (about 400 MB less for the
-# default pipeline, whose nine processes would otherwise each import numpy, OpenCV, Zenoh...).
-PRELOAD = ["numpy", "cv2", "zenoh", "pydantic", "msgpack", "scipy.fft", "scipy.optimize", "scipy.ndimage",
-           "schemas", "service.runtime.runner", "service.config", "service.fusion.register",
-           "service.fusion.worker", "service.radar.worker", "service.detect.worker", "drivers.sim.render",
-           "drivers.sim.frames", "drivers.sim.radar"]
+PRELOAD = ["service.preload"]  # what the fork server imports once for every child (see there)
 
 
 def _set_name(name: str) -> None:

@@ -22,8 +22,12 @@ small = st.integers(1, 6)
 name = st.text(st.characters(whitelist_categories=("L", "N")), min_size=1, max_size=8)
 
 
-def arr(dtype: str, ndim: int, last: int | None = None):
-    shape = st.tuples(*([small] * (ndim - 1) + [st.just(last) if last else small]))
+def arr(dtype: str, ndim: int, last: int | None = None, size: tuple[int, int] | None = None):
+    """Arrays of ``dtype``; ``size`` fixes the first two dimensions (images of one frame share them)."""
+    dims = [st.just(size[0]), st.just(size[1])] + [small] * (ndim - 2) if size else [small] * ndim
+    if last:
+        dims[-1] = st.just(last)
+    shape = st.tuples(*dims)
     if dtype == "complex64":
         elements = st.complex_numbers(max_magnitude=1e3, allow_nan=False, allow_infinity=False, width=64)
     elif dtype.startswith("float"):
@@ -47,9 +51,11 @@ target = st.builds(m.RadarTarget, range_m=st.floats(0, 100), radial_velocity_mps
 
 STRATEGIES = {
     m.ThermalFrame: st.builds(m.ThermalFrame, counts=arr("uint16", 2), celsius_per_count=positive, celsius_offset=finite),
-    m.RGBDFrame: st.builds(m.RGBDFrame, color=arr("uint8", 3, 3), depth=arr("uint16", 2),
-                           depth_encoding=st.sampled_from(["mm", "kinect_raw"]), intrinsics=intr),
-    m.ToFFrame: st.builds(m.ToFFrame, depth_m=arr("float32", 2), amplitude=arr("float32", 2), intrinsics=intr),
+    m.RGBDFrame: st.tuples(small, small).flatmap(lambda hw: st.builds(
+        m.RGBDFrame, color=arr("uint8", 3, 3, hw), depth=arr("uint16", 2, size=hw),
+        depth_encoding=st.sampled_from(["mm", "kinect_raw"]), intrinsics=intr)),
+    m.ToFFrame: st.tuples(small, small).flatmap(lambda hw: st.builds(
+        m.ToFFrame, depth_m=arr("float32", 2, size=hw), amplitude=arr("float32", 2, size=hw), intrinsics=intr)),
     m.RadarCube: st.builds(m.RadarCube, adc=arr("complex64", 3) | arr("float32", 3), carrier_hz=positive,
                            bandwidth_hz=positive, sample_rate_hz=positive, chirp_duration_s=positive,
                            chirp_period_s=positive, num_tx=st.integers(1, 3), rx_positions_lambda=st.lists(vec2, max_size=4)),
@@ -57,9 +63,10 @@ STRATEGIES = {
                              snr_db=arr("float32", 1), frame_number=st.integers(0, 10**6)),
     m.LaserScan: st.builds(m.LaserScan, angle_min_rad=finite, angle_increment_rad=positive, range_min_m=st.floats(0, 1),
                            range_max_m=positive, ranges_m=arr("float32", 1)),
-    m.FusedFrame: st.builds(m.FusedFrame, color=arr("uint8", 3, 3), depth_m=arr("float32", 2),
-                            thermal_c=st.none() | arr("float32", 2), unified=st.none() | arr("uint8", 2),
-                            unified_form=name, intrinsics=intr, calibration_version=name, skew_ns=st.integers(-10**9, 10**9)),
+    m.FusedFrame: st.tuples(small, small).flatmap(lambda hw: st.builds(
+        m.FusedFrame, color=arr("uint8", 3, 3, hw), depth_m=arr("float32", 2, size=hw),
+        thermal_c=st.none() | arr("float32", 2, size=hw), unified=st.none() | arr("uint8", 2, size=hw),
+        unified_form=name, intrinsics=intr, calibration_version=name, skew_ns=st.integers(-10**9, 10**9))),
     m.RadarTargets: st.builds(m.RadarTargets, targets=st.lists(target, max_size=4)),
     m.RangeDopplerMap: st.builds(m.RangeDopplerMap, power_db=arr("float32", 2), range_resolution_m=positive,
                                  velocity_resolution_mps=positive),

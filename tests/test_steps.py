@@ -11,13 +11,25 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from schemas import FusedFrame, LaserScan, People, RadarTargets, RGBDFrame, ThermalFrame, ToFFrame
+from schemas import (
+    FusedFrame,
+    Header,
+    LaserScan,
+    Message,
+    People,
+    Person,
+    RadarTargets,
+    RGBDFrame,
+    ThermalFrame,
+    ToFFrame,
+    encode,
+)
 from schemas.messages import KinectDepthModel
 from service import keys
 from service.config import FusewatchConfig, SimScene, load_config
 from service.config.kinds import SENSOR_CLASSES, SensorSpec, build_step, drivers, workers
 from service.evaluate.sim_run import SimChain
-from service.runtime import Emit
+from service.runtime import Context, Emit, Input, Output, Step
 from service.runtime.testnode import TestNode
 from tests.conftest import ROOT
 
@@ -180,3 +192,31 @@ def test_the_default_configuration_names_a_step_for_every_process() -> None:
 def test_the_deployed_example_config_is_valid() -> None:
     cfg = load_config(Path(ROOT / "deploy" / "fusewatch.toml"))
     assert cfg.processes()
+
+
+def test_a_message_that_does_not_fit_together_is_counted_and_the_next_one_is_used() -> None:
+    detect = node("detect", config())
+    good = SimChain(SimScene(seed=3)).frame(30, with_truth=False).fused
+    # every field valid on its own, but the depth image is not the colour image's size
+    bad = good.model_copy(update={"depth_m": np.ones((48, 64), np.float32), "thermal_c": None})
+    assert detect.feed_payload(keys.fused("rgbd0"), encode(bad, Header())) == []
+    health = detect.health()
+    assert health.decode_errors[keys.fused("rgbd0")] == 1 and "depth_m is 64x48" in (health.last_error or "")
+    assert [e.key for e in detect.feed(keys.fused("rgbd0"), good)] == [keys.PEOPLE, keys.OBSTACLES]
+
+
+def test_a_step_that_fails_on_a_message_loses_only_that_message() -> None:
+    class Picky(Step):
+        inputs = (Input("in", (People,)),)
+        outputs = (Output("out", People),)
+
+        def on_message(self, key: str, header: Header, body: Message, ctx: Context) -> list[Emit]:
+            if isinstance(body, People) and not body.people:
+                raise ValueError("nobody to look at")
+            return [Emit("out", body, header.stamp_ns)]
+
+    picky = TestNode(Picky())
+    assert picky.feed("in", People(people=[])) == []
+    assert picky.health().decode_errors["in"] == 1 and "nobody to look at" in (picky.health().last_error or "")
+    someone = People(people=[Person(id=1, stamp_ns=1, bbox=(0, 0, 1, 1), confidence=0.5)])
+    assert [e.body for e in picky.feed("in", someone)] == [someone]

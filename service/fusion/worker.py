@@ -38,12 +38,10 @@ class FusionStep(Step):
         self.rgbd_key, self.thermal_key = keys.raw("rgbd", fc.rgbd), keys.raw("thermal", fc.thermal)
         self.fused_key = keys.fused(fc.rgbd)
         calibrated = self.fuser.model is not None
-        self.inputs = (
-            Input(self.rgbd_key, (RGBDFrame,), depth=2, source="rgbd", stale_after_s=fc.stale_after_s),
-            # thermal is only watched when it can be used
-            Input(self.thermal_key, (ThermalFrame,), depth=4, source="thermal" if calibrated else None,
-                  stale_after_s=fc.stale_after_s),
-        )
+        rgbd = Input(self.rgbd_key, (RGBDFrame,), depth=2, source="rgbd", stale_after_s=fc.stale_after_s)
+        # thermal is read (and watched) only when it can be registered
+        thermal = Input(self.thermal_key, (ThermalFrame,), depth=4, source="thermal", stale_after_s=fc.stale_after_s)
+        self.inputs = (rgbd, thermal) if calibrated else (rgbd,)
         self.outputs = (Output(self.fused_key, FusedFrame),)
         self.flag("thermal-uncalibrated", not calibrated)
 

@@ -7,13 +7,18 @@ the process from all of it.
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable
+
+import cv2
 
 from schemas import Header, Health, Message
 from service.runtime.clock import Staleness, Ticker
 from service.runtime.health import Counters, HealthReport
 from service.runtime.step import Context, Emit, Input, Step
+
+logger = logging.getLogger(__name__)
 
 
 class StepCore:
@@ -43,7 +48,9 @@ class StepCore:
         return out
 
     def message(self, key: str, header: Header, body: Message) -> list[Emit]:
-        """One input message (already decoded); a body of a type the input does not take is dropped."""
+        """One input message (already decoded). A body of a type the input does not take, or one
+        the step fails on (valid fields that do not fit together: a depth image of another size
+        than the colour), is counted as a bad message on that key and dropped; the process goes on."""
         inp = self.inputs[key]
         if inp.schemas and not isinstance(body, inp.schemas):
             self.counters.bad(key, f"unexpected {type(body).__name__}")
@@ -51,7 +58,13 @@ class StepCore:
         if inp.source:
             self.staleness.seen(inp.source, self.monotonic())
         ctx = self.context()
-        return self._done(ctx, self.step.on_message(key, header, body, ctx))
+        try:
+            out = self.step.on_message(key, header, body, ctx)
+        except (ValueError, IndexError, cv2.error) as exc:
+            logger.warning("%s: dropped a message on %s the step could not use", self.name, key, exc_info=True)
+            self.counters.bad(key, f"step failed on it: {type(exc).__name__}: {exc}")
+            return []
+        return self._done(ctx, out)
 
     def wait_s(self, cap_s: float) -> float:
         """How long the runner may wait for input before the step needs calling again."""

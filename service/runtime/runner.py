@@ -35,10 +35,8 @@ def run_step(process: Process, step: Step) -> None:
     bus = process.bus
     core = StepCore(process.name, step, bus.counters)
     process.health = core.health
-    subs = {}
     for inp in step.inputs:
-        schema = inp.schemas[0] if len(inp.schemas) == 1 else None
-        subs[inp.key] = bus.subscribe(inp.key, schema, depth=inp.depth)
+        bus.subscribe(inp.key, inp.schemas[0] if len(inp.schemas) == 1 else None, depth=inp.depth)
     pubs: dict[str, Publisher[Message]] = {o.key: bus.publisher(o.key, o.schema) for o in step.outputs}
     core.wanted = lambda key: pubs[key].has_subscribers
     for suffix, answer in step.queries().items():

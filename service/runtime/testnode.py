@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-from schemas import Header, Health, Message, decode, encode
+from schemas import Header, Health, Message, SchemaError, decode, encode
 from service.runtime.core import StepCore
 from service.runtime.step import Emit, Step
 
@@ -43,8 +43,6 @@ class TestNode:
 
     def feed_payload(self, key: str, payload: bytes) -> list[Emit]:
         """Deliver raw bytes: what does not decode is counted and dropped, as the bus does."""
-        from schemas import SchemaError
-
         inp = self.core.inputs[key]
         try:
             env = decode(payload, inp.schemas[0] if len(inp.schemas) == 1 else None)
