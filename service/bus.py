@@ -20,6 +20,7 @@ from typing import Any, Generic, TypeVar
 import zenoh
 
 from schemas import Envelope, Header, Message, SchemaError, decode, encode
+from schemas.base import FusewatchError
 from service import keys
 from service.config import FusewatchConfig
 from service.runtime.health import Counters
@@ -45,6 +46,23 @@ def zenoh_config(
         # Keep trying: a child may start a moment before the supervisor's listener is up.
         conf.insert_json5("connect/timeout_ms", json.dumps(-1 if mode == "peer" else 10000))
     return conf
+
+
+def open_session(conf: zenoh.Config, listen: list[str] | None = None) -> zenoh.Session:
+    """Open a session; an endpoint another process holds is a one-line error, not a traceback."""
+    try:
+        return zenoh.open(conf)
+    except zenoh.ZError as exc:
+        if "in use" in str(exc).lower() and listen:
+            raise FusewatchError(f"cannot listen on {', '.join(listen)}: in use (another fusewatch run?); "
+                                 f"give this one another endpoint, e.g. --listen {_next_port(listen[0])}") from None
+        raise FusewatchError(f"cannot open a Zenoh session: {exc}") from None
+
+
+def _next_port(endpoint: str) -> str:
+    proto, _, rest = endpoint.partition("/")
+    host, _, port = rest.rpartition(":")
+    return f"{proto}/{host}:{int(port) + 1}" if port.isdigit() else endpoint
 
 
 def client_config(cfg: FusewatchConfig, connect: list[str] | None = None) -> zenoh.Config:

@@ -9,8 +9,9 @@ import sys
 from pathlib import Path
 
 from service.arguments import add_bus_args, config_from_args, overrides, tool_process
-from service.config import FusewatchConfig, load_config
-from service.errors import ConfigError, FusewatchError
+from service.config import load_config
+from service.config.files import check_files
+from service.errors import EXIT_CANNOT_START, ConfigError, FusewatchError
 
 logger = logging.getLogger("fusewatch")
 
@@ -42,24 +43,6 @@ def cmd_status(args: argparse.Namespace) -> int:
         return 1
     print(render_json(latest) if args.json else render_table(latest))
     return 0
-
-
-def check_files(cfg: FusewatchConfig) -> None:
-    """The files a configuration names must be readable and valid (no I/O in the validators)."""
-    from service.errors import CalibrationError
-    from service.fusion.calibration import load_calibration
-
-    problems = []
-    if cfg.workers.fusion.enabled and cfg.workers.fusion.calibration:
-        try:
-            load_calibration(cfg.workers.fusion.calibration)
-        except CalibrationError as exc:
-            problems.append(str(exc))
-    model = cfg.workers.detect.model
-    if cfg.workers.detect.enabled and model and not Path(model).is_file():
-        problems.append(f"{model}: (model): no such file (workers.detect.model)")
-    if problems:
-        raise ConfigError(problems)
 
 
 def cmd_config_check(args: argparse.Namespace) -> int:
@@ -173,10 +156,10 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         for line in exc.problems:
             print(line, file=sys.stderr)
-        return 1
+        return EXIT_CANNOT_START
     except FusewatchError as exc:
         print(f"fusewatch {args.command}: {exc}", file=sys.stderr)
-        return 1
+        return EXIT_CANNOT_START
     except KeyboardInterrupt:
         return 130
 

@@ -2,6 +2,10 @@
 
 from schemas.base import FusewatchError, SchemaError
 
+# The exit code of a process that cannot start (a configuration, file, device or endpoint that
+# cannot be used): starting it again will not help, so the supervisor does not.
+EXIT_CANNOT_START = 2
+
 
 class ConfigError(FusewatchError):
     """A configuration file that cannot be used. ``problems`` holds one line per problem."""
@@ -19,4 +23,4 @@ class DriverError(FusewatchError):
     """A sensor driver that cannot reach or read its device."""
 
 
-__all__ = ["CalibrationError", "ConfigError", "DriverError", "FusewatchError", "SchemaError"]
+__all__ = ["EXIT_CANNOT_START", "CalibrationError", "ConfigError", "DriverError", "FusewatchError", "SchemaError"]

@@ -34,6 +34,11 @@ def health(process: str) -> str:
     return f"health/{process}"
 
 
+def alive(process: str) -> str:
+    """Each process's liveliness token: it vanishes when the process (or its link) does."""
+    return f"alive/{process}"
+
+
 def robot_of(full_key: str) -> str:
     """``fusewatch/robot1/people`` -> ``robot1``."""
     parts = str(full_key).split("/")

@@ -16,8 +16,7 @@ import os
 import sys
 import threading
 import time
-from collections import deque
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 
 import zenoh
@@ -25,19 +24,17 @@ import zenoh
 from schemas import ConfigSnapshot, Header, Health
 from service import keys
 from service.arguments import Overrides
-from service.bus import Bus, supervisor_config
+from service.bus import Bus, open_session, supervisor_config
 from service.config import FusewatchConfig
-from service.errors import ConfigError, FusewatchError
+from service.errors import EXIT_CANNOT_START, ConfigError, FusewatchError
 from service.queries import serve_config_and_health
+from service.restart_policy import Child, RestartPolicy
 from service.runtime.process import setup_process
 from service.runtime.runner import run_process
 from service.sdnotify import Notifier
 
 logger = logging.getLogger(__name__)
 
-BACKOFF_FIRST_S = 0.2
-BACKOFF_CAP_S = 10.0
-STABLE_AFTER_S = 30.0  # a process that ran this long starts again from the first back-off
 STOP_GRACE_S = 3.5
 
 PRELOAD = ["service.preload"]  # what the fork server imports once for every child (see there)
@@ -59,23 +56,11 @@ def child_main(name: str, ov: Overrides, connect: list[str], epoch_ns: int) -> N
         code = run_process(name, ov.load(), connect)
     except ConfigError as exc:
         print("\n".join(exc.problems), file=sys.stderr, flush=True)
-        code = 1
+        code = EXIT_CANNOT_START
     except FusewatchError as exc:
         print(f"fusewatch {name}: {exc}", file=sys.stderr, flush=True)
-        code = 1
+        code = EXIT_CANNOT_START
     sys.exit(code)
-
-
-@dataclass
-class MonitoredProcess:
-    name: str
-    args: tuple[object, ...]
-    proc: multiprocessing.process.BaseProcess | None = None
-    started: float = 0.0
-    backoff_s: float = BACKOFF_FIRST_S
-    next_start: float = 0.0
-    restarts: deque[float] = field(default_factory=lambda: deque(maxlen=100))
-    last_exit: int | None = None
 
 
 def local_endpoints(listen: list[str]) -> list[str]:
@@ -103,68 +88,85 @@ class Supervisor:
         child_ov = replace(ov, config=str(Path(ov.config).resolve()) if ov.config else None, robot=cfg.robot)
         # Every sim driver renders the same scene; they agree on its time zero through this.
         epoch = cfg.sim.epoch_ns or time.time_ns()
-        self.children = [MonitoredProcess(name, (name, child_ov, endpoints, epoch))
-                         for name in cfg.processes()]
+        self.args = {name: (name, child_ov, endpoints, epoch) for name in cfg.processes()}
+        required = set(cfg.processes() if cfg.supervisor.required is None else cfg.supervisor.required)
+        self.children = [Child(name, required=name in required) for name in cfg.processes()]
+        self.procs: dict[str, multiprocessing.process.BaseProcess] = {}
+        self.policy = RestartPolicy(cfg.supervisor)
+        self.exit_code = 0
         # Two malloc arenas are plenty for processes that are a loop and a health thread (glibc
         # would make up to 8 per core). The fork server reads this at start; children inherit it.
         os.environ.setdefault("MALLOC_ARENA_MAX", "2")
         self.ctx = multiprocessing.get_context("forkserver")
         self.ctx.set_forkserver_preload(PRELOAD)
 
-    def _spawn(self, p: MonitoredProcess) -> None:
-        p.proc = self.ctx.Process(target=child_main, args=p.args, name=f"fusewatch-{p.name}")
-        p.proc.start()
-        p.started = time.monotonic()
-        logger.info("started %s (pid %d)", p.name, p.proc.pid)
+    def _spawn(self, c: Child, now: float) -> None:
+        proc = self.ctx.Process(target=child_main, args=self.args[c.name], name=f"fusewatch-{c.name}")
+        proc.start()
+        assert proc.pid is not None
+        self.procs[c.name] = proc
+        self.policy.started(c, proc.pid, now)
+        logger.info("started %s (pid %d)", c.name, proc.pid)
 
-    def _check(self, p: MonitoredProcess, now: float) -> None:
-        if p.proc is None:
-            if now >= p.next_start:
-                self._spawn(p)
+    def _check(self, c: Child, now: float) -> None:
+        if self.policy.due(c, now):
+            self._spawn(c, now)
             return
-        code = p.proc.exitcode
-        if code is None:
+        proc = self.procs.get(c.name)
+        if proc is None or c.state != "running":
             return
-        p.proc.join(0)  # reap
-        p.last_exit = code
-        ran = now - p.started
-        if ran > STABLE_AFTER_S:
-            p.backoff_s = BACKOFF_FIRST_S
-        logger.warning("%s exited with %s after %.1f s; restarting in %.1f s", p.name, code, ran, p.backoff_s)
-        p.restarts.append(time.time())
-        p.next_start = now + p.backoff_s
-        p.backoff_s = min(p.backoff_s * 2, BACKOFF_CAP_S)
-        p.proc = None
+        if proc.exitcode is None:
+            if self.policy.stalled(c, now):
+                quiet = now - (c.last_heard if c.last_heard is not None else c.started)
+                logger.error("%s (pid %s) has not reported health for %.1f s: stopped responding; killing it",
+                             c.name, proc.pid, quiet)
+                proc.kill()  # its exit is handled on the next pass, as any other
+            return
+        proc.join(0)  # reap
+        del self.procs[c.name]
+        state = self.policy.exited(c, int(proc.exitcode), now)
+        (logger.error if state == "failed" else logger.warning)("%s: %s", c.name, c.why)
+        if state == "failed" and c.required:
+            logger.error("%s is required: stopping everything (exit 1) for systemd to restart the service", c.name)
+            self.exit_code = 1
+            self.stop.set()
 
     def _on_health(self, header: Header, body: Health) -> None:
         with self._lock:
             self.latest_health[body.process] = (header, body)
+        child = next((c for c in self.children if c.name == body.process), None)
+        if child is not None and body.alive:
+            self.policy.heard(child, body.pid, time.monotonic())
 
     def own_health(self) -> Health:
-        up = sum(1 for p in self.children if p.proc is not None and p.proc.is_alive())
-        info: dict[str, float | int | str] = {"processes": len(self.children), "running": up}
-        for p in self.children:
-            info[f"restarts.{p.name}"] = len(p.restarts)
-            if p.last_exit is not None:
-                info[f"last_exit.{p.name}"] = p.last_exit
-            if p.proc is not None and p.proc.pid is not None:
-                info[f"pid.{p.name}"] = p.proc.pid
-        degraded = sorted(p.name for p in self.children if p.proc is None or not p.proc.is_alive())
+        running = [c for c in self.children if c.state == "running"]
+        info: dict[str, float | int | str] = {"processes": len(self.children), "running": len(running)}
+        for c in self.children:
+            info[f"restarts.{c.name}"] = c.restarts_total
+            info[f"state.{c.name}"] = c.state
+            if c.last_exit is not None:
+                info[f"last_exit.{c.name}"] = c.last_exit
+            if c.pid is not None:
+                info[f"pid.{c.name}"] = c.pid
+        degraded = sorted(f"{c.name}-{'failed' if c.state == 'failed' else 'down'}" for c in self.children
+                          if c.state in ("waiting", "failed"))
+        last = next((f"{c.name}: {c.why}" for c in self.children if c.state == "failed"), None)
         return Health(process="supervisor", pid=os.getpid(), uptime_s=time.monotonic() - self.started,
-                      status="degraded" if degraded else "ok", degraded=[f"{n}-down" for n in degraded], info=info)
+                      status="degraded" if degraded else "ok", degraded=degraded, info=info, last_error=last)
 
     def run(self) -> int:
         zenoh.init_log_from_env_or("error")
-        with zenoh.open(supervisor_config(self.cfg, self.connect)) as session:
+        with open_session(supervisor_config(self.cfg, self.connect), self.cfg.zenoh.listen) as session:
             bus = Bus(session, self.cfg.robot, "supervisor")
             health_pub = bus.publisher(keys.health("supervisor"), Health)
             bus.subscribe(keys.health("*"), Health, depth=64)
             config_doc = json.loads(self.cfg.model_dump_json())
             serve_config_and_health(bus, ConfigSnapshot(config=config_doc), self._health_snapshot)
             # Other robots and tools learn who is up from this token; it vanishes when we do.
-            alive = session.liveliness().declare_token(keys.key(self.cfg.robot, "alive"))
-            for p in self.children:
-                self._spawn(p)
+            alive = session.liveliness().declare_token(keys.key(self.cfg.robot, keys.alive("supervisor")))
+            now = time.monotonic()
+            for c in self.children:
+                self._spawn(c, now)
             self.notifier.ready(f"{len(self.children)} processes started")
             logger.info("robot %s: %d processes; zenoh listening on %s", self.cfg.robot, len(self.children),
                         ", ".join(self.cfg.zenoh.listen))
@@ -175,8 +177,8 @@ class Supervisor:
                 for ev in bus.events(timeout=0.1):
                     self._on_health(ev.header, ev.body)
                 now = time.monotonic()
-                for p in self.children:
-                    self._check(p, now)
+                for c in self.children:
+                    self._check(c, now)
                 if now - last_beat >= beat_s:
                     last_beat = now
                     h = self.own_health()
@@ -188,14 +190,14 @@ class Supervisor:
             alive.undeclare()
             self._stop_children()
             bus.close()
-        return 0
+        return self.exit_code
 
     def _health_snapshot(self) -> dict[str, tuple[Header, Health]]:
         with self._lock:
             return dict(self.latest_health)
 
     def _stop_children(self) -> None:
-        live = [p.proc for p in self.children if p.proc is not None and p.proc.is_alive()]
+        live = [p for p in self.procs.values() if p.is_alive()]
         for proc in live:
             proc.terminate()  # SIGTERM: each child sets its stop event and closes its session
         deadline = time.monotonic() + STOP_GRACE_S

@@ -43,18 +43,22 @@ def test_wrong_type_unknown_key_and_missing_file_each_get_one_line(tmp_path) -> 
 def test_a_good_file_checks_ok(tmp_path) -> None:
     good = tmp_path / "good.toml"
     good.write_text('robot = "r7"\n[sim]\nseed = 3\n[[sensors]]\nname = "rgbd0"\nkind = "sim_rgbd"\n'
-                    '[workers.fusion]\nenabled = false\n[workers.radar]\nenabled = false\n')
+                    '[workers.fusion]\nenabled = false\n[workers.radar]\nenabled = false\n[workers.detect]\nenabled = false\n')
     r = check(str(good))
     assert r.returncode == 0 and r.stdout.strip() == f"{good}: ok"
-    assert load_config(good).processes() == ["rgbd0", "detect"]
+    assert load_config(good).processes() == ["rgbd0"]
 
 
 @pytest.mark.parametrize("toml, where", [
     ('[[sensors]]\nname = "a"\nkind = "sim_rgbd"\n[[sensors]]\nname = "a"\nkind = "sim_thermal"\n', "used twice"),
-    ('[workers.fusion]\nrgbd = "nothere"\n', "workers.fusion.rgbd names sensor 'nothere'"),
+    ('[workers.fusion]\nrgbd = "nothere"\n', "workers.fusion.rgbd: names sensor 'nothere'"),
     ('[workers.fusion]\nunified = "gray:2"\n', "weight must be 0.1 to 0.9"),
     ('[[sensors]]\nname = "x"\nkind = "lidar9000"\n', "sensors[0]"),
     ('robot = "has space"\n', "robot"),
+    ('[workers.fusion]\nenabled = false\n', "workers.detect: reads fused/rgbd0, which only workers.fusion publishes"),
+    ('[workers.radar]\nenabled = false\n', "workers.detect.radar_targets: reads radar/targets"),
+    ('[workers.detect]\nlaser = "tof0"\n', "workers.detect.laser: names 'tof0', a tof sensor, not laser"),
+    ('[supervisor]\nrequired = ["nobody"]\n', "supervisor.required: names ['nobody']"),
     ('[sim\nseed = 1\n', "(syntax)"),
 ])
 def test_cross_field_and_syntax_problems_name_the_field(tmp_path, toml, where) -> None:

@@ -154,7 +154,7 @@ def test_a_bad_calibration_file_names_the_field(tmp_path) -> None:
     assert r.stdout.strip().splitlines() == [f"{p}: thermal.magnification: missing or not a finite number (got 'big')"]
     r = subprocess.run([sys.executable, "-m", "service.cli", "run", "--config", str(cfg)], cwd=ROOT,
                        capture_output=True, text=True, timeout=60)
-    assert r.returncode == 1 and "thermal.magnification" in r.stderr
+    assert r.returncode == 2 and "thermal.magnification" in r.stderr  # cannot start: not a crash to retry
 
 
 def test_calibrate_command_writes_a_file_the_worker_reads(tmp_path) -> None:

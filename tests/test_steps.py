@@ -67,7 +67,7 @@ def test_every_driver_module_registers_its_kind_and_the_config_takes_them_all() 
     for kind in kinds.values():  # each kind is a valid [[sensors]] entry (required fields filled in)
         fields = {n: "x" for n, f in kind.spec.model_fields.items() if f.is_required() and n not in ("name", "kind")}
         cfg = FusewatchConfig.model_validate({"sensors": [{"name": "s0", "kind": kind.kind, **fields}],
-                                              "workers": {"fusion": {"enabled": False}, "radar": {"enabled": False}}})
+                                              "workers": {name: {"enabled": False} for name in ("fusion", "radar", "detect")}})
         assert isinstance(cfg.sensors[0], kind.spec) and isinstance(cfg.sensors[0], SensorSpec)
 
 

@@ -16,7 +16,7 @@ from pydantic import Field
 
 from schemas import RadarCube
 from service import keys
-from service.config.kinds import SensorSpec, driver
+from service.config.kinds import SensorSpec, driver, missing_file
 from service.errors import DriverError
 from service.runtime import Context, Emit, Output, Step
 
@@ -37,6 +37,11 @@ class RadarCubeFile(SensorSpec):
 
     def step(self, cfg: FusewatchConfig) -> Step:
         return CubeFileStep(self)
+
+    def problems(self) -> list[str]:
+        found = [missing_file(self.path, "path", self.name),
+                 missing_file(str(Path(self.path).with_suffix(".json")), "parameter file", self.name)]
+        return [p for p in found if p]
 
 
 def load(path: Path) -> tuple[np.ndarray, dict[str, Any]]:
@@ -74,7 +79,7 @@ class CubeFileStep(Step):
     def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
         if self.index >= len(self.cubes):
             if not self.spec.loop:
-                self.info["finished"] = 1
+                self.done = True  # played out: the process exits 0, and the supervisor leaves it finished
                 return []
             self.index = 0
         m = self.meta

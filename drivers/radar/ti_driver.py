@@ -15,7 +15,7 @@ from serial.tools import list_ports
 from drivers.radar.ti_protocol import FrameParser
 from schemas import RadarPoints
 from service import keys
-from service.config.kinds import SensorSpec, driver
+from service.config.kinds import SensorSpec, driver, missing_device, missing_file
 from service.errors import DriverError
 from service.runtime import Context, Emit, Output, Step
 
@@ -40,6 +40,11 @@ class TIMmWave(SensorSpec):
 
     def step(self, cfg: FusewatchConfig) -> Step:
         return TIMmWaveStep(self)
+
+    def problems(self) -> list[str]:
+        found = [missing_device(self.cli_port, "cli_port", self.name), missing_device(self.data_port, "data_port", self.name),
+                 missing_file(self.cfg_file, "cfg_file", self.name) if self.cfg_file else None]
+        return [p for p in found if p]
 
 
 def open_port(path: str, baud: int, timeout: float) -> serial.Serial:

@@ -14,9 +14,11 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import os
 import pkgutil
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, TypeVar
 
 from pydantic import Field
@@ -41,6 +43,31 @@ class SensorSpec(ConfigModel):
     def step(self, cfg: FusewatchConfig) -> Step:
         """The driver's step for this sensor."""
         raise NotImplementedError(f"driver kind {self.kind!r} has no step")
+
+    def problems(self) -> list[str]:
+        """What stops this sensor's driver from starting, found without starting it (its files,
+        its device): one ``PATH: (what): problem (sensor NAME)`` line each. Checked by ``config
+        check`` and before ``fusewatch run`` starts anything."""
+        return []
+
+
+def missing_file(path: str, what: str, sensor: str) -> str | None:
+    """The problem with a file a driver reads, or None when it can be read."""
+    p = Path(path)
+    if not p.exists():
+        return f"{path}: ({what}): no such file (sensor {sensor})"
+    if not p.is_file() or not os.access(p, os.R_OK):
+        return f"{path}: ({what}): not a readable file (sensor {sensor})"
+    return None
+
+
+def missing_device(path: str, what: str, sensor: str) -> str | None:
+    """The problem with a device node a driver opens, or None when it can be read and written."""
+    if not os.path.exists(path):
+        return f"{path}: ({what}): no such device (sensor {sensor}); is it plugged in? `ls /dev/serial/by-id/`"
+    if not os.access(path, os.R_OK | os.W_OK):
+        return f"{path}: ({what}): no permission (sensor {sensor}); add the service's user to its group (dialout)"
+    return None
 
 
 @dataclass(frozen=True)

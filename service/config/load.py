@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -11,6 +12,8 @@ from pydantic import ValidationError
 from service.config.kinds import drivers
 from service.config.models import FusewatchConfig
 from service.errors import ConfigError
+
+CROSS_FIELD = re.compile(r"^([A-Za-z_][\w.\[\]]*): (.*)$", re.S)
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -33,12 +36,15 @@ def _loc(loc: tuple[Any, ...]) -> str:
 def problems_of(path: str | Path, exc: ValidationError) -> list[str]:
     lines = []
     for err in exc.errors():
-        msg = err["msg"]
+        msg = err["msg"].removeprefix("Value error, ")
+        where = _loc(tuple(err["loc"]))
+        if not err["loc"] and (m := CROSS_FIELD.match(msg)):  # a check across fields names its field first
+            where, msg = m.group(1), m.group(2)
         if err["type"] == "extra_forbidden":
             msg = "unknown key"
         elif "input" in err and err["type"] not in ("missing",) and not isinstance(err["input"], (dict, list)):
             msg = f"{msg} (got {err['input']!r})"
-        lines.append(f"{path}: {_loc(tuple(err['loc']))}: {msg}")
+        lines.append(f"{path}: {where}: {msg}")
     return lines
 
 

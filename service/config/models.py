@@ -9,6 +9,7 @@ from pydantic import Field, SerializeAsAny, TypeAdapter, field_validator, model_
 from service.config.base import ConfigModel
 from service.config.kinds import SensorSpec, drivers, sensor_class
 from service.config.sim import SimScene
+from service.config.supervisor import SupervisorSettings
 from service.config.workers import DetectWorker, FusionWorker, RadarWorker, Workers
 from service.config.zenoh import ZenohSettings
 
@@ -42,6 +43,7 @@ class FusewatchConfig(ConfigModel):
     sim: SimScene = Field(default_factory=SimScene)
     sensors: list[SerializeAsAny[SensorSpec]] = Field(default_factory=lambda: default_sensors())
     workers: Workers = Field(default_factory=Workers)
+    supervisor: SupervisorSettings = Field(default_factory=SupervisorSettings)
 
     @field_validator("sensors", mode="before")
     @classmethod
@@ -52,6 +54,8 @@ class FusewatchConfig(ConfigModel):
     def _checks(self) -> "FusewatchConfig":
         check_sensor_names_unique(self)
         check_workers_name_sensors(self)
+        check_inputs_produced(self)
+        check_required_processes(self)
         return self
 
     def sensor(self, name: str) -> SensorSpec | None:
@@ -66,7 +70,7 @@ def check_sensor_names_unique(cfg: FusewatchConfig) -> None:
     seen: set[str] = set()
     for s in cfg.sensors:
         if s.name in seen or s.name in Workers.model_fields or s.name in PROCESS_NAMES_TAKEN:
-            raise ValueError(f"sensor name {s.name!r} is used twice or is a worker's name")
+            raise ValueError(f"sensors: name {s.name!r} is used twice or is a worker's name")
         seen.add(s.name)
 
 
@@ -74,9 +78,9 @@ def check_workers_name_sensors(cfg: FusewatchConfig) -> None:
     def need(worker: str, field: str, name: str, cls: str) -> None:
         s = cfg.sensor(name)
         if s is None:
-            raise ValueError(f"workers.{worker}.{field} names sensor {name!r}, which is not configured and enabled")
+            raise ValueError(f"workers.{worker}.{field}: names sensor {name!r}, which is not configured and enabled")
         if sensor_class(s.kind) != cls:
-            raise ValueError(f"workers.{worker}.{field} names {name!r}, a {sensor_class(s.kind)} sensor, not {cls}")
+            raise ValueError(f"workers.{worker}.{field}: names {name!r}, a {sensor_class(s.kind)} sensor, not {cls}")
 
     if cfg.workers.fusion.enabled:
         need("fusion", "rgbd", cfg.workers.fusion.rgbd, "rgbd")
@@ -84,6 +88,28 @@ def check_workers_name_sensors(cfg: FusewatchConfig) -> None:
             need("fusion", "thermal", cfg.workers.fusion.thermal, "thermal")
     if cfg.workers.radar.enabled:
         need("radar", "radar", cfg.workers.radar.radar, "radar")
+    if cfg.workers.detect.enabled and cfg.workers.detect.laser:
+        need("detect", "laser", cfg.workers.detect.laser, "laser")
+
+
+def check_inputs_produced(cfg: FusewatchConfig) -> None:
+    """A worker whose inputs no enabled process publishes would wait for ever: say so at start."""
+    d = cfg.workers.detect
+    if not d.enabled:
+        return
+    if not cfg.workers.fusion.enabled:
+        raise ValueError(f"workers.detect: reads fused/{cfg.workers.fusion.rgbd}, which only workers.fusion publishes, "
+                         "and it is disabled (enable it, or disable workers.detect)")
+    if d.radar_targets and not cfg.workers.radar.enabled:
+        raise ValueError("workers.detect.radar_targets: reads radar/targets, which only workers.radar publishes, "
+                         "and it is disabled (set radar_targets = false, or enable workers.radar)")
+
+
+def check_required_processes(cfg: FusewatchConfig) -> None:
+    names = set(cfg.processes())
+    unknown = [n for n in cfg.supervisor.required or [] if n not in names]
+    if unknown:
+        raise ValueError(f"supervisor.required: names {unknown}, which are not enabled processes ({sorted(names)})")
 
 
 __all__ = ["DetectWorker", "FusewatchConfig", "FusionWorker", "RadarWorker", "SimScene", "Workers", "ZenohSettings"]

@@ -114,7 +114,8 @@ class DetectionPipeline:
         t0 = time.perf_counter()
         dets = self.detections(f, stamp_ns)
         t1 = time.perf_counter()
-        warm_c = self.thermal.warm_c(f.thermal_c) if f.thermal_c is not None else None
+        # the thermal detector's threshold, from the same samples it takes (every other pixel)
+        warm_c = self.thermal.warm_c(f.thermal_c[::2, ::2]) if f.thermal_c is not None else None
         ms: list[Measurement] = [
             measure(c.box, c.score, c.sources, f.depth_m, f.thermal_c, f.intrinsics, self.pose, c.region,
                     refine=c.region is not None, region_only=c.exact, warm_c=warm_c)

@@ -16,7 +16,7 @@ import zenoh
 
 from schemas import Health
 from service import keys
-from service.bus import Bus, client_config
+from service.bus import Bus, client_config, open_session
 from service.config import FusewatchConfig
 from service.runtime.health import HealthReport
 
@@ -57,8 +57,10 @@ class Process:
 
     def __enter__(self) -> Process:
         zenoh.init_log_from_env_or("error")
-        self.session = zenoh.open(self._zconf)
+        self.session = open_session(self._zconf)
         self.bus = Bus(self.session, self.cfg.robot, self.name)
+        # dashboards and fleets see processes come and go from these, without polling
+        self._alive = self.session.liveliness().declare_token(self.bus.key(keys.alive(self.name)))
         if self.health is None:
             report = HealthReport(self.name, self.bus.counters)
             self.health = lambda alive: report.health(alive, info=self.info)
@@ -77,6 +79,10 @@ class Process:
             pass
         if self._health_thread is not None:
             self._health_thread.join(timeout=2)
+        try:
+            self._alive.undeclare()
+        except zenoh.ZError:
+            pass
         self.bus.close()
         if self.session is not None:
             self.session.close()

@@ -42,7 +42,7 @@ def run_step(process: Process, step: Step) -> None:
     for suffix, answer in step.queries().items():
         bus.queryable(suffix, _replies(bus, answer))
     try:
-        while not process.stop.is_set():
+        while not process.stop.is_set() and not step.done:
             for ev in bus.events(timeout=core.wait_s(IDLE_WAIT_S)):
                 publish(pubs, core.message(ev.sub.name, ev.header, ev.body))
             publish(pubs, core.tick())

@@ -92,6 +92,7 @@ class Step:
         self.degraded: set[str] = set()
         self.info: dict[str, float | int | str] = {}
         self.decode_errors: dict[str, int] = {}
+        self.done = False  # set when the step has nothing more to do (a recording played out): the process ends
 
     def on_message(self, key: str, header: Header, body: Message, ctx: Context) -> list[Emit]:
         return []

@@ -38,7 +38,8 @@ def cmd_query(args: argparse.Namespace) -> int:
         time.sleep(0.3)  # let the session learn its peers' routes
         expected: set[str] = set()
         try:
-            for reply in node.bus.session.liveliness().get(f"{keys.ROOT}/*/alive", timeout=min(args.timeout, 2.0)):
+            robots = f"{keys.ROOT}/*/{keys.alive('supervisor')}"
+            for reply in node.bus.session.liveliness().get(robots, timeout=min(args.timeout, 2.0)):
                 if reply.ok is not None:
                     expected.add(keys.robot_of(str(reply.ok.key_expr)))
         except Exception:  # liveliness is a courtesy: the replies are what count

@@ -1,0 +1,26 @@
+"""The files and devices a configuration names: readable and valid, checked before anything starts
+(the validators do no I/O, so a configuration can be checked on another machine)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from service.config.models import FusewatchConfig
+from service.errors import CalibrationError, ConfigError
+
+
+def check_files(cfg: FusewatchConfig) -> None:
+    """Raise ConfigError with one line per file or device that is missing, unreadable or invalid."""
+    from service.fusion.calibration import load_calibration
+
+    problems = [line for s in cfg.sensors if s.enabled for line in s.problems()]
+    if cfg.workers.fusion.enabled and cfg.workers.fusion.calibration:
+        try:
+            load_calibration(cfg.workers.fusion.calibration)
+        except CalibrationError as exc:
+            problems.append(str(exc))
+    model = cfg.workers.detect.model
+    if cfg.workers.detect.enabled and model and not Path(model).is_file():
+        problems.append(f"{model}: (model): no such file (workers.detect.model)")
+    if problems:
+        raise ConfigError(problems)

@@ -1,0 +1,42 @@
+"""The systemd unit is valid under its hardening, and the example configuration checks clean."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import ROOT
+
+UNIT = ROOT / "deploy" / "fusewatch.service"
+SYSTEMD_ANALYZE = shutil.which("systemd-analyze")
+
+
+@pytest.mark.skipif(SYSTEMD_ANALYZE is None, reason="Debian's systemd is not installed (.ci/run installs it)")
+def test_the_unit_passes_systemd_analyze_verify(tmp_path: Path) -> None:
+    # verify checks that ExecStart is executable: point it at this checkout's command
+    fusewatch = Path(sys.executable).parent / "fusewatch"
+    unit = tmp_path / "fusewatch.service"
+    unit.write_text(UNIT.read_text().replace("/opt/fusewatch/.venv/bin/fusewatch", str(fusewatch)))
+    r = subprocess.run([str(SYSTEMD_ANALYZE), "verify", str(unit)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stderr.strip() == "", r.stderr  # warnings (an unknown key, a bad value) too
+
+
+def test_the_unit_runs_hardened_with_a_watchdog_and_somewhere_to_write() -> None:
+    keys = dict(line.split("=", 1) for line in UNIT.read_text().splitlines() if "=" in line and not line.startswith("#"))
+    assert keys["Type"] == "notify" and int(keys["WatchdogSec"]) >= 3
+    assert keys["ProtectSystem"] == "strict" and keys["NoNewPrivileges"] == "yes" and keys["User"] == "fusewatch"
+    # the fork server's socket and tempfiles: a runtime directory, and TMPDIR pointing there
+    assert keys["RuntimeDirectory"] == "fusewatch" and keys["Environment"].endswith("TMPDIR=/run/fusewatch")
+    assert keys["StateDirectory"] == "fusewatch"
+
+
+def test_the_example_configuration_checks_clean() -> None:
+    r = subprocess.run([sys.executable, "-m", "service.cli", "config", "check", str(ROOT / "deploy" / "fusewatch.toml")],
+                       cwd=ROOT, capture_output=True, text=True, timeout=60)
+    # it names the TI radar's serial ports, which this machine does not have: only those are reported
+    problems = r.stdout.strip().splitlines()
+    assert all("(cli_port): no such device" in p or "(data_port): no such device" in p for p in problems), problems
