@@ -97,3 +97,23 @@ def test_three_robots_through_a_router(tmp_path, spawn) -> None:
     replies, took = query(router, "fusewatch/*/q/people", timeout=2.0)
     assert sorted(r["robot"] for r in replies if "body" in r) == ["alpha", "bravo"]
     assert took < 2.0 + 4.0  # the stopped robot costs at most the timeout (plus process start-up)
+
+
+def test_a_robot_comes_back_by_itself_when_the_router_restarts(tmp_path, spawn) -> None:
+    router = f"tcp/127.0.0.1:{free_port()}"
+    first = spawn("router", "--listen", router, name="router")
+    cfg = tmp_path / "alpha.toml"
+    cfg.write_text(LIGHT.format(robot="alpha", port=free_port(), x=0.0, y=0.0, yaw=0.0))
+    robot = spawn("run", "--config", str(cfg), "--connect", router, name="alpha")
+    wait_for(lambda: [r for r in query(router, "fusewatch/*/q/people")[0] if "body" in r], 60, what="alpha through the router")
+
+    first.stop()
+    replies, took = query(router, "fusewatch/*/q/people", timeout=2.0)
+    assert not [r for r in replies if "body" in r] and took < 2.0 + 4.0  # the gap: a clean time-out
+
+    spawn("router", "--listen", router, name="router-again")
+    wait_for(lambda: [r for r in query(router, "fusewatch/*/q/people")[0] if "body" in r], 30,
+             what="alpha back through the restarted router")
+    (health,) = [r for r in query(router, "fusewatch/alpha/q/health")[0] if r.get("body", {}).get("process") == "supervisor"]
+    assert all(v == 0 for k, v in health["body"]["info"].items() if k.startswith("restarts."))  # nothing died
+    assert robot.popen.poll() is None
