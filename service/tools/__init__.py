@@ -8,7 +8,8 @@ import importlib
 # Each tool module defines add_command(subparsers).
 TOOL_MODULES = ["service.tools.record", "service.tools.replay", "service.tools.query", "service.tools.calibrate",
                 "service.tools.detect", "service.tools.dash", "service.tools.router", "service.tools.demo",
-                "service.tools.metrics", "service.tools.foxglove", "service.tools.doctor"]
+                "service.tools.metrics", "service.tools.foxglove", "service.tools.doctor",
+                "service.tools.certs"]
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]

@@ -1,0 +1,1 @@
+"""Fleets: certificates for TLS with mutual authentication, and the router's access control."""
