@@ -39,13 +39,8 @@ def _memory_mb(pids: list[int], field: str) -> float:
     return round(total / 1024, 1)
 
 
-@register_measured("pipeline")
-def pipeline() -> dict:
-    import zenoh
-
-    from schemas import Health, People, decode
-    from service.bus import zenoh_config
-
+def _start_service() -> tuple[subprocess.Popen[bytes], str]:
+    """``fusewatch run`` on the default simulated scene, on a free loopback port."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
@@ -54,6 +49,30 @@ def pipeline() -> dict:
     cfg.write_text(f'robot = "bench"\n[zenoh]\nlisten = ["{ep}"]\n')
     proc = subprocess.Popen([sys.executable, "-m", "service.cli", "run", "--config", str(cfg)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    return proc, ep
+
+
+def _memory(health: dict, service_pid: int) -> dict:
+    """Memory of every process of the service, as the kernel counts it."""
+    pids = [h.pid for h in health.values()]
+    # the fork server the children come from holds its share of their common pages
+    parents = {int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1]) for pid in pids
+               if Path(f"/proc/{pid}/stat").exists()}
+    pids = sorted(set(pids) | (parents - {os.getpid(), service_pid}) | {service_pid})
+    rss, pss = _memory_mb(pids, "Rss"), _memory_mb(pids, "Pss")
+    by_process = {name: _memory_mb([h.pid], "Pss") for name, h in sorted(health.items())}
+    by_process["supervisor+forkserver"] = round(pss - sum(by_process.values()), 1)
+    return {"rss_total_mb": rss, "pss_total_mb": pss, "pss_by_process_mb": by_process, "processes": len(pids)}
+
+
+@register_measured("pipeline")
+def pipeline() -> dict:
+    import zenoh
+
+    from schemas import Health, People, decode
+    from service.bus import zenoh_config
+
+    proc, ep = _start_service()
     lat: list[float] = []
     from_driver: list[float] = []
     health: dict[str, Health] = {}
@@ -85,14 +104,7 @@ def pipeline() -> dict:
             time.sleep(DURATION_S)
             measuring.clear()
             end = dict(health)
-            pids = [h.pid for h in end.values()]
-            # the fork server the children come from holds its share of their common pages
-            parents = {int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1]) for pid in pids
-                       if Path(f"/proc/{pid}/stat").exists()}
-            pids = sorted(set(pids) | (parents - {os.getpid(), proc.pid}) | {proc.pid})
-            rss, pss = _memory_mb(pids, "Rss"), _memory_mb(pids, "Pss")
-            by_process = {name: _memory_mb([h.pid], "Pss") for name, h in sorted(end.items())}
-            by_process["supervisor+forkserver"] = round(pss - sum(by_process.values()), 1)
+            memory = _memory(end, proc.pid)
     finally:
         os.killpg(proc.pid, signal.SIGTERM)
         proc.wait(10)
@@ -111,9 +123,6 @@ def pipeline() -> dict:
         "rgbd_hz": round(rgbd.rates_out_hz.get("raw/rgbd/rgbd0", 0.0), 1) if rgbd else None,
         "fused_frames_skipped_by_detect": dropped(det1) - dropped(det0),
         "fused_frames_received_by_detect": received(det1) - received(det0),
-        "rss_total_mb": rss,
-        "pss_total_mb": pss,
-        "pss_by_process_mb": by_process,
-        "processes": len(pids),
+        **memory,
         "cores": os.cpu_count(),
     }
