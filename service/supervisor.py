@@ -120,7 +120,8 @@ class Supervisor:
                 quiet = now - (c.last_heard if c.last_heard is not None else c.started)
                 logger.error("%s (pid %s) has not reported health for %.1f s: stopped responding; killing it",
                              c.name, proc.pid, quiet)
-                proc.kill()  # its exit is handled on the next pass, as any other
+                proc.kill()  # its exit is handled on a later pass, as any other
+                c.last_heard = now  # one kill: not again while the kernel takes it down
             return
         proc.join(0)  # reap
         del self.procs[c.name]
