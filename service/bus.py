@@ -23,6 +23,7 @@ from schemas import Envelope, Header, Message, SchemaError, decode, encode
 from schemas.base import FusewatchError
 from service import keys
 from service.config import FusewatchConfig
+from service.config.zenoh import TlsSettings
 from service.runtime.health import Counters
 
 logger = logging.getLogger(__name__)
@@ -35,10 +36,20 @@ def zenoh_config(
     listen: list[str] | None = None,
     connect: list[str] | None = None,
     multicast: bool = False,
+    tls: TlsSettings | None = None,
 ) -> zenoh.Config:
+    """A session's configuration. With ``tls`` (a fleet), the session presents its certificate on
+    tls/ links, and a peer does not connect by itself to the routers it hears of: the robot's
+    traffic crosses the fleet through its supervisor's one authenticated link, where the fleet
+    router's access control sees it."""
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(multicast))
+    if tls is not None:
+        conf.insert_json5("transport/link/tls", json.dumps({
+            "root_ca_certificate": tls.ca, "connect_certificate": tls.cert, "connect_private_key": tls.key,
+            "enable_mtls": True}))
+        conf.insert_json5("scouting/gossip/autoconnect", json.dumps({"router": [], "peer": ["peer"]}))
     if listen is not None:
         conf.insert_json5("listen/endpoints", json.dumps(listen))
     if connect:
@@ -71,15 +82,23 @@ def client_config(cfg: FusewatchConfig, connect: list[str] | None = None) -> zen
     It listens on a random loopback port so that the other local peers can reach it directly.
     """
     endpoints = connect or (cfg.zenoh.listen + cfg.zenoh.connect)
-    return zenoh_config("peer", listen=["tcp/127.0.0.1:0"], connect=endpoints, multicast=cfg.zenoh.multicast_scouting)
+    tls = cfg.zenoh.tls
+    if tls is not None and any(ep.startswith("tls/") for ep in endpoints):
+        # a viewer or tool on the fleet: a client goes only through the router it is given
+        return zenoh_config("client", connect=endpoints, multicast=False, tls=tls)
+    return zenoh_config("peer", listen=["tcp/127.0.0.1:0"], connect=endpoints, multicast=cfg.zenoh.multicast_scouting,
+                        tls=tls)
 
 
 def supervisor_config(cfg: FusewatchConfig, connect: list[str] | None = None) -> zenoh.Config:
+    """The robot's hub. On a TLS fleet it is a router: it routes for its children, so that the
+    robot crosses the fleet on its one authenticated link."""
     return zenoh_config(
-        cfg.zenoh.mode,
+        "router" if cfg.zenoh.tls is not None else cfg.zenoh.mode,
         listen=cfg.zenoh.listen,
         connect=(connect or []) + cfg.zenoh.connect,
         multicast=cfg.zenoh.multicast_scouting,
+        tls=cfg.zenoh.tls,
     )
 
 

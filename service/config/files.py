@@ -14,6 +14,10 @@ def check_files(cfg: FusewatchConfig) -> None:
     from service.fusion.calibration import load_calibration
 
     problems = [line for s in cfg.sensors if s.enabled for line in s.problems()]
+    tls = cfg.zenoh.tls
+    if tls is not None:
+        problems += [f"{path}: (file): no such file (zenoh.tls.{name}); `fusewatch certs` makes it"
+                     for name, path in (("ca", tls.ca), ("cert", tls.cert), ("key", tls.key)) if not Path(path).is_file()]
     if cfg.workers.fusion.enabled and cfg.workers.fusion.calibration:
         try:
             load_calibration(cfg.workers.fusion.calibration)

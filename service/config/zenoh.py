@@ -7,6 +7,16 @@ from service.config.base import ConfigModel
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
 
+class TlsSettings(ConfigModel):
+    """This robot's (or viewer's) fleet certificate, from ``fusewatch certs issue NAME``: fleet
+    links are then TLS with mutual authentication, and the router's access control knows it by the
+    certificate's name."""
+
+    ca: str = Field(description="the fleet CA's certificate (ca.crt)")
+    cert: str = Field(description="this robot's or viewer's certificate (NAME.crt)")
+    key: str = Field(description="its private key (NAME.key)")
+
+
 class ZenohSettings(ConfigModel):
     """How processes reach each other.
 
@@ -19,3 +29,4 @@ class ZenohSettings(ConfigModel):
     listen: list[str] = Field(default_factory=lambda: [DEFAULT_ENDPOINT], description="endpoints the supervisor listens on")
     connect: list[str] = Field(default_factory=list, description="extra endpoints to connect to (a fleet router)")
     multicast_scouting: bool = Field(False, description="zenoh multicast scouting")
+    tls: TlsSettings | None = Field(None, description="fleet links over TLS (connect endpoints tls/HOST:PORT)")

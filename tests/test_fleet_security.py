@@ -1,0 +1,111 @@
+"""A TLS fleet on loopback: a robot with its certificate works end to end through the router; a
+robot's valid certificate cannot publish or answer under another robot; a viewer cannot publish;
+a client with no certificate gets nothing. Zenoh denies silently, so the tests watch what arrives."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import zenoh
+
+from schemas import Header, People, Person, decode, encode
+from tests.conftest import ROOT, free_port, wait_for
+
+ROBOT = """robot = "alpha"
+[zenoh]
+listen = ["tcp/127.0.0.1:{port}"]
+[zenoh.tls]
+ca = "{certs}/ca.crt"
+cert = "{certs}/alpha.crt"
+key = "{certs}/alpha.key"
+[[sensors]]
+name = "rgbd0"
+kind = "sim_rgbd"
+rate_hz = 4
+[[sensors]]
+name = "thermal0"
+kind = "sim_thermal"
+rate_hz = 4
+[workers.radar]
+enabled = false
+[workers.detect]
+laser = ""
+radar_targets = false
+min_hits = 1
+"""
+
+
+def client(certs: Path, name: str | None, endpoint: str) -> zenoh.Config:
+    """A fleet client as a test would be one: through the router only, with NAME's certificate."""
+    c = zenoh.Config()
+    c.insert_json5("mode", '"client"')
+    c.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    c.insert_json5("connect/timeout_ms", "3000")
+    tls: dict[str, object] = {"root_ca_certificate": str(certs / "ca.crt"), "enable_mtls": True}
+    if name:
+        tls.update(connect_certificate=str(certs / f"{name}.crt"), connect_private_key=str(certs / f"{name}.key"))
+    c.insert_json5("transport/link/tls", json.dumps(tls))
+    return c
+
+
+def fake(pid: int) -> bytes:
+    return encode(People(people=[Person(id=pid, stamp_ns=1, bbox=(0, 0, 1, 1), confidence=1.0)]), Header(robot="alpha"))
+
+
+def test_a_tls_fleet_lets_each_robot_speak_only_for_itself(tmp_path, spawn) -> None:
+    certs = tmp_path / "fleet"
+    for args in (["init"], ["issue", "router"], ["issue", "alpha"], ["issue", "bravo"], ["issue", "dash"]):
+        subprocess.run([sys.executable, "-m", "service.cli", "certs", *args, "--dir", str(certs)], cwd=ROOT, check=True,
+                       capture_output=True, timeout=60)
+    router = f"tls/127.0.0.1:{free_port()}"
+    spawn("router", "--listen", router, "--tls", str(certs), "--robot", "alpha", "--robot", "bravo", "--viewer", "dash",
+          name="router")
+    cfg = tmp_path / "alpha.toml"
+    cfg.write_text(ROBOT.format(port=free_port(), certs=certs))
+    spawn("run", "--config", str(cfg), "--connect", router, name="alpha")
+
+    zenoh.init_log_from_env_or("error")
+    seen: list[tuple[str, int]] = []  # (key, person id) of every People the viewer receives
+    with zenoh.open(client(certs, "dash", router)) as dash:
+        def on_people(smp: zenoh.Sample) -> None:
+            body = decode(smp.payload.to_bytes(), People).body
+            seen.extend((str(smp.key_expr), p.id) for p in body.people)
+            seen.append((str(smp.key_expr), -1))  # a message, whoever is in it
+
+        dash.declare_subscriber("fusewatch/*/people", on_people)
+
+        def answers() -> list[str]:
+            return [str(r.ok.key_expr) for r in dash.get("fusewatch/*/q/people", timeout=2) if r.ok]
+
+        # the robot, with its certificate, works end to end: its people arrive, its queryable answers
+        wait_for(lambda: any(k == "fusewatch/alpha/people" for k, _ in seen), 90, what="alpha's people at the viewer")
+        assert answers() == ["fusewatch/alpha/q/people"]
+
+        with zenoh.open(client(certs, "bravo", router)) as bravo, zenoh.open(client(certs, "dash", router)) as dash2:
+            bravo.declare_queryable("fusewatch/alpha/q/people", lambda q: q.reply("fusewatch/alpha/q/people", fake(666)))
+            time.sleep(1.0)
+            for _ in range(5):
+                bravo.put("fusewatch/alpha/people", fake(666))  # bravo speaking for alpha: dropped
+                bravo.put("fusewatch/bravo/people", fake(777))  # for itself: delivered
+                dash2.put("fusewatch/alpha/people", fake(888))  # a viewer publishes nothing
+                time.sleep(0.1)
+            wait_for(lambda: ("fusewatch/bravo/people", 777) in seen, 10, what="bravo's own people")
+            replies = [decode(r.ok.payload.to_bytes()).body for r in dash.get("fusewatch/alpha/q/people", timeout=2)
+                       if r.ok]
+            assert replies and all(all(p.id != 666 for p in b.people) for b in replies)  # only alpha answers
+        time.sleep(0.5)
+        assert not [s for s in seen if s[1] in (666, 888)], seen
+
+    try:  # a client with no certificate gets nothing, or no session at all
+        stranger = zenoh.open(client(certs, None, router))
+    except zenoh.ZError:
+        return
+    with stranger:
+        got: list[str] = []
+        stranger.declare_subscriber("fusewatch/**", lambda smp: got.append(str(smp.key_expr)))
+        time.sleep(1.5)
+        assert got == [] and [r for r in stranger.get("fusewatch/*/q/people", timeout=1) if r.ok] == []
