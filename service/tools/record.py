@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import threading
 import time
@@ -26,8 +27,21 @@ def _schema_of(payload: bytes) -> str:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
-    from service.tools.recording import Recorder
+    from service.errors import FusewatchError
+    from service.tools.recording import Recorder, RotatingRecorder, recover
 
+    if args.recover:
+        src = Path(args.recover)
+        if not src.is_file():
+            raise FusewatchError(f"{src}: no such recording")
+        n = recover(src, Path(args.out) if args.out else src)
+        print(f"{args.out or src}: rewritten whole, {n} messages", file=sys.stderr)
+        return 0
+    if not args.out:
+        raise FusewatchError("give --out FILE.mcap (or --recover FILE)")
+    # a file-size limit (ulimit -f) then fails the write with EFBIG, handled below, instead of
+    # killing the recorder with SIGXFSZ and leaving the file without its end
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     node_cm = tool_process(args, "recorder")
     keys = args.keys or DEFAULT_KEYS
     queue: deque[tuple[str, bytes, int]] = deque()
@@ -39,7 +53,10 @@ def cmd_record(args: argparse.Namespace) -> int:
             lock.notify()
 
     out = Path(args.out)
-    rec = Recorder(out, compress=args.compress)
+    rotating = bool(args.rotate_mb or args.rotate_s)
+    rec: Recorder | RotatingRecorder = (
+        RotatingRecorder(out, int(args.rotate_mb * 1e6), args.rotate_s or 0.0, args.keep, compress=args.compress)
+        if rotating else Recorder(out, compress=args.compress))
     with node_cm as node:
         robot = node.cfg.robot if args.robot or args.config else "*"
         subs = [node.bus.session.declare_subscriber(k if k.startswith("fusewatch/") else f"fusewatch/{robot}/{k}", on_sample)
@@ -55,8 +72,12 @@ def cmd_record(args: argparse.Namespace) -> int:
                         lock.wait(0.2)
                     items = list(queue)
                     queue.clear()
-                for key, payload, t in items:
-                    rec.add(key, _schema_of(payload), payload, t, t)
+                try:
+                    for key, payload, t in items:
+                        rec.add(key, _schema_of(payload), payload, t, t)
+                except OSError as exc:  # a full disk or a file-size limit: stop, say so; the service goes on
+                    raise FusewatchError(f"cannot write {out}: {exc.strerror or exc}; stopped after {rec.count} "
+                                         "messages (they replay; `fusewatch record --recover FILE` closes the file)") from None
                 now = time.monotonic()
                 if now - last_print >= 1.0 and not args.quiet:
                     last_print = now
@@ -66,17 +87,25 @@ def cmd_record(args: argparse.Namespace) -> int:
         finally:
             for s in subs:
                 s.undeclare()
-            rec.close()
-    print(f"\nwrote {rec.count} messages ({rec.bytes / 1e6:.1f} MB) to {out}", file=sys.stderr)
+            try:
+                rec.close()
+            except OSError:
+                pass  # no room for the footer: what was written replays, --recover rewrites it whole
+    where = f"{len(rec.files)} files {rec.files[0]} .. {rec.files[-1].name}" if isinstance(rec, RotatingRecorder) else out
+    print(f"\nwrote {rec.count} messages ({rec.bytes / 1e6:.1f} MB) to {where}", file=sys.stderr)
     return 0
 
 
 def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("record", help="record messages to an MCAP file")
     add_bus_args(p)
-    p.add_argument("--out", "-o", required=True, metavar="FILE.mcap")
+    p.add_argument("--out", "-o", metavar="FILE.mcap", help="where to write (with --recover: where the whole copy goes)")
     p.add_argument("keys", nargs="*", metavar="KEY", help=f"key suffixes or expressions (default: {' '.join(DEFAULT_KEYS)})")
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.add_argument("--compress", action="store_true", help="zstd chunks (smaller; a kill loses the open chunk)")
     p.add_argument("--quiet", action="store_true")
+    p.add_argument("--rotate-mb", type=float, default=0.0, help="start a new file after this many MB (FILE-0001.mcap...)")
+    p.add_argument("--rotate-s", type=float, default=0.0, help="start a new file after this many seconds")
+    p.add_argument("--keep", type=int, default=0, help="with rotation: keep only the newest N files")
+    p.add_argument("--recover", metavar="FILE", help="rewrite a recording cut by a kill whole (footer, index)")
     p.set_defaults(func=cmd_record)

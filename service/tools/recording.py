@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import json
 import logging
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
@@ -60,6 +61,57 @@ class Recorder:
     def close(self) -> None:
         self._writer.finish()  # type: ignore[no-untyped-call]  # mcap's writer is unannotated
         self._f.close()
+
+
+class RotatingRecorder:
+    """Recordings cut into files of at most ``max_bytes`` or ``max_age_s`` each (0: no limit),
+    named ``<stem>-0001.mcap``, ``<stem>-0002.mcap``...; each file is closed whole (with its
+    footer and index) before the next begins, and only the newest ``keep`` are kept (0: all)."""
+
+    def __init__(self, path: Path, max_bytes: int = 0, max_age_s: float = 0.0, keep: int = 0,
+                 compress: bool = False, clock: Callable[[], float] = time.monotonic) -> None:
+        self.base, self.max_bytes, self.max_age_s, self.keep = path, max_bytes, max_age_s, keep
+        self.compress, self.clock = compress, clock
+        self.files: list[Path] = []
+        self.count = self.bytes = 0
+        self._open_next()
+
+    def _open_next(self) -> None:
+        path = self.base.with_name(f"{self.base.stem}-{len(self.files) + 1:04d}{self.base.suffix or '.mcap'}")
+        self.current = Recorder(path, compress=self.compress)
+        self.opened = self.clock()
+        self.files.append(path)
+        while self.keep and len([f for f in self.files if f.exists()]) > self.keep:
+            oldest = next(f for f in self.files if f.exists())
+            oldest.unlink()
+            logger.info("removed %s (keeping the newest %d)", oldest, self.keep)
+
+    def add(self, key: str, schema: str, payload: bytes, log_time_ns: int, publish_time_ns: int) -> None:
+        full = self.max_bytes and self.current.bytes + len(payload) > self.max_bytes and self.current.count
+        old = self.max_age_s and self.clock() - self.opened >= self.max_age_s
+        if full or old:
+            self.current.close()
+            self._open_next()
+        self.current.add(key, schema, payload, log_time_ns, publish_time_ns)
+        self.count += 1
+        self.bytes += len(payload)
+
+    def close(self) -> None:
+        self.current.close()
+
+
+def recover(src: Path, dst: Path) -> int:
+    """Rewrite a recording whole: every whole message of ``src`` (one cut by a kill ends where it was
+    cut) into ``dst`` with its footer and index, which seeking readers (mcap's, Foxglove) need."""
+    tmp = dst.with_name(dst.name + ".tmp")
+    rec = Recorder(tmp)
+    try:
+        for r in read_recording(src):
+            rec.add(r.key, r.schema, r.payload, r.log_time_ns, r.publish_time_ns)
+    finally:
+        rec.close()
+    tmp.replace(dst)
+    return rec.count
 
 
 @dataclass
