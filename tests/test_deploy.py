@@ -40,3 +40,25 @@ def test_the_example_configuration_checks_clean() -> None:
     # it names the TI radar's serial ports, which this machine does not have: only those are reported
     problems = r.stdout.strip().splitlines()
     assert all("(cli_port): no such device" in p or "(data_port): no such device" in p for p in problems), problems
+
+
+def test_install_sh_puts_everything_in_its_place_in_a_throwaway_root(tmp_path: Path) -> None:
+    root = tmp_path / "root"
+
+    def install() -> subprocess.CompletedProcess[str]:
+        return subprocess.run(["sh", str(ROOT / "deploy" / "install.sh"), "--root", str(root), "--python", sys.executable],
+                              capture_output=True, text=True, timeout=600)
+
+    r = install()
+    assert r.returncode == 0, r.stderr
+    assert (root / "etc/systemd/system/fusewatch.service").read_text() == UNIT.read_text()
+    assert (root / "etc/udev/rules.d/99-fusewatch.rules").is_file() and (root / "var/lib/fusewatch/recordings").is_dir()
+    installed = root / "opt/fusewatch/.venv/bin/fusewatch"
+    show = subprocess.run([str(installed), "config", "show", "--config", str(root / "etc/fusewatch/fusewatch.toml")],
+                          capture_output=True, text=True, timeout=120)
+    assert show.returncode == 0 and '"robot": "robot1"' in show.stdout  # the installed command reads the installed file
+    # the operator's configuration survives a reinstall
+    (root / "etc/fusewatch/fusewatch.toml").write_text('robot = "mine"\n[workers.detect]\nenabled = false\n'
+                                                       '[workers.fusion]\nenabled = false\n[workers.radar]\nenabled = false\n')
+    assert install().returncode == 0
+    assert 'robot = "mine"' in (root / "etc/fusewatch/fusewatch.toml").read_text()
