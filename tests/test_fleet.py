@@ -41,7 +41,10 @@ def query(router: str, expr: str, timeout: float = 2.0) -> tuple[list[dict], flo
     r = subprocess.run([sys.executable, "-m", "service.cli", "query", expr, "--connect", router, "--json",
                         "--timeout", str(timeout)], cwd=ROOT, capture_output=True, text=True, timeout=60)
     took = time.monotonic() - t0
-    return [json.loads(x) for x in r.stdout.splitlines() if x.strip()], took
+    try:
+        return [json.loads(x) for x in r.stdout.splitlines() if x.strip()], took
+    except json.JSONDecodeError:
+        raise AssertionError(f"query printed what is not JSON: {r.stdout[:500]!r} {r.stderr[-500:]!r}") from None
 
 
 def test_three_robots_through_a_router(tmp_path, spawn) -> None:

@@ -21,7 +21,7 @@ class SupervisorSettings(ConfigModel):
     max_restarts: int = Field(5, ge=0, le=1000, description="restarts allowed within restart_window_s")
     restart_window_s: float = Field(60.0, gt=0, le=86400)
     stall_after_s: float = Field(3.0, ge=1.5, le=600, description="no health for this long: killed and restarted")
-    start_grace_s: float = Field(20.0, gt=0, le=600, description="how long a new child may take to report health")
+    start_grace_s: float = Field(60.0, gt=0, le=600, description="how long a new child may take to report health")
     required: list[str] | None = Field(
         None, description="processes whose failure stops the supervisor (exit 1); default: every process")
 

@@ -43,11 +43,13 @@ class Process:
 
     ``health`` builds the Health to publish (``alive`` False on the way out); by default it is
     made from the bus's own counters. ``stop`` ends the process; made from signals when not given.
+    ``service``: one of the service's processes (a driver or worker), not a command-line tool.
     """
 
     def __init__(self, name: str, cfg: FusewatchConfig, connect: list[str] | None = None,
-                 stop: threading.Event | None = None, session_config: zenoh.Config | None = None) -> None:
-        self.name, self.cfg = name, cfg
+                 stop: threading.Event | None = None, session_config: zenoh.Config | None = None,
+                 service: bool = False) -> None:
+        self.name, self.cfg, self.service = name, cfg, service
         self.stop = stop if stop is not None else setup_process(name)
         self._zconf = session_config if session_config is not None else client_config(cfg, connect)
         self.health: Callable[[bool], Health] | None = None
@@ -56,7 +58,12 @@ class Process:
         self._health_thread: threading.Thread | None = None
 
     def __enter__(self) -> Process:
-        zenoh.init_log_from_env_or("error")
+        # Zenoh logs to stdout, which is a tool's output (query --json): its errors are logged
+        # only where stdout is the journal (the service's processes), or when RUST_LOG asks.
+        if self.service:
+            zenoh.init_log_from_env_or("error")
+        else:
+            zenoh.try_init_log_from_env()
         self.session = open_session(self._zconf)
         self.bus = Bus(self.session, self.cfg.robot, self.name)
         # dashboards and fleets see processes come and go from these, without polling

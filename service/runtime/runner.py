@@ -26,7 +26,7 @@ def run_process(name: str, cfg: FusewatchConfig, connect: list[str] | None) -> i
     if step is None:
         known = [s.name for s in cfg.sensors if s.enabled] + cfg.workers.enabled()
         raise ConfigError([f"no process named {name!r}; configured: {', '.join(known)}"])
-    with Process(name, cfg, connect) as process:
+    with Process(name, cfg, connect, service=True) as process:
         run_step(process, step)
     return 0
 
