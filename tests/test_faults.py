@@ -111,3 +111,28 @@ def test_doctor_says_what_is_wrong_and_how_to_fix_it(tmp_path) -> None:
     good = subprocess.run([sys.executable, "-m", "service.cli", "doctor", "--recordings", str(tmp_path)],
                           cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert good.returncode == 0, good.stdout
+
+
+def test_a_stalled_subscriber_does_not_slow_the_pipeline(tmp_path, endpoint, spawn) -> None:
+    """A dashboard that stops reading (its callback blocks) must cost the robot nothing."""
+    extra = LIGHT.replace("rate_hz = 5", "rate_hz = 10", 1)
+    cfg = write_config(tmp_path / "c.toml", endpoint, robot="slow", extra=extra)
+    spawn("run", "--config", str(cfg), name="run")
+    arrivals: list[float] = []
+    with session(endpoint) as s, session(endpoint) as stalled:
+        s.declare_subscriber("fusewatch/slow/people", lambda _smp: arrivals.append(time.monotonic()))
+        wait_for(lambda: len(arrivals) > 20, 60, what="people flowing")
+
+        def rate() -> float:
+            t = time.monotonic()
+            recent = [a for a in arrivals if t - a < 5.0]
+            return len(recent) / 5.0
+
+        time.sleep(5.0)
+        before = rate()
+        # 1.5 MB fused frames and raw frames, taken by a reader that sleeps a second on each
+        for key in ("fusewatch/slow/fused/**", "fusewatch/slow/raw/**", "fusewatch/slow/people"):
+            stalled.declare_subscriber(key, lambda _smp: time.sleep(1.0))
+        time.sleep(8.0)
+        after = rate()
+    assert before >= 8.0 and after >= 0.85 * before, (before, after)
