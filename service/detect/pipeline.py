@@ -67,11 +67,12 @@ class DetectionPipeline:
         self.times = StepTimes()
         self._temps: dict[int, list[tuple[int, float]]] = {}  # per track: (stamp, reading) of the last few
 
-    def detections(self, f: FusedFrame, stamp_ns: int) -> list[Candidate]:
-        """This frame's detections, per the configured detector."""
+    def detections(self, f: FusedFrame, stamp_ns: int, warm_c: float | None = None) -> list[Candidate]:
+        """This frame's detections, per the configured detector (``warm_c``: the frame's warm threshold)."""
         thermal_det, regions, exact = Detections.empty(), list[np.ndarray](), list[bool]()
         if self.cfg.detector in ("thermal", "late") and f.thermal_c is not None:
-            thermal_det, _, regions = self.thermal.detect(f.thermal_c, f.depth_m, f.intrinsics, pose=self.pose)
+            thermal_det, _, regions = self.thermal.detect(f.thermal_c, f.depth_m, f.intrinsics, pose=self.pose,
+                                                          warm_c=warm_c)
             thermal_det, regions, exact = self._split_merged(thermal_det, regions, f, stamp_ns)
         if self.rgb is None:
             return [Candidate(thermal_det.boxes[i], float(thermal_det.scores[i]), [self.thermal_name], regions[i], exact[i])
@@ -112,10 +113,11 @@ class DetectionPipeline:
     def step(self, f: FusedFrame, stamp_ns: int, radar: RadarTargets | None = None,
              stale: list[str] | None = None, laser: LaserScan | None = None) -> People:
         t0 = time.perf_counter()
-        dets = self.detections(f, stamp_ns)
-        t1 = time.perf_counter()
-        # the thermal detector's threshold, from the same samples it takes (every other pixel)
+        # the thermal detector's warm threshold, once a frame, from the samples it takes (every
+        # other pixel): for its mask, and for which readings are skin
         warm_c = self.thermal.warm_c(f.thermal_c[::2, ::2]) if f.thermal_c is not None else None
+        dets = self.detections(f, stamp_ns, warm_c)
+        t1 = time.perf_counter()
         ms: list[Measurement] = [
             measure(c.box, c.score, c.sources, f.depth_m, f.thermal_c, f.intrinsics, self.pose, c.region,
                     refine=c.region is not None, region_only=c.exact, warm_c=warm_c)

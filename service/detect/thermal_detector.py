@@ -85,9 +85,12 @@ class ThermalDetector:
         return cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._kernel)
 
     def detect(self, thermal_c: np.ndarray, depth_m: np.ndarray | None, k: Intrinsics,
-               step: int = 2, pose: CameraPose | None = None) -> tuple[Detections, np.ndarray, list[np.ndarray]]:
+               step: int = 2, pose: CameraPose | None = None,
+               warm_c: float | None = None) -> tuple[Detections, np.ndarray, list[np.ndarray]]:
         """Boxes and scores in full-resolution pixels, the label image, and each kept region's
         pixels (flat indices into the full-resolution image).
+
+        ``warm_c``: this frame's warm threshold when the caller has it already (``warm_c``).
 
         With the camera's ``pose``, warm pixels on the floor are left out: warmth smeared onto
         the floor around walkers' feet (the thermal frame is older than the depth) would join
@@ -101,17 +104,18 @@ class ThermalDetector:
             th = np.ascontiguousarray(thermal_c[::step, ::step])
             dp = np.ascontiguousarray(depth_m[::step, ::step]) if depth_m is not None else None
             ks = Intrinsics(fx=k.fx / step, fy=k.fy / step, cx=k.cx / step, cy=k.cy / step)
-            det, labels, regions = self._detect(th, dp, ks, step * step, pose)
+            det, labels, regions = self._detect(th, dp, ks, step * step, pose, warm_c)
             full_w = thermal_c.shape[1]
             regions = [(r // th.shape[1]) * step * full_w + (r % th.shape[1]) * step for r in regions]
             return Detections(det.boxes * step, det.scores), labels, regions
-        return self._detect(thermal_c, depth_m, k, 1, pose)
+        return self._detect(thermal_c, depth_m, k, 1, pose, warm_c)
 
-    def _detect(self, thermal_c: np.ndarray, depth_m: np.ndarray | None, k: Intrinsics,
-                area_scale: int, pose: CameraPose | None = None) -> tuple[Detections, np.ndarray, list[np.ndarray]]:
+    def _detect(self, thermal_c: np.ndarray, depth_m: np.ndarray | None, k: Intrinsics, area_scale: int,
+                pose: CameraPose | None = None,
+                warm_c: float | None = None) -> tuple[Detections, np.ndarray, list[np.ndarray]]:
         cfg = self.cfg
         min_pixels = max(4, cfg.min_pixels // area_scale)
-        mask = self.warm_mask(thermal_c)
+        mask = self.warm_mask(thermal_c, warm_c)
         if pose is not None and depth_m is not None:
             rows = (np.arange(depth_m.shape[0], dtype=np.float32) - np.float32(k.cy)) / np.float32(k.fy)
             with np.errstate(invalid="ignore"):
