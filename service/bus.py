@@ -70,9 +70,21 @@ def open_session(conf: zenoh.Config, listen: list[str] | None = None) -> zenoh.S
         raise FusewatchError(f"cannot open a Zenoh session: {exc}") from None
 
 
-def _next_port(endpoint: str) -> str:
+def split_endpoint(endpoint: str) -> tuple[str, str, str]:
+    """``tcp/127.0.0.1:7447`` -> (``tcp``, ``127.0.0.1``, ``7447``)."""
     proto, _, rest = endpoint.partition("/")
     host, _, port = rest.rpartition(":")
+    return proto, host, port
+
+
+def local_endpoint(endpoint: str) -> str:
+    """Where a process on this host reaches ``endpoint``: a wildcard listen address becomes loopback."""
+    proto, host, port = split_endpoint(endpoint)
+    return f"{proto}/{'127.0.0.1' if host in ('0.0.0.0', '[::]', '', '*') else host}:{port}"
+
+
+def _next_port(endpoint: str) -> str:
+    proto, host, port = split_endpoint(endpoint)
     return f"{proto}/{host}:{int(port) + 1}" if port.isdigit() else endpoint
 
 

@@ -24,7 +24,7 @@ import zenoh
 from schemas import ConfigSnapshot, Header, Health
 from service import keys
 from service.arguments import Overrides
-from service.bus import Bus, open_session, supervisor_config
+from service.bus import Bus, local_endpoint, open_session, supervisor_config
 from service.config import FusewatchConfig
 from service.errors import EXIT_CANNOT_START, ConfigError, FusewatchError
 from service.queries import serve_config_and_health
@@ -63,18 +63,6 @@ def child_main(name: str, ov: Overrides, connect: list[str], epoch_ns: int) -> N
     sys.exit(code)
 
 
-def local_endpoints(listen: list[str]) -> list[str]:
-    """Where a local child reaches the supervisor: a wildcard listen address becomes loopback."""
-    out = []
-    for ep in listen:
-        proto, _, addr = ep.partition("/")
-        host, _, port = addr.rpartition(":")
-        if host in ("0.0.0.0", "[::]", "", "*"):
-            host = "127.0.0.1"
-        out.append(f"{proto}/{host}:{port}")
-    return out
-
-
 class Supervisor:
     def __init__(self, cfg: FusewatchConfig, ov: Overrides, connect: list[str] | None) -> None:
         self.cfg, self.connect = cfg, connect
@@ -83,7 +71,7 @@ class Supervisor:
         self.latest_health: dict[str, tuple[Header, Health]] = {}
         self.started = time.monotonic()
         self._lock = threading.Lock()
-        endpoints = local_endpoints(cfg.zenoh.listen)
+        endpoints = [local_endpoint(ep) for ep in cfg.zenoh.listen]  # where the children reach it
         # children load the same file, with the same overrides, wherever they start
         child_ov = replace(ov, config=str(Path(ov.config).resolve()) if ov.config else None, robot=cfg.robot)
         # Every sim driver renders the same scene; they agree on its time zero through this.

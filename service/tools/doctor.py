@@ -80,13 +80,13 @@ def check_endpoints(cfg: FusewatchConfig, connect: list[str] | None) -> Iterator
 
 
 def _tcp_answers(endpoint: str, timeout_s: float = 1.0) -> bool:
-    proto, _, rest = endpoint.partition("/")
-    host, _, port = rest.rpartition(":")
+    from service.bus import local_endpoint, split_endpoint
+
+    proto, host, port = split_endpoint(local_endpoint(endpoint))
     if proto != "tcp" or not port.isdigit():
         return False
-    host = "127.0.0.1" if host in ("0.0.0.0", "[::]", "") else host.strip("[]")
     try:
-        with socket.create_connection((host, int(port)), timeout=timeout_s):
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s):
             return True
     except OSError:
         return False
