@@ -58,10 +58,6 @@ def _layers(cache: ViewCache, color: bool, depth: bool, temp: bool) -> Layers:
     )
 
 
-def _draw(scene: Scene, cache: ViewCache, layers: Layers, states: list[PersonState], t: float) -> None:
-    draw_scene(scene, cache.view, layers, states, t)
-
-
 def draw_scene(scene: Scene, view: View, layers: Layers, states: list[PersonState], t: float) -> None:
     """People, and the glass pane or target board of the scenario, as ``view``'s sensor sees them."""
     room = scene.room
@@ -80,7 +76,7 @@ def rgbd_frame(scene: Scene, cache: ViewCache, t: float, k: int,
     """Colour BGR8, depth uint16 (mm or Kinect raw), person ids of the RGB-D camera at time t."""
     states = scene.people(t)
     layers = _layers(cache, True, True, False)
-    _draw(scene, cache, layers, states, t)
+    draw_scene(scene, cache.view, layers, states, t)
     assert layers.color is not None and layers.depth is not None and layers.ids is not None
     color = layers.color
     if scene.dark:
@@ -111,7 +107,7 @@ def thermal_frame(scene: Scene, cache: ViewCache, t: float, k: int) -> tuple[np.
     """Raw counts (centikelvin, as a radiometric Lepton reports) and person ids at time t."""
     states = scene.people(t)
     layers = _layers(cache, False, False, True)
-    _draw(scene, cache, layers, states, t)
+    draw_scene(scene, cache.view, layers, states, t)
     assert layers.temp is not None and layers.ids is not None
     temp = layers.temp + 0.04 * cache.depth_noise[k % NOISE_BANK]  # NETD about 40 mK
     counts = np.clip(np.round((temp - KELVIN_OFFSET_C) / CENTIKELVIN), 0, 65535).astype(np.uint16)
@@ -121,7 +117,7 @@ def thermal_frame(scene: Scene, cache: ViewCache, t: float, k: int) -> tuple[np.
 def tof_frame(scene: Scene, cache: ViewCache, t: float, k: int) -> tuple[np.ndarray, np.ndarray]:
     states = scene.people(t)
     layers = _layers(cache, False, True, False)
-    _draw(scene, cache, layers, states, t)
+    draw_scene(scene, cache.view, layers, states, t)
     assert layers.depth is not None and layers.ids is not None
     z = layers.depth
     # ToF cameras report range along the ray; noise grows roughly linearly with range.
