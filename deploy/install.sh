@@ -21,7 +21,11 @@ OPT="$ROOT/opt/fusewatch"; ETC="$ROOT/etc/fusewatch"; VAR="$ROOT/var/lib/fusewat
 install -d "$OPT" "$ETC" "$VAR/recordings" "$ROOT/etc/systemd/system" "$ROOT/etc/udev/rules.d"
 "$PYTHON" -m venv "$OPT/.venv"
 "$OPT/.venv/bin/pip" install --quiet --upgrade pip
-"$OPT/.venv/bin/pip" install --quiet "$SRC"
+# from a clean copy: a build/ left in the clone could carry modules it no longer has
+COPY=$(mktemp -d)
+trap 'rm -rf "$COPY"' EXIT
+tar -C "$SRC" --exclude=./.venv --exclude=./.git --exclude=./build -cf - . | tar -C "$COPY" -xf -
+"$OPT/.venv/bin/pip" install --quiet "$COPY"
 # an existing configuration is the operator's: never overwritten
 [ -e "$ETC/fusewatch.toml" ] || install -m 0644 "$SRC/deploy/fusewatch.toml" "$ETC/fusewatch.toml"
 install -m 0644 "$SRC/deploy/fusewatch.service" "$ROOT/etc/systemd/system/fusewatch.service"
