@@ -92,5 +92,18 @@ def wait_for(pred: Callable[[], object], timeout: float, step: float = 0.05, wha
     raise AssertionError(f"timed out after {timeout:.1f} s waiting for {what}")
 
 
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie, not reaped yet, does not)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:  # a zombie still answers kill(0); look at its state
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(") ")[-1][0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
 def requires_model() -> pytest.MarkDecorator:
     return pytest.mark.skipif(not MODEL.is_file(), reason=f"reference model not found at {MODEL}")

@@ -14,28 +14,12 @@ import zenoh
 
 from schemas import Header, People, Person, decode, encode
 from tests.conftest import ROOT, free_port, wait_for
+from tests.test_fleet import LIGHT
 
-ROBOT = """robot = "alpha"
-[zenoh]
-listen = ["tcp/127.0.0.1:{port}"]
-[zenoh.tls]
+TLS = """[zenoh.tls]
 ca = "{certs}/ca.crt"
 cert = "{certs}/alpha.crt"
 key = "{certs}/alpha.key"
-[[sensors]]
-name = "rgbd0"
-kind = "sim_rgbd"
-rate_hz = 4
-[[sensors]]
-name = "thermal0"
-kind = "sim_thermal"
-rate_hz = 4
-[workers.radar]
-enabled = false
-[workers.detect]
-laser = ""
-radar_targets = false
-min_hits = 1
 """
 
 
@@ -65,7 +49,7 @@ def test_a_tls_fleet_lets_each_robot_speak_only_for_itself(tmp_path, spawn) -> N
     spawn("router", "--listen", router, "--tls", str(certs), "--robot", "alpha", "--robot", "bravo", "--viewer", "dash",
           name="router")
     cfg = tmp_path / "alpha.toml"
-    cfg.write_text(ROBOT.format(port=free_port(), certs=certs))
+    cfg.write_text(LIGHT.format(robot="alpha", port=free_port(), x=0.0, y=0.0, yaw=0.0) + TLS.format(certs=certs))
     spawn("run", "--config", str(cfg), "--connect", router, name="alpha")
 
     zenoh.init_log_from_env_or("error")

@@ -8,21 +8,9 @@ import socket
 import time
 
 from schemas import Health, decode
-from tests.conftest import session, wait_for, write_config
+from tests.conftest import alive, session, wait_for, write_config
 
 EXPECTED = {"rgbd0", "thermal0", "radar0", "tof0", "laser0", "fusion", "radar", "detect", "supervisor"}
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    try:  # a zombie still answers kill(0); look at its state
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().split(") ")[-1][0] != "Z"
-    except FileNotFoundError:
-        return False
 
 
 def test_run_restarts_a_killed_child_and_stops_everything_on_sigterm(tmp_path, endpoint, spawn) -> None:
@@ -64,7 +52,7 @@ def test_run_restarts_a_killed_child_and_stops_everything_on_sigterm(tmp_path, e
         stopped_at = time.monotonic()
         assert run.popen.wait(timeout=5) == 0
         assert time.monotonic() - stopped_at < 5.0
-        wait_for(lambda: not any(_alive(pid) for pid in pids.values()), 1.0, what="every child gone")
+        wait_for(lambda: not any(alive(pid) for pid in pids.values()), 1.0, what="every child gone")
     sock.close()
 
 
@@ -94,4 +82,4 @@ def test_restart_happened_within_two_seconds(tmp_path, endpoint, spawn) -> None:
         assert started - killed <= 2.0, f"running again {started - killed:.2f} s after the kill"
         wait_for(lambda: latest["supervisor"].info.get("pid.laser0") == latest["laser0"].pid, 3,
                  what="the supervisor to report the new pid")
-        assert _alive(latest["laser0"].pid)
+        assert alive(latest["laser0"].pid)
