@@ -40,6 +40,10 @@ class SimSensor(SensorSpec):
     rate_hz: float = Field(10.0, gt=0, le=120)
     jitter_ms: float = Field(1.0, ge=0, le=50, description="capture clock jitter")
 
+    @property
+    def shows_sim_rig(self) -> bool:
+        return True
+
 
 class SimSensorStep(Step):
     """A simulated sensor's step: ticks at its rate over the scene of the configuration.

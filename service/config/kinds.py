@@ -40,6 +40,12 @@ class SensorSpec(ConfigModel):
     enabled: bool = True
     kind: str
 
+    @property
+    def shows_sim_rig(self) -> bool:
+        """Whether this sensor sees the simulated scene through the simulator's own rig (so the
+        simulator's true calibration applies to it)."""
+        return False
+
     def step(self, cfg: FusewatchConfig) -> Step:
         """The driver's step for this sensor."""
         raise NotImplementedError(f"driver kind {self.kind!r} has no step")

@@ -7,7 +7,9 @@ JSON, one object::
      "thermal": {"rotation_rad": ..., "magnification": ..., "h_px": ..., "v_inf_px": ..., "c_pxm": ...,
                  "thermal_width": 320, "thermal_height": 240, "method": "paper-two-point",
                  "residuals_px": {...}, "rows": [...]},
-     "opencv": {...}}            # optional: intrinsics/extrinsics from a heated checkerboard
+     "opencv": {...},            # optional: intrinsics/extrinsics from a heated checkerboard
+     "radiometric": {"thermal0": {"celsius_per_count": ..., "celsius_offset": ..., ...}}}
+                                 # optional: a thermal camera's counts -> °C, by sensor name
 """
 
 from __future__ import annotations
@@ -25,12 +27,21 @@ FORMAT = "fusewatch-calibration/1"
 THERMAL_FIELDS = ("rotation_rad", "magnification", "h_px", "v_inf_px", "c_pxm")
 
 
+@dataclass(frozen=True)
+class Radiometric:
+    """A thermal camera's linear response: °C = counts * celsius_per_count + celsius_offset."""
+
+    celsius_per_count: float
+    celsius_offset: float
+
+
 @dataclass
 class CalibrationFile:
     version: str
     thermal: ThermalModel | None
     path: str = ""
     doc: dict[str, Any] = field(default_factory=dict)
+    radiometric: dict[str, Radiometric] = field(default_factory=dict)
 
 
 def load_calibration(path: str | Path) -> CalibrationFile:
@@ -67,7 +78,27 @@ def load_calibration(path: str | Path) -> CalibrationFile:
             if not isinstance(v, int) or v <= 0:
                 raise CalibrationError(f"{p}: thermal.{name}: must be a positive integer (got {v!r})")
         model = ThermalModel.from_dict(th)
-    return CalibrationFile(version=version, thermal=model, path=str(p), doc=doc)
+    return CalibrationFile(version=version, thermal=model, path=str(p), doc=doc, radiometric=_radiometric(p, doc))
+
+
+def _radiometric(p: Path, doc: dict[str, Any]) -> dict[str, Radiometric]:
+    section = doc.get("radiometric", {})
+    if not isinstance(section, dict):
+        raise CalibrationError(f"{p}: radiometric: expected an object of sensor name -> model")
+    models = {}
+    for sensor, entry in section.items():
+        if not isinstance(entry, dict):
+            raise CalibrationError(f"{p}: radiometric.{sensor}: expected an object")
+        values = []
+        for name in ("celsius_per_count", "celsius_offset"):
+            v = entry.get(name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+                raise CalibrationError(f"{p}: radiometric.{sensor}.{name}: missing or not a finite number (got {v!r})")
+            values.append(float(v))
+        if values[0] <= 0:
+            raise CalibrationError(f"{p}: radiometric.{sensor}.celsius_per_count: must be > 0 (got {values[0]!r})")
+        models[sensor] = Radiometric(values[0], values[1])
+    return models
 
 
 def write_calibration(path: str | Path, doc: dict[str, Any]) -> Path:

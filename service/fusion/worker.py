@@ -25,7 +25,7 @@ def resolve_calibration(cfg: FusewatchConfig) -> CalibrationFile | None:
     if fc.calibration:
         return load_calibration(fc.calibration)
     thermal = cfg.sensor(fc.thermal)
-    if thermal is not None and thermal.kind == "sim_thermal" and fc.sim_truth_calibration:
+    if thermal is not None and thermal.shows_sim_rig and fc.sim_truth_calibration:
         return CalibrationFile(version="sim-truth", thermal=SIM_RIG, doc={"thermal": SIM_RIG.to_dict()})
     return None
 

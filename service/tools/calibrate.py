@@ -85,13 +85,19 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     result = fit(rows, skipped, thermal_size)
     print(table(result))
     doc = document(result, cfg.robot, {"rgbd": fc.rgbd, "thermal": fc.thermal})
+    if Path(args.out).is_file():  # the cameras' radiometric models stay: they are another calibration
+        from service.fusion.calibration import load_calibration
+
+        kept = load_calibration(args.out).doc.get("radiometric")
+        if kept:
+            doc["radiometric"] = kept
     out = write_calibration(args.out, doc)
     print(f"wrote {out} (version {doc['version']}, {len(rows)} pairs, {len(skipped)} skipped)")
     return 0
 
 
 def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser("calibrate", help="calibrate a rig (thermal <-> RGB-D)")
+    p = sub.add_parser("calibrate", help="calibrate a rig (thermal <-> RGB-D, a thermal camera's counts -> °C)")
     csub = p.add_subparsers(dest="what", required=True)
     t = csub.add_parser("thermal", help="two-circle target: rotation, magnification, corrections, v(d)")
     add_bus_args(t)
@@ -101,3 +107,6 @@ def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     t.add_argument("--per-distance", type=int, default=5, help="simulated poses per distance")
     t.add_argument("--out", "-o", default="calibration.json")
     t.set_defaults(func=cmd_calibrate)
+    from service.tools.radiometric import add_parser
+
+    add_parser(csub)
