@@ -2,8 +2,9 @@
 
 A sensor can be missing at start, unplugged, or stop answering. The driver keeps running through
 all of it: the device is opened when the step first polls, closed on a fault, and reopened with
-back-off; while it is away the step says so in health (``<what>-unplugged``), and a device that
-is open but sends nothing for ``silent_after_s`` is ``no-frames``. Nothing here blocks for long,
+back-off; while it is away the step says so in health (``<what>-unplugged``), a device that is
+open but sends nothing for ``silent_after_s`` is ``no-frames``, and after ``reopen_after_s`` it
+is closed and opened again (a scanner that was power-cycled needs its set-up again). Nothing here blocks for long,
 so a poll returns within about 0.1 s whatever the device does.
 """
 
@@ -43,10 +44,10 @@ class DeviceLink(Generic[D]):
     """
 
     def __init__(self, step: Step, sensor: str, what: str, open_device: Callable[[], D], close_device: Callable[[D], None],
-                 silent_after_s: float = 1.0, clock: Callable[[], float] = time.monotonic) -> None:
+                 silent_after_s: float = 1.0, reopen_after_s: float = 3.0, clock: Callable[[], float] = time.monotonic) -> None:
         self.step, self.sensor, self.what = step, sensor, what
         self.open_device, self.close_device = open_device, close_device
-        self.silent_after_s, self.clock = silent_after_s, clock
+        self.silent_after_s, self.reopen_after_s, self.clock = silent_after_s, reopen_after_s, clock
         self.device: D | None = None
         self.retry_s = FIRST_RETRY_S
         self.next_try = clock()
@@ -60,7 +61,11 @@ class DeviceLink(Generic[D]):
         """The open device; opened now if it is away and its retry is due; None while away (after a
         nap of at most LONGEST_NAP_S, so a polling loop does not spin)."""
         if self.device is not None:
-            self.step.flag("no-frames", self.clock() - self.last_data > self.silent_after_s)
+            quiet = self.clock() - self.last_data
+            if quiet > self.reopen_after_s:  # open but mute (power-cycled, wedged): start it again
+                self.fault(DeviceFault("silent", f"nothing for {quiet:.1f} s"))
+                return None
+            self.step.flag("no-frames", quiet > self.silent_after_s)
             return self.device
         now = self.clock()
         if now < self.next_try:
@@ -69,7 +74,7 @@ class DeviceLink(Generic[D]):
         try:
             self.device = self.open_device()
         except Exception as exc:  # noqa: BLE001 - any failure to open is "not there yet": wait and retry
-            self._problem("open-failed", f"cannot open: {exc}")
+            self._problem(exc.kind if isinstance(exc, DeviceFault) else "open-failed", f"cannot open: {exc}")
             self._back_off()
             return None
         self.opens += 1

@@ -139,9 +139,11 @@ LEG_RADIUS_M = 0.06
 LASER_ANGLES = np.deg2rad(np.arange(-90.0, 90.0 + 1e-9, 0.5))
 
 
-def laser_scan(scene: Scene, t: float, rng: np.random.Generator, max_range: float = 10.0) -> np.ndarray:
-    """180° scan, 0.5° steps: the room's walls, and each person's two legs as small circles."""
-    ang = LASER_ANGLES
+def laser_scan(scene: Scene, t: float, rng: np.random.Generator, max_range: float = 10.0,
+               angles: np.ndarray = LASER_ANGLES) -> np.ndarray:
+    """A scan at ANGLES (rad, counter-clockwise from forward; default 180° in 0.5° steps): the
+    room's walls, and each person's two legs as small circles; inf where nothing is in range."""
+    ang = angles
     d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
     room = scene.room
     with np.errstate(divide="ignore"):
