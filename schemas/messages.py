@@ -108,11 +108,13 @@ def mm_to_m(depth: np.ndarray) -> np.ndarray:
 
 
 class RGBDFrame(Message):
-    """Colour (BGR8) and depth registered to it, as mm or as Kinect raw 11-bit values."""
+    """Colour (BGR8) and depth registered to it, as mm or as Kinect raw 11-bit values. A colour
+    camera with no depth (a UVC or IP camera) sends no depth at all: ``depth`` is None."""
 
     SCHEMA = "RGBDFrame/1"
     color: BGRImage = Field(description="BGR8 [H, W, 3]")
-    depth: U16Image = Field(description="uint16 [H, W]: mm, or Kinect raw values; 0 = no reading")
+    depth: U16Image | None = Field(default=None, description="uint16 [H, W]: mm, or Kinect raw values; 0 = no reading; "
+                                                             "absent for a colour-only camera")
     depth_encoding: Literal["mm", "kinect_raw"] = "mm"
     kinect_model: KinectDepthModel | None = None
     intrinsics: Intrinsics
@@ -122,8 +124,11 @@ class RGBDFrame(Message):
         same_size(self, "color", "depth")
         return self
 
-    def depth_m(self) -> np.ndarray:
-        """Depth in metres, float32, NaN where the sensor had no reading (with the frame's own model)."""
+    def depth_m(self) -> np.ndarray | None:
+        """Depth in metres, float32, NaN where the sensor had no reading (with the frame's own
+        model); None for a colour-only camera."""
+        if self.depth is None:
+            return None
         if self.depth_encoding == "mm":
             return mm_to_m(self.depth)
         return (self.kinect_model or KinectDepthModel()).to_m(self.depth)
@@ -185,7 +190,8 @@ class FusedFrame(Message):
 
     SCHEMA = "FusedFrame/1"
     color: BGRImage
-    depth_m: F32Image = Field(description="float32 [H, W], NaN = no reading")
+    depth_m: F32Image | None = Field(default=None, description="float32 [H, W], NaN = no reading; absent when the camera "
+                                                               "has no depth")
     thermal_c: Annotated[np.ndarray, ArraySpec(("float32",), (2,))] | None = Field(
         default=None, description="°C per RGB pixel, NaN outside the thermal field; None when uncalibrated"
     )

@@ -32,24 +32,7 @@ from service.evaluate.sim_run import SimChain
 from service.runtime import Context, Emit, Input, Output, Step
 from service.runtime.testnode import TestNode
 from tests.conftest import ROOT
-
-START_S = 1_000.0  # every test node's clock starts here, and so does the simulated scene
-
-
-def config(**sim: object) -> FusewatchConfig:
-    return FusewatchConfig(sim=SimScene(epoch_ns=int(START_S * 1e9), **sim))
-
-
-def node(name: str, cfg: FusewatchConfig) -> TestNode:
-    """The step the live process NAME would run, found through the registry."""
-    step = build_step(name, cfg)
-    assert step is not None, name
-    return TestNode(step, name=name, now_s=START_S)
-
-
-def only(emits: list[Emit], key: str) -> Emit:
-    (e,) = [e for e in emits if e.key == key]
-    return e
+from tests.helpers.steps import START_S, config, node, only
 
 
 def test_every_driver_module_registers_its_kind_and_the_config_takes_them_all() -> None:

@@ -5,6 +5,7 @@ No Zenoh here, so tests and the benchmark drive it directly; the worker only fee
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -30,6 +31,15 @@ HIDDEN_COVER = 0.8  # ... unless someone nearer, seen this frame, covers this mu
 SPLIT_MIN_PIXELS = 200  # a person cut from a shared warm region has at least this many pixels
 TEMPERATURE_READINGS = 7  # a person's temperature is the median of their last readings ...
 TEMPERATURE_MEMORY_NS = 500_000_000  # ... of the last half second: one the camera no longer sees has none
+
+
+
+@functools.lru_cache(maxsize=4)
+def no_depth(shape: tuple[int, ...]) -> np.ndarray:
+    """All NaN: what the measurements see of a colour-only camera's depth (read-only, shared)."""
+    img = np.full(shape, np.nan, np.float32)
+    img.flags.writeable = False
+    return img
 
 
 @dataclass
@@ -89,7 +99,7 @@ class DetectionPipeline:
         """Warm regions holding two or more tracked people, cut into one per person (split.py)."""
         people = self.tracker.predicted_xy(stamp_ns)
         exact = [False] * len(regions)
-        if people.shape[0] < 2 or not regions:
+        if people.shape[0] < 2 or not regions or f.depth_m is None:  # who is where needs depth
             return det, regions, exact
         boxes, scores, out, out_exact = [], [], [], []
         wid = f.depth_m.shape[1]
@@ -118,8 +128,9 @@ class DetectionPipeline:
         warm_c = self.thermal.warm_c(f.thermal_c[::2, ::2]) if f.thermal_c is not None else None
         dets = self.detections(f, stamp_ns, warm_c)
         t1 = time.perf_counter()
+        depth = f.depth_m if f.depth_m is not None else no_depth(f.color.shape[:2])
         ms: list[Measurement] = [
-            measure(c.box, c.score, c.sources, f.depth_m, f.thermal_c, f.intrinsics, self.pose, c.region,
+            measure(c.box, c.score, c.sources, depth, f.thermal_c, f.intrinsics, self.pose, c.region,
                     refine=c.region is not None, region_only=c.exact, warm_c=warm_c)
             for c in dets
         ]

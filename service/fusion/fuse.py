@@ -34,7 +34,7 @@ class Fuser:
 
     def fuse(self, stamp_ns: int, frame: RGBDFrame, timings: dict[str, float]) -> FusedFrame:
         t0 = time.perf_counter()
-        h, w = frame.depth.shape
+        h, w = frame.color.shape[:2]
         depth = frame.depth_m()
         thermal_rgb = None
         pairing = self.buffer.nearest(stamp_ns) if self.model is not None else None

@@ -50,20 +50,23 @@ class Registrar:
         self._my = np.empty((gh, gw), np.float32)
         self._inv = np.empty((gh, gw), np.float32)
 
-    def inverse_depth(self, depth_m: np.ndarray) -> np.ndarray:
-        """1/d on the map grid, with the fallback where depth is NaN."""
+    def inverse_depth(self, depth_m: np.ndarray | None) -> np.ndarray:
+        """1/d on the map grid, with the fallback where depth is NaN (everywhere, with no depth)."""
+        if depth_m is None:
+            self._inv.fill(self.fallback_inv)
+            return self._inv
         d = depth_m[:: self.step, :: self.step] if self.step > 1 else depth_m
         np.divide(np.float32(1.0), d, out=self._inv)
         cv2.patchNaNs(self._inv, self.fallback_inv)
         return self._inv
 
-    def maps(self, depth_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def maps(self, depth_m: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         inv = self.inverse_depth(depth_m)
         cv2.scaleAdd(inv, float(self.dir[0]), self.map_x0, self._mx)
         cv2.scaleAdd(inv, float(self.dir[1]), self.map_y0, self._my)
         return self._mx, self._my
 
-    def warp(self, thermal_c: np.ndarray, depth_m: np.ndarray, interpolation: int = cv2.INTER_LINEAR) -> np.ndarray:
+    def warp(self, thermal_c: np.ndarray, depth_m: np.ndarray | None, interpolation: int = cv2.INTER_LINEAR) -> np.ndarray:
         """Thermal °C [h_t, w_t] -> °C in the RGB frame [H, W]; NaN outside the thermal field."""
         mx, my = self.maps(depth_m)
         out = cv2.remap(thermal_c, mx, my, interpolation, borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))

@@ -36,6 +36,7 @@ def sim_pairs(seed: int, per_distance: int) -> Iterator[Pair]:
 def recorded_pairs(path: Path, rgbd_key: str, thermal_key: str, max_skew_ms: float) -> Iterator[Pair]:
     """RGB-D / thermal pairs from an MCAP recording, nearest in capture time."""
     from schemas import RGBDFrame, ThermalFrame, decode
+    from service.errors import CalibrationError
     from service.tools.recording import read_recording
 
     thermal: list[tuple[int, np.ndarray]] = []
@@ -55,7 +56,10 @@ def recorded_pairs(path: Path, rgbd_key: str, thermal_key: str, max_skew_ms: flo
         if abs(thermal[j][0] - stamp) > max_skew_ms * 1e6 or j in used:
             continue
         used.add(j)
-        yield f"{path.name}@{stamp}", frame.color, frame.depth_m(), thermal[j][1]
+        depth = frame.depth_m()
+        if depth is None:
+            raise CalibrationError(f"{path}: {rgbd_key} is a colour camera with no depth; the thermal calibration needs depth")
+        yield f"{path.name}@{stamp}", frame.color, depth, thermal[j][1]
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
