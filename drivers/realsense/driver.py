@@ -1,0 +1,113 @@
+"""Intel RealSense (D4xx) through pyrealsense2 (the optional extra ``[realsense]``): colour and
+depth aligned to it, intrinsics from the device."""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+from pydantic import Field
+
+from drivers.device import DeviceFault, DeviceLink
+from drivers.optional import load, missing
+from drivers.realsense.convert import realsense_frame
+from schemas import RGBDFrame
+from schemas.messages import Intrinsics
+from service import keys
+from service.config.kinds import SensorSpec, driver
+from service.runtime import Context, Emit, Output, Step
+
+if TYPE_CHECKING:
+    from service.config.models import FusewatchConfig
+
+INSTALL = ("pip install 'fusewatch[realsense]' (pyrealsense2 has aarch64 wheels for Python 3.9, 3.10 and 3.12 only; "
+           "elsewhere build librealsense with its Python binding)")
+WAIT_MS = 100  # a poll returns within this even when the camera sends nothing
+
+
+@driver(sensor="rgbd")
+class RealSense(SensorSpec):
+    """An Intel RealSense D4xx on USB 3."""
+
+    kind: Literal["realsense"] = "realsense"
+    serial: str | None = Field(None, description="the camera's serial number, when several are plugged in")
+    width: int = Field(640, gt=0)
+    height: int = Field(480, gt=0)
+    rate_hz: Literal[6, 15, 30, 60] = 30
+
+    def step(self, cfg: FusewatchConfig) -> Step:
+        return RealSenseStep(self)
+
+    def problems(self) -> list[str]:
+        return missing("pyrealsense2", self.name, self.kind, INSTALL)
+
+
+class RealSenseCamera:
+    def __init__(self, rs: Any, spec: RealSense) -> None:
+        self.rs = rs
+        config = rs.config()
+        if spec.serial:
+            config.enable_device(spec.serial)
+        config.enable_stream(rs.stream.depth, spec.width, spec.height, rs.format.z16, spec.rate_hz)
+        config.enable_stream(rs.stream.color, spec.width, spec.height, rs.format.bgr8, spec.rate_hz)
+        self.pipeline = rs.pipeline()
+        try:
+            profile = self.pipeline.start(config)
+        except RuntimeError as exc:  # no device, or the stream mode is not offered
+            raise DeviceFault("usb-unplugged", f"RealSense: {exc}") from None
+        self.depth_scale = float(profile.get_device().first_depth_sensor().get_depth_scale())
+        k = profile.get_stream(rs.stream.color).as_video_stream_profile().get_intrinsics()
+        self.intrinsics = Intrinsics(fx=k.fx, fy=k.fy, cx=k.ppx, cy=k.ppy)
+        self.align = rs.align(rs.stream.color)
+
+    def frames(self) -> tuple[np.ndarray, np.ndarray] | None:
+        try:
+            ok, frames = self.pipeline.try_wait_for_frames(WAIT_MS)
+        except RuntimeError as exc:
+            raise DeviceFault("usb-unplugged", f"RealSense: {exc}") from None
+        if not ok:
+            return None
+        aligned = self.align.process(frames)
+        depth, color = aligned.get_depth_frame(), aligned.get_color_frame()
+        if not depth or not color:
+            return None
+        return np.asanyarray(color.get_data()), np.asanyarray(depth.get_data())
+
+    def close(self) -> None:
+        try:
+            self.pipeline.stop()
+        except RuntimeError:
+            pass
+
+
+class RealSenseStep(Step):
+    polls = True
+
+    def __init__(self, spec: RealSense) -> None:
+        super().__init__()
+        self.spec = spec
+        rs = load("pyrealsense2", spec.kind, INSTALL)
+        self.key = keys.raw("rgbd", spec.name)
+        self.outputs = (Output(self.key, RGBDFrame),)
+        self.link: DeviceLink[RealSenseCamera] = DeviceLink(self, spec.name, "camera", lambda: RealSenseCamera(rs, spec),
+                                                            RealSenseCamera.close)
+
+    def poll(self, ctx: Context) -> list[Emit]:
+        camera = self.link.get()
+        if camera is None:
+            return []
+        try:
+            got = camera.frames()
+        except DeviceFault as fault:
+            self.link.fault(fault)
+            return []
+        if got is None:
+            return []
+        stamp = time.time_ns()
+        self.link.data()
+        frame = realsense_frame(got[0], got[1], camera.depth_scale, camera.intrinsics)
+        return [Emit(self.key, frame, stamp, frame_id=self.spec.name)]
+
+    def close(self) -> None:
+        self.link.drop()
