@@ -45,7 +45,8 @@ def test_every_driver_module_registers_its_kind_and_the_config_takes_them_all() 
                 declared.add(cls.name)
     kinds = drivers()
     assert {k.spec.__name__ for k in kinds.values()} == declared
-    assert all(k.sensor in SENSOR_CLASSES for k in kinds.values())
+    assert all(k.sensor in SENSOR_CLASSES for k in kinds.values() if k.kind != "replay")
+    assert kinds["replay"].sensor is None  # a replay publishes as the sensor it replays
     assert set(workers()) == {"fusion", "radar", "detect"}
     for kind in kinds.values():  # each kind is a valid [[sensors]] entry (required fields filled in)
         fields = {n: "x" for n, f in kind.spec.model_fields.items() if f.is_required() and n not in ("name", "kind")}

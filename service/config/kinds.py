@@ -41,6 +41,14 @@ class SensorSpec(ConfigModel):
     kind: str
 
     @property
+    def sensor_class(self) -> str:
+        """What it publishes as: the <sensor> of raw/<sensor>/<name>."""
+        found = drivers()[self.kind].sensor
+        if found is None:
+            raise NotImplementedError(f"driver kind {self.kind!r} must say its sensor class")
+        return found
+
+    @property
     def shows_sim_rig(self) -> bool:
         """Whether this sensor sees the simulated scene through the simulator's own rig (so the
         simulator's true calibration applies to it)."""
@@ -79,7 +87,7 @@ def missing_device(path: str, what: str, sensor: str) -> str | None:
 @dataclass(frozen=True)
 class DriverKind:
     kind: str
-    sensor: str  # one of SENSOR_CLASSES
+    sensor: str | None  # one of SENSOR_CLASSES; None: the spec says (a replay publishes as what it replays)
     spec: type[SensorSpec]
     module: str
 
@@ -98,9 +106,10 @@ S = TypeVar("S", bound=type[SensorSpec])
 F = TypeVar("F", bound=Callable[["FusewatchConfig"], "Step"])
 
 
-def driver(sensor: str) -> Callable[[S], S]:
-    """Register a sensor spec class as a driver kind that publishes on raw/<sensor>/<name>."""
-    if sensor not in SENSOR_CLASSES:
+def driver(sensor: str | None) -> Callable[[S], S]:
+    """Register a sensor spec class as a driver kind that publishes on raw/<sensor>/<name>
+    (``None``: each configured sensor says, by its ``sensor_class``)."""
+    if sensor is not None and sensor not in SENSOR_CLASSES:
         raise ValueError(f"sensor class {sensor!r} is not one of {SENSOR_CLASSES}")
 
     def deco(cls: S) -> S:
@@ -145,10 +154,6 @@ def workers() -> dict[str, WorkerKind]:
                 importlib.import_module(f"service.{mod.name}.worker")
         _DISCOVERED.add("workers")
     return _WORKERS
-
-
-def sensor_class(kind: str) -> str:
-    return drivers()[kind].sensor
 
 
 def build_step(name: str, cfg: FusewatchConfig) -> Step | None:

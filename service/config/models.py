@@ -7,7 +7,7 @@ from typing import Annotated, Any
 from pydantic import Field, SerializeAsAny, TypeAdapter, field_validator, model_validator
 
 from service.config.base import ConfigModel
-from service.config.kinds import SensorSpec, drivers, sensor_class
+from service.config.kinds import SensorSpec, drivers
 from service.config.sim import SimScene
 from service.config.supervisor import SupervisorSettings
 from service.config.workers import DetectWorker, FusionWorker, RadarWorker, Workers
@@ -79,8 +79,8 @@ def check_workers_name_sensors(cfg: FusewatchConfig) -> None:
         s = cfg.sensor(name)
         if s is None:
             raise ValueError(f"workers.{worker}.{field}: names sensor {name!r}, which is not configured and enabled")
-        if sensor_class(s.kind) != cls:
-            raise ValueError(f"workers.{worker}.{field}: names {name!r}, a {sensor_class(s.kind)} sensor, not {cls}")
+        if s.sensor_class != cls:
+            raise ValueError(f"workers.{worker}.{field}: names {name!r}, a {s.sensor_class} sensor, not {cls}")
 
     if cfg.workers.fusion.enabled:
         need("fusion", "rgbd", cfg.workers.fusion.rgbd, "rgbd")

@@ -1,5 +1,7 @@
 """Real recordings under ../shared/data republished as fusewatch frames.
 
+Each message comes with its sensor class (rgbd, thermal, radar); whoever publishes it picks the key.
+
 - LLVIP-style paired folders (``visible/`` + ``infrared/`` with the same file names, already
   registered): RGBDFrame (no depth) and ThermalFrame. The infrared JPEGs hold 8-bit display
   values, not temperatures; they are mapped linearly onto 15-40 °C so that thermal detection and
@@ -14,6 +16,7 @@ import json
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -23,6 +26,9 @@ from schemas.messages import Intrinsics
 from service import keys
 from service.errors import FusewatchError
 from service.runtime.process import Process
+
+if TYPE_CHECKING:
+    from service.config.models import FusewatchConfig
 
 DISPLAY_MIN_C, DISPLAY_SPAN_C = 15.0, 25.0
 C = 299_792_458.0
@@ -46,8 +52,8 @@ def image_frames(pairs: list[tuple[Path, Path]]) -> Iterator[tuple[str, Message,
             continue
         h, w = color.shape[:2]
         k = Intrinsics(fx=float(w), fy=float(w), cx=w / 2, cy=h / 2)  # nominal: the dataset gives no intrinsics
-        yield keys.raw("rgbd", "dataset"), RGBDFrame(color=color, depth=np.zeros((h, w), np.uint16), intrinsics=k), vis.stem
-        yield keys.raw("thermal", "dataset"), ThermalFrame(counts=gray.astype(np.uint16), celsius_per_count=DISPLAY_SPAN_C / 255,
+        yield "rgbd", RGBDFrame(color=color, intrinsics=k), vis.stem
+        yield "thermal", ThermalFrame(counts=gray.astype(np.uint16), celsius_per_count=DISPLAY_SPAN_C / 255,
                                                             celsius_offset=DISPLAY_MIN_C), ir.stem
 
 
@@ -64,7 +70,7 @@ def ifx_cubes(root: Path) -> tuple[Iterator[tuple[str, Message, str]], float]:
         for i, frame in enumerate(data):
             x = frame.astype(np.float32) / 4095.0
             x -= x.mean(axis=-1, keepdims=True)
-            yield keys.raw("radar", "dataset"), RadarCube(
+            yield "radar", RadarCube(
                 adc=x, carrier_hz=float(cfg["start_frequency_Hz"]), bandwidth_hz=float(bw), sample_rate_hz=float(fs),
                 chirp_duration_s=n / fs, chirp_period_s=float(cfg["chirp_repetition_time_s"]), num_tx=1,
                 rx_positions_lambda=pos), f"frame{i}"
@@ -83,7 +89,7 @@ def ti_points(mat: Path) -> Iterator[tuple[str, Message, str]]:
         r, az, dop, snr = pc
         # TI convention: azimuth from boresight, positive to the right; the sensor looks along +y
         xyz = np.stack([r * np.sin(az), r * np.cos(az), np.zeros_like(r)], axis=1).astype(np.float32)
-        yield keys.raw("radar", "dataset"), RadarPoints(xyz_m=xyz, radial_velocity_mps=dop.astype(np.float32),
+        yield "radar", RadarPoints(xyz_m=xyz, radial_velocity_mps=dop.astype(np.float32),
                                                        snr_db=snr.astype(np.float32),
                                                        frame_number=int(getattr(fr, "targetFrameNum", i))), f"frame{i}"
 
@@ -102,14 +108,22 @@ def dataset_source(root: Path) -> tuple[Iterator[tuple[str, Message, str]], floa
                          "an ifxdaq radar.npy, or a TI fHist .mat)")
 
 
+def dataset_keys(cfg: FusewatchConfig) -> dict[str, str]:
+    """Where a dataset's messages go: the keys the workers read (the configured sensor names)."""
+    return {"rgbd": keys.raw("rgbd", cfg.workers.fusion.rgbd), "thermal": keys.raw("thermal", cfg.workers.fusion.thermal),
+            "radar": keys.raw("radar", cfg.workers.radar.radar)}
+
+
 def replay_dataset(node: Process, root: Path, rate: float, fast: bool, loop: bool) -> int:
+    where = dataset_keys(node.cfg)
     sent = 0
     pubs: dict[str, object] = {}
     while True:
         source, hz = dataset_source(root)
         period = 1.0 / (hz * rate)
         due = time.perf_counter()
-        for key, msg, frame_id in source:
+        for cls, msg, frame_id in source:
+            key = where[cls]
             if node.stop.is_set():
                 return sent
             if not fast:

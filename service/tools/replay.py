@@ -72,7 +72,8 @@ def replay_mcap(node: Process, path: Path, rate: float, fast: bool, loop: bool, 
 
 
 def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser("replay", help="republish an MCAP recording or a dataset folder")
+    p = sub.add_parser("replay", help="republish an MCAP recording, or a dataset folder on the keys the workers read "
+                                      "(raw/rgbd/<workers.fusion.rgbd>, raw/thermal/..., raw/radar/<workers.radar.radar>)")
     add_bus_args(p)
     p.add_argument("source", metavar="FILE.mcap|DIR")
     g = p.add_mutually_exclusive_group()
