@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable
 from typing import Generic, TypeVar
 
+from service.errors import DriverError
 from service.runtime import Step
 
 logger = logging.getLogger(__name__)
@@ -38,9 +39,9 @@ class DeviceFault(Exception):
 class DeviceLink(Generic[D]):
     """Opens a device on demand and reopens it after a fault, with back-off.
 
-    ``open_device`` returns the device or raises (DeviceFault, OSError, or whatever the device
-    library raises: every failure to open is a reason to wait and try again); ``close_device``
-    must not raise. Counts go into the step's ``decode_errors`` and ``info``.
+    ``open_device`` returns the device or raises: a DriverError (the configuration is wrong) ends
+    the process; any other failure (DeviceFault, OSError, whatever the device library raises) is
+    a reason to wait and try again. ``close_device`` must not raise. Counts go into the step's ``decode_errors`` and ``info``.
     """
 
     def __init__(self, step: Step, sensor: str, what: str, open_device: Callable[[], D], close_device: Callable[[D], None],
@@ -73,6 +74,8 @@ class DeviceLink(Generic[D]):
             return None
         try:
             self.device = self.open_device()
+        except DriverError:
+            raise  # the configuration is wrong (a file the device rejects): reopening will not help
         except Exception as exc:  # noqa: BLE001 - any failure to open is "not there yet": wait and retry
             self._problem(exc.kind if isinstance(exc, DeviceFault) else "open-failed", f"cannot open: {exc}")
             self._back_off()

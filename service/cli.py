@@ -10,7 +10,7 @@ from pathlib import Path
 
 from service.arguments import add_bus_args, config_from_args, overrides, tool_process
 from service.config import load_config
-from service.config.files import check_files
+from service.config.files import absent_devices, check_files
 from service.errors import EXIT_CANNOT_START, ConfigError, FusewatchError
 
 logger = logging.getLogger("fusewatch")
@@ -22,6 +22,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     ov = overrides(args)
     cfg = ov.load()
     check_files(cfg)
+    for line in absent_devices(cfg):
+        print(f"warning: {line}", file=sys.stderr, flush=True)
     return Supervisor(cfg, ov, args.connect).run()
 
 
@@ -49,7 +51,10 @@ def cmd_config_check(args: argparse.Namespace) -> int:
     rc = 0
     for path in args.files:
         try:
-            check_files(load_config(path))
+            cfg = load_config(path)
+            check_files(cfg)
+            for line in absent_devices(cfg):
+                print(f"warning: {line}")
             print(f"{path}: ok")
         except ConfigError as exc:
             for line in exc.problems:

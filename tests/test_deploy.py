@@ -37,9 +37,12 @@ def test_the_unit_runs_hardened_with_a_watchdog_and_somewhere_to_write() -> None
 def test_the_example_configuration_checks_clean() -> None:
     r = subprocess.run([sys.executable, "-m", "service.cli", "config", "check", str(ROOT / "deploy" / "fusewatch.toml")],
                        cwd=ROOT, capture_output=True, text=True, timeout=60)
-    # it names the TI radar's serial ports, which this machine does not have: only those are reported
-    problems = r.stdout.strip().splitlines()
-    assert all("(cli_port): no such device" in p or "(data_port): no such device" in p for p in problems), problems
+    # it names the TI radar's serial ports, which this machine does not have: warned of (the driver
+    # waits for them), and nothing else
+    lines = r.stdout.strip().splitlines()
+    assert r.returncode == 0 and lines[-1].endswith("fusewatch.toml: ok"), r.stdout
+    assert all(("(cli_port): no such device" in p or "(data_port): no such device" in p) and p.startswith("warning: ")
+               for p in lines[:-1]), lines
 
 
 def test_install_sh_puts_everything_in_its_place_in_a_throwaway_root(tmp_path: Path) -> None:

@@ -104,7 +104,8 @@ def test_doctor_says_what_is_wrong_and_how_to_fix_it(tmp_path) -> None:
                        cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert r.returncode == 1
     out = r.stdout
-    assert "FAIL  /dev/nothere0: (cli_port): no such device (sensor ti0)" in out and "fix: plug it in" in out
+    assert "warn  /dev/nothere0: (cli_port): no such device (sensor ti0); the driver waits for it" in out
+    assert "fix: plug it in" in out
     assert "FAIL  /nowhere/calibration.json: (file): no such file" in out and "fusewatch calibrate thermal" in out
     assert "FAIL  tcp/127.0.0.1:9 does not answer" in out
     assert f"ok    {tmp_path}:" in out and "GB free for recordings" in out

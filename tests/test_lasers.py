@@ -164,3 +164,50 @@ def test_rplidar_bad_descriptor_and_disconnect_recover(rplidar: RplidarEmulator)
     until(step, lambda: step.info["lidar_opens"] == 2, 8.0)
     assert run(step, 1.5) and not step.degraded
     step.close()
+
+
+def test_a_scanner_plugged_in_after_start_is_waited_for_and_its_loss_marks_the_people(tmp_path: Path, endpoint: str,
+                                                                                      spawn) -> None:
+    """Under the supervisor: the SICK port is not there at start (a warning, not an error), the
+    driver waits; plugged in, scans flow; unplugged, health says so and the people the laser
+    feeds are marked; plugged back, they flow again. No process is restarted."""
+    from schemas import Health, People, decode
+    from tests.conftest import session, wait_for, write_config
+
+    port = tmp_path / "lms"
+    cfg = write_config(tmp_path / "c.toml", endpoint, robot="sick", extra=(
+        "[workers.radar]\nenabled = false\n[workers.detect]\nradar_targets = false\n"
+        "[[sensors]]\nname = \"rgbd0\"\nkind = \"sim_rgbd\"\nrate_hz = 10\n"
+        "[[sensors]]\nname = \"thermal0\"\nkind = \"sim_thermal\"\n"
+        f"[[sensors]]\nname = \"laser0\"\nkind = \"sick_lms\"\nport = \"{port}\"\nbaud = 500000\n"))
+    run = spawn("run", "--config", str(cfg), name="run")
+    health: dict[str, Health] = {}
+    people: list[People] = []
+    scans: list[float] = []
+    with session(endpoint) as z:
+        z.declare_subscriber("fusewatch/sick/health/*", lambda s: health.__setitem__(
+            decode(s.payload.to_bytes(), Health).body.process, decode(s.payload.to_bytes(), Health).body))
+        z.declare_subscriber("fusewatch/sick/people", lambda s: people.append(decode(s.payload.to_bytes(), People).body))
+        z.declare_subscriber("fusewatch/sick/raw/laser/laser0", lambda s: scans.append(time.monotonic()))
+        wait_for(lambda: "scanner-unplugged" in health.get("laser0", Health(process="x")).degraded, 60,
+                 what="laser0 to say its scanner is not there")
+        assert f"warning: {port}: (port): no such device (sensor laser0); the driver waits" in run.output()
+        pids = {name: h.pid for name, h in health.items()}
+        emu = SickEmulator(port, scan_source(np.radians(np.arange(-90, 90.01, 0.5))))
+        try:
+            wait_for(lambda: len(scans) > 10, 30, what="scans once the scanner is plugged in")
+            wait_for(lambda: people and people[-1].people and all("laser" not in p.degraded for p in people[-1].people), 30,
+                     what="people with the laser's ranges")
+            emu.disconnect()
+            lost = time.monotonic()
+            wait_for(lambda: "scanner-unplugged" in health["laser0"].degraded, 5, what="health to say the scanner is gone")
+            assert time.monotonic() - lost < 2.5  # within a second at the driver, plus one health period
+            wait_for(lambda: people[-1].people and all("laser" in p.degraded for p in people[-1].people), 5,
+                     what="people marked degraded by the lost laser")
+            emu.reconnect()
+            emu.power_cycle()
+            n = len(scans)
+            wait_for(lambda: len(scans) > n + 10 and not health["laser0"].degraded, 30, what="scans again")
+        finally:
+            emu.close()
+        assert {name: h.pid for name, h in health.items() if name in pids} == pids  # nothing was restarted

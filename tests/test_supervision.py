@@ -188,13 +188,14 @@ def test_start_up_errors_are_one_line_and_exit_2(tmp_path, endpoint, spawn) -> N
     assert r.returncode == 2 and r.stderr.strip().splitlines() == [
         f"{cfg}: workers.detect: reads fused/rgbd0, which only workers.fusion publishes, and it is disabled "
         "(enable it, or disable workers.detect)"]
-    # a device that is not there
+    # a chirp file that is not there: nothing will make it appear
     ti = write_config(tmp_path / "ti.toml", endpoint, robot="one", extra=(
         "[workers.fusion]\nenabled = false\n[workers.detect]\nenabled = false\n[workers.radar]\nradar = \"ti0\"\n"
-        "[[sensors]]\nname = \"ti0\"\nkind = \"ti_mmwave\"\ncli_port = \"/dev/nothere0\"\ndata_port = \"/dev/nothere1\"\n"))
+        "[[sensors]]\nname = \"ti0\"\nkind = \"ti_mmwave\"\ncli_port = \"/dev/nothere0\"\ndata_port = \"/dev/nothere1\"\n"
+        f"cfg_file = \"{tmp_path / 'no.cfg'}\"\n"))
     r = run("--config", str(ti))
-    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 2
-    assert r.stderr.startswith("/dev/nothere0: (cli_port): no such device (sensor ti0)")
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines() == [f"{tmp_path / 'no.cfg'}: (cfg_file): no such file (sensor ti0)"]
     # an endpoint another robot holds
     first = write_config(tmp_path / "first.toml", endpoint, robot="first", extra=ONLY_LASER)
     spawn("run", "--config", str(first), name="first")

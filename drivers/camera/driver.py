@@ -16,7 +16,7 @@ from drivers.device import DeviceFault, DeviceLink
 from schemas import RGBDFrame
 from schemas.messages import Intrinsics
 from service import keys
-from service.config.kinds import SensorSpec, driver, missing_file
+from service.config.kinds import SensorSpec, absent_device, driver, missing_file
 from service.runtime import Context, Emit, Output, Step
 
 if TYPE_CHECKING:
@@ -60,6 +60,12 @@ class ColorCamera(SensorSpec):
             found = missing_file(self.source, "source", self.name)
             return [found] if found else []
         return []  # a camera or stream that is not there yet is waited for
+
+    def absent(self) -> list[str]:
+        if self.kind_of_source == "device" and self.source.startswith("/dev/"):
+            found = absent_device(self.source, "source", self.name)
+            return [found] if found else []
+        return []
 
     def intrinsics(self, width: int, height: int) -> Intrinsics:
         f = (width / 2) / math.tan(math.radians(self.hfov_deg) / 2)

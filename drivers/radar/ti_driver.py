@@ -12,10 +12,11 @@ import serial
 from pydantic import Field
 from serial.tools import list_ports
 
+from drivers.device import DeviceFault, DeviceLink
 from drivers.radar.ti_protocol import FrameParser
 from schemas import RadarPoints
 from service import keys
-from service.config.kinds import SensorSpec, driver, missing_device, missing_file
+from service.config.kinds import SensorSpec, absent_device, device_problem, driver, missing_file
 from service.errors import DriverError
 from service.runtime import Context, Emit, Output, Step
 
@@ -42,8 +43,12 @@ class TIMmWave(SensorSpec):
         return TIMmWaveStep(self)
 
     def problems(self) -> list[str]:
-        found = [missing_device(self.cli_port, "cli_port", self.name), missing_device(self.data_port, "data_port", self.name),
+        found = [device_problem(self.cli_port, "cli_port", self.name), device_problem(self.data_port, "data_port", self.name),
                  missing_file(self.cfg_file, "cfg_file", self.name) if self.cfg_file else None]
+        return [p for p in found if p]
+
+    def absent(self) -> list[str]:
+        found = [absent_device(self.cli_port, "cli_port", self.name), absent_device(self.data_port, "data_port", self.name)]
         return [p for p in found if p]
 
 
@@ -52,7 +57,7 @@ def open_port(path: str, baud: int, timeout: float) -> serial.Serial:
         return serial.Serial(path, baud, timeout=timeout)
     except (serial.SerialException, OSError) as exc:
         found = [p.device for p in list_ports.comports()]
-        raise DriverError(f"cannot open {path}: {exc}; serial ports found: {found or 'none'}") from None
+        raise DeviceFault("port-missing", f"cannot open {path}: {exc}; serial ports found: {found or 'none'}") from None
 
 
 def send_config(cli: serial.Serial, cfg_file: str, timeout_s: float = 2.0) -> None:
@@ -66,10 +71,39 @@ def send_config(cli: serial.Serial, cfg_file: str, timeout_s: float = 2.0) -> No
         reply = b""
         while time.monotonic() < deadline and b"Done" not in reply and b"Error" not in reply:
             reply += cli.read(64)
-        if b"Error" in reply:
+        if b"Error" in reply:  # the file is wrong: reopening will not help
             raise DriverError(f"{cfg_file}: the sensor rejected {line!r}: {reply.decode(errors='replace').strip()}")
         if b"Done" not in reply:
-            raise DriverError(f"{cfg_file}: no answer to {line!r} within {timeout_s} s (is {cli.port} the CLI port?)")
+            raise DeviceFault("no-answer", f"{cfg_file}: no answer to {line!r} within {timeout_s} s "
+                                           f"(is {cli.port} the CLI port?)")
+
+
+class TIPorts:
+    """Both UARTs open, and the chirp configuration sent."""
+
+    def __init__(self, spec: TIMmWave) -> None:
+        self.cli = open_port(spec.cli_port, spec.cli_baud, 0.1)
+        try:
+            self.data = open_port(spec.data_port, spec.data_baud, 0.05)
+            if spec.cfg_file:
+                send_config(self.cli, spec.cfg_file)
+        except BaseException:
+            self.close()
+            raise
+
+    def read(self) -> bytes:
+        try:
+            return bytes(self.data.read(4096))
+        except (serial.SerialException, OSError) as exc:
+            raise DeviceFault("port-gone", f"{self.data.port}: {exc}") from None
+
+    def close(self) -> None:
+        for port in (getattr(self, "cli", None), getattr(self, "data", None)):
+            if port is not None:
+                try:
+                    port.close()
+                except (serial.SerialException, OSError):
+                    pass
 
 
 class TIMmWaveStep(Step):
@@ -82,28 +116,34 @@ class TIMmWaveStep(Step):
         self.spec = spec
         self.key = keys.raw("radar", spec.name)
         self.outputs = (Output(self.key, RadarPoints),)
-        self.cli = open_port(spec.cli_port, spec.cli_baud, 0.1)
-        self.data = open_port(spec.data_port, spec.data_baud, 0.05)
-        if spec.cfg_file:
-            send_config(self.cli, spec.cfg_file)
         self.parser = FrameParser()
-        self.last_frame = time.monotonic()
+        self.link: DeviceLink[TIPorts] = DeviceLink(self, spec.name, "radar", self._open, TIPorts.close,
+                                                    silent_after_s=NO_FRAMES_AFTER_S)
+
+    def _open(self) -> TIPorts:
+        ports = TIPorts(self.spec)
+        self.parser.reset()
+        return ports
 
     def poll(self, ctx: Context) -> list[Emit]:
-        chunk = self.data.read(4096)
-        now = time.monotonic()
+        ports = self.link.get()
+        if ports is None:
+            return []
+        try:
+            chunk = ports.read()
+        except DeviceFault as fault:
+            self.link.fault(fault)
+            return []
         out = []
         for frame in self.parser.feed(chunk) if chunk else []:
-            self.last_frame = now
+            self.link.data()
             points = RadarPoints(xyz_m=frame.xyz_m.astype(np.float32), radial_velocity_mps=frame.velocity_mps.astype(np.float32),
                                  snr_db=frame.snr_db.astype(np.float32), frame_number=frame.frame_number)
             out.append(Emit(self.key, points, time.time_ns(), frame_id=self.spec.name))
         self.decode_errors["uart"] = self.parser.bad_frames
         self.info["frames"] = self.parser.frames
         self.info["skipped_bytes"] = self.parser.skipped_bytes
-        self.flag("no-frames", now - self.last_frame > NO_FRAMES_AFTER_S)
         return out
 
     def close(self) -> None:
-        self.cli.close()
-        self.data.close()
+        self.link.drop()

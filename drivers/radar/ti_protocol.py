@@ -46,6 +46,10 @@ class FrameParser:
     bad_frames: int = 0
     skipped_bytes: int = 0
 
+    def reset(self) -> None:
+        """A new connection: nothing of the last one is parsed on it (the counts go on)."""
+        self.buf.clear()
+
     def feed(self, data: bytes) -> list[TIFrame]:
         self.buf += data
         out: list[TIFrame] = []

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import errno
 import math
-import os
 import time
 from typing import TYPE_CHECKING, Literal
 
@@ -34,7 +33,7 @@ from drivers.rplidar.protocol import (
 )
 from schemas import LaserScan
 from service import keys
-from service.config.kinds import SensorSpec, driver
+from service.config.kinds import SensorSpec, absent_device, device_problem, driver
 from service.runtime import Context, Emit, Output, Step
 
 if TYPE_CHECKING:
@@ -56,13 +55,16 @@ class Rplidar(SensorSpec):
     resolution_deg: float = Field(1.0, gt=0, le=5)
     range_max_m: float = Field(12.0, gt=0)
 
+    def absent(self) -> list[str]:
+        found = absent_device(self.port, "port", self.name)
+        return [found] if found else []
+
     def step(self, cfg: FusewatchConfig) -> Step:
         return RplidarStep(self)
 
     def problems(self) -> list[str]:
-        if os.path.exists(self.port) and not os.access(self.port, os.R_OK | os.W_OK):
-            return [f"{self.port}: (port): no permission (sensor {self.name}); add the service's user to dialout"]
-        return []  # a lidar not plugged in yet is waited for
+        found = device_problem(self.port, "port", self.name)
+        return [found] if found else []  # a lidar not plugged in yet is waited for
 
 
 class RplidarLink:

@@ -4,7 +4,6 @@ choose the scan variant, start continuous output, publish each B0 scan as a Lase
 from __future__ import annotations
 
 import math
-import os
 import time
 from typing import TYPE_CHECKING, Literal
 
@@ -30,7 +29,7 @@ from drivers.sick.protocol import (
 )
 from schemas import LaserScan
 from service import keys
-from service.config.kinds import SensorSpec, driver
+from service.config.kinds import SensorSpec, absent_device, device_problem, driver
 from service.runtime import Context, Emit, Output, Step
 
 if TYPE_CHECKING:
@@ -53,6 +52,10 @@ class SickLMS(SensorSpec):
     resolution_deg: float = Field(0.5, description="1, 0.5 or 0.25 (0.25 with angle_deg = 100 only)")
     range_max_m: float = Field(8.0, gt=0, le=80, description="the scanner's range mode (8 m: mm values)")
 
+    def absent(self) -> list[str]:
+        found = absent_device(self.port, "port", self.name)
+        return [found] if found else []
+
     def step(self, cfg: FusewatchConfig) -> Step:
         return SickStep(self)
 
@@ -61,9 +64,8 @@ class SickLMS(SensorSpec):
             return [f"sensors.{self.name}: resolution_deg: must be 1, 0.5 or 0.25 (got {self.resolution_deg})"]
         if self.angle_deg == 180 and self.resolution_deg == 0.25:
             return [f"sensors.{self.name}: resolution_deg: 0.25 needs angle_deg = 100 (the LMS200 has no 180°/0.25° variant)"]
-        if os.path.exists(self.port) and not os.access(self.port, os.R_OK | os.W_OK):
-            return [f"{self.port}: (port): no permission (sensor {self.name}); add the service's user to dialout"]
-        return []  # a scanner not plugged in yet is waited for
+        found = device_problem(self.port, "port", self.name)
+        return [found] if found else []  # a scanner not plugged in yet is waited for
 
 
 class SickLink:

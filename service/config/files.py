@@ -9,6 +9,11 @@ from service.config.models import FusewatchConfig
 from service.errors import CalibrationError, ConfigError
 
 
+def absent_devices(cfg: FusewatchConfig) -> list[str]:
+    """Devices the enabled sensors name that are not there now (their drivers wait for them)."""
+    return [line for s in cfg.sensors if s.enabled for line in s.absent()]
+
+
 def check_files(cfg: FusewatchConfig) -> None:
     """Raise ConfigError with one line per file or device that is missing, unreadable or invalid."""
     from service.fusion.calibration import load_calibration

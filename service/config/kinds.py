@@ -64,6 +64,11 @@ class SensorSpec(ConfigModel):
         check`` and before ``fusewatch run`` starts anything."""
         return []
 
+    def absent(self) -> list[str]:
+        """Devices this sensor names that are not there now. Not a problem: the driver waits for
+        them (health says ``...-unplugged``), but ``config check``, ``doctor`` and ``run`` say so."""
+        return []
+
 
 def missing_file(path: str, what: str, sensor: str) -> str | None:
     """The problem with a file a driver reads, or None when it can be read."""
@@ -75,11 +80,17 @@ def missing_file(path: str, what: str, sensor: str) -> str | None:
     return None
 
 
-def missing_device(path: str, what: str, sensor: str) -> str | None:
-    """The problem with a device node a driver opens, or None when it can be read and written."""
+def absent_device(path: str, what: str, sensor: str) -> str | None:
+    """A device node that is not there (yet): waited for by the driver, reported by the checks."""
     if not os.path.exists(path):
-        return f"{path}: ({what}): no such device (sensor {sensor}); is it plugged in? `ls /dev/serial/by-id/`"
-    if not os.access(path, os.R_OK | os.W_OK):
+        return f"{path}: ({what}): no such device (sensor {sensor}); the driver waits for it. Is it plugged in? " \
+               "`fusewatch devices` lists what is"
+    return None
+
+
+def device_problem(path: str, what: str, sensor: str) -> str | None:
+    """The problem with a device node that is there, or None when it can be read and written."""
+    if os.path.exists(path) and not os.access(path, os.R_OK | os.W_OK):
         return f"{path}: ({what}): no permission (sensor {sensor}); add the service's user to its group (dialout)"
     return None
 

@@ -45,13 +45,15 @@ def check_configuration(args: argparse.Namespace) -> tuple[FusewatchConfig | Non
 
 
 def check_files(cfg: FusewatchConfig) -> list[Finding]:
+    from service.config.files import absent_devices
     from service.config.files import check_files as check
 
+    absent = [Finding("warn", line, _fix_for(line)) for line in absent_devices(cfg)]
     try:
         check(cfg)
     except ConfigError as exc:
-        return [Finding("FAIL", line, _fix_for(line)) for line in exc.problems]
-    return [Finding("ok", "files and devices the configuration names: present and readable")]
+        return [Finding("FAIL", line, _fix_for(line)) for line in exc.problems] + absent
+    return [Finding("ok", "files the configuration names: present and readable")] + absent
 
 
 def _fix_for(problem: str) -> str:
