@@ -4,7 +4,7 @@ depth, raw 11-bit with its model, or registered to colour in mm."""
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 from pydantic import Field
 
@@ -14,7 +14,7 @@ from drivers.optional import load, missing
 from schemas import RGBDFrame
 from schemas.messages import KinectDepthModel
 from service import keys
-from service.config.kinds import SensorSpec, driver
+from service.config.kinds import SensorSpec, UsbIds, driver
 from service.runtime import Context, Emit, Output, Step
 
 if TYPE_CHECKING:
@@ -27,6 +27,9 @@ INSTALL = ("install libfreenect's binding: `sudo apt install python3-freenect` a
 @driver(sensor="rgbd")
 class Kinect(SensorSpec):
     """A Kinect v1 (Xbox 360) on USB through libfreenect."""
+
+    # the camera; libfreenect also opens the motor and audio parts of the same Kinect
+    usb_ids: ClassVar[UsbIds] = {(0x045E, 0x02AE): {}, (0x045E, 0x02B0): {"part": "motor"}, (0x045E, 0x02AD): {"part": "audio"}}
 
     kind: Literal["kinect"] = "kinect"
     index: int = Field(0, ge=0, description="which Kinect, when several are plugged in")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, ClassVar, Literal
 
 import numpy as np
 import serial
@@ -16,7 +16,7 @@ from drivers.device import DeviceFault, DeviceLink
 from drivers.radar.ti_protocol import FrameParser
 from schemas import RadarPoints
 from service import keys
-from service.config.kinds import SensorSpec, absent_device, device_problem, driver, missing_file
+from service.config.kinds import SensorSpec, UsbIds, absent_device, device_problem, driver, missing_file
 from service.errors import DriverError
 from service.runtime import Context, Emit, Output, Step
 
@@ -31,6 +31,8 @@ NO_FRAMES_AFTER_S = 1.0  # no frame for this long: the sensor is degraded
 @driver(sensor="radar")
 class TIMmWave(SensorSpec):
     """A TI mmWave sensor (IWR1443, IWR6843 ...) over its two serial ports."""
+
+    serial_ids: ClassVar[UsbIds] = {(0x0451, 0xBEF3): {}, (0x10C4, 0xEA70): {}}  # XDS110 and CP2105 bridges
 
     kind: Literal["ti_mmwave"] = "ti_mmwave"
     cli_port: str = Field(description="CLI UART, e.g. /dev/ttyACM0")

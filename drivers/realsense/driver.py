@@ -4,7 +4,7 @@ depth aligned to it, intrinsics from the device."""
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import Field
@@ -15,7 +15,7 @@ from drivers.realsense.convert import realsense_frame
 from schemas import RGBDFrame
 from schemas.messages import Intrinsics
 from service import keys
-from service.config.kinds import SensorSpec, driver
+from service.config.kinds import SensorSpec, UsbIds, driver
 from service.runtime import Context, Emit, Output, Step
 
 if TYPE_CHECKING:
@@ -29,6 +29,9 @@ WAIT_MS = 100  # a poll returns within this even when the camera sends nothing
 @driver(sensor="rgbd")
 class RealSense(SensorSpec):
     """An Intel RealSense D4xx on USB 3."""
+
+    # D415, D435, D435i, D455, D405, D456 (librealsense's rs_usb ids)
+    usb_ids: ClassVar[UsbIds] = {(0x8086, pid): {} for pid in (0x0AD3, 0x0B07, 0x0B3A, 0x0B5C, 0x0B5B, 0x0B6B)}
 
     kind: Literal["realsense"] = "realsense"
     serial: str | None = Field(None, description="the camera's serial number, when several are plugged in")

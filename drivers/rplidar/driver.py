@@ -6,7 +6,7 @@ from __future__ import annotations
 import errno
 import math
 import time
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, ClassVar, Literal
 
 import numpy as np
 import serial
@@ -33,7 +33,7 @@ from drivers.rplidar.protocol import (
 )
 from schemas import LaserScan
 from service import keys
-from service.config.kinds import SensorSpec, absent_device, device_problem, driver
+from service.config.kinds import SensorSpec, UsbIds, absent_device, device_problem, driver
 from service.runtime import Context, Emit, Output, Step
 
 if TYPE_CHECKING:
@@ -46,6 +46,8 @@ STOP_SETTLE_S = 0.02  # the SDK waits after STOP before it talks again
 @driver(sensor="laser")
 class Rplidar(SensorSpec):
     """A Slamtec RPLIDAR A1 or A2 on a serial port (its USB adapter: CP2102)."""
+
+    serial_ids: ClassVar[UsbIds] = {(0x10C4, 0xEA60): {}}  # the CP2102 adapter on the A1 and A2
 
     kind: Literal["rplidar"] = "rplidar"
     port: str = Field(description="serial port, e.g. /dev/ttyUSB0 or /dev/fusewatch/rplidar")

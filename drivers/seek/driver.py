@@ -13,7 +13,7 @@ import logging
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import cv2
 import numpy as np
@@ -21,10 +21,10 @@ from pydantic import Field
 
 from drivers.device import DeviceFault, DeviceLink
 from drivers.seek.camera import FrameCorrector, SeekCamera, frame_counter, frame_type
-from drivers.seek.protocol import FLAT_FIELD_OFFSET, MODELS, FrameType, Model
+from drivers.seek.protocol import FLAT_FIELD_OFFSET, MODELS, VENDOR_ID, FrameType, Model
 from schemas import ThermalFrame
 from service import keys
-from service.config.kinds import SensorSpec, driver, missing_file
+from service.config.kinds import SensorSpec, UsbIds, driver, missing_file
 from service.errors import DriverError
 from service.runtime import Context, Emit, Output, Step
 
@@ -42,6 +42,8 @@ NOMINAL_CELSIUS_OFFSET = 25.0 - NOMINAL_CELSIUS_PER_COUNT * FLAT_FIELD_OFFSET
 @driver(sensor="thermal")
 class SeekThermal(SensorSpec):
     """A Seek Thermal Compact (207x154) or Compact Pro (320x240) on USB."""
+
+    usb_ids: ClassVar[UsbIds] = {(VENDOR_ID, m.product_id): {"model": m.name} for m in MODELS.values()}
 
     kind: Literal["seek"] = "seek"
     model: Literal["compact", "compact_pro"] = "compact_pro"

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, ClassVar, Literal
 
 import serial
 from pydantic import Field
@@ -29,7 +29,7 @@ from drivers.sick.protocol import (
 )
 from schemas import LaserScan
 from service import keys
-from service.config.kinds import SensorSpec, absent_device, device_problem, driver
+from service.config.kinds import SensorSpec, UsbIds, absent_device, device_problem, driver
 from service.runtime import Context, Emit, Output, Step
 
 if TYPE_CHECKING:
@@ -44,6 +44,9 @@ BAUD_SETTLE_S = 0.25  # after a baud switch, before the next request (sicktoolbo
 @driver(sensor="laser")
 class SickLMS(SensorSpec):
     """A SICK LMS200 / LMS291 on a serial port (RS-232, or RS-422 through an adapter)."""
+
+    # the scanner has no USB of its own: the RS-232/422 adapters it is usually on (FTDI, Prolific)
+    serial_ids: ClassVar[UsbIds] = {(0x0403, 0x6001): {}, (0x067B, 0x2303): {}}
 
     kind: Literal["sick_lms"] = "sick_lms"
     port: str = Field(description="serial port, e.g. /dev/ttyUSB0 or /dev/fusewatch/lms")

@@ -19,7 +19,7 @@ import pkgutil
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, TypeVar
+from typing import TYPE_CHECKING, ClassVar, TypeVar
 
 from pydantic import Field
 
@@ -33,8 +33,19 @@ if TYPE_CHECKING:
 SENSOR_CLASSES = ("thermal", "rgbd", "tof", "radar", "laser")
 
 
+UsbIds = dict[tuple[int, int], dict[str, str]]  # (vendor, product) -> fields the device implies
+
+
 class SensorSpec(ConfigModel):
-    """What every sensor in ``[[sensors]]`` has; each driver kind adds its own fields."""
+    """What every sensor in ``[[sensors]]`` has; each driver kind adds its own fields.
+
+    A driver for a device on USB names it in ``usb_ids`` (a device it opens through libusb) or
+    ``serial_ids`` (a USB serial adapter it talks through): ``fusewatch devices`` and the udev
+    rules in deploy/ come from these.
+    """
+
+    usb_ids: ClassVar[UsbIds] = {}
+    serial_ids: ClassVar[UsbIds] = {}
 
     name: str = Field(pattern=r"^[A-Za-z0-9_\-]+$", description="sensor id: the last key element and process name")
     enabled: bool = True

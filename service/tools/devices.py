@@ -1,0 +1,162 @@
+"""``fusewatch devices``: the USB devices, serial ports and cameras present, which driver takes
+each, and a ``[[sensors]]`` block to paste; ``--udev`` prints the udev rules for every device a
+driver takes (deploy/99-fusewatch.rules is that output)."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from service.config.kinds import drivers
+
+SYS_USB = Path("/sys/bus/usb/devices")
+SYS_VIDEO = Path("/sys/class/video4linux")
+BY_ID = Path("/dev/serial/by-id")
+SERIAL_LINK = "fusewatch/{kind}-$env{{ID_USB_INTERFACE_NUM}}"  # what the udev rules name a driver's port
+
+
+@dataclass
+class Device:
+    bus: str  # usb | serial | video
+    path: str  # device node, or bus-port for a USB device
+    vid: int | None = None
+    pid: int | None = None
+    serial: str = ""
+    description: str = ""
+    kind: str | None = None
+    fields: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def ids(self) -> str:
+        return f"{self.vid:04x}:{self.pid:04x}" if self.vid is not None and self.pid is not None else "-"
+
+
+def _read(p: Path) -> str:
+    try:
+        return p.read_text().strip()
+    except OSError:
+        return ""
+
+
+def usb_devices(root: Path = SYS_USB) -> list[Device]:
+    """From sysfs: no libusb needed, and nothing is opened."""
+    out = []
+    for d in sorted(root.glob("*")) if root.is_dir() else []:
+        vid, pid = _read(d / "idVendor"), _read(d / "idProduct")
+        if vid and pid:
+            out.append(Device("usb", d.name, int(vid, 16), int(pid, 16), _read(d / "serial"),
+                              " ".join(x for x in (_read(d / "manufacturer"), _read(d / "product")) if x)))
+    return out
+
+
+def serial_ports() -> list[Device]:
+    from serial.tools import list_ports
+
+    links = {p.resolve(): p for p in BY_ID.iterdir()} if BY_ID.is_dir() else {}
+    out = []
+    for p in list_ports.comports():
+        if p.vid is None:
+            continue  # a built-in UART: no driver can tell what is on it
+        path = str(links.get(Path(p.device).resolve(), p.device))
+        out.append(Device("serial", path, p.vid, p.pid, p.serial_number or "", p.description or "",
+                          fields={"interface": (p.location or "").rsplit(".", 1)[-1] if p.location else ""}))
+    return out
+
+
+def video_devices(root: Path = SYS_VIDEO) -> list[Device]:
+    return [Device("video", f"/dev/{d.name}", description=_read(d / "name"))
+            for d in sorted(root.glob("video*")) if root.is_dir() and _read(d / "index") in ("", "0")]
+
+
+def identify(found: Iterable[Device]) -> list[Device]:
+    """Which driver kind takes each device (None: none does)."""
+    usb = {ids: (k.kind, f) for k in drivers().values() for ids, f in k.spec.usb_ids.items()}
+    ser = {ids: (k.kind, f) for k in drivers().values() for ids, f in k.spec.serial_ids.items()}
+    out = []
+    for d in found:
+        table = usb if d.bus == "usb" else ser if d.bus == "serial" else {}
+        hit = table.get((d.vid or 0, d.pid or 0))
+        if hit is not None:
+            d.kind, implied = hit[0], dict(hit[1])
+            d.fields = {**d.fields, **implied}
+        elif d.bus == "video":
+            d.kind = "camera"
+        out.append(d)
+    return out
+
+
+CLASS_OF = {"seek": "thermal", "kinect": "rgbd", "realsense": "rgbd", "camera": "rgbd", "rplidar": "laser",
+            "sick_lms": "laser", "ti_mmwave": "radar"}
+
+
+def sensors_block(devices: list[Device]) -> str:
+    """A [[sensors]] entry for each device a driver takes (a TI radar's two ports are one sensor)."""
+    counts: dict[str, int] = {}
+    lines: list[str] = []
+    ti_ports = [d for d in devices if d.kind == "ti_mmwave"]
+    for d in devices:
+        if d.kind is None or d.fields.get("part") or (d.kind == "ti_mmwave" and d is not ti_ports[0]):
+            continue
+        cls = CLASS_OF.get(d.kind, d.kind)
+        name = f"{cls}{counts.get(cls, 0)}"
+        counts[cls] = counts.get(cls, 0) + 1
+        lines += ["[[sensors]]", f'name = "{name}"', f'kind = "{d.kind}"']
+        lines += [f'{k} = "{v}"' for k, v in d.fields.items() if k not in ("interface", "part")]
+        if d.kind == "ti_mmwave":
+            ports = sorted(ti_ports, key=lambda p: p.fields.get("interface", ""))
+            lines += [f'cli_port = "{ports[0].path}"', f'data_port = "{ports[-1].path}"']
+        elif d.bus == "serial":
+            lines.append(f'port = "{d.path}"')
+        elif d.bus == "video":
+            lines.append(f'source = "{d.path}"')
+        elif d.serial and d.kind == "seek":
+            lines.append(f'serial = "{d.serial}"')
+        if d.kind == "sick_lms":
+            lines.append("# an RS-232/422 adapter: a SICK scanner is the usual thing on it; check before you use it")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def udev_rules() -> str:
+    """Access for the service's groups (plugdev for libusb devices, dialout for ports) and stable
+    port names, for exactly the devices the drivers take."""
+    lines = ["# udev rules for the devices fusewatch's drivers take: `fusewatch devices --udev` writes this file.",
+             "# Install to /etc/udev/rules.d/ and `sudo udevadm control --reload && sudo udevadm trigger`."]
+    for k in sorted(drivers().values(), key=lambda k: k.kind):
+        for (vid, pid), f in sorted(k.spec.usb_ids.items()):
+            part = f" ({f['part']})" if "part" in f else ""
+            lines.append(f"# {k.kind}{part}")
+            lines.append(f'SUBSYSTEM=="usb", ATTRS{{idVendor}}=="{vid:04x}", ATTRS{{idProduct}}=="{pid:04x}", '
+                         'MODE="0660", GROUP="plugdev"')
+        for (vid, pid), _ in sorted(k.spec.serial_ids.items()):
+            lines.append(f"# {k.kind}: /dev/{SERIAL_LINK.format(kind=k.kind).replace('$env{ID_USB_INTERFACE_NUM}', 'NN')}")
+            lines.append(f'SUBSYSTEM=="tty", ATTRS{{idVendor}}=="{vid:04x}", ATTRS{{idProduct}}=="{pid:04x}", '
+                         f'SYMLINK+="{SERIAL_LINK.format(kind=k.kind)}", MODE="0660", GROUP="dialout"')
+    return "\n".join(lines) + "\n"
+
+
+def table(devices: list[Device]) -> str:
+    rows = [(d.bus, d.path, d.ids, d.kind or "-", d.description) for d in devices]
+    widths = [max(len(r[i]) for r in rows + [("bus", "device", "ids", "driver", "")]) for i in range(4)]
+    head = ("bus", "device", "ids", "driver", "what")
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r[:4], widths)) + "  " + r[4] for r in [head, *rows])
+
+
+def cmd_devices(args: argparse.Namespace) -> int:
+    if args.udev:
+        print(udev_rules(), end="")
+        return 0
+    found = identify([*usb_devices(), *serial_ports(), *video_devices()])
+    print(table(found) if found else "no USB devices, serial ports or cameras found")
+    block = sensors_block(found)
+    print("\n# paste into the configuration:\n" + block if block else "\nno device here that a fusewatch driver takes")
+    return 0
+
+
+def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("devices", help="USB devices, serial ports and cameras present, the driver for each, "
+                                       "and a [[sensors]] block")
+    p.add_argument("--udev", action="store_true", help="print the udev rules for every device a driver takes")
+    p.set_defaults(func=cmd_devices)
