@@ -43,7 +43,8 @@ def test_devices_found_get_their_driver_and_a_block_that_is_a_valid_configuratio
     doc = tomllib.loads(block)
     sensors = {s["name"]: s for s in doc["sensors"]}
     assert sensors["thermal0"] == {"name": "thermal0", "kind": "seek", "model": "compact_pro", "serial": "SK123"}
-    assert sensors["rgbd0"]["kind"] == "kinect" and sensors["rgbd1"] == {"name": "rgbd1", "kind": "camera", "source": "/dev/video0"}
+    assert sensors["rgbd0"]["kind"] == "kinect"
+    assert sensors["rgbd1"] == {"name": "rgbd1", "kind": "camera", "source": "/dev/video0"}
     assert sensors["laser0"]["port"].endswith("CP2102-if00-port0")
     assert sensors["radar0"]["cli_port"] == "/dev/ttyACM0" and sensors["radar0"]["data_port"] == "/dev/ttyACM1"
     assert len(doc["sensors"]) == 5  # the Kinect's motor is part of the Kinect
