@@ -1,0 +1,72 @@
+"""Every hardware driver's messages (through its emulator) pass the same codec and worker tests as
+the simulator's: the workers take them as they take simulated frames."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from drivers.camera.driver import CameraStep, ColorCamera
+from drivers.rplidar.driver import Rplidar, RplidarStep
+from drivers.rplidar.emulator import RplidarEmulator
+from drivers.seek.driver import SeekStep, SeekThermal, simulated_scene
+from drivers.seek.emulator import SeekEmulator
+from drivers.seek.protocol import COMPACT_PRO
+from drivers.sick.driver import SickLMS, SickStep
+from drivers.sick.emulator import SickEmulator
+from schemas import FusedFrame, Header, LaserScan, People, RGBDFrame, ThermalFrame, decode, encode
+from service import keys
+from service.runtime import Context, Emit, Step
+from tests.helpers.steps import START_S, config, node, only
+
+
+def first(step: Step, timeout: float = 10.0) -> Emit:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        out = step.poll(Context(now_ns=time.time_ns()))
+        if out:
+            step.close()
+            return out[0]
+    raise AssertionError(f"{type(step).__name__} published nothing")
+
+
+def wire(e: Emit) -> Emit:
+    """Through the codec both ways, as a subscriber gets it."""
+    env = decode(encode(e.body, Header(robot="r", source="drv", frame_id=e.frame_id, stamp_ns=e.stamp_ns)))
+    return Emit(e.key, env.body, env.header.stamp_ns, env.header.frame_id)
+
+
+def test_the_workers_take_every_drivers_messages(tmp_path: Path) -> None:
+    cfg = config()
+    seek = SeekStep(SeekThermal(name="thermal0"), cfg,
+                    backend=SeekEmulator(COMPACT_PRO, simulated_scene(cfg, COMPACT_PRO), rate_hz=30))
+    sick_emu = SickEmulator(tmp_path / "lms", lambda: np.full(361, 3.0, np.float32))
+    rp_emu = RplidarEmulator(tmp_path / "rp", lambda: (np.arange(0.0, 360.0), np.full(360, 2.5, np.float32)))
+    video = tmp_path / "v.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (640, 480))
+    writer.write(np.full((480, 640, 3), 90, np.uint8))
+    writer.release()
+    try:
+        thermal = wire(first(seek))
+        scans = [wire(first(SickStep(SickLMS(name="laser0", port=str(sick_emu.path), baud=500000)))),
+                 wire(first(RplidarStep(Rplidar(name="laser0", port=str(rp_emu.path)))))]
+    finally:
+        sick_emu.close()
+        rp_emu.close()
+    colour = wire(first(CameraStep(ColorCamera(name="rgbd0", source=str(video)))))
+    assert isinstance(thermal.body, ThermalFrame) and isinstance(colour.body, RGBDFrame)
+    assert all(isinstance(s.body, LaserScan) for s in scans)
+
+    fusion, detect = node("fusion", cfg), node("detect", cfg)
+    fusion.now_s = detect.now_s = START_S
+    assert fusion.feed(keys.raw("thermal", "thermal0"), thermal.body, int(START_S * 1e9)) == []
+    (fused,) = fusion.feed(keys.raw("rgbd", "rgbd0"), colour.body, int(START_S * 1e9))
+    assert isinstance(fused.body, FusedFrame) and fused.body.thermal_c is not None  # the Seek frame registered
+    for s in scans:
+        assert detect.feed(keys.raw("laser", "laser0"), s.body, int(START_S * 1e9)) == []
+    people = only(detect.feed(fused.key, fused.body, fused.stamp_ns), keys.PEOPLE).body
+    assert isinstance(people, People)
+    assert fusion.health().decode_errors == {} and detect.health().decode_errors == {}
