@@ -99,3 +99,35 @@ def test_dashboard_shows_live_people_and_recovers_after_a_restart(tmp_path, endp
         wait_for(lambda: page.inner_text("#status") == "live" and _rows(page), 60, what="the page to recover")
         page.screenshot(path=str(tmp_path / "dashboard-recovered.png"))
         browser.close()
+
+
+def test_served_off_loopback_the_dashboard_asks_for_its_token(tmp_path, endpoint, spawn) -> None:
+    """On 0.0.0.0 (any interface) every request needs the token printed in the address; the page
+    sets a cookie so its own requests (events, images) carry it."""
+    import urllib.error
+    import urllib.request
+
+    port = free_port()
+    dash = spawn("dash", "--connect", endpoint, "--host", "0.0.0.0", "--port", str(port), name="dash",
+                 env={"FUSEWATCH_DASH_TOKEN": ""})
+    printed = wait_for(lambda: re.search(r"dashboard: (http://\S+\?token=(\S+))", dash.output()), 30,
+                       what="the dashboard's address with its token")
+    token = printed.group(2)  # type: ignore[union-attr]
+    base = f"http://127.0.0.1:{port}"
+
+    def get(path: str, headers: dict[str, str] | None = None) -> tuple[int, dict[str, str], bytes]:
+        req = urllib.request.Request(base + path, headers=headers or {})
+        try:
+            with urllib.request.urlopen(req, timeout=5) as r:
+                return r.status, dict(r.headers), r.read(200)
+        except urllib.error.HTTPError as e:
+            return e.code, dict(e.headers), e.read()
+
+    for path in ("/", "/api/state", "/fused.jpg", "/?token=wrong"):
+        code, _, body = get(path)
+        assert code == 401 and b"token" in body, path
+    code, headers, body = get(f"/?token={token}")
+    assert code == 200 and b"<html" in body.lower() and f"fusewatch_token={token}" in headers["Set-Cookie"]
+    assert get("/api/state", {"Cookie": f"fusewatch_token={token}"})[0] == 200
+    assert get("/api/state", {"Authorization": f"Bearer {token}"})[0] == 200
+    assert get("/api/state", {"Cookie": "fusewatch_token=guess"})[0] == 401

@@ -161,7 +161,9 @@ def test_export_writes_a_json_schema_per_message(tmp_path) -> None:
     people = json.loads((tmp_path / "People.v1.json").read_text())
     assert "people" in people["properties"]
     rgbd = json.loads((tmp_path / "RGBDFrame.v1.json").read_text())
-    assert rgbd["properties"]["depth"]["required"] == ["dtype", "shape", "data"]
+    assert rgbd["properties"]["color"]["required"] == ["dtype", "shape", "data"]
+    depth = rgbd["properties"]["depth"]["anyOf"]  # absent for a colour-only camera
+    assert {"type": "null"} in depth and any(d.get("required") == ["dtype", "shape", "data"] for d in depth)
 
 
 def test_what_msgpack_cannot_carry_is_a_schema_error() -> None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import ast
 import math
 from pathlib import Path
+from typing import Literal, get_args, get_origin
 
 import numpy as np
 import pytest
@@ -49,7 +50,8 @@ def test_every_driver_module_registers_its_kind_and_the_config_takes_them_all() 
     assert kinds["replay"].sensor is None  # a replay publishes as the sensor it replays
     assert set(workers()) == {"fusion", "radar", "detect"}
     for kind in kinds.values():  # each kind is a valid [[sensors]] entry (required fields filled in)
-        fields = {n: "x" for n, f in kind.spec.model_fields.items() if f.is_required() and n not in ("name", "kind")}
+        fields = {n: get_args(f.annotation)[0] if get_origin(f.annotation) is Literal else "x"
+                  for n, f in kind.spec.model_fields.items() if f.is_required() and n not in ("name", "kind")}
         cfg = FusewatchConfig.model_validate({"sensors": [{"name": "s0", "kind": kind.kind, **fields}],
                                               "workers": {name: {"enabled": False} for name in ("fusion", "radar", "detect")}})
         assert isinstance(cfg.sensors[0], kind.spec) and isinstance(cfg.sensors[0], SensorSpec)

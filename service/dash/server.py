@@ -3,14 +3,22 @@
 The dashboard is a subscriber like any other: it listens to ``fusewatch/*/...``, so every robot
 reachable on the bus can be picked. Its Zenoh session keeps retrying its endpoint, so it comes
 back by itself when the service restarts; the page's EventSource reconnects to it likewise.
+
+On loopback (the default) anyone on this machine may look. Served on another interface, every
+request needs the dashboard's token: in the address once (``/?token=...``, which sets a cookie
+for the page's own requests), in that cookie, or as ``Authorization: Bearer ...``.
 """
 
 from __future__ import annotations
 
+import hmac
+import ipaddress
 import json
 import logging
+import secrets
 import threading
 import time
+from http.cookies import SimpleCookie
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
 from urllib.parse import parse_qs, urlparse
@@ -23,9 +31,25 @@ logger = logging.getLogger(__name__)
 KEYS = ["people", "health/*", "radar/targets", "radar/range_doppler"]
 FUSED = "fusewatch/*/fused/*"
 FUSED_IDLE_S = 5.0  # stop taking fused frames (3-4 MB each) when no page has asked for one lately
+COOKIE = "fusewatch_token"
 
 
-def make_handler(state: DashState, page: bytes, stop: threading.Event) -> type[BaseHTTPRequestHandler]:
+def is_loopback(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return host == "localhost"
+
+
+def dashboard_token(host: str, given: str | None) -> str | None:
+    """The token requests must carry: the one given, a new one off loopback, none on loopback."""
+    if given:
+        return given
+    return None if is_loopback(host) else secrets.token_urlsafe(18)
+
+
+def make_handler(state: DashState, page: bytes, stop: threading.Event,
+                 token: str | None = None) -> type[BaseHTTPRequestHandler]:
     class Handler(BaseHTTPRequestHandler):
         protocol_version = "HTTP/1.1"
 
@@ -40,11 +64,35 @@ def make_handler(state: DashState, page: bytes, stop: threading.Event) -> type[B
             self.end_headers()
             self.wfile.write(body)
 
+        def _token_ok(self, query: dict[str, list[str]]) -> bool:
+            if token is None:
+                return True
+            offered = [query.get("token", [""])[0]]
+            auth = self.headers.get("Authorization", "")
+            if auth.startswith("Bearer "):
+                offered.append(auth[7:])
+            cookie = SimpleCookie(self.headers.get("Cookie", ""))
+            if COOKIE in cookie:
+                offered.append(cookie[COOKIE].value)
+            return any(o and hmac.compare_digest(o.encode(), token.encode()) for o in offered)
+
         def do_GET(self) -> None:  # noqa: N802 (http.server's name)
             url = urlparse(self.path)
-            robot = parse_qs(url.query).get("robot", [None])[0] or None
+            query = parse_qs(url.query)
+            if not self._token_ok(query):
+                self._send(401, "text/plain; charset=utf-8", b"this dashboard needs its token: open the address "
+                                                              b"`fusewatch dash` printed (with ?token=...)\n")
+                return
+            robot = query.get("robot", [None])[0] or None
             if url.path in ("/", "/index.html"):
-                self._send(200, "text/html; charset=utf-8", page)
+                self.send_response(200)
+                self.send_header("Content-Type", "text/html; charset=utf-8")
+                self.send_header("Content-Length", str(len(page)))
+                self.send_header("Cache-Control", "no-store")
+                if token is not None:  # the page's own requests (events, images) carry it from here on
+                    self.send_header("Set-Cookie", f"{COOKIE}={token}; HttpOnly; SameSite=Strict; Path=/")
+                self.end_headers()
+                self.wfile.write(page)
             elif url.path == "/api/state":
                 self._send(200, "application/json", json.dumps(state.snapshot(robot)).encode())
             elif url.path == "/events":
@@ -77,16 +125,18 @@ def make_handler(state: DashState, page: bytes, stop: threading.Event) -> type[B
     return Handler
 
 
-def run_dash(node: Process, port: int, host: str = "127.0.0.1") -> None:
+def run_dash(node: Process, port: int, host: str = "127.0.0.1", token: str | None = None) -> None:
     state = DashState()
     for k in KEYS:
         node.bus.session.declare_subscriber(f"fusewatch/*/{k}", state.on_sample)
     page = resources.files("service.dash").joinpath("index.html").read_bytes()
-    server = ThreadingHTTPServer((host, port), make_handler(state, page, node.stop))
+    token = dashboard_token(host, token)
+    server = ThreadingHTTPServer((host, port), make_handler(state, page, node.stop, token))
     server.daemon_threads = True
     thread = threading.Thread(target=server.serve_forever, name="http", daemon=True)
     thread.start()
-    print(f"fusewatch dashboard: http://{host}:{server.server_address[1]}/", flush=True)
+    suffix = f"?token={token}" if token else ""
+    print(f"fusewatch dashboard: http://{host}:{server.server_address[1]}/{suffix}", flush=True)
     fused_sub = None
     try:
         while not node.stop.wait(0.5):
