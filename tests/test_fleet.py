@@ -120,3 +120,36 @@ def test_a_robot_comes_back_by_itself_when_the_router_restarts(tmp_path, spawn) 
     (health,) = [r for r in query(router, "fusewatch/alpha/q/health")[0] if r.get("body", {}).get("process") == "supervisor"]
     assert all(v == 0 for k, v in health["body"]["info"].items() if k.startswith("restarts."))  # nothing died
     assert robot.popen.poll() is None
+
+
+def test_ten_robots_across_two_meshed_routers_answer_one_query_within_a_second(spawn) -> None:
+    """Each robot here is the process that answers its people queries (the detect worker, alone);
+    five join each router, the routers join each other, and a client on one router asks all."""
+    from service.bus import zenoh_config
+
+    a, b = f"tcp/127.0.0.1:{free_port()}", f"tcp/127.0.0.1:{free_port()}"
+    spawn("router", "--listen", a, name="router-a")
+    spawn("router", "--listen", b, "--connect", a, name="router-b")
+    robots = [f"r{i}" for i in range(10)]
+    for i, robot in enumerate(robots):
+        spawn("node", "detect", "--robot", robot, "--connect", a if i % 2 == 0 else b, name=robot)
+    import zenoh
+
+    with zenoh.open(zenoh_config("client", connect=[a])) as z:
+        def alive() -> int:
+            return sum(1 for r in z.liveliness().get("fusewatch/*/alive/detect", timeout=1.0) if r.ok)
+
+        wait_for(lambda: alive() == 10, 120, step=0.5, what="ten robots' liveliness tokens through the mesh")
+        times, answered = [], []
+        for _ in range(3):
+            t0 = time.monotonic()
+            got = set()
+            for reply in z.get("fusewatch/*/q/people", timeout=1.0):
+                if reply.ok:
+                    got.add(str(reply.ok.key_expr).split("/")[1])
+                    if len(got) == len(robots):
+                        break
+            times.append(time.monotonic() - t0)
+            answered.append(got)
+    assert all(got == set(robots) for got in answered), answered
+    assert max(times) < 1.0, times
