@@ -239,7 +239,7 @@ class Person(Model):
 
     id: int = Field(ge=0, description="stable track id")
     stamp_ns: int = Field(ge=0)
-    bbox: Box = Field(description="[x, y, w, h] in RGB image pixels")
+    bbox: Box | None = Field(description="[x, y, w, h] in RGB image pixels; null on a rig with no camera (radar alone)")
     confidence: Float = Field(ge=0, le=1)
     sources: list[str] = Field(default_factory=list, description="sensors that saw this person")
     distance_m: Float | None = Field(default=None, description="range from the RGB-D camera to the body surface")

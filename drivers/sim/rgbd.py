@@ -25,7 +25,9 @@ if TYPE_CHECKING:
 class SimRGBD(SimSensor):
     kind: Literal["sim_rgbd"] = "sim_rgbd"
     rate_hz: float = Field(30.0, gt=0, le=120)
-    depth_encoding: Literal["mm", "kinect_raw"] = "mm"
+    depth_encoding: Literal["mm", "kinect_raw", "none"] = Field(
+        "mm", description="mm, kinect_raw (11-bit values and their model, as the paper's Kinect), or none: a colour "
+                          "camera with no depth (the camera-laser rig's IP camera)")
     publish_truth: bool = Field(True, description="publish sim/truth for every frame")
 
     def step(self, cfg: FusewatchConfig) -> Step:
@@ -45,10 +47,11 @@ class SimRGBDStep(SimSensorStep):
     def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
         stamp, t = self.clock.stamp(ctx)
         t0 = time.perf_counter()
-        color, depth, ids = rgbd_frame(self.scene, self.cache, t, tick, self.spec.depth_encoding)
-        frame = RGBDFrame(color=color, depth=depth, depth_encoding=self.spec.depth_encoding,
-                          kinect_model=KINECT if self.spec.depth_encoding == "kinect_raw" else None,
-                          intrinsics=rig.RGB_INTRINSICS)
+        encoding = self.spec.depth_encoding
+        color, depth, ids = rgbd_frame(self.scene, self.cache, t, tick, "mm" if encoding == "none" else encoding)
+        frame = RGBDFrame(color=color, depth=None if encoding == "none" else depth,
+                          depth_encoding="mm" if encoding == "none" else encoding,
+                          kinect_model=KINECT if encoding == "kinect_raw" else None, intrinsics=rig.RGB_INTRINSICS)
         ctx.observe("render", time.perf_counter() - t0)
         out = [Emit(self.key, frame, stamp, frame_id=self.spec.name)]
         if self.spec.publish_truth and ctx.wanted(keys.SIM_TRUTH):  # truth costs a few ms: only when wanted

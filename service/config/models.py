@@ -97,6 +97,11 @@ def check_inputs_produced(cfg: FusewatchConfig) -> None:
     d = cfg.workers.detect
     if not d.enabled:
         return
+    if d.detector == "radar":
+        if not cfg.workers.radar.enabled:
+            raise ValueError("workers.detect.detector = \"radar\": reads radar/targets, which only workers.radar publishes, "
+                             "and it is disabled")
+        return
     if not cfg.workers.fusion.enabled:
         raise ValueError(f"workers.detect: reads fused/{cfg.workers.fusion.rgbd}, which only workers.fusion publishes, "
                          "and it is disabled (enable it, or disable workers.detect)")

@@ -75,7 +75,9 @@ class MapPose(ConfigModel):
 
 class DetectWorker(ConfigModel):
     enabled: bool = True
-    detector: Literal["thermal", "onnx", "hog", "late"] = "thermal"
+    detector: Literal["thermal", "onnx", "hog", "late", "radar"] = Field(
+        "thermal", description="thermal, onnx, hog or late (on the fused frame), or radar: people from radar/targets "
+                               "alone (the radar-only rig: no camera, no boxes)")
     model: str | None = Field(None, description="ONNX model path (YOLOX, YOLOv5, YOLOv8)")
     input: Literal["rgb", "thermal", "fused"] = "rgb"
     input_size: int = Field(416, ge=64, le=1920)

@@ -137,6 +137,8 @@ def render_fused(f: FusedFrame, people: People | None) -> bytes | None:
         warm = (t > 26.0)[..., None]
         img = np.where(warm, cv2.addWeighted(img, 0.45, heat, 0.55, 0), img)
     for p in (people.people if people else []):
+        if p.bbox is None:
+            continue
         x, y, w, h = (int(v) for v in p.bbox)
         cv2.rectangle(img, (x, y), (x + w, y + h), (60, 220, 60), 2)
         label = f"#{p.id} {p.distance_m:.1f}m" if p.distance_m is not None else f"#{p.id}"

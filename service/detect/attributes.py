@@ -18,6 +18,9 @@ from service.detect.camera import CameraPose
 TORSO_BAND_M = (0.95, 1.40)  # height above the floor where the torso is, for most adults
 TRUNK_HALF_WIDTH_M = 0.12
 DEPTH_TOLERANCE_M = 0.35
+# Adults' torso front (half-depth ~0.11-0.13 m) is ahead of their shins' front (radius ~0.05 m)
+# by about this much: what a knee-height laser sees is that much behind the body's front.
+TORSO_AHEAD_OF_LEGS_M = 0.07
 TEMPERATURE_PERCENTILE = 98.0
 BOX_SAMPLES = 3000  # pixels sampled from a box: their medians place a person to well under a centimetre
 
@@ -228,14 +231,20 @@ def laser_measure(m: Measurement, ranges_m: np.ndarray, angle_min: float, angle_
     opt, base = opt[front], base[front]
     u = k.fx * opt[:, 0] / opt[:, 2] + k.cx
     x, _, w, _ = m.box
-    inside = (u >= x) & (u <= x + w)
+    # the middle of the box first: at its sides are the legs of whoever stands beside or in front
+    inside = (u >= x + 0.2 * w) & (u <= x + 0.8 * w)
+    if inside.sum() < 2:
+        inside = (u >= x) & (u <= x + w)
     if inside.sum() < 2:
         return False
     # the person's legs are the nearest thing inside the box; the wall behind is not the person
     rng = np.linalg.norm(opt[inside], axis=1)
     near = rng <= np.min(rng) + DEPTH_TOLERANCE_M
     p_base = np.median(base[inside][near], axis=0)
-    m.distance_m = float(np.median(rng[near]))
+    # the record's distance is to the body's front at the camera's height, not down to the knees:
+    # the range on the ground from the camera to the legs, less how far the torso stands out
+    ground = np.hypot(base[inside][near][:, 0] - pose.x_m, base[inside][near][:, 1] - pose.y_m)
+    m.distance_m = float(np.median(ground)) - TORSO_AHEAD_OF_LEGS_M
     m.position_m = p_base
     m.sources.append("laser")
     if "depth" in m.degraded:

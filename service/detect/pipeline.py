@@ -27,6 +27,7 @@ from service.detect.thermal_detector import ThermalDetector
 from service.detect.tracker import Track, Tracker
 
 PUBLISH_COAST_S = 0.2  # a track missed for less than this is still published
+RADAR_SCORE_PER_CELL = 0.1
 HIDDEN_COVER = 0.8  # ... unless someone nearer, seen this frame, covers this much of its box
 SPLIT_MIN_PIXELS = 200  # a person cut from a shared warm region has at least this many pixels
 TEMPERATURE_READINGS = 7  # a person's temperature is the median of their last readings ...
@@ -155,7 +156,20 @@ class DetectionPipeline:
         self.times = StepTimes(t1 - t0, t2 - t1, t3 - t2)
         return People(people=people)
 
-    def _person(self, t: Track, stamp_ns: int, stale: list[str]) -> Person:
+    def step_radar(self, targets: RadarTargets, stamp_ns: int, radar_name: str, stale: list[str] | None = None) -> People:
+        """People from radar targets alone (the radar-only rig): each target a person candidate on
+        the ground, tracked like any other; no image, so no boxes and no temperature."""
+        t0 = time.perf_counter()
+        ms = radar_measurements(targets, radar_name, self.cfg.score_threshold)
+        t1 = time.perf_counter()
+        tracks = self.tracker.update(ms, stamp_ns)
+        # A person who stands still leaves a Doppler radar's point cloud: their track is published
+        # for as long as it lives (as TI's gtrack does), not only while it is seen.
+        people = [self._person(t, stamp_ns, stale or [], boxes=False) for t in tracks]
+        self.times = StepTimes(0.0, t1 - t0, time.perf_counter() - t1)
+        return People(people=people)
+
+    def _person(self, t: Track, stamp_ns: int, stale: list[str], boxes: bool = True) -> Person:
         m = t.last
         assert m is not None
         vel = t.kf.velocity if t.kf is not None else None
@@ -174,16 +188,33 @@ class DetectionPipeline:
             position = np.array([t.kf.position[0], t.kf.position[1], position[2]])
         degraded = sorted(set(stale) | set(m.degraded))
         return Person(
-            id=t.id, stamp_ns=stamp_ns, bbox=box4(t.box), confidence=float(min(max(m.score, 0.0), 1.0)),
+            id=t.id, stamp_ns=stamp_ns, bbox=box4(t.box) if boxes else None, confidence=float(min(max(m.score, 0.0), 1.0)),
             sources=sorted(set(m.sources)), distance_m=m.distance_m,
             position_m=vec3(position) if position is not None else None,
             temperature_c=temp, temperature_pixels=m.temperature_pixels,
             velocity_mps=(float(vel[0]), float(vel[1])) if vel is not None else None, speed_mps=speed,
             heading_rad=float(math.atan2(vel[1], vel[0])) if vel is not None else None,
-            image_velocity_pxps=(float(t.image_velocity[0]), float(t.image_velocity[1])),
+            image_velocity_pxps=(float(t.image_velocity[0]), float(t.image_velocity[1])) if boxes else None,
             radial_velocity_mps=m.radar_velocity_mps,
             age_s=max(0.0, (stamp_ns - t.first_ns) / 1e9), degraded=degraded,
         )
+
+
+
+def radar_measurements(targets: RadarTargets, radar_name: str, min_score: float) -> list[Measurement]:
+    """Radar targets as person candidates: position on the ground (base frame when the radar is
+    mounted, else its own), range as distance, radial velocity. The score is a tenth of the points
+    (cells) a target holds: with the tracker's thresholds, five can start a person and two can
+    keep one going; a single point is as likely a reflection as a person."""
+    out = []
+    for t in targets.targets:
+        xyz = np.asarray(t.base_xyz_m if t.base_xyz_m is not None else (t.xyz_m[1], -t.xyz_m[0], t.xyz_m[2]), float)
+        score = float(min(RADAR_SCORE_PER_CELL * t.cells, 0.95))
+        if score < min(min_score, 0.2):
+            continue
+        out.append(Measurement(box=np.zeros(4), score=score, sources=[radar_name], distance_m=float(t.range_m),
+                               position_m=xyz, radar_velocity_mps=float(t.radial_velocity_mps)))
+    return out
 
 
 def _published(tracks: list[Track]) -> list[Track]:

@@ -25,13 +25,19 @@ OPTIONAL_SOURCES = ("radar", "laser")  # used when they are fresh; the frame's t
 
 
 class DetectStep(Step):
-    def __init__(self, dc: DetectWorker, rgbd: str, thermal: str) -> None:
+    def __init__(self, dc: DetectWorker, rgbd: str, thermal: str, radar: str = "radar0") -> None:
         super().__init__()
         self.dc = dc
         lm = dc.laser_mount
         self.pipeline = DetectionPipeline(dc, CameraPose(**dc.camera.model_dump()), rgb_name=rgbd, thermal_name=thermal,
                                           laser_pose=CameraPose(x_m=lm.x_m, y_m=lm.y_m, height_m=lm.z_m, yaw_rad=lm.yaw_rad))
         limit = dc.stale_after_s
+        self.radar_name = radar
+        if dc.detector == "radar":  # the radar-only rig: people from radar/targets, nothing else
+            self.inputs = (Input(keys.RADAR_TARGETS, (RadarTargets,), depth=2, source="radar", stale_after_s=limit),)
+            self.outputs = (Output(keys.PEOPLE, People), Output(keys.OBSTACLES, Obstacles))
+            self.history = PeopleHistory(dc.history_s)
+            return
         inputs = [Input(keys.fused(rgbd), (FusedFrame,), depth=1, source="fused", stale_after_s=limit)]
         if dc.radar_targets:
             inputs.append(Input(keys.RADAR_TARGETS, (RadarTargets,), depth=4, source="radar", stale_after_s=limit))
@@ -44,6 +50,8 @@ class DetectStep(Step):
         self.scan: LaserScan | None = None
 
     def on_message(self, key: str, header: Header, body: Message, ctx: Context) -> list[Emit]:
+        if isinstance(body, RadarTargets) and self.dc.detector == "radar":
+            return self._publish(self.pipeline.step_radar(body, header.stamp_ns, self.radar_name), header, ctx)
         if isinstance(body, RadarTargets):
             self.radar = body
             return []
@@ -55,6 +63,9 @@ class DetectStep(Step):
         self.flag("thermal-stale", body.thermal_c is None)
         people = self.pipeline.step(body, header.stamp_ns, None if "radar" in stale else self.radar, stale,
                                     None if "laser" in stale else self.scan)
+        return self._publish(people, header, ctx)
+
+    def _publish(self, people: People, header: Header, ctx: Context) -> list[Emit]:
         t = self.pipeline.times
         ctx.observe("detect", t.detect_s)
         ctx.observe("attributes", t.attributes_s)
@@ -95,4 +106,4 @@ def obstacles(people: People, dc: DetectWorker) -> Obstacles:
 
 @worker("detect")
 def build(cfg: FusewatchConfig) -> Step:
-    return DetectStep(cfg.workers.detect, cfg.workers.fusion.rgbd, cfg.workers.fusion.thermal)
+    return DetectStep(cfg.workers.detect, cfg.workers.fusion.rgbd, cfg.workers.fusion.thermal, cfg.workers.radar.radar)

@@ -61,7 +61,8 @@ def score_frame(s: Score, people: People, truth: SimTruth, dt: float, min_d: flo
     want = [evaluated(p, min_d, max_d, min_visible) for p in gts]
     dets = people.people
     if gts and dets:
-        ov = iou_matrix(np.array([p.boxes["rgbd"] for p in gts]), np.array([d.bbox for d in dets]))
+        ov = iou_matrix(np.array([p.boxes["rgbd"] for p in gts]),
+                        np.array([d.bbox if d.bbox is not None else (0.0, 0.0, 0.0, 0.0) for d in dets]))
         rows, cols = linear_sum_assignment(-ov)
         pairs = [(r, c) for r, c in zip(rows, cols) if ov[r, c] >= iou_thr]
     else:
@@ -104,7 +105,9 @@ def score_frame(s: Score, people: People, truth: SimTruth, dt: float, min_d: flo
     s.fp += sum(1 for c in range(len(dets)) if c not in matched_d and not _on_unscored(dets[c].bbox, gts, want))
 
 
-def _on_unscored(box: tuple[float, float, float, float], gts: list[TruthPerson], want: list[bool]) -> bool:
+def _on_unscored(box: tuple[float, float, float, float] | None, gts: list[TruthPerson], want: list[bool]) -> bool:
     """A detection mostly on a person who is not scored (partly hidden, out of range) is neither
     right nor wrong: its box is of the visible part, which the truth box may not match."""
+    if box is None:
+        return False
     return any(not wanted and covered(np.asarray(box), np.asarray(g.boxes["rgbd"])) >= 0.5 for g, wanted in zip(gts, want))

@@ -1,0 +1,137 @@
+"""The papers' rigs as configurations (deploy/rigs/), each run end to end through real processes,
+and the radar-only rig against TI's group tracker on a real recording."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.io import loadmat
+from scipy.optimize import linear_sum_assignment
+
+from schemas import Obstacles, People, decode
+from service.config import FusewatchConfig, load_config
+from service.config.workers import RadarMount
+from service.detect.pipeline import DetectionPipeline
+from service.radar.worker import points_to_targets, to_message
+from service.tools.datasets import ti_points
+from tests.conftest import MODEL, ROOT, SHARED, requires_model, session, wait_for
+from tests.helpers.people_truth import PeopleAndTruth, score
+
+RIGS = ROOT / "deploy" / "rigs"
+GTRACK = SHARED / "data" / "radar_ti_gtrack_people_counting"
+GTRACK_MAT = GTRACK / "fHistScene4_0001.mat"
+TI_FRAME_S = 0.05  # the people-counting demo's frame period
+
+
+def rig(name: str, endpoint: str, tmp_path: Path, robot: str, replace: dict[str, str] | None = None) -> Path:
+    """The rig file as shipped, on this test's endpoint (and with some lines replaced)."""
+    text = (RIGS / f"{name}.toml").read_text().replace('robot = "robot1"', f'robot = "{robot}"\n[zenoh]\nlisten = ["{endpoint}"]')
+    for old, new in (replace or {}).items():
+        assert old in text, old
+        text = text.replace(old, new)
+    out = tmp_path / f"{name}.toml"
+    out.write_text(text)
+    return out
+
+
+def test_every_rig_file_is_a_valid_configuration() -> None:
+    names = sorted(p.stem for p in RIGS.glob("*.toml"))
+    assert {"thermal-rgbd", "radar-only", "camera-laser"} <= set(names)
+    for name in names:
+        r = subprocess.run([sys.executable, "-m", "service.cli", "config", "check", str(RIGS / f"{name}.toml")], cwd=ROOT,
+                           capture_output=True, text=True, timeout=60)
+        assert r.returncode == 0 and r.stdout.strip().endswith("ok"), (name, r.stdout)
+
+
+def gtrack_agreement(cfg: FusewatchConfig) -> tuple[float, float, int]:
+    """fusewatch's radar people against TI gtrack's tracks, frame by frame, on the same point clouds:
+    (share of frames with the same count, median distance of matched positions m, frames)."""
+    frames = loadmat(str(GTRACK_MAT), squeeze_me=True, struct_as_record=False)["fHist"]
+    pipe = DetectionPipeline(cfg.workers.detect)
+    same, dist = 0, []
+    for i, (_, points, _) in enumerate(ti_points(GTRACK_MAT)):
+        targets = to_message(points_to_targets(points, cfg.workers.radar.eps_m), RadarMount())  # type: ignore[arg-type]
+        people = pipe.step_radar(targets, int(i * TI_FRAME_S * 1e9), "radar0").people
+        fr = frames[i]
+        same += len(people) == int(fr.numTargets)
+        s = np.atleast_2d(np.asarray(fr.targetList3d.S, float).T) if np.size(fr.targetList3d.S) else np.zeros((0, 9))
+        if len(s) and people:
+            theirs = np.stack([s[:, 1], -s[:, 0]], axis=1)  # radar frame (x right, y forward) -> base (x forward, y left)
+            ours = np.array([p.position_m[:2] for p in people])  # type: ignore[index]
+            d = np.linalg.norm(theirs[:, None] - ours[None], axis=2)
+            r, c = linear_sum_assignment(d)
+            dist += d[r, c].tolist()
+    return same / len(frames), float(np.median(dist)), len(frames)
+
+
+@pytest.mark.skipif(not GTRACK_MAT.is_file(), reason="the gtrack recording is not in ../shared")
+def test_radar_only_people_agree_with_ti_gtrack_on_its_own_recording() -> None:
+    """TI's people-counting recording (up to 4 people) with gtrack's tracks, held out: nothing was
+    tuned on it. Measured: the count agrees in 78 % of the 400 frames (fusewatch starts the
+    fourth person's track about 4 s before gtrack does, and drops one still person earlier);
+    matched positions differ by 8 cm median."""
+    cfg = load_config(RIGS / "radar-only.toml")
+    same, median_m, n = gtrack_agreement(cfg)
+    print({"frames": n, "count_agreement": round(same, 3), "position_median_diff_m": round(median_m, 3)})
+    assert same >= 0.75 and median_m <= 0.3
+
+
+@pytest.mark.skipif(not GTRACK.is_dir(), reason="the gtrack recording is not in ../shared")
+def test_the_radar_only_rig_runs_on_a_recording_in_place_of_its_radar(tmp_path: Path, endpoint: str, spawn) -> None:
+    cfg = rig("radar-only", endpoint, tmp_path, "radonly", {
+        'kind = "sim_radar"': f'kind = "replay"\nsensor = "radar"\npath = "{GTRACK}"\nstart_after_s = 1.0'})
+    spawn("run", "--config", str(cfg), name="run")
+    people: list[People] = []
+    with session(endpoint) as z:
+        z.declare_subscriber("fusewatch/radonly/people", lambda s: people.append(decode(s.payload.to_bytes(), People).body))
+        wait_for(lambda: sum(1 for p in people if len(p.people) >= 3) >= 20, 90, what="three or more people from the radar")
+    seen = [q for p in people for q in p.people]
+    assert all(q.bbox is None and q.temperature_c is None and q.sources == ["radar0"] for q in seen)  # nothing made up
+    moving = [q for q in seen if q.age_s > 1.0]
+    assert moving and all(q.position_m is not None and q.speed_mps is not None and q.heading_rad is not None
+                          for q in moving)
+    assert any(q.radial_velocity_mps not in (None, 0.0) for q in seen)
+
+
+def test_the_thermal_rgbd_rig_finds_people_with_kinect_raw_depth(tmp_path: Path, endpoint: str, spawn) -> None:
+    cfg = rig("thermal-rgbd", endpoint, tmp_path, "trgbd")
+    spawn("run", "--config", str(cfg), name="run")
+    with session(endpoint) as z:
+        frames = PeopleAndTruth(z, "trgbd").wait(40, 120)
+    result = score(frames)
+    print({"recall": round(result.recall, 3), "distance_median_m": round(float(np.median(result.distance_errors)), 4),
+           "temperature_median_c": round(float(np.median(result.temperature_errors)), 3)})
+    assert result.recall >= 0.8 and np.median(result.distance_errors) <= 0.05
+    assert np.median(result.temperature_errors) <= 0.5
+
+
+@requires_model()
+def test_the_camera_laser_rig_ranges_people_by_the_laser_and_publishes_them_as_obstacles(tmp_path: Path, endpoint: str,
+                                                                                        spawn) -> None:
+    cfg = rig("camera-laser", endpoint, tmp_path, "camlaser",
+              {"x_m = 0.0\ny_m = 0.0\nyaw_rad = 0.0": "x_m = 10.0\ny_m = -2.0\nyaw_rad = 0.0"})
+    spawn("run", "--config", str(cfg), "--model", str(MODEL), name="run")
+    obstacles: list[Obstacles] = []
+    lock = threading.Lock()
+
+    def on_obstacles(s) -> None:
+        with lock:
+            obstacles.append(decode(s.payload.to_bytes(), Obstacles).body)
+
+    with session(endpoint) as z:
+        z.declare_subscriber("fusewatch/camlaser/obstacles", on_obstacles)
+        frames = PeopleAndTruth(z, "camlaser").wait(40, 150)
+    result = score(frames)
+    print({"recall": round(result.recall, 3), "distance_median_m": round(float(np.median(result.distance_errors)), 4)})
+    assert result.recall >= 0.6 and len(result.distance_errors) >= 20
+    assert np.median(result.distance_errors) <= 0.12  # from the laser points in each box, no depth (measured 0.095)
+    assert not result.temperature_errors  # no thermal camera: no temperature
+    with lock:
+        placed = [o for ob in obstacles for o in ob.obstacles]
+    assert obstacles and all(ob.frame == "map" for ob in obstacles) and placed
+    assert np.median([o.center_m[0] for o in placed]) > 10.0  # ahead of the robot, which stands at x = 10 m
