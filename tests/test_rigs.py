@@ -135,3 +135,74 @@ def test_the_camera_laser_rig_ranges_people_by_the_laser_and_publishes_them_as_o
         placed = [o for ob in obstacles for o in ob.obstacles]
     assert obstacles and all(ob.frame == "map" for ob in obstacles) and placed
     assert np.median([o.center_m[0] for o in placed]) > 10.0  # ahead of the robot, which stands at x = 10 m
+
+
+def tof_radar_run(seconds: float, seed: int) -> dict[str, float]:
+    """The tof-radar rig's steps on test nodes (the processes' own steps, clock moved by the test):
+    scored against the truth in the ToF image, with the radial velocity each person got checked
+    against the truth's, alone and with someone within 0.6 m (the paper's known failure)."""
+    from service import keys
+    from service.detect.boxes import iou_matrix
+    from tests.helpers.steps import START_S, node, only
+
+    raw = load_config(RIGS / "tof-radar.toml").model_dump()
+    raw["sim"].update(epoch_ns=int(START_S * 1e9), seed=seed)
+    cfg = FusewatchConfig.model_validate(raw)
+    tof, radar0, radar, fusion, detect = (node(n, cfg) for n in ("tof0", "radar0", "radar", "tof", "detect"))
+    tof.subscribed.add(keys.SIM_TRUTH)
+    tp = fp = fn = 0
+    dist: list[float] = []
+    vel_err: dict[str, list[float]] = {"alone": [], "close": []}
+    fused_frame = None
+    for k in range(int(seconds * 35)):
+        t = START_S + k / 35
+        for n in (tof, radar0, radar, fusion, detect):
+            n.now_s = t
+        if k % 3 == 0:  # the radar at ~12 Hz
+            for e in radar0.tick():
+                for o in radar.feed(e.key, e.body, e.stamp_ns):
+                    if o.key == keys.RADAR_TARGETS:
+                        fusion.feed(o.key, o.body, o.stamp_ns)
+                        detect.feed(o.key, o.body, o.stamp_ns)
+        out = tof.tick()
+        frame, truth = only(out, keys.raw("tof", "tof0")), only(out, keys.SIM_TRUTH).body
+        (fused,) = fusion.feed(frame.key, frame.body, frame.stamp_ns)
+        fused_frame = fused.body
+        people = only(detect.feed(fused.key, fused.body, fused.stamp_ns), keys.PEOPLE).body.people  # type: ignore[attr-defined]
+        if k < 35:  # the first second: tracks form
+            continue
+        every = [g for g in truth.people if "tof" in g.boxes]  # type: ignore[attr-defined]
+        gts = [g for g in every if g.visible_fraction >= 0.5 and g.distance_m <= 4.5]
+        boxes = np.array([p.bbox for p in people]).reshape(-1, 4)
+        ov_all = iou_matrix(np.array([g.boxes["tof"] for g in every]).reshape(-1, 4), boxes)
+        ov = iou_matrix(np.array([g.boxes["tof"] for g in gts]).reshape(-1, 4), boxes)
+        matched = set()
+        for i, g in enumerate(gts):
+            j = int(np.argmax(ov[i])) if people else -1
+            if j < 0 or ov[i, j] < 0.4:
+                fn += 1
+                continue
+            tp += 1
+            matched.add(j)
+            p = people[j]
+            if p.distance_m is not None:
+                dist.append(abs(p.distance_m - g.distance_m))
+            if p.radial_velocity_mps is not None:
+                xy = np.array(g.position_m[:2])
+                true_radial = float(np.dot(g.velocity_mps, xy / np.linalg.norm(xy)))
+                close = any(o.id != g.id and abs(o.position_m[1] - g.position_m[1]) < 0.6 and
+                            abs(o.position_m[0] - g.position_m[0]) < 1.0 for o in gts)
+                vel_err["close" if close else "alone"].append(abs(abs(p.radial_velocity_mps) - abs(true_radial)))
+        fp += sum(1 for j in range(len(people)) if j not in matched and (ov_all[:, j].max() if len(every) else 0) < 0.2)
+    assert fused_frame is not None and fused_frame.unified is not None and fused_frame.unified.shape == (287, 352, 3)
+    return {"precision": tp / max(tp + fp, 1), "recall": tp / max(tp + fn, 1), "distance_median_m": float(np.median(dist)),
+            "radial_velocity_err_alone_mps": float(np.median(vel_err["alone"])) if vel_err["alone"] else float("nan"),
+            "radial_velocity_err_close_mps": float(np.median(vel_err["close"])) if vel_err["close"] else float("nan"),
+            "with_radial_velocity": (len(vel_err["alone"]) + len(vel_err["close"])) / max(tp, 1)}
+
+
+def test_the_tof_radar_rig_finds_people_from_tof_depth_with_the_radars_velocity() -> None:
+    result = tof_radar_run(seconds=8.0, seed=3)
+    print({k: round(v, 3) for k, v in result.items()})
+    assert result["precision"] >= 0.95 and result["recall"] >= 0.95 and result["distance_median_m"] <= 0.05
+    assert result["with_radial_velocity"] >= 0.5  # the radar sees the ones who move

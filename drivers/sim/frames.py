@@ -114,7 +114,8 @@ def thermal_frame(scene: Scene, cache: ViewCache, t: float, k: int) -> tuple[np.
     return counts, layers.ids
 
 
-def tof_frame(scene: Scene, cache: ViewCache, t: float, k: int) -> tuple[np.ndarray, np.ndarray]:
+def tof_frame(scene: Scene, cache: ViewCache, t: float, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Range along each ray (m, NaN = none), amplitude, and person ids at time t."""
     states = scene.people(t)
     layers = _layers(cache, False, True, False)
     draw_scene(scene, cache.view, layers, states, t)
@@ -130,7 +131,7 @@ def tof_frame(scene: Scene, cache: ViewCache, t: float, k: int) -> tuple[np.ndar
     reflect = np.where(layers.ids > 0, 0.6, 0.4).astype(np.float32)
     amp = (reflect * 2000.0 / np.maximum(rng_m, 0.1) ** 2).astype(np.float32)
     depth = np.where((rng_m > 0.1) & (rng_m < 6.0), rng_m, np.nan).astype(np.float32)
-    return depth, amp
+    return depth, amp, layers.ids
 
 
 # --- laser ----------------------------------------------------------------------------------

@@ -7,12 +7,13 @@ from typing import TYPE_CHECKING, Literal
 from pydantic import Field
 
 from drivers.sim import rig
-from drivers.sim.frames import make_cache, tof_frame
-from drivers.sim.render import tof_view
+from drivers.sim.frames import make_cache, person_ids, tof_frame, truth, unoccluded_pixels
+from drivers.sim.render import rgb_view, tof_view
 from drivers.sim.sensor import SimSensor, SimSensorStep
-from schemas import ToFFrame
+from schemas import SimTruth, ToFFrame
+from service import keys
 from service.config.kinds import driver
-from service.runtime import Context, Emit, Step
+from service.runtime import Context, Emit, Output, Step
 
 if TYPE_CHECKING:
     from service.config.models import FusewatchConfig
@@ -23,6 +24,8 @@ class SimToF(SimSensor):
     kind: Literal["sim_tof"] = "sim_tof"
     rate_hz: float = Field(35.0, gt=0, le=120)
     jitter_ms: float = Field(1.0, ge=0, le=50)
+    publish_truth: bool = Field(False, description="publish sim/truth for every frame (the tof-radar rig, which has "
+                                                   "no RGB-D camera to publish it)")
 
     def step(self, cfg: FusewatchConfig) -> Step:
         return SimToFStep(self, cfg)
@@ -31,7 +34,11 @@ class SimToF(SimSensor):
 class SimToFStep(SimSensorStep):
     def __init__(self, spec: SimToF, cfg: FusewatchConfig) -> None:
         super().__init__(spec, cfg, "tof", ToFFrame, seed=3)
+        self.spec: SimToF = spec
         self.cache = make_cache(tof_view(), self.scene, color=False, temp=False)
+        if spec.publish_truth:
+            self.outputs += (Output(keys.SIM_TRUTH, SimTruth),)
+            self.rgb_cache = make_cache(rgb_view(), self.scene, color=False, temp=False)
         self.info["idle_frames"] = 0
 
     def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
@@ -39,6 +46,13 @@ class SimToFStep(SimSensorStep):
         if not ctx.wanted(self.key):  # nobody uses the ToF camera now: skip the rendering
             self.info["idle_frames"] = int(self.info["idle_frames"]) + 1
             return []
-        depth, amp = tof_frame(self.scene, self.cache, t, tick)
-        return [Emit(self.key, ToFFrame(depth_m=depth, amplitude=amp, intrinsics=rig.TOF_INTRINSICS), stamp,
-                     frame_id=self.spec.name)]
+        depth, amp, ids = tof_frame(self.scene, self.cache, t, tick)
+        out = [Emit(self.key, ToFFrame(depth_m=depth, amplitude=amp, intrinsics=rig.TOF_INTRINSICS), stamp,
+                    frame_id=self.spec.name)]
+        if self.spec.publish_truth and ctx.wanted(keys.SIM_TRUTH):
+            states = self.scene.people(t)
+            rgb_ids = person_ids(self.scene, rgb_view(), states, t)
+            out.append(Emit(keys.SIM_TRUTH, truth(self.scene, t, rgb_ids, None, ids,
+                                                  unoccluded_pixels(self.scene, self.rgb_cache, t)), stamp,
+                            frame_id=self.spec.name))
+        return out

@@ -86,6 +86,8 @@ def check_workers_name_sensors(cfg: FusewatchConfig) -> None:
         need("fusion", "rgbd", cfg.workers.fusion.rgbd, "rgbd")
         if cfg.sensor(cfg.workers.fusion.thermal) is not None:
             need("fusion", "thermal", cfg.workers.fusion.thermal, "thermal")
+    if cfg.workers.tof.enabled:
+        need("tof", "tof", cfg.workers.tof.tof, "tof")
     if cfg.workers.radar.enabled:
         need("radar", "radar", cfg.workers.radar.radar, "radar")
     if cfg.workers.detect.enabled and cfg.workers.detect.laser:
@@ -101,6 +103,14 @@ def check_inputs_produced(cfg: FusewatchConfig) -> None:
         if not cfg.workers.radar.enabled:
             raise ValueError("workers.detect.detector = \"radar\": reads radar/targets, which only workers.radar publishes, "
                              "and it is disabled")
+        return
+    if d.frames is not None and d.frames == cfg.workers.tof.tof:
+        if not cfg.workers.tof.enabled:
+            raise ValueError(f"workers.detect.frames: reads fused/{d.frames}, which only workers.tof publishes, "
+                             "and it is disabled")
+        if d.radar_targets and not cfg.workers.radar.enabled:
+            raise ValueError("workers.detect.radar_targets: reads radar/targets, which only workers.radar publishes, "
+                             "and it is disabled (set radar_targets = false, or enable workers.radar)")
         return
     if not cfg.workers.fusion.enabled:
         raise ValueError(f"workers.detect: reads fused/{cfg.workers.fusion.rgbd}, which only workers.fusion publishes, "

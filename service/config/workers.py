@@ -75,9 +75,12 @@ class MapPose(ConfigModel):
 
 class DetectWorker(ConfigModel):
     enabled: bool = True
-    detector: Literal["thermal", "onnx", "hog", "late", "radar"] = Field(
-        "thermal", description="thermal, onnx, hog or late (on the fused frame), or radar: people from radar/targets "
-                               "alone (the radar-only rig: no camera, no boxes)")
+    detector: Literal["thermal", "onnx", "hog", "late", "depth", "radar"] = Field(
+        "thermal", description="thermal, onnx, hog or late (on the fused frame); depth: upright person-sized clusters "
+                               "in front of the background (no weights; the tof-radar rig); or radar: people from "
+                               "radar/targets alone (the radar-only rig: no camera, no boxes)")
+    frames: str | None = Field(None, description="which fused/<id> to read (default: workers.fusion.rgbd; the "
+                                                 "tof-radar rig: the ToF sensor's name)")
     model: str | None = Field(None, description="ONNX model path (YOLOX, YOLOv5, YOLOv8)")
     input: Literal["rgb", "thermal", "fused"] = "rgb"
     input_size: int = Field(416, ge=64, le=1920)
@@ -99,10 +102,20 @@ class DetectWorker(ConfigModel):
     map_pose: MapPose | None = Field(None, description="the robot's pose in the fleet's map; obstacles are then in the map frame")
 
 
+class TofWorker(ConfigModel):
+    """ToF + radar early fusion (the tof-radar rig): the radar image and the 3-channel frame."""
+
+    enabled: bool = False
+    tof: str = Field("tof0", description="ToF sensor name")
+    radar_targets: bool = Field(True, description="build the radar image from radar/targets")
+    stale_after_s: float = Field(1.0, gt=0, le=30, description="an input quiet for this long is degraded")
+
+
 class Workers(ConfigModel):
     """Every worker's section; the field name is the process name and the worker's registry name."""
 
     fusion: FusionWorker = Field(default_factory=FusionWorker)
+    tof: TofWorker = Field(default_factory=TofWorker)
     radar: RadarWorker = Field(default_factory=RadarWorker)
     detect: DetectWorker = Field(default_factory=DetectWorker)
 

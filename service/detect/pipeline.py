@@ -18,6 +18,7 @@ from service.config import DetectWorker
 from service.detect.attributes import Measurement, laser_measure, measure
 from service.detect.boxes import covered, region_box
 from service.detect.camera import CameraPose
+from service.detect.depth_detector import DepthDetector
 from service.detect.detections import Detections
 from service.detect.factory import RgbDetector, rgb_detector
 from service.detect.late import merge
@@ -71,6 +72,7 @@ class DetectionPipeline:
 
     def __post_init__(self) -> None:
         self.thermal = ThermalDetector()
+        self.depth = DepthDetector() if self.cfg.detector == "depth" else None
         self.rgb: RgbDetector | None = rgb_detector(self.cfg) if self.cfg.detector in ("onnx", "hog", "late") else None
         self.tracker = Tracker(min_hits=self.cfg.min_hits, timeout_s=self.cfg.track_timeout_s,
                                high_score=max(self.cfg.score_threshold, 0.5), low_score=min(self.cfg.score_threshold, 0.2),
@@ -81,6 +83,11 @@ class DetectionPipeline:
     def detections(self, f: FusedFrame, stamp_ns: int, warm_c: float | None = None) -> list[Candidate]:
         """This frame's detections, per the configured detector (``warm_c``: the frame's warm threshold)."""
         thermal_det, regions, exact = Detections.empty(), list[np.ndarray](), list[bool]()
+        if self.depth is not None:
+            if f.depth_m is None:
+                return []
+            det, regions = self.depth.detect(f.depth_m, f.intrinsics, self.pose)
+            return [Candidate(det.boxes[i], float(det.scores[i]), [self.rgb_name], regions[i], True) for i in range(len(det))]
         if self.cfg.detector in ("thermal", "late") and f.thermal_c is not None:
             thermal_det, _, regions = self.thermal.detect(f.thermal_c, f.depth_m, f.intrinsics, pose=self.pose,
                                                           warm_c=warm_c)

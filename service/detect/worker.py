@@ -106,4 +106,5 @@ def obstacles(people: People, dc: DetectWorker) -> Obstacles:
 
 @worker("detect")
 def build(cfg: FusewatchConfig) -> Step:
-    return DetectStep(cfg.workers.detect, cfg.workers.fusion.rgbd, cfg.workers.fusion.thermal, cfg.workers.radar.radar)
+    dc = cfg.workers.detect
+    return DetectStep(dc, dc.frames or cfg.workers.fusion.rgbd, cfg.workers.fusion.thermal, cfg.workers.radar.radar)

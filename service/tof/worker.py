@@ -1,0 +1,66 @@
+"""ToF + radar worker (the tof-radar rig): each ToF frame with the newest radar targets becomes the
+rig's fused frame on fused/<tof>: the amplitude as the image, depth along the optical axis, and
+the 3-channel image (depth, amplitude, radar image) as its unified image."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from schemas import FusedFrame, Header, Message, RadarTargets, ToFFrame
+from service import keys
+from service.config import FusewatchConfig
+from service.config.kinds import worker
+from service.config.workers import CameraMount, TofWorker
+from service.detect.camera import CameraPose
+from service.detect.depth_detector import cluster_mask, clusters
+from service.runtime import Context, Emit, Input, Output, Step
+from service.tof.radar_image import amplitude_bgr, radar_image, range_to_z, target_columns, three_channel, voronoi_x
+
+FORM = "tof-radar"
+
+
+class TofStep(Step):
+    def __init__(self, tc: TofWorker, camera: CameraMount) -> None:
+        super().__init__()
+        self.tc = tc
+        self.pose = CameraPose(**camera.model_dump())
+        self.tof_key = keys.raw("tof", tc.tof)
+        inputs = [Input(self.tof_key, (ToFFrame,), depth=1, source="tof", stale_after_s=tc.stale_after_s)]
+        if tc.radar_targets:
+            inputs.append(Input(keys.RADAR_TARGETS, (RadarTargets,), depth=4, source="radar", stale_after_s=tc.stale_after_s))
+        self.inputs = tuple(inputs)
+        self.outputs = (Output(keys.fused(tc.tof), FusedFrame),)
+        self.targets: RadarTargets | None = None
+
+    def on_message(self, key: str, header: Header, body: Message, ctx: Context) -> list[Emit]:
+        if isinstance(body, RadarTargets):
+            self.targets = body
+            return []
+        assert isinstance(body, ToFFrame)
+        t0 = time.perf_counter()
+        z = range_to_z(body.depth_m, body.intrinsics)
+        _, regions = clusters(z, body.intrinsics, self.pose)
+        fg = cluster_mask(z.shape, regions)  # the people-sized clusters: what the radar image shows
+        targets = None if "radar" in ctx.stale else self.targets
+        if targets is not None and targets.targets:
+            xyz = np.array([t.base_xyz_m if t.base_xyz_m is not None else (t.xyz_m[1], -t.xyz_m[0], t.xyz_m[2])
+                            for t in targets.targets], float)
+            u, front = target_columns(xyz, self.pose, body.intrinsics)
+            v = np.array([t.radial_velocity_mps for t in targets.targets], float)
+            diagram = voronoi_x(u[front], v[front], z.shape[1])
+        else:
+            diagram = voronoi_x(np.zeros(0), np.zeros(0), z.shape[1])
+        radar = radar_image(diagram, fg)
+        fused = FusedFrame(color=amplitude_bgr(body.amplitude), depth_m=z, unified=three_channel(z, body.amplitude, radar),
+                           unified_form=FORM, intrinsics=body.intrinsics)
+        ctx.observe("early_fusion", time.perf_counter() - t0)
+        self.info["foreground_px"] = int(fg.sum())
+        self.flag("radar-stale", "radar" in ctx.stale)
+        return [Emit(keys.fused(self.tc.tof), fused, header.stamp_ns, header.frame_id, header.stages)]
+
+
+@worker("tof")
+def build(cfg: FusewatchConfig) -> Step:
+    return TofStep(cfg.workers.tof, cfg.workers.detect.camera)
