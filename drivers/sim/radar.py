@@ -2,16 +2,22 @@
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from pydantic import Field
 
+from drivers.sim import rig
+from drivers.sim.body import torso_center
 from drivers.sim.radar_cube import NOISE_AMPLITUDE, ChirpParams, radar_cube
+from drivers.sim.scene import Scene
 from drivers.sim.sensor import SimSensor, SimSensorStep
-from schemas import RadarCube
+from schemas import RadarCube, SimTruth, TruthPerson
+from schemas.messages import vec3
+from service import keys
 from service.config.kinds import driver
-from service.runtime import Context, Emit, Step
+from service.runtime import Context, Emit, Output, Step
 
 if TYPE_CHECKING:
     from service.config.models import FusewatchConfig
@@ -23,6 +29,8 @@ class SimRadar(SimSensor):
     rate_hz: float = Field(20.0, gt=0, le=100)
     jitter_ms: float = Field(1.0, ge=0, le=50)
     noise_db: float = Field(0.0, description="noise floor relative to the default")
+    publish_truth: bool = Field(False, description="publish sim/truth for every frame (the radar-only rig, which has "
+                                                   "no camera to publish it); visible = in the radar's field of view")
 
     def step(self, cfg: FusewatchConfig) -> Step:
         return SimRadarStep(self, cfg)
@@ -40,8 +48,32 @@ class SimRadarStep(SimSensorStep):
         self.params = ChirpParams()
         self.rng = np.random.default_rng(cfg.sim.seed + 6)  # receiver noise
         self.noise = NOISE_AMPLITUDE * 10 ** (spec.noise_db / 20)
+        self.spec: SimRadar = spec
+        if spec.publish_truth:
+            self.outputs += (Output(keys.SIM_TRUTH, SimTruth),)
 
     def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
         stamp, t = self.clock.stamp(ctx)
         cube = radar_cube(self.scene, t, self.params, self.rng, self.noise)
-        return [Emit(self.key, cube_message(cube, self.params), stamp, frame_id=self.spec.name)]
+        out = [Emit(self.key, cube_message(cube, self.params), stamp, frame_id=self.spec.name)]
+        if self.spec.publish_truth and ctx.wanted(keys.SIM_TRUTH):
+            out.append(Emit(keys.SIM_TRUTH, radar_truth(self.scene, t), stamp, frame_id=self.spec.name))
+        return out
+
+
+RADAR_FOV_RAD = math.radians(60.0)  # half the field of view
+RADAR_RANGE_M = 4.5
+
+
+def radar_truth(scene: Scene, t: float) -> SimTruth:
+    """Where everyone is, and whether the radar can see them: within its range and field of view
+    (the radar sits at the base origin, looking along +x)."""
+    people = []
+    for s in scene.people(t):
+        c = torso_center(s)
+        rng = float(math.hypot(c[0], c[1]))
+        visible = rng <= RADAR_RANGE_M and abs(math.atan2(c[1], c[0])) <= RADAR_FOV_RAD
+        people.append(TruthPerson(id=s.id, distance_m=rng, position_m=vec3(c), temperature_c=s.walker.skin_c,
+                                  velocity_mps=(float(s.velocity[0]), float(s.velocity[1])), visible=visible,
+                                  visible_fraction=1.0 if visible else 0.0))
+    return SimTruth(scenario=scene.cfg.scenario, people=people, calibrations=rig.calibrations())

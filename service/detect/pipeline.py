@@ -29,6 +29,9 @@ from service.detect.tracker import Track, Tracker
 
 PUBLISH_COAST_S = 0.2  # a track missed for less than this is still published
 RADAR_SCORE_PER_CELL = 0.1
+RADAR_SCORE_PER_DB = 0.02  # above RADAR_STRONG_DB: one strong reflection counts as a few points
+RADAR_STRONG_DB = 20.0
+STOPPED_MPS = 0.3
 HIDDEN_COVER = 0.8  # ... unless someone nearer, seen this frame, covers this much of its box
 SPLIT_MIN_PIXELS = 200  # a person cut from a shared warm region has at least this many pixels
 TEMPERATURE_READINGS = 7  # a person's temperature is the median of their last readings ...
@@ -170,9 +173,11 @@ class DetectionPipeline:
         ms = radar_measurements(targets, radar_name, self.cfg.score_threshold)
         t1 = time.perf_counter()
         tracks = self.tracker.update(ms, stamp_ns)
-        # A person who stands still leaves a Doppler radar's point cloud: their track is published
-        # for as long as it lives (as TI's gtrack does), not only while it is seen.
-        people = [self._person(t, stamp_ns, stale or [], boxes=False) for t in tracks]
+        # A person who stands still leaves a Doppler radar's point cloud: a track that was slowing
+        # to a stop when it was lost is published for as long as it lives (as TI's gtrack does);
+        # one lost while walking has left the field of view or is hidden, and goes as usual.
+        people = [self._person(t, stamp_ns, stale or [], boxes=False) for t in tracks
+                  if t.time_since_update_s <= PUBLISH_COAST_S or _stopped(t)]
         self.times = StepTimes(0.0, t1 - t0, time.perf_counter() - t1)
         return People(people=people)
 
@@ -211,17 +216,22 @@ class DetectionPipeline:
 def radar_measurements(targets: RadarTargets, radar_name: str, min_score: float) -> list[Measurement]:
     """Radar targets as person candidates: position on the ground (base frame when the radar is
     mounted, else its own), range as distance, radial velocity. The score is a tenth of the points
-    (cells) a target holds: with the tracker's thresholds, five can start a person and two can
-    keep one going; a single point is as likely a reflection as a person."""
+    (cells) a target holds, plus a fiftieth of its SNR above 20 dB: with the tracker's
+    thresholds, five points (or fewer, strong ones) can start a person and two can keep one
+    going; a single weak point is as likely a reflection as a person."""
     out = []
     for t in targets.targets:
         xyz = np.asarray(t.base_xyz_m if t.base_xyz_m is not None else (t.xyz_m[1], -t.xyz_m[0], t.xyz_m[2]), float)
-        score = float(min(RADAR_SCORE_PER_CELL * t.cells, 0.95))
+        score = float(min(RADAR_SCORE_PER_CELL * t.cells + RADAR_SCORE_PER_DB * max(t.snr_db - RADAR_STRONG_DB, 0.0), 0.95))
         if score < min(min_score, 0.2):
             continue
         out.append(Measurement(box=np.zeros(4), score=score, sources=[radar_name], distance_m=float(t.range_m),
                                position_m=xyz, radar_velocity_mps=float(t.radial_velocity_mps)))
     return out
+
+
+def _stopped(t: Track) -> bool:
+    return t.confirmed and t.kf is not None and float(np.hypot(*t.kf.velocity)) < STOPPED_MPS
 
 
 def _published(tracks: list[Track]) -> list[Track]:
