@@ -255,3 +255,21 @@ def test_the_radar_only_rig_on_the_simulated_scene() -> None:
     result = radar_only_run(8.0, seed=12)
     print({k: round(v, 3) for k, v in result.items()})
     assert result["precision"] >= 0.9 and result["recall"] >= 0.8 and result["position_median_err_m"] <= 0.15
+
+
+def test_calibrate_laser_recovers_phi_and_delta_on_the_simulators_target(tmp_path: Path) -> None:
+    import json
+    import re
+
+    out = tmp_path / "calibration.json"
+    r = subprocess.run([sys.executable, "-m", "service.cli", "calibrate", "laser", "--sim", "--out", str(out)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    m = re.search(r"rotation ([\d.]+)°, translation ([\d.]+) cm", r.stdout)
+    assert m is not None, r.stdout
+    print(m.group(0))
+    assert float(m.group(1)) <= 0.5 and float(m.group(2)) <= 1.0
+    laser = json.loads(out.read_text())["laser"]
+    assert np.allclose(np.array(laser["phi"]) @ np.array(laser["phi"]).T, np.eye(3), atol=1e-5)  # a rotation
+    assert abs(laser["mount"]["z_m"] - 0.3) < 0.01  # the simulated laser's height
+    assert "[workers.detect.laser_mount]" in r.stdout

@@ -43,6 +43,11 @@ class CameraPose:
         """t such that base = R @ optical + t: the camera's position on the robot."""
         return self._origin
 
+    def rotation_level(self) -> np.ndarray:
+        """The axes of a level sensor (x forward, y left, z up) at this yaw, in base axes."""
+        cy, sy = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        return np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+
     def to_base(self, p_opt: np.ndarray) -> np.ndarray:
         result: np.ndarray = np.asarray(p_opt, float) @ self._rotation.T + self._origin
         return result
