@@ -273,3 +273,23 @@ def test_calibrate_laser_recovers_phi_and_delta_on_the_simulators_target(tmp_pat
     assert np.allclose(np.array(laser["phi"]) @ np.array(laser["phi"]).T, np.eye(3), atol=1e-5)  # a rotation
     assert abs(laser["mount"]["z_m"] - 0.3) < 0.01  # the simulated laser's height
     assert "[workers.detect.laser_mount]" in r.stdout
+
+
+@requires_model()
+def test_the_tof_radar_rig_can_run_the_onnx_model_on_the_amplitude_image() -> None:
+    from service import keys
+    from tests.helpers.steps import START_S, node, only
+
+    raw = load_config(RIGS / "tof-radar.toml").model_dump()
+    raw["sim"].update(epoch_ns=int(START_S * 1e9), seed=3)
+    raw["workers"]["detect"].update(detector="onnx", model=str(MODEL), min_hits=1)
+    cfg = FusewatchConfig.model_validate(raw)
+    tof, fusion, detect = (node(n, cfg) for n in ("tof0", "tof", "detect"))
+    found = []
+    for k in range(10):
+        for n in (tof, fusion, detect):
+            n.now_s = START_S + k / 35
+        frame = only(tof.tick(), keys.raw("tof", "tof0"))
+        (fused,) = fusion.feed(frame.key, frame.body, frame.stamp_ns)
+        found += only(detect.feed(fused.key, fused.body, fused.stamp_ns), keys.PEOPLE).body.people  # type: ignore[attr-defined]
+    assert found and all(p.bbox is not None and p.distance_m is not None and "tof0" in p.sources for p in found)
