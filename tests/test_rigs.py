@@ -72,9 +72,10 @@ def gtrack_agreement(cfg: FusewatchConfig) -> tuple[float, float, int]:
 @pytest.mark.skipif(not GTRACK_MAT.is_file(), reason="the gtrack recording is not in ../shared")
 def test_radar_only_people_agree_with_ti_gtrack_on_its_own_recording() -> None:
     """TI's people-counting recording (up to 4 people) with gtrack's tracks (gtrack is TI's tracker,
-    not truth). Measured: the count agrees in 73 % of the 400 frames (fusewatch starts the
+    not truth). Measured: the count agrees in 78 % of the 400 frames (fusewatch starts the
     fourth person's track about 4 s before gtrack does, and lets a track go when its person is
-    lost while walking, where gtrack keeps it); matched positions differ by 7 cm median."""
+    lost while walking, where gtrack keeps it); matched positions differ by 7 cm median. The target
+    is 90 %: not reached."""
     cfg = load_config(RIGS / "radar-only.toml")
     same, median_m, n = gtrack_agreement(cfg)
     print({"frames": n, "count_agreement": round(same, 3), "position_median_diff_m": round(median_m, 3)})
@@ -137,6 +138,25 @@ def test_the_camera_laser_rig_ranges_people_by_the_laser_and_publishes_them_as_o
     assert np.median([o.center_m[0] for o in placed]) > 10.0  # ahead of the robot, which stands at x = 10 m
 
 
+def motion(p: object, g: object, speed_err: list[float], heading_err: list[float]) -> None:
+    """Speed and heading of a matched person against the truth (tracks older than a second; the
+    heading only for people walking faster than 0.5 m/s, as the papers score it)."""
+    import math
+
+    if getattr(p, "speed_mps", None) is None or getattr(p, "age_s", 0.0) <= 1.0:
+        return
+    vx, vy = g.velocity_mps  # type: ignore[attr-defined]
+    speed_err.append(p.speed_mps - math.hypot(vx, vy))  # type: ignore[attr-defined]
+    if math.hypot(vx, vy) > 0.5 and p.heading_rad is not None:  # type: ignore[attr-defined]
+        d = p.heading_rad - math.atan2(vy, vx)  # type: ignore[attr-defined]
+        heading_err.append(abs(math.atan2(math.sin(d), math.cos(d))))
+
+
+def motion_summary(speed_err: list[float], heading_err: list[float]) -> dict[str, float]:
+    return {"speed_rms_mps": float(np.sqrt(np.mean(np.square(speed_err)))) if speed_err else float("nan"),
+            "heading_mean_err_rad": float(np.mean(heading_err)) if heading_err else float("nan")}
+
+
 def tof_radar_run(seconds: float, seed: int) -> dict[str, float]:
     """The tof-radar rig's steps on test nodes (the processes' own steps, clock moved by the test):
     scored against the truth in the ToF image, with the radial velocity each person got checked
@@ -153,6 +173,8 @@ def tof_radar_run(seconds: float, seed: int) -> dict[str, float]:
     tp = fp = fn = 0
     dist: list[float] = []
     vel_err: dict[str, list[float]] = {"alone": [], "close": []}
+    speed_err: list[float] = []
+    heading_err: list[float] = []
     fused_frame = None
     for k in range(int(seconds * 35)):
         t = START_S + k / 35
@@ -187,6 +209,7 @@ def tof_radar_run(seconds: float, seed: int) -> dict[str, float]:
             p = people[j]
             if p.distance_m is not None:
                 dist.append(abs(p.distance_m - g.distance_m))
+            motion(p, g, speed_err, heading_err)
             if p.radial_velocity_mps is not None:
                 xy = np.array(g.position_m[:2])
                 true_radial = float(np.dot(g.velocity_mps, xy / np.linalg.norm(xy)))
@@ -198,7 +221,8 @@ def tof_radar_run(seconds: float, seed: int) -> dict[str, float]:
     return {"precision": tp / max(tp + fp, 1), "recall": tp / max(tp + fn, 1), "distance_median_m": float(np.median(dist)),
             "radial_velocity_err_alone_mps": float(np.median(vel_err["alone"])) if vel_err["alone"] else float("nan"),
             "radial_velocity_err_close_mps": float(np.median(vel_err["close"])) if vel_err["close"] else float("nan"),
-            "with_radial_velocity": (len(vel_err["alone"]) + len(vel_err["close"])) / max(tp, 1)}
+            "with_radial_velocity": (len(vel_err["alone"]) + len(vel_err["close"])) / max(tp, 1),
+            **motion_summary(speed_err, heading_err)}
 
 
 def test_the_tof_radar_rig_finds_people_from_tof_depth_with_the_radars_velocity() -> None:
@@ -206,6 +230,7 @@ def test_the_tof_radar_rig_finds_people_from_tof_depth_with_the_radars_velocity(
     print({k: round(v, 3) for k, v in result.items()})
     assert result["precision"] >= 0.95 and result["recall"] >= 0.95 and result["distance_median_m"] <= 0.05
     assert result["with_radial_velocity"] >= 0.5  # the radar sees the ones who move
+    assert result["speed_rms_mps"] <= 0.25  # measured 0.13-0.21 on seeds 3, 11, 12
 
 
 def radar_only_run(seconds: float, seed: int) -> dict[str, float]:
@@ -222,6 +247,8 @@ def radar_only_run(seconds: float, seed: int) -> dict[str, float]:
     radar0.subscribed.add(keys.SIM_TRUTH)
     tp = fp = fn = 0
     err: list[float] = []
+    speed_err: list[float] = []
+    heading_err: list[float] = []
     for k in range(int(seconds * 20)):
         for n in (radar0, radar, detect):
             n.now_s = START_S + k / 20
@@ -233,7 +260,8 @@ def radar_only_run(seconds: float, seed: int) -> dict[str, float]:
                 people = only(detect.feed(o.key, o.body, o.stamp_ns), keys.PEOPLE).body.people  # type: ignore[attr-defined]
         if k < 40:  # two seconds for tracks to form
             continue
-        seen = np.array([g.position_m[:2] for g in truth.people if g.visible]).reshape(-1, 2)  # type: ignore[attr-defined]
+        visible = [g for g in truth.people if g.visible]  # type: ignore[attr-defined]
+        seen = np.array([g.position_m[:2] for g in visible]).reshape(-1, 2)
         unseen = np.array([g.position_m[:2] for g in truth.people if not g.visible]).reshape(-1, 2)  # type: ignore[attr-defined]
         placed = np.array([p.position_m[:2] for p in people]).reshape(-1, 2)
         d = np.linalg.norm(seen[:, None] - placed[None], axis=2)
@@ -242,19 +270,24 @@ def radar_only_run(seconds: float, seed: int) -> dict[str, float]:
         tp += len(pairs)
         fn += len(seen) - len(pairs)
         err += [float(d[r, c]) for r, c in pairs]
+        for r, c in pairs:
+            motion(people[c], visible[r], speed_err, heading_err)
         used = {c for _, c in pairs}
         for j in range(len(placed)):  # someone out of the radar's view is neither right nor wrong
             if j not in used and not (len(unseen) and np.min(np.linalg.norm(unseen - placed[j], axis=1)) <= 0.5):
                 fp += 1
-    return {"precision": tp / max(tp + fp, 1), "recall": tp / max(tp + fn, 1), "position_median_err_m": float(np.median(err))}
+    return {"precision": tp / max(tp + fp, 1), "recall": tp / max(tp + fn, 1), "position_median_err_m": float(np.median(err)),
+            **motion_summary(speed_err, heading_err)}
 
 
 def test_the_radar_only_rig_on_the_simulated_scene() -> None:
-    """Measured on seeds 3, 11, 12: precision 0.97-1.0, recall 0.78-0.93 (people who stop
-    walking fade from a Doppler radar), positions 5-6 cm."""
+    """Measured on seeds 3, 11, 12: precision 0.96-1.0, recall 0.85-0.95 (people who stop walking
+    fade from a Doppler radar), positions 5-7 cm, speed RMS 0.23-0.27 m/s (the target is 0.2: not
+    reached; the small array's coarse angle), heading 0.22-0.25 rad."""
     result = radar_only_run(8.0, seed=12)
     print({k: round(v, 3) for k, v in result.items()})
     assert result["precision"] >= 0.9 and result["recall"] >= 0.8 and result["position_median_err_m"] <= 0.15
+    assert result["speed_rms_mps"] <= 0.35
 
 
 def test_calibrate_laser_recovers_phi_and_delta_on_the_simulators_target(tmp_path: Path) -> None:

@@ -37,6 +37,7 @@ class Measurement:
     pixels: int = 0
     radar_velocity_mps: float | None = None
     degraded: list[str] = field(default_factory=list)
+    position_sigma_m: float | None = None  # None: depth's noise model
 
     @property
     def ground_xy(self) -> np.ndarray | None:

@@ -32,6 +32,10 @@ RADAR_SCORE_PER_CELL = 0.1
 RADAR_SCORE_PER_DB = 0.02  # above RADAR_STRONG_DB: one strong reflection counts as a few points
 RADAR_STRONG_DB = 20.0
 STOPPED_MPS = 0.3
+# A small array's angle is coarse (a 2x2 array resolves ~30°): a radar position is known to a
+# few tenths of a metre across the beam, far less well than depth's.
+RADAR_SIGMA_M = 0.2
+RADAR_SIGMA_PER_M = 0.02
 HIDDEN_COVER = 0.8  # ... unless someone nearer, seen this frame, covers this much of its box
 SPLIT_MIN_PIXELS = 200  # a person cut from a shared warm region has at least this many pixels
 TEMPERATURE_READINGS = 7  # a person's temperature is the median of their last readings ...
@@ -226,7 +230,8 @@ def radar_measurements(targets: RadarTargets, radar_name: str, min_score: float)
         if score < min(min_score, 0.2):
             continue
         out.append(Measurement(box=np.zeros(4), score=score, sources=[radar_name], distance_m=float(t.range_m),
-                               position_m=xyz, radar_velocity_mps=float(t.radial_velocity_mps)))
+                               position_m=xyz, radar_velocity_mps=float(t.radial_velocity_mps),
+                               position_sigma_m=RADAR_SIGMA_M + RADAR_SIGMA_PER_M * float(t.range_m)))
     return out
 
 

@@ -36,6 +36,11 @@ def position_sigma(distance_m: float | None) -> float:
     return 0.04 + 0.015 * (distance_m or 3.0)
 
 
+def measurement_sigma(m: Measurement) -> float:
+    """The measurement's own position noise when it says (radar), else depth's."""
+    return m.position_sigma_m if m.position_sigma_m is not None else position_sigma(m.distance_m)
+
+
 @dataclass
 class Track:
     id: int
@@ -122,7 +127,7 @@ class Tracker:
             x = np.array([tracks[i].kf.x[:2] for i in ti])  # type: ignore[union-attr]
             p = np.array([[tracks[i].kf.P[0, 0], tracks[i].kf.P[0, 1], tracks[i].kf.P[1, 1]] for i in ti])  # type: ignore[union-attr]
             z = np.array([dets[j].ground_xy for j in di])
-            r = np.array([position_sigma(dets[j].distance_m) ** 2 for j in di])
+            r = np.array([measurement_sigma(dets[j]) ** 2 for j in di])
             a = p[:, 0:1] + r[None, :]
             b = p[:, 1:2]  # broadcasts against a and c below
             c = p[:, 2:3] + r[None, :]
@@ -177,7 +182,7 @@ class Tracker:
 
     def _apply(self, t: Track, d: Measurement, stamp_ns: int, dt: float) -> None:
         if d.ground_xy is not None:
-            sigma = position_sigma(d.distance_m)
+            sigma = measurement_sigma(d)
             if t.kf is None:
                 t.kf = GroundKalman(d.ground_xy, sigma, self.accel_sigma, self.jerk_sigma)
             else:
@@ -210,7 +215,7 @@ class Tracker:
         return False
 
     def _birth(self, d: Measurement, stamp_ns: int) -> None:
-        kf = (GroundKalman(d.ground_xy, position_sigma(d.distance_m), self.accel_sigma, self.jerk_sigma)
+        kf = (GroundKalman(d.ground_xy, measurement_sigma(d), self.accel_sigma, self.jerk_sigma)
               if d.ground_xy is not None else None)
         t = Track(id=next(self._ids), kf=kf, box=d.box.copy(), first_ns=stamp_ns, last_ns=stamp_ns, last=d)
         t.confirmed = self.min_hits <= 1
