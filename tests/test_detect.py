@@ -207,3 +207,17 @@ def test_without_depth_the_laser_gives_distance_and_position() -> None:
                 assert "depth" not in p.degraded
     assert len(errs) >= 5
     assert np.median(errs) <= 0.25  # legs at knee height vs the torso surface: a few tens of cm
+
+
+@requires_model()
+def test_an_execution_provider_this_onnxruntime_lacks_falls_back_to_cpu_and_says_so() -> None:
+    from service.config import FusewatchConfig
+    from tests.helpers.steps import node
+
+    cfg = FusewatchConfig.model_validate({"workers": {"detect": {
+        "detector": "onnx", "model": str(MODEL), "providers": ["TensorrtExecutionProvider", "CUDAExecutionProvider",
+                                                                "CPUExecutionProvider"]}}})
+    detect = node("detect", cfg)
+    health = detect.health()
+    assert health.info["provider"] == "CPUExecutionProvider"
+    assert "TensorrtExecutionProvider" in str(health.info["provider_note"]) and "provider-fallback" in health.degraded

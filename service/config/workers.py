@@ -87,6 +87,10 @@ class DetectWorker(ConfigModel):
     score_threshold: float = Field(0.3, ge=0, le=1)
     nms_iou: float = Field(0.45, gt=0, le=1)
     threads: int = Field(1, ge=1, le=16)
+    providers: list[str] = Field(default_factory=lambda: ["CPUExecutionProvider"],
+                                 description="onnxruntime execution providers, best first (a Jetson: "
+                                             "TensorrtExecutionProvider, CUDAExecutionProvider); ones this "
+                                             "onnxruntime lacks fall back to CPU, said in health")
     min_hits: int = Field(3, ge=1, le=30, description="track births after this many hits")
     track_timeout_s: float = Field(4.0, gt=0, le=30,
         description="a track lives this long without detections (people hidden behind others come back)")

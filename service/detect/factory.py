@@ -24,5 +24,6 @@ class RgbDetector:
 def rgb_detector(dc: DetectWorker) -> RgbDetector:
     """The image detector: the ONNX model when one is configured, else OpenCV's HOG."""
     if dc.model:
-        return RgbDetector("rgb", OnnxDetector(dc.model, dc.input_size, dc.score_threshold, dc.nms_iou, dc.threads))
+        return RgbDetector("rgb", OnnxDetector(dc.model, dc.input_size, dc.score_threshold, dc.nms_iou, dc.threads,
+                                               dc.providers))
     return RgbDetector("rgb", HogDetector(dc.score_threshold, dc.nms_iou))

@@ -60,7 +60,7 @@ class OnnxDetector:
     """
 
     def __init__(self, model_path: str | Path, input_size: int = 416, score_threshold: float = 0.3,
-                 nms_iou: float = 0.45, threads: int = 1) -> None:
+                 nms_iou: float = 0.45, threads: int = 1, providers: list[str] | None = None) -> None:
         import onnxruntime as ort
 
         path = Path(model_path)
@@ -69,10 +69,19 @@ class OnnxDetector:
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads
         opts.inter_op_num_threads = 1
+        wanted = providers or ["CPUExecutionProvider"]
+        here = set(ort.get_available_providers())
+        usable = [p for p in wanted if p in here] or ["CPUExecutionProvider"]
+        missing = [p for p in wanted if p not in here]
         try:
-            self.session = ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
+            self.session = ort.InferenceSession(str(path), sess_options=opts, providers=usable)
         except Exception as exc:
             raise ConfigError([f"{path}: (model): onnxruntime cannot load it: {exc}"]) from None
+        running = self.session.get_providers()
+        self.provider = running[0] if running else "CPUExecutionProvider"
+        # what runs, and why not what was asked for: for health (a Jetson without its TensorRT build)
+        self.provider_note = "" if not missing else (
+            f"{', '.join(missing)} not in this onnxruntime (it has {', '.join(sorted(here))}): running on {self.provider}")
         inp = self.session.get_inputs()[0]
         self.input_name = inp.name
         shape = inp.shape

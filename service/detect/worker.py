@@ -8,6 +8,7 @@ pipeline. A source that goes quiet is reported in health (by the runner) and in 
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Mapping
@@ -18,9 +19,11 @@ from service.config import DetectWorker, FusewatchConfig
 from service.config.kinds import worker
 from service.detect.camera import CameraPose
 from service.detect.history import PeopleHistory, parse_window
+from service.detect.onnx_detector import OnnxDetector
 from service.detect.pipeline import DetectionPipeline
 from service.runtime import Answer, Context, Emit, Input, Output, Step
 
+logger = logging.getLogger(__name__)
 OPTIONAL_SOURCES = ("radar", "laser")  # used when they are fresh; the frame's thermal is checked per frame
 
 
@@ -46,6 +49,13 @@ class DetectStep(Step):
         self.inputs = tuple(inputs)
         self.outputs = (Output(keys.PEOPLE, People), Output(keys.OBSTACLES, Obstacles))
         self.history = PeopleHistory(dc.history_s)
+        rgb = self.pipeline.rgb
+        if rgb is not None and isinstance(rgb.impl, OnnxDetector):  # which execution provider runs, and why
+            self.info["provider"] = rgb.impl.provider
+            self.flag("provider-fallback", bool(rgb.impl.provider_note))
+            if rgb.impl.provider_note:
+                self.info["provider_note"] = rgb.impl.provider_note
+                logger.warning("detect: %s", rgb.impl.provider_note)
         self.radar: RadarTargets | None = None
         self.scan: LaserScan | None = None
 
