@@ -20,8 +20,8 @@ def check(*files: str) -> subprocess.CompletedProcess[str]:
 def test_default_configuration_runs_the_simulated_scene() -> None:
     cfg = load_config(None)
     kinds = {s.kind for s in cfg.sensors}
-    assert kinds == {"sim_rgbd", "sim_thermal", "sim_radar", "sim_tof", "sim_laser"}
-    assert cfg.processes() == ["rgbd0", "thermal0", "radar0", "tof0", "laser0", "fusion", "radar", "detect"]
+    assert kinds == {"sim_rgbd", "sim_thermal", "sim_radar", "sim_laser"}  # no ToF: nothing in the default run reads it
+    assert cfg.processes() == ["rgbd0", "thermal0", "radar0", "laser0", "fusion", "radar", "detect"]
     assert cfg.zenoh.listen == ["tcp/127.0.0.1:7447"] and not cfg.zenoh.multicast_scouting
 
 
@@ -57,7 +57,7 @@ def test_a_good_file_checks_ok(tmp_path) -> None:
     ('robot = "has space"\n', "robot"),
     ('[workers.fusion]\nenabled = false\n', "workers.detect: reads fused/rgbd0, which only workers.fusion publishes"),
     ('[workers.radar]\nenabled = false\n', "workers.detect.radar_targets: reads radar/targets"),
-    ('[workers.detect]\nlaser = "tof0"\n', "workers.detect.laser: names 'tof0', a tof sensor, not laser"),
+    ('[workers.detect]\nlaser = "radar0"\n', "workers.detect.laser: names 'radar0', a radar sensor, not laser"),
     ('[supervisor]\nrequired = ["nobody"]\n', "supervisor.required: names ['nobody']"),
     ('[sim\nseed = 1\n', "(syntax)"),
 ])

@@ -12,6 +12,7 @@ from typing import Literal, get_args, get_origin
 import numpy as np
 import pytest
 
+from drivers.sim.tof import SimToF
 from schemas import (
     FusedFrame,
     Header,
@@ -154,6 +155,7 @@ def test_detect_step_publishes_people_flags_quiet_sources_and_answers_queries() 
 
 def test_a_simulated_sensor_renders_only_for_subscribers_and_counts_missed_ticks() -> None:
     cfg = config()
+    cfg = cfg.model_copy(update={"sensors": [*cfg.sensors, SimToF(name="tof0")]})
     tof = node("tof0", cfg)
     tof.subscribed.clear()
     assert tof.tick() == [] and tof.step.info["idle_frames"] == 1
@@ -170,7 +172,7 @@ def test_a_simulated_sensor_renders_only_for_subscribers_and_counts_missed_ticks
 
 def test_the_default_configuration_names_a_step_for_every_process() -> None:
     cfg = load_config(None)
-    assert cfg.processes() == ["rgbd0", "thermal0", "radar0", "tof0", "laser0", "fusion", "radar", "detect"]
+    assert cfg.processes() == ["rgbd0", "thermal0", "radar0", "laser0", "fusion", "radar", "detect"]
     assert all(build_step(name, cfg) is not None for name in cfg.processes())
     assert build_step("nobody", cfg) is None
 

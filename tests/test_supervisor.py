@@ -10,7 +10,7 @@ import time
 from schemas import Health, decode
 from tests.conftest import alive, session, wait_for, write_config
 
-EXPECTED = {"rgbd0", "thermal0", "radar0", "tof0", "laser0", "fusion", "radar", "detect", "supervisor"}
+EXPECTED = {"rgbd0", "thermal0", "radar0", "laser0", "fusion", "radar", "detect", "supervisor"}
 
 
 def test_run_restarts_a_killed_child_and_stops_everything_on_sigterm(tmp_path, endpoint, spawn) -> None:

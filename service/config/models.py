@@ -23,11 +23,12 @@ def sensor_list() -> TypeAdapter[list[SensorSpec]]:
 
 
 # The default robot: every simulated sensor (the simulated scene runs with no hardware).
+# The default run: thermal + RGB-D, with radar and laser helping. No ToF camera: nothing in this
+# run reads one (the tof-radar rig, deploy/rigs/tof-radar.toml, does), and an idle process costs.
 DEFAULT_SENSORS: list[dict[str, Any]] = [
     {"kind": "sim_rgbd", "name": "rgbd0"},
     {"kind": "sim_thermal", "name": "thermal0"},
     {"kind": "sim_radar", "name": "radar0"},
-    {"kind": "sim_tof", "name": "tof0"},
     {"kind": "sim_laser", "name": "laser0"},
 ]
 PROCESS_NAMES_TAKEN = ("supervisor",)
