@@ -157,7 +157,7 @@ def motion_summary(speed_err: list[float], heading_err: list[float]) -> dict[str
             "heading_mean_err_rad": float(np.mean(heading_err)) if heading_err else float("nan")}
 
 
-def tof_radar_run(seconds: float, seed: int) -> dict[str, float]:
+def tof_radar_run(seconds: float, seed: int, calibration: Path | None = None) -> dict[str, float]:
     """The tof-radar rig's steps on test nodes (the processes' own steps, clock moved by the test):
     scored against the truth in the ToF image, with the radial velocity each person got checked
     against the truth's, alone and with someone within 0.6 m (the paper's known failure)."""
@@ -167,6 +167,8 @@ def tof_radar_run(seconds: float, seed: int) -> dict[str, float]:
 
     raw = load_config(RIGS / "tof-radar.toml").model_dump()
     raw["sim"].update(epoch_ns=int(START_S * 1e9), seed=seed)
+    if calibration is not None:
+        raw["workers"]["tof"]["calibration"] = str(calibration)
     cfg = FusewatchConfig.model_validate(raw)
     tof, radar0, radar, fusion, detect = (node(n, cfg) for n in ("tof0", "radar0", "radar", "tof", "detect"))
     tof.subscribed.add(keys.SIM_TRUTH)
@@ -326,3 +328,33 @@ def test_the_tof_radar_rig_can_run_the_onnx_model_on_the_amplitude_image() -> No
         (fused,) = fusion.feed(frame.key, frame.body, frame.stamp_ns)
         found += only(detect.feed(fused.key, fused.body, fused.stamp_ns), keys.PEOPLE).body.people  # type: ignore[attr-defined]
     assert found and all(p.bbox is not None and p.distance_m is not None and "tof0" in p.sources for p in found)
+
+
+def test_calibrate_radar_tof_recovers_the_transform_and_the_tof_worker_uses_it(tmp_path: Path) -> None:
+    import json
+    import re
+
+    from drivers.sim import rig
+    from service.tof.calibration import nominal
+
+    out = tmp_path / "calibration.json"
+    r = subprocess.run([sys.executable, "-m", "service.cli", "calibrate", "radar-tof", "--sim", "--out", str(out)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    m = re.search(r"rotation ([\d.]+)°, translation ([\d.]+) cm", r.stdout)
+    assert m is not None and float(m.group(1)) <= 0.5 and float(m.group(2)) <= 1.0, r.stdout
+    assert len(json.loads(out.read_text())["radar_tof"]["rotation"]) == 3
+    # the simulated rig's own transform in a calibration file: the radar image and the people's
+    # radial velocities come out as with the mounts
+    rot, t = nominal(rig.CAMERA_HEIGHT_M, rig.RADAR_HEIGHT_M)
+    cal = tmp_path / "rig.json"
+    cal.write_text(json.dumps({"format": "fusewatch-calibration/1", "version": "test",
+                               "radar_tof": {"rotation": rot.tolist(), "translation": t.tolist()}}))
+    result = tof_radar_run(4.0, seed=3, calibration=cal)
+    assert result["with_radial_velocity"] >= 0.5 and result["recall"] >= 0.95
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"format": "fusewatch-calibration/1", "version": "x", "radar_tof": {"rotation": [[1, 2]]}}))
+    from service.errors import CalibrationError
+
+    with pytest.raises(CalibrationError, match="radar_tof.rotation"):
+        tof_radar_run(0.1, seed=3, calibration=bad)

@@ -112,6 +112,8 @@ class TofWorker(ConfigModel):
     enabled: bool = False
     tof: str = Field("tof0", description="ToF sensor name")
     radar_targets: bool = Field(True, description="build the radar image from radar/targets")
+    calibration: str | None = Field(None, description="calibration file with radar_tof (`fusewatch calibrate radar-tof`); "
+                                                      "without one, the radar and camera mounts place the targets")
     stale_after_s: float = Field(1.0, gt=0, le=30, description="an input quiet for this long is degraded")
 
 

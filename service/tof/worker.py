@@ -15,6 +15,8 @@ from service.config.kinds import worker
 from service.config.workers import CameraMount, TofWorker
 from service.detect.camera import CameraPose
 from service.detect.depth_detector import cluster_mask, clusters
+from service.errors import CalibrationError
+from service.fusion.calibration import load_calibration
 from service.runtime import Context, Emit, Input, Output, Step
 from service.tof.radar_image import amplitude_bgr, radar_image, range_to_z, target_columns, three_channel, voronoi_x
 
@@ -22,9 +24,10 @@ FORM = "tof-radar"
 
 
 class TofStep(Step):
-    def __init__(self, tc: TofWorker, camera: CameraMount) -> None:
+    def __init__(self, tc: TofWorker, camera: CameraMount, radar_to_tof: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         super().__init__()
         self.tc = tc
+        self.radar_to_tof = radar_to_tof  # (R, t): tof optical = R radar + t, from the calibration file
         self.pose = CameraPose(**camera.model_dump())
         self.tof_key = keys.raw("tof", tc.tof)
         inputs = [Input(self.tof_key, (ToFFrame,), depth=1, source="tof", stale_after_s=tc.stale_after_s)]
@@ -45,9 +48,15 @@ class TofStep(Step):
         fg = cluster_mask(z.shape, regions)  # the people-sized clusters: what the radar image shows
         targets = None if "radar" in ctx.stale else self.targets
         if targets is not None and targets.targets:
-            xyz = np.array([t.base_xyz_m if t.base_xyz_m is not None else (t.xyz_m[1], -t.xyz_m[0], t.xyz_m[2])
-                            for t in targets.targets], float)
-            u, front = target_columns(xyz, self.pose, body.intrinsics)
+            if self.radar_to_tof is not None:  # calibrated: straight from the radar's frame into the camera's
+                r, tr = self.radar_to_tof
+                opt = np.array([t.xyz_m for t in targets.targets], float) @ r.T + tr
+                front = opt[:, 2] > 0.1
+                u = body.intrinsics.fx * opt[:, 0] / np.where(front, opt[:, 2], 1.0) + body.intrinsics.cx
+            else:
+                xyz = np.array([t.base_xyz_m if t.base_xyz_m is not None else (t.xyz_m[1], -t.xyz_m[0], t.xyz_m[2])
+                                for t in targets.targets], float)
+                u, front = target_columns(xyz, self.pose, body.intrinsics)
             v = np.array([t.radial_velocity_mps for t in targets.targets], float)
             diagram = voronoi_x(u[front], v[front], z.shape[1])
         else:
@@ -61,6 +70,23 @@ class TofStep(Step):
         return [Emit(keys.fused(self.tc.tof), fused, header.stamp_ns, header.frame_id, header.stages)]
 
 
+def radar_to_tof(path: str | None) -> tuple[np.ndarray, np.ndarray] | None:
+    """The calibrated radar -> ToF transform, or None without a file (a bad one is one line)."""
+    if path is None:
+        return None
+    cal = load_calibration(path)
+    sec = cal.doc.get("radar_tof")
+    if sec is None:
+        raise CalibrationError(f"{path}: radar_tof: missing; run `fusewatch calibrate radar-tof`")
+    try:
+        r, t = np.asarray(sec["rotation"], float), np.asarray(sec["translation"], float)
+    except (KeyError, TypeError, ValueError):
+        raise CalibrationError(f"{path}: radar_tof: needs rotation (3x3) and translation (3)") from None
+    if r.shape != (3, 3) or t.shape != (3,) or not np.allclose(r @ r.T, np.eye(3), atol=1e-4):
+        raise CalibrationError(f"{path}: radar_tof.rotation: not a 3x3 rotation, or translation not 3 numbers")
+    return r, t
+
+
 @worker("tof")
 def build(cfg: FusewatchConfig) -> Step:
-    return TofStep(cfg.workers.tof, cfg.workers.detect.camera)
+    return TofStep(cfg.workers.tof, cfg.workers.detect.camera, radar_to_tof(cfg.workers.tof.calibration))

@@ -111,7 +111,8 @@ def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     t.add_argument("--per-distance", type=int, default=5, help="simulated poses per distance")
     t.add_argument("--out", "-o", default="calibration.json")
     t.set_defaults(func=cmd_calibrate)
-    from service.tools import calibrate_laser, radiometric
+    from service.tools import calibrate_laser, calibrate_radar_tof, radiometric
 
     radiometric.add_parser(csub)
     calibrate_laser.add_parser(csub)
+    calibrate_radar_tof.add_parser(csub)
