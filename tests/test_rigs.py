@@ -356,5 +356,5 @@ def test_calibrate_radar_tof_recovers_the_transform_and_the_tof_worker_uses_it(t
     bad.write_text(json.dumps({"format": "fusewatch-calibration/1", "version": "x", "radar_tof": {"rotation": [[1, 2]]}}))
     from service.errors import CalibrationError
 
-    with pytest.raises(CalibrationError, match="radar_tof.rotation"):
+    with pytest.raises(CalibrationError, match="bad.json: radar_tof: needs rotation"):
         tof_radar_run(0.1, seed=3, calibration=bad)
