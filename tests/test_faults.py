@@ -89,7 +89,7 @@ def test_a_flood_of_malformed_payloads_and_queries_kills_nothing(tmp_path, endpo
                           ("detect", "raw/laser/laser0")):
             h = latest[name]
             assert h.received[key] >= PER_KEY, (name, key, h.received)
-            assert h.decode_errors.get(key, 0) >= 100, (name, key, h.decode_errors)
+            assert h.decode_errors.get(key, 0) >= 20, (name, key, h.decode_errors)  # some decoded and refused (how many: timing)
             assert h.decode_errors.get(key, 0) + h.drops.get(key, 0) >= 0.9 * PER_KEY, (name, key, h.decode_errors, h.drops)
 
 

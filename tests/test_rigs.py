@@ -358,3 +358,23 @@ def test_calibrate_radar_tof_recovers_the_transform_and_the_tof_worker_uses_it(t
 
     with pytest.raises(CalibrationError, match="bad.json: radar_tof: needs rotation"):
         tof_radar_run(0.1, seed=3, calibration=bad)
+
+
+def test_the_tof_radar_rig_runs_through_real_processes(tmp_path: Path, endpoint: str, spawn) -> None:
+    from schemas import FusedFrame
+
+    cfg = rig("tof-radar", endpoint, tmp_path, "tofrad")
+    spawn("run", "--config", str(cfg), name="run")
+    people: list[People] = []
+    fused: list[FusedFrame] = []
+    with session(endpoint) as z:
+        z.declare_subscriber("fusewatch/tofrad/people", lambda s: people.append(decode(s.payload.to_bytes(), People).body))
+        z.declare_subscriber("fusewatch/tofrad/fused/tof0", lambda s: fused.append(decode(s.payload.to_bytes(), FusedFrame).body))
+        frames = PeopleAndTruth(z, "tofrad").wait(30, 120)
+    result = score(frames, view="tof", max_distance_m=4.5)
+    print({"recall": round(result.recall, 3), "distance_median_m": round(float(np.median(result.distance_errors)), 4)})
+    assert result.recall >= 0.9 and np.median(result.distance_errors) <= 0.05
+    assert fused and fused[-1].unified_form == "tof-radar" and fused[-1].unified is not None
+    assert np.count_nonzero(np.stack([f.unified[:, :, 2] for f in fused[-30:] if f.unified is not None])) > 0  # the radar image
+    seen = [q for p in people for q in p.people]
+    assert any(q.radial_velocity_mps is not None for q in seen) and all(q.temperature_c is None for q in seen)

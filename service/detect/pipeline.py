@@ -42,7 +42,6 @@ TEMPERATURE_READINGS = 7  # a person's temperature is the median of their last r
 TEMPERATURE_MEMORY_NS = 500_000_000  # ... of the last half second: one the camera no longer sees has none
 
 
-
 @functools.lru_cache(maxsize=4)
 def no_depth(shape: tuple[int, ...]) -> np.ndarray:
     """All NaN: what the measurements see of a colour-only camera's depth (read-only, shared)."""
@@ -214,7 +213,6 @@ class DetectionPipeline:
             radial_velocity_mps=m.radar_velocity_mps,
             age_s=max(0.0, (stamp_ns - t.first_ns) / 1e9), degraded=degraded,
         )
-
 
 
 def radar_measurements(targets: RadarTargets, radar_name: str, min_score: float) -> list[Measurement]:

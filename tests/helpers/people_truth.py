@@ -56,17 +56,18 @@ class Score:
         return self.matched / max(self.total, 1)
 
 
-def score(frames: list[tuple[People, SimTruth]], max_distance_m: float = 6.0) -> Score:
-    """Every clearly visible person of the truth (80 % unoccluded, in RGB-D range) against the
-    detection that overlaps it most (IoU >= 0.4)."""
+def score(frames: list[tuple[People, SimTruth]], max_distance_m: float = 6.0, view: str = "rgbd") -> Score:
+    """Every clearly visible person of the truth (80 % unoccluded, in range, in VIEW's image) against
+    the detection that overlaps it most (IoU >= 0.4)."""
     out = Score()
     for p, t in frames:
         gts = [g for g in t.people if g.visible and g.visible_fraction > 0.8 and g.distance_m < max_distance_m
-               and "rgbd" in g.boxes]
+               and view in g.boxes]
         out.total += len(gts)
         if not gts or not p.people:
             continue
-        ov = iou_matrix(np.array([g.boxes["rgbd"] for g in gts]), np.array([d.bbox for d in p.people]))
+        ov = iou_matrix(np.array([g.boxes[view] for g in gts]),
+                        np.array([d.bbox if d.bbox is not None else (0.0, 0.0, 0.0, 0.0) for d in p.people]))
         for i, g in enumerate(gts):
             j = int(np.argmax(ov[i]))
             if ov[i, j] < 0.4:
