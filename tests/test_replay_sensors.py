@@ -121,3 +121,36 @@ def test_a_dataset_folder_replays_on_the_keys_the_workers_read(tmp_path: Path, e
     assert len(got["rgbd"]) >= 20 and len(got["thermal"]) == len(got["rgbd"])
     assert all(isinstance(f, RGBDFrame) and f.depth is None for f in got["rgbd"])
     assert all(isinstance(f, ThermalFrame) for f in got["thermal"])
+
+
+def test_a_looping_replay_keeps_its_timeline_and_a_late_one_catches_up(tmp_path: Path) -> None:
+    from drivers.replay.driver import Replay, ReplayStep
+    from schemas import Header, encode
+    from service.config import FusewatchConfig, SimScene
+    from service.runtime import Context
+    from service.tools.recording import Recorder
+
+    rec = tmp_path / "t.mcap"
+    r = Recorder(rec)
+    for i in range(5):  # 5 frames, 100 ms apart
+        stamp = 1_000_000_000 + i * 100_000_000
+        body = ThermalFrame(counts=np.full((4, 4), 30000 + i, np.uint16), celsius_per_count=0.01, celsius_offset=-273.15)
+        payload = encode(body, Header(stamp_ns=stamp))
+        r.add("fusewatch/x/raw/thermal/thermal0", "ThermalFrame/1", payload, stamp + 5_000_000, stamp)
+    r.close()
+
+    def run(epoch_ns: int, seconds: float) -> tuple[ReplayStep, list[int]]:
+        cfg = FusewatchConfig(sim=SimScene(epoch_ns=epoch_ns))
+        step = ReplayStep(Replay(name="thermal0", sensor="thermal", path=str(rec), loop=True, start_after_s=0.0), cfg)
+        stamps: list[int] = []
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            stamps += [e.stamp_ns for e in step.poll(Context(now_ns=time.time_ns()))]
+        return step, stamps
+
+    step, stamps = run(time.time_ns(), 1.3)
+    assert int(step.info["loops"]) >= 2 and len(stamps) >= 11  # 0.43 s a pass
+    gaps = np.diff(stamps) / 1e6
+    assert np.all(gaps > 0) and np.allclose(gaps[:4], 100, atol=1)  # the recorded spacing, pass after pass
+    step, stamps = run(time.time_ns() - int(3600e9), 1.0)  # an hour late: whole passes skipped, then in step
+    assert len(stamps) >= 5 and int(step.info["loops"]) <= 5

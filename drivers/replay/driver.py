@@ -178,11 +178,15 @@ class ReplayStep(Step):
         if self.pending is None:
             self.pending = next(self.items, None)
             if self.pending is None:
-                if not self.spec.loop or self.info["replayed"] == 0:
+                if not self.spec.loop:
                     self.done = True
                     return []
                 self.info["loops"] = int(self.info["loops"]) + 1
-                self.loop_start_ns = self._stamp(self.last_offset) + int(1e9 / 30)  # the next pass right after
+                period = int(self.last_offset / self.spec.speed) + int(1e9 / 30)  # the next pass right after
+                self.loop_start_ns += period
+                behind = time.time_ns() - self.loop_start_ns
+                if period > 0 and behind > period:  # far behind (restarted late): whole passes skipped, in step
+                    self.loop_start_ns += (behind // period) * period  # with every other replay of the run
                 self.items = self.source.items()
                 return []
         item = self.pending
