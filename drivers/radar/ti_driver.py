@@ -10,10 +10,10 @@ from typing import TYPE_CHECKING, ClassVar, Literal
 import numpy as np
 import serial
 from pydantic import Field
-from serial.tools import list_ports
 
 from drivers.device import DeviceFault, DeviceLink
 from drivers.radar.ti_protocol import FrameParser
+from drivers.serial_port import close_port, open_port, read_port
 from schemas import RadarPoints
 from service import keys
 from service.config.kinds import SensorSpec, UsbIds, absent_device, device_problem, driver, missing_file
@@ -54,14 +54,6 @@ class TIMmWave(SensorSpec):
         return [p for p in found if p]
 
 
-def open_port(path: str, baud: int, timeout: float) -> serial.Serial:
-    try:
-        return serial.Serial(path, baud, timeout=timeout)
-    except (serial.SerialException, OSError) as exc:
-        found = [p.device for p in list_ports.comports()]
-        raise DeviceFault("port-missing", f"cannot open {path}: {exc}; serial ports found: {found or 'none'}") from None
-
-
 def send_config(cli: serial.Serial, cfg_file: str, timeout_s: float = 2.0) -> None:
     """Send the chirp configuration line by line; the sensor answers each with 'Done' or an error."""
     lines = [ln.strip() for ln in Path(cfg_file).read_text().splitlines()]
@@ -94,18 +86,11 @@ class TIPorts:
             raise
 
     def read(self) -> bytes:
-        try:
-            return bytes(self.data.read(4096))
-        except (serial.SerialException, OSError) as exc:
-            raise DeviceFault("port-gone", f"{self.data.port}: {exc}") from None
+        return read_port(self.data, 4096)
 
     def close(self) -> None:
-        for port in (getattr(self, "cli", None), getattr(self, "data", None)):
-            if port is not None:
-                try:
-                    port.close()
-                except (serial.SerialException, OSError):
-                    pass
+        close_port(getattr(self, "cli", None))
+        close_port(getattr(self, "data", None))
 
 
 class TIMmWaveStep(Step):

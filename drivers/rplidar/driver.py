@@ -9,7 +9,6 @@ import time
 from typing import TYPE_CHECKING, ClassVar, Literal
 
 import numpy as np
-import serial
 from pydantic import Field
 
 from drivers.device import DeviceFault, DeviceLink
@@ -31,6 +30,8 @@ from drivers.rplidar.protocol import (
     parse_nodes,
     request,
 )
+from drivers.serial_port import FAILURES as SERIAL_FAILURES
+from drivers.serial_port import close_port, open_port, read_port
 from schemas import LaserScan
 from service import keys
 from service.config.kinds import SensorSpec, UsbIds, absent_device, device_problem, driver
@@ -75,10 +76,7 @@ class RplidarLink:
     def __init__(self, spec: Rplidar) -> None:
         self.spec = spec
         self.buf = bytearray()
-        try:
-            self.port = serial.Serial(spec.port, spec.baud, timeout=0.02)
-        except (serial.SerialException, OSError) as exc:
-            raise DeviceFault("port-missing", str(exc)) from None
+        self.port = open_port(spec.port, spec.baud, 0.02)
         try:
             self._start()
         except BaseException:
@@ -130,21 +128,15 @@ class RplidarLink:
         return got
 
     def read(self) -> bytes:
-        try:
-            return bytes(self.port.read(max(1, self.port.in_waiting)))
-        except (serial.SerialException, OSError) as exc:
-            raise DeviceFault("port-gone", f"{self.spec.port}: {exc}") from None
+        return read_port(self.port)
 
     def close(self) -> None:
         try:
             self.motor(False)
             self.port.write(request(STOP))
-        except (serial.SerialException, OSError):
+        except SERIAL_FAILURES:
             pass
-        try:
-            self.port.close()
-        except (serial.SerialException, OSError):
-            pass
+        close_port(self.port)
 
 
 def parse_or_fault(data: bytes, port: str) -> Descriptor:

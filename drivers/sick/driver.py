@@ -7,10 +7,10 @@ import math
 import time
 from typing import TYPE_CHECKING, ClassVar, Literal
 
-import serial
 from pydantic import Field
 
 from drivers.device import DeviceFault, DeviceLink
+from drivers.serial_port import close_port, open_port, read_port
 from drivers.sick.protocol import (
     ACK,
     BAUD_MODES,
@@ -77,10 +77,7 @@ class SickLink:
     def __init__(self, spec: SickLMS, reader: TelegramReader) -> None:
         self.spec, self.reader = spec, reader
         reader.buf.clear()  # nothing of the last connection is parsed on this one
-        try:
-            self.port = serial.Serial(spec.port, POWER_ON_BAUD, timeout=0.02)
-        except (serial.SerialException, OSError) as exc:
-            raise DeviceFault("port-missing", str(exc)) from None
+        self.port = open_port(spec.port, POWER_ON_BAUD, 0.02)
         try:
             self._set_up()
         except BaseException:
@@ -130,16 +127,10 @@ class SickLink:
         return None
 
     def read(self) -> bytes:
-        try:
-            return bytes(self.port.read(max(1, self.port.in_waiting)))
-        except (serial.SerialException, OSError) as exc:
-            raise DeviceFault("port-gone", f"{self.spec.port}: {exc}") from None
+        return read_port(self.port)
 
     def close(self) -> None:
-        try:
-            self.port.close()
-        except (serial.SerialException, OSError):
-            pass
+        close_port(self.port)
 
 
 class SickStep(Step):
