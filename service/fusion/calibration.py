@@ -14,6 +14,8 @@ JSON, one object::
 
 from __future__ import annotations
 
+import datetime as dt
+import hashlib
 import json
 import math
 from dataclasses import dataclass, field
@@ -108,3 +110,20 @@ def write_calibration(path: str | Path, doc: dict[str, Any]) -> Path:
     tmp.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
     tmp.replace(p)  # atomic: a worker never reads half a file
     return p
+
+
+def update_calibration(path: str | Path, rig: str, section: str, entry: dict[str, Any], key: str | None = None) -> Path:
+    """Add or replace one calibration (``section``, or ``section.key``) in the file, keeping the
+    others; the file is made when missing, and a broken one is an error, never replaced. Each
+    update gets a new version, which the workers report with what they use."""
+    p = Path(path)
+    now = dt.datetime.now(dt.timezone.utc)
+    doc: dict[str, Any] = load_calibration(p).doc if p.exists() else {
+        "format": FORMAT, "version": "", "rig": rig, "sensors": {}, "created": now.isoformat()}
+    if key is None:
+        doc[section] = entry
+    else:
+        doc.setdefault(section, {})[key] = entry
+    digest = hashlib.sha1(json.dumps(entry, sort_keys=True).encode()).hexdigest()[:4]
+    doc["version"] = f"{now.strftime('%Y%m%dT%H%M%SZ')}-{section}-{digest}"
+    return write_calibration(p, doc)

@@ -5,7 +5,6 @@ seen by both, written into the calibration file under ``laser``, and the laser's
 from __future__ import annotations
 
 import argparse
-import datetime as dt
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -60,7 +59,7 @@ def recorded_pairs(path: Path, rgbd_key: str, laser_key: str, max_skew_ms: float
 def cmd_calibrate_laser(args: argparse.Namespace) -> int:
     from service.arguments import config_from_args
     from service.detect.camera import CameraPose
-    from service.fusion.calibration import FORMAT, load_calibration, write_calibration
+    from service.fusion.calibration import update_calibration
     from service.laser.calibration import board_plane, board_points, laser_mount, nominal, rotation_error_deg, solve
 
     cfg = config_from_args(args)
@@ -112,14 +111,9 @@ def cmd_calibrate_laser(args: argparse.Namespace) -> int:
               f"translation {np.abs(fit.delta - truth.delta).max() * 100:.2f} cm")
     mount = laser_mount(fit, camera)
     print("[workers.detect.laser_mount]\n" + "\n".join(f"{key} = {v}" for key, v in mount.items()))
-    out = Path(args.out)
-    now = dt.datetime.now(dt.timezone.utc)
-    doc: dict[str, Any] = load_calibration(out).doc if out.exists() else {
-        "format": FORMAT, "version": "", "rig": cfg.robot, "sensors": {}, "created": now.isoformat()}
-    doc["laser"] = {"sensor": dc.laser, "phi": fit.phi.round(6).tolist(), "delta": fit.delta.round(5).tolist(),
-                    "residual_m": round(fit.residual_m, 5), "views": len(planes), "mount": mount}
-    doc["version"] = now.strftime("%Y%m%dT%H%M%SZ") + "-l"
-    write_calibration(out, doc)
+    out = update_calibration(args.out, cfg.robot, "laser", {
+        "sensor": dc.laser, "phi": fit.phi.round(6).tolist(), "delta": fit.delta.round(5).tolist(),
+        "residual_m": round(fit.residual_m, 5), "views": len(planes), "mount": mount})
     print(f"wrote laser into {out}", file=sys.stderr)
     return 0
 

@@ -4,11 +4,9 @@ the shared field of view, written into the calibration file under ``radar_tof``.
 from __future__ import annotations
 
 import argparse
-import datetime as dt
 import sys
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -49,7 +47,7 @@ def cmd_calibrate_radar_tof(args: argparse.Namespace) -> int:
 
     from drivers.sim import rig
     from service.arguments import config_from_args
-    from service.fusion.calibration import FORMAT, load_calibration, write_calibration
+    from service.fusion.calibration import update_calibration
     from service.tof.calibration import fit_rigid, nominal, sim_pairs
 
     cfg = config_from_args(args)
@@ -74,14 +72,9 @@ def cmd_calibrate_radar_tof(args: argparse.Namespace) -> int:
     if truth is not None:
         err = float(np.degrees(Rotation.from_matrix(r @ truth[0].T).magnitude()))
         print(f"against the simulator's truth: rotation {err:.3f}°, translation {np.abs(t - truth[1]).max() * 100:.2f} cm")
-    out = Path(args.out)
-    now = dt.datetime.now(dt.timezone.utc)
-    doc: dict[str, Any] = load_calibration(out).doc if out.exists() else {
-        "format": FORMAT, "version": "", "rig": cfg.robot, "sensors": {}, "created": now.isoformat()}
-    doc["radar_tof"] = {"rotation": r.round(6).tolist(), "translation": t.round(5).tolist(), "residual_m": round(res, 4),
-                        "positions": len(pairs)}
-    doc["version"] = now.strftime("%Y%m%dT%H%M%SZ") + "-rt"
-    write_calibration(out, doc)
+    out = update_calibration(args.out, cfg.robot, "radar_tof", {
+        "rotation": r.round(6).tolist(), "translation": t.round(5).tolist(), "residual_m": round(res, 4),
+        "positions": len(pairs)})
     print(f"wrote radar_tof into {out}; set [workers.tof] calibration = \"{out}\"", file=sys.stderr)
     return 0
 

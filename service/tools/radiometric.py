@@ -11,12 +11,9 @@ median counts.
 from __future__ import annotations
 
 import argparse
-import datetime as dt
-import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -75,21 +72,9 @@ def fit_line(counts: np.ndarray, temps: np.ndarray) -> tuple[float, float, np.nd
     return float(gain), float(offset), temps - (gain * counts + offset)
 
 
-def write_radiometric(path: Path, sensor: str, entry: dict[str, Any], robot: str) -> None:
-    """Add or replace radiometric.<sensor> in the calibration file (made when missing); a new version."""
-    from service.fusion.calibration import FORMAT, load_calibration, write_calibration
-
-    now = dt.datetime.now(dt.timezone.utc)
-    doc: dict[str, Any] = {"format": FORMAT, "version": "", "rig": robot, "sensors": {}, "created": now.isoformat()}
-    if path.exists():
-        doc = load_calibration(path).doc  # checked: a broken file is not silently replaced
-    doc.setdefault("radiometric", {})[sensor] = entry
-    doc["version"] = now.strftime("%Y%m%dT%H%M%SZ") + f"-r{abs(hash(json.dumps(entry, sort_keys=True))) % 65536:04x}"
-    write_calibration(path, doc)
-
-
 def cmd_radiometric(args: argparse.Namespace) -> int:
     from service.arguments import config_from_args
+    from service.fusion.calibration import update_calibration
 
     cfg = config_from_args(args)
     refs = [Reference.parse(t) for t in args.references]
@@ -105,7 +90,7 @@ def cmd_radiometric(args: argparse.Namespace) -> int:
     entry = {"celsius_per_count": gain, "celsius_offset": offset, "residuals_c": [round(float(v), 4) for v in residuals],
              "references": [{"recording": str(r.path), "region": r.region, "temperature_c": r.temperature_c,
                              "counts": round(c, 2)} for r, (c, _) in zip(refs, measured)]}
-    write_radiometric(out, args.sensor, entry, cfg.robot)
+    update_calibration(out, cfg.robot, "radiometric", entry, key=args.sensor)
     print(f"wrote radiometric.{args.sensor} into {out}")
     return 0
 
