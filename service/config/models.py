@@ -109,11 +109,7 @@ def check_inputs_produced(cfg: FusewatchConfig) -> None:
         if not cfg.workers.tof.enabled:
             raise ValueError(f"workers.detect.frames: reads fused/{d.frames}, which only workers.tof publishes, "
                              "and it is disabled")
-        if d.radar_targets and not cfg.workers.radar.enabled:
-            raise ValueError("workers.detect.radar_targets: reads radar/targets, which only workers.radar publishes, "
-                             "and it is disabled (set radar_targets = false, or enable workers.radar)")
-        return
-    if not cfg.workers.fusion.enabled:
+    elif not cfg.workers.fusion.enabled:
         raise ValueError(f"workers.detect: reads fused/{cfg.workers.fusion.rgbd}, which only workers.fusion publishes, "
                          "and it is disabled (enable it, or disable workers.detect)")
     if d.radar_targets and not cfg.workers.radar.enabled:
