@@ -21,6 +21,7 @@ from service.runtime import Step
 logger = logging.getLogger(__name__)
 
 D = TypeVar("D")
+T = TypeVar("T")
 
 FIRST_RETRY_S = 0.2
 LONGEST_RETRY_S = 5.0
@@ -87,6 +88,18 @@ class DeviceLink(Generic[D]):
         self._mark(True)
         logger.info("%s: %s open", self.sensor, self.what)
         return self.device
+
+    def read(self, fn: Callable[[D], T]) -> tuple[D, T] | None:
+        """(device, fn(device)) while the device is open; None while it is away, or when fn raised
+        a DeviceFault (counted, the device closed, its reopening scheduled)."""
+        device = self.get()
+        if device is None:
+            return None
+        try:
+            return device, fn(device)
+        except DeviceFault as fault:
+            self.fault(fault)
+            return None
 
     def data(self) -> None:
         """The device delivered: it is alive."""

@@ -113,14 +113,10 @@ class TIMmWaveStep(Step):
         return ports
 
     def poll(self, ctx: Context) -> list[Emit]:
-        ports = self.link.get()
-        if ports is None:
+        got = self.link.read(TIPorts.read)
+        if got is None:
             return []
-        try:
-            chunk = ports.read()
-        except DeviceFault as fault:
-            self.link.fault(fault)
-            return []
+        chunk = got[1]
         out = []
         for frame in self.parser.feed(chunk) if chunk else []:
             self.link.data()

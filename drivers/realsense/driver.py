@@ -97,19 +97,13 @@ class RealSenseStep(Step):
                                                             RealSenseCamera.close)
 
     def poll(self, ctx: Context) -> list[Emit]:
-        camera = self.link.get()
-        if camera is None:
+        got = self.link.read(RealSenseCamera.frames)
+        if got is None or got[1] is None:
             return []
-        try:
-            got = camera.frames()
-        except DeviceFault as fault:
-            self.link.fault(fault)
-            return []
-        if got is None:
-            return []
+        camera, (color, depth) = got[0], got[1]
         stamp = time.time_ns()
         self.link.data()
-        frame = realsense_frame(got[0], got[1], camera.depth_scale, camera.intrinsics)
+        frame = realsense_frame(color, depth, camera.depth_scale, camera.intrinsics)
         return [Emit(self.key, frame, stamp, frame_id=self.spec.name)]
 
     def close(self) -> None:

@@ -192,14 +192,11 @@ class RplidarStep(Step):
         return link
 
     def poll(self, ctx: Context) -> list[Emit]:
-        link = self.link.get()
-        if link is None:
+        got = self.link.read(RplidarLink.read)
+        if got is None:
             return []
-        try:
-            link.buf += link.read()
-        except DeviceFault as fault:
-            self.link.fault(fault)
-            return []
+        link, chunk = got
+        link.buf += chunk
         out: list[Emit] = []
         now = time.time_ns()
         while len(link.buf) >= NODE_BYTES:

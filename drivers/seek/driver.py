@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 from pydantic import Field
 
-from drivers.device import DeviceFault, DeviceLink
+from drivers.device import DeviceLink
 from drivers.seek.camera import FrameCorrector, SeekCamera, frame_counter, frame_type
 from drivers.seek.protocol import FLAT_FIELD_OFFSET, MODELS, VENDOR_ID, FrameType, Model
 from schemas import ThermalFrame
@@ -143,14 +143,10 @@ class SeekStep(Step):
         return camera
 
     def poll(self, ctx: Context) -> list[Emit]:
-        camera = self.link.get()
-        if camera is None:
+        got = self.link.read(SeekCamera.read_raw)
+        if got is None:
             return []
-        try:
-            raw, stamp = camera.read_raw()
-        except DeviceFault as fault:
-            self.link.fault(fault)
-            return []
+        raw, stamp = got[1]
         self.link.data()
         kind = frame_type(self.model, raw)
         self.info["frame_counter"] = frame_counter(self.model, raw)

@@ -148,14 +148,10 @@ class SickStep(Step):
         self.info.update(scans=0)
 
     def poll(self, ctx: Context) -> list[Emit]:
-        link = self.link.get()
-        if link is None:
+        got = self.link.read(SickLink.read)
+        if got is None:
             return []
-        try:
-            chunk = link.read()
-        except DeviceFault as fault:
-            self.link.fault(fault)
-            return []
+        link, chunk = got
         now = time.time_ns()
         out = []
         for item in link.reader.feed(chunk):
