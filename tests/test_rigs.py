@@ -6,7 +6,9 @@ from __future__ import annotations
 import subprocess
 import sys
 import threading
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -46,6 +48,17 @@ def test_every_rig_file_is_a_valid_configuration() -> None:
         r = subprocess.run([sys.executable, "-m", "service.cli", "config", "check", str(RIGS / f"{name}.toml")], cwd=ROOT,
                            capture_output=True, text=True, timeout=60)
         assert r.returncode == 0 and r.stdout.strip().endswith("ok"), (name, r.stdout)
+
+
+def rig_config(name: str, seed: int, edit: Callable[[dict[str, Any]], None] | None = None) -> FusewatchConfig:
+    """The rig file as shipped, on the test nodes' clock and a scene seed, edited as the test needs."""
+    from tests.helpers.steps import START_S
+
+    raw = load_config(RIGS / f"{name}.toml").model_dump()
+    raw["sim"].update(epoch_ns=int(START_S * 1e9), seed=seed)
+    if edit is not None:
+        edit(raw)
+    return FusewatchConfig.model_validate(raw)
 
 
 def gtrack_agreement(cfg: FusewatchConfig) -> tuple[float, float, int]:
@@ -165,11 +178,8 @@ def tof_radar_run(seconds: float, seed: int, calibration: Path | None = None) ->
     from service.detect.boxes import iou_matrix
     from tests.helpers.steps import START_S, node, only
 
-    raw = load_config(RIGS / "tof-radar.toml").model_dump()
-    raw["sim"].update(epoch_ns=int(START_S * 1e9), seed=seed)
-    if calibration is not None:
-        raw["workers"]["tof"]["calibration"] = str(calibration)
-    cfg = FusewatchConfig.model_validate(raw)
+    cfg = rig_config("tof-radar", seed, None if calibration is None else
+                     lambda raw: raw["workers"]["tof"].update(calibration=str(calibration)))
     tof, radar0, radar, fusion, detect = (node(n, cfg) for n in ("tof0", "radar0", "radar", "tof", "detect"))
     tof.subscribed.add(keys.SIM_TRUTH)
     tp = fp = fn = 0
@@ -241,10 +251,7 @@ def radar_only_run(seconds: float, seed: int) -> dict[str, float]:
     from service import keys
     from tests.helpers.steps import START_S, node, only
 
-    raw = load_config(RIGS / "radar-only.toml").model_dump()
-    raw["sim"].update(epoch_ns=int(START_S * 1e9), seed=seed)
-    raw["sensors"][0]["publish_truth"] = True
-    cfg = FusewatchConfig.model_validate(raw)
+    cfg = rig_config("radar-only", seed, lambda raw: raw["sensors"][0].update(publish_truth=True))
     radar0, radar, detect = (node(n, cfg) for n in ("radar0", "radar", "detect"))
     radar0.subscribed.add(keys.SIM_TRUTH)
     tp = fp = fn = 0
@@ -315,10 +322,7 @@ def test_the_tof_radar_rig_can_run_the_onnx_model_on_the_amplitude_image() -> No
     from service import keys
     from tests.helpers.steps import START_S, node, only
 
-    raw = load_config(RIGS / "tof-radar.toml").model_dump()
-    raw["sim"].update(epoch_ns=int(START_S * 1e9), seed=3)
-    raw["workers"]["detect"].update(detector="onnx", model=str(MODEL), min_hits=1)
-    cfg = FusewatchConfig.model_validate(raw)
+    cfg = rig_config("tof-radar", 3, lambda raw: raw["workers"]["detect"].update(detector="onnx", model=str(MODEL), min_hits=1))
     tof, fusion, detect = (node(n, cfg) for n in ("tof0", "tof", "detect"))
     found = []
     for k in range(10):
