@@ -36,10 +36,10 @@ class DetectStep(Step):
                                           laser_pose=CameraPose(x_m=lm.x_m, y_m=lm.y_m, height_m=lm.z_m, yaw_rad=lm.yaw_rad))
         limit = dc.stale_after_s
         self.radar_name = radar
+        self.outputs = (Output(keys.PEOPLE, People), Output(keys.OBSTACLES, Obstacles))
+        self.history = PeopleHistory(dc.history_s)
         if dc.detector == "radar":  # the radar-only rig: people from radar/targets, nothing else
             self.inputs = (Input(keys.RADAR_TARGETS, (RadarTargets,), depth=2, source="radar", stale_after_s=limit),)
-            self.outputs = (Output(keys.PEOPLE, People), Output(keys.OBSTACLES, Obstacles))
-            self.history = PeopleHistory(dc.history_s)
             return
         inputs = [Input(keys.fused(rgbd), (FusedFrame,), depth=1, source="fused", stale_after_s=limit)]
         if dc.radar_targets:
@@ -47,8 +47,6 @@ class DetectStep(Step):
         if dc.laser:
             inputs.append(Input(keys.raw("laser", dc.laser), (LaserScan,), depth=2, source="laser", stale_after_s=limit))
         self.inputs = tuple(inputs)
-        self.outputs = (Output(keys.PEOPLE, People), Output(keys.OBSTACLES, Obstacles))
-        self.history = PeopleHistory(dc.history_s)
         rgb = self.pipeline.rgb
         if rgb is not None and isinstance(rgb.impl, OnnxDetector):  # which execution provider runs, and why
             self.info["provider"] = rgb.impl.provider
