@@ -70,3 +70,51 @@ def test_the_workers_take_every_drivers_messages(tmp_path: Path) -> None:
     people = only(detect.feed(fused.key, fused.body, fused.stamp_ns), keys.PEOPLE).body
     assert isinstance(people, People)
     assert fusion.health().decode_errors == {} and detect.health().decode_errors == {}
+
+
+def test_a_video_camera_and_an_rplidar_run_as_processes_of_the_service(tmp_path: Path, endpoint: str, spawn) -> None:
+    """`fusewatch run` with a colour camera (a video file, through OpenCV) and an RPLIDAR (its
+    emulator on a pty): a subscriber gets their frames and scans, the fused frames without depth,
+    and people; the laser's health says the lidar is open."""
+    import threading
+
+    from schemas import Health
+    from tests.conftest import session, wait_for, write_config
+
+    video = tmp_path / "walk.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (640, 480))
+    for i in range(20):
+        writer.write(np.full((480, 640, 3), 60 + 5 * i, np.uint8))
+    writer.release()
+    emu = RplidarEmulator(tmp_path / "rp", lambda: (np.arange(0.0, 360.0), np.full(360, 2.5, np.float32)))
+    cfg = write_config(tmp_path / "c.toml", endpoint, robot="hw", extra=(
+        "[workers.radar]\nenabled = false\n[workers.detect]\ndetector = \"hog\"\nradar_targets = false\n"
+        f"[[sensors]]\nname = \"rgbd0\"\nkind = \"camera\"\nsource = \"{video}\"\nloop = true\n"
+        f"[[sensors]]\nname = \"laser0\"\nkind = \"rplidar\"\nport = \"{emu.path}\"\n"))
+    got: dict[str, list[object]] = {"rgbd": [], "laser": [], "fused": [], "people": []}
+    health: dict[str, Health] = {}
+    lock = threading.Lock()
+
+    def keep(kind: str, schema: type) -> object:
+        def on(s: object) -> None:
+            with lock:
+                got[kind].append(decode(s.payload.to_bytes(), schema).body)  # type: ignore[attr-defined]
+        return on
+
+    try:
+        spawn("run", "--config", str(cfg), name="run")
+        with session(endpoint) as z:
+            z.declare_subscriber("fusewatch/hw/raw/rgbd/rgbd0", keep("rgbd", RGBDFrame))
+            z.declare_subscriber("fusewatch/hw/raw/laser/laser0", keep("laser", LaserScan))
+            z.declare_subscriber("fusewatch/hw/fused/rgbd0", keep("fused", FusedFrame))
+            z.declare_subscriber("fusewatch/hw/people", keep("people", People))
+            z.declare_subscriber("fusewatch/hw/health/*", lambda s: health.__setitem__(
+                decode(s.payload.to_bytes(), Health).body.process, decode(s.payload.to_bytes(), Health).body))
+            wait_for(lambda: all(len(v) >= 5 for v in got.values()), 90, what="frames, scans, fused frames and people")
+            wait_for(lambda: "laser0" in health, 10, what="the laser's health")
+    finally:
+        emu.close()
+    assert all(isinstance(f, RGBDFrame) and f.depth is None for f in got["rgbd"])
+    assert all(isinstance(f, FusedFrame) and f.depth_m is None for f in got["fused"])
+    assert all(isinstance(s, LaserScan) and len(s.ranges_m) == 360 for s in got["laser"])
+    assert health["laser0"].info["lidar_opens"] == 1 and health["laser0"].info["health"] == "good"
