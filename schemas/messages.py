@@ -199,6 +199,8 @@ class FusedFrame(Message):
     unified_form: str = ""
     intrinsics: Intrinsics
     calibration_version: str = ""
+    bearing_rad: F32Vector | None = Field(default=None, description="a 360° panorama: the bearing of each column "
+                                                                    "(the last column neighbours the first)")
     thermal_stamp_ns: int = 0
     skew_ns: int = Field(default=0, description="thermal capture minus RGB-D capture")
 
@@ -251,6 +253,8 @@ class Person(Model):
     heading_rad: Float | None = Field(default=None, description="atan2(vy, vx)")
     image_velocity_pxps: Vec2 | None = None
     radial_velocity_mps: Float | None = None
+    bearing_rad: Float | None = Field(default=None, description="direction to the person from the camera, about the "
+                                                                "vertical (a panorama's column; atan2(y, x) of position)")
     age_s: Float = Field(default=0.0, ge=0)
     degraded: list[str] = Field(default_factory=list, description="expected sources that were stale or missing")
 
@@ -276,12 +280,20 @@ class Obstacles(Message):
 
 
 class Terrain(Message):
-    """Vegetation summary from visual + far-IR."""
+    """Vegetation from visual + far-IR (thresholded region fusion of MNDVI and thermal regions)."""
 
-    SCHEMA = "Terrain/1"
-    vegetation_fraction: Float = Field(ge=0, le=1)
-    warm_fraction: Float = Field(ge=0, le=1)
-    mask: Annotated[np.ndarray, ArraySpec(("uint8",), (2,))] | None = None
+    SCHEMA = "Terrain/2"
+    vegetation_fraction: Float = Field(ge=0, le=1, description="share of the view that is vegetation (TRF)")
+    index_fraction: Float = Field(default=0.0, ge=0, le=1, description="share the vegetation index alone marks")
+    warm_fraction: Float = Field(ge=0, le=1, description="share in the warmest thermal class (sun-warmed solid surfaces)")
+    cold_fraction: Float = Field(default=0.0, ge=0, le=1, description="share in the coldest thermal class (sky)")
+    thresholds: list[int] = Field(default_factory=list, description="the IR image's region thresholds (0-255)")
+    mask_png: bytes | None = Field(default=None, description="vegetation mask as a PNG (0 / 255), the panorama's or the "
+                                                             "camera's pixels")
+    panorama: bool = Field(default=False, description="the mask is a 360° panorama: columns are bearing")
+    sector_bearing_deg: list[Float] = Field(default_factory=list, description="centre bearing of each sector (panorama)")
+    sector_passable: list[Float] = Field(default_factory=list, description="per sector, the share of what stands at "
+                                                                           "the robot's height that is vegetation or open")
 
 
 class TruthPerson(Model):

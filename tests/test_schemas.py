@@ -74,7 +74,8 @@ STRATEGIES = {
     m.Obstacles: st.builds(m.Obstacles, frame=name, obstacles=st.lists(st.builds(
         m.Obstacle, id=st.integers(0, 99), center_m=vec2, radius_m=positive, velocity_mps=st.none() | vec2), max_size=3)),
     m.Terrain: st.builds(m.Terrain, vegetation_fraction=st.floats(0, 1), warm_fraction=st.floats(0, 1),
-                         mask=st.none() | arr("uint8", 2)),
+                         mask_png=st.none() | st.binary(max_size=64), thresholds=st.lists(st.integers(0, 255), max_size=2),
+                         sector_passable=st.lists(st.floats(0, 1), max_size=4)),
     m.SimTruth: st.builds(m.SimTruth, scenario=name, people=st.lists(st.builds(
         m.TruthPerson, id=st.integers(0, 99), distance_m=finite, position_m=vec3, temperature_c=finite,
         velocity_mps=vec2, visible=st.booleans(), visible_fraction=st.floats(0, 1),

@@ -49,7 +49,7 @@ def test_every_driver_module_registers_its_kind_and_the_config_takes_them_all() 
     assert {k.spec.__name__ for k in kinds.values()} == declared
     assert all(k.sensor in SENSOR_CLASSES for k in kinds.values() if k.kind != "replay")
     assert kinds["replay"].sensor is None  # a replay publishes as the sensor it replays
-    assert set(workers()) == {"fusion", "tof", "radar", "detect"}
+    assert set(workers()) == {"fusion", "tof", "radar", "terrain", "detect"}
     for kind in kinds.values():  # each kind is a valid [[sensors]] entry (required fields filled in)
         fields = {n: get_args(f.annotation)[0] if get_origin(f.annotation) is Literal else "x"
                   for n, f in kind.spec.model_fields.items() if f.is_required() and n not in ("name", "kind")}

@@ -91,12 +91,20 @@ def check_workers_name_sensors(cfg: FusewatchConfig) -> None:
         need("tof", "tof", cfg.workers.tof.tof, "tof")
     if cfg.workers.radar.enabled:
         need("radar", "radar", cfg.workers.radar.radar, "radar")
+    t = cfg.workers.terrain
+    if t.enabled and t.source == "raw":
+        need("terrain", "color", t.color, "rgbd")
+        need("terrain", "thermal", t.thermal, "thermal")
     if cfg.workers.detect.enabled and cfg.workers.detect.laser:
         need("detect", "laser", cfg.workers.detect.laser, "laser")
 
 
 def check_inputs_produced(cfg: FusewatchConfig) -> None:
     """A worker whose inputs no enabled process publishes would wait for ever: say so at start."""
+    t = cfg.workers.terrain
+    if t.enabled and t.source == "fused" and not (cfg.workers.fusion.enabled and cfg.workers.fusion.rgbd == t.fused):
+        raise ValueError(f"workers.terrain.fused: reads fused/{t.fused}, which workers.fusion does not publish "
+                         "(enable it with rgbd = the same name, or use source = \"raw\")")
     d = cfg.workers.detect
     if not d.enabled:
         return
@@ -109,6 +117,10 @@ def check_inputs_produced(cfg: FusewatchConfig) -> None:
         if not cfg.workers.tof.enabled:
             raise ValueError(f"workers.detect.frames: reads fused/{d.frames}, which only workers.tof publishes, "
                              "and it is disabled")
+    elif d.frames is not None and d.frames == t.color and t.source == "raw":
+        if not (t.enabled and t.publish_panorama and t.color_omni is not None):
+            raise ValueError(f"workers.detect.frames: reads fused/{d.frames}, the panorama workers.terrain publishes "
+                             "only when enabled with color_omni set and publish_panorama = true")
     elif not cfg.workers.fusion.enabled:
         raise ValueError(f"workers.detect: reads fused/{cfg.workers.fusion.rgbd}, which only workers.fusion publishes, "
                          "and it is disabled (enable it, or disable workers.detect)")

@@ -1,6 +1,6 @@
 from typing import Literal
 
-from pydantic import Field, field_validator
+from pydantic import Field, ValidationInfo, field_validator
 
 from service.config.base import ConfigModel
 
@@ -117,12 +117,83 @@ class TofWorker(ConfigModel):
     stale_after_s: float = Field(1.0, gt=0, le=30, description="an input quiet for this long is degraded")
 
 
+class OmniCamera(ConfigModel):
+    """How to unwrap one omnidirectional (mirror) camera's image into the 360° panorama.
+
+    With ``model`` (an OCamCalib calib_results.txt or YAML, or a Mei YAML) the calibrated rays are
+    used; without it, the mirror circle: ``centre_px`` and the radii (found in the first image when
+    not given) and ``horizon_px``, the radius that sees the horizon (eqs. 1-4 of the paper).
+    """
+
+    model: str | None = Field(None, description="OCamCalib or Mei calibration file")
+    offset_px: tuple[float, float] = Field((0.0, 0.0), description="(col, row) of the calibrated image's corner in "
+                                                                   "the frame, when calibrated on a crop")
+    centre_px: tuple[float, float] | None = Field(None, description="mirror centre (col, row); None: found in the image")
+    inner_px: float | None = Field(None, gt=0, description="inner radius (the camera's own reflection ends)")
+    outer_px: float | None = Field(None, gt=0, description="outer radius (the mirror's rim)")
+    horizon_px: float | None = Field(None, gt=0, description="radius of the horizon circle; None: halfway")
+    bearing0_deg: float = Field(0.0, description="bearing of panorama column 0 (the robot's forward, when 0)")
+
+    @field_validator("outer_px")
+    @classmethod
+    def _outer_beyond_inner(cls, v: float | None, info: ValidationInfo) -> float | None:
+        inner = info.data.get("inner_px")
+        if v is not None and inner is not None and v <= inner:
+            raise ValueError(f"outer_px {v} must be larger than inner_px {inner}")
+        return v
+
+
+class TerrainWorker(ConfigModel):
+    """Vegetation from colour + far-IR (omni-ir-visual-vegetation-segmentation.txt): MNDVI, thermal
+    regions, their thresholded region fusion (TRF), published on `terrain` at ``rate_hz``."""
+
+    enabled: bool = False
+    source: Literal["raw", "fused"] = Field("raw", description="raw: the colour and thermal cameras' own frames "
+                                                               "(unwrapped when omni); fused: fused/<fused>, thermal "
+                                                               "already registered by workers.fusion")
+    color: str = Field("omni_rgb", description="colour camera (source = raw)")
+    thermal: str = Field("omni_ir", description="thermal camera (source = raw)")
+    fused: str = Field("rgbd0", description="which fused/<id> to read (source = fused)")
+    color_omni: OmniCamera | None = Field(None, description="the colour camera is a mirror camera: how to unwrap it")
+    thermal_omni: OmniCamera | None = Field(None, description="the thermal camera is a mirror camera: how to unwrap it")
+    panorama_rows: int = Field(181, ge=16, le=2000)
+    panorama_cols: int = Field(1760, ge=64, le=8000)
+    publish_panorama: bool = Field(True, description="publish each unwrapped colour + thermal pair as fused/<color>, "
+                                                     "for the person detector (omni rigs)")
+    rate_hz: float = Field(2.0, ge=0.1, le=5, description="terrain messages per second (1-5 Hz in DESIGN.md)")
+    index_threshold: float = Field(0.3, ge=-1, le=1, description="MNDVI above this is vegetation")
+    method: Literal["otsu", "triangle", "multi", "genetic"] = Field(
+        "multi", description="IR region thresholds: eq. (11) at one split (otsu), the triangle method, eq. (11) at two "
+                             "(multi: sky / vegetation / warm), or the paper's genetic search of the two")
+    spread_sigma: float = Field(2.5, gt=0, le=10, description="the vegetation region spans its temperatures' mean ± this "
+                                                               "many standard deviations")
+    fusion: Literal["vegetation", "nonvegetation"] = Field(
+        "vegetation", description="MNDVI AND the thermal vegetation region, or MNDVI minus the non-vegetation region")
+    ir_low_c: float = Field(-10.0, description="°C read as IR intensity 0")
+    ir_high_c: float = Field(50.0, description="°C read as IR intensity 255")
+    sectors: int = Field(12, ge=1, le=360, description="bearing sectors of the passability summary (panorama)")
+    obstacle_band_deg: tuple[float, float] = Field((0.0, 20.0), description="elevations where something solid blocks "
+                                                                             "the robot")
+    max_skew_ms: float = Field(200.0, gt=0, le=2000, description="colour and thermal frames further apart are not paired")
+    seed: int = Field(0, ge=0, description="seed of the genetic search")
+    stale_after_s: float = Field(2.0, gt=0, le=30, description="an input quiet for this long is degraded")
+
+    @field_validator("ir_high_c")
+    @classmethod
+    def _span(cls, v: float, info: ValidationInfo) -> float:
+        low = info.data.get("ir_low_c")
+        if low is not None and v <= low:
+            raise ValueError(f"ir_high_c {v} must be above ir_low_c {low}")
+        return v
+
+
 class Workers(ConfigModel):
     """Every worker's section; the field name is the process name and the worker's registry name."""
 
     fusion: FusionWorker = Field(default_factory=FusionWorker)
     tof: TofWorker = Field(default_factory=TofWorker)
     radar: RadarWorker = Field(default_factory=RadarWorker)
+    terrain: TerrainWorker = Field(default_factory=TerrainWorker)
     detect: DetectWorker = Field(default_factory=DetectWorker)
 
     def enabled(self) -> list[str]:

@@ -22,6 +22,7 @@ from service.detect.depth_detector import DepthDetector
 from service.detect.detections import Detections
 from service.detect.factory import RgbDetector, rgb_detector
 from service.detect.late import merge
+from service.detect.panorama import bearing_of_box, detect_panorama
 from service.detect.radar_assoc import associate
 from service.detect.split import split_by_tracks
 from service.detect.thermal_detector import ThermalDetector
@@ -102,7 +103,8 @@ class DetectionPipeline:
             return [Candidate(thermal_det.boxes[i], float(thermal_det.scores[i]), [self.thermal_name], regions[i], exact[i])
                     for i in range(len(thermal_det))]
         image = f.unified if (self.cfg.input == "fused" and f.unified is not None) else f.color
-        rgb_det = self.rgb.detect(image)
+        rgb_det = self.rgb.detect(image) if f.bearing_rad is None else detect_panorama(self.rgb.detect, image,
+                                                                                       self.cfg.nms_iou)
         if self.cfg.detector != "late":
             return [Candidate(rgb_det.boxes[i], float(rgb_det.scores[i]), [self.rgb_name]) for i in range(len(rgb_det))]
         return [Candidate(box, score, sources, regions[ia] if ia >= 0 else None, ia >= 0 and exact[ia])
@@ -161,6 +163,11 @@ class DetectionPipeline:
         t2 = time.perf_counter()
         tracks = self.tracker.update(ms, stamp_ns)
         people = [self._person(t, stamp_ns, stale or []) for t in _published(tracks)]
+        for p in people:
+            if f.bearing_rad is not None and p.bbox is not None:
+                p.bearing_rad = bearing_of_box(p.bbox, f.bearing_rad)
+            elif p.position_m is not None:
+                p.bearing_rad = float(math.atan2(p.position_m[1], p.position_m[0]))
         live = {t.id for t in self.tracker.tracks}
         for tid in list(self._temps):
             if tid not in live:

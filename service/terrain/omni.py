@@ -19,7 +19,10 @@ from service.errors import CalibrationError
 
 
 class OmniModel(Protocol):
-    centre: tuple[float, float]  # (col, row) where the mirror's axis lands
+    @property
+    def centre(self) -> tuple[float, float]:
+        """(col, row) where the mirror's axis lands."""
+        ...
 
     def project(self, rays: np.ndarray) -> np.ndarray:
         """(..., 3) rays -> (..., 2) pixels (col, row)."""

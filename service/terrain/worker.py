@@ -1,0 +1,103 @@
+"""Terrain worker: each colour frame with the nearest thermal frame becomes a registered pair
+(unwrapped to the 360° panorama on an omni rig, published as fused/<color> for the person
+detector), and every 1/rate_hz seconds a Terrain message on `terrain`."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from schemas import FusedFrame, Header, Message, RGBDFrame, Terrain, ThermalFrame
+from schemas.messages import Intrinsics
+from service import keys
+from service.config import FusewatchConfig
+from service.config.kinds import worker
+from service.config.workers import TerrainWorker
+from service.fusion.pairing import NearestBuffer
+from service.runtime import Context, Emit, Input, Output, Step
+from service.terrain.analyze import Registered, TerrainAnalyzer
+from service.terrain.panorama import Panorama
+
+FORM = "panorama"
+
+
+def panorama_intrinsics(p: Panorama) -> Intrinsics:
+    """A panorama's 'intrinsics': pixels per radian of bearing and elevation, and where the
+    horizon row is (a consumer that knows pinholes only gets angles that are right)."""
+    rows, cols = p.shape
+    el = p.elevation_rad
+    per_rad = abs(rows - 1) / max(abs(float(el[0] - el[-1])), 1e-6)
+    horizon = float(np.interp(0.0, el[::-1], np.arange(rows)[::-1])) if el[0] > el[-1] else 0.0
+    return Intrinsics(fx=cols / (2 * np.pi), fy=per_rad, cx=0.0, cy=horizon)
+
+
+class TerrainStep(Step):
+    def __init__(self, tc: TerrainWorker) -> None:
+        super().__init__()
+        self.tc = tc
+        self.analyzer = TerrainAnalyzer(tc)
+        self.omni = tc.color_omni is not None
+        if tc.source == "fused":
+            self.frame_key = keys.fused(tc.fused)
+            self.inputs: tuple[Input, ...] = (Input(self.frame_key, (FusedFrame,), depth=1, source="fused",
+                                                    stale_after_s=tc.stale_after_s),)
+        else:
+            self.frame_key = keys.raw("rgbd", tc.color)
+            self.thermal_key = keys.raw("thermal", tc.thermal)
+            self.inputs = (Input(self.frame_key, (RGBDFrame,), depth=1, source="color", stale_after_s=tc.stale_after_s),
+                           Input(self.thermal_key, (ThermalFrame,), depth=2, source="thermal",
+                                 stale_after_s=tc.stale_after_s))
+        outputs = [Output(keys.TERRAIN, Terrain)]
+        self.pano_key = keys.fused(tc.color)
+        if self.omni and tc.publish_panorama and tc.source == "raw":
+            outputs.append(Output(self.pano_key, FusedFrame))
+        self.outputs = tuple(outputs)
+        self.thermal: NearestBuffer[ThermalFrame] = NearestBuffer(int(tc.max_skew_ms * 1e6), size=4)
+        self.last_terrain_ns = 0
+        self.info["pairs"] = 0
+
+    def on_message(self, key: str, header: Header, body: Message, ctx: Context) -> list[Emit]:
+        if isinstance(body, ThermalFrame):
+            self.thermal.add(header.stamp_ns, body)
+            return []
+        t0 = time.perf_counter()
+        if isinstance(body, FusedFrame):
+            if body.thermal_c is None:
+                self.flag("no-thermal", True)
+                return []
+            bgr, celsius, skew = body.color, body.thermal_c, body.skew_ns
+        else:
+            assert isinstance(body, RGBDFrame)
+            pair = self.thermal.nearest(header.stamp_ns)
+            self.flag("no-thermal", pair.item is None)
+            if pair.item is None:
+                return []
+            bgr, celsius, skew = body.color, pair.item.celsius(), pair.skew_ns
+        self.flag("no-thermal", False)
+        reg = self.analyzer.register(bgr, celsius)
+        ctx.observe("register", time.perf_counter() - t0)
+        self.info["pairs"] = int(self.info["pairs"]) + 1
+        out: list[Emit] = []
+        if any(o.key == self.pano_key for o in self.outputs):
+            out.append(Emit(self.pano_key, self.panorama_frame(reg, skew), header.stamp_ns, header.frame_id, header.stages))
+        if header.stamp_ns - self.last_terrain_ns >= 1e9 / self.tc.rate_hz:
+            self.last_terrain_ns = header.stamp_ns
+            t1 = time.perf_counter()
+            seg = self.analyzer.segment(reg)
+            terrain = self.analyzer.terrain(reg, seg)
+            ctx.observe("segment", time.perf_counter() - t1)
+            self.info["vegetation_fraction"] = round(terrain.vegetation_fraction, 4)
+            self.info["thresholds"] = ",".join(map(str, seg.thresholds))
+            out.append(Emit(keys.TERRAIN, terrain, header.stamp_ns, header.frame_id, header.stages))
+        return out
+
+    def panorama_frame(self, reg: Registered, skew_ns: int) -> FusedFrame:
+        assert reg.panorama is not None
+        return FusedFrame(color=reg.bgr, thermal_c=reg.celsius, intrinsics=panorama_intrinsics(reg.panorama),
+                          unified_form=FORM, bearing_rad=reg.panorama.bearing_rad.astype(np.float32), skew_ns=skew_ns)
+
+
+@worker("terrain")
+def build(cfg: FusewatchConfig) -> Step:
+    return TerrainStep(cfg.workers.terrain)

@@ -1,0 +1,260 @@
+"""Vegetation from colour + far-IR: the paper's index, thresholds and region fusion on hand-made
+images, then TRF against MNDVI alone on the simulated terrain scene (ordinary and omni rigs,
+seeds tuned on and seeds held out), and people on the panorama."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from drivers.sim.terrain_scene import VEGETATION_LABELS, frame
+from service.config import FusewatchConfig
+from service.detect.detections import Detections
+from service.detect.panorama import bearing_of_box, detect_panorama
+from service.evaluate.terrain import mask_rates, summary
+from service.terrain.thermal_regions import (
+    genetic_thresholds,
+    grow,
+    histogram,
+    otsu_threshold,
+    three_class_objective,
+    three_class_thresholds,
+    triangle_threshold,
+    within_class_variance,
+)
+from service.terrain.trf import TrfParams, segment
+from service.terrain.vegetation import mndvi, ndvi
+from tests.conftest import MODEL
+from tests.test_rigs import rig_config
+
+TUNED_SEEDS = range(0, 4)  # the index threshold and spread were chosen looking at these
+HELD_OUT_SEEDS = range(100, 106)
+
+
+def test_mndvi_is_eq_6_and_ndvi_eq_5() -> None:
+    ir = np.array([[200, 100, 0]], np.uint8)
+    red = np.array([[50, 100, 0]], np.uint8)
+    assert mndvi(ir, red) == pytest.approx(np.array([[0.6, 0.0, 0.0]]))
+    assert ndvi(red, ir)[0, 0] == pytest.approx(-0.6)
+
+
+def bimodal(rng: np.random.Generator, means: tuple[int, ...], n: int = 4000) -> np.ndarray:
+    return np.clip(np.concatenate([rng.normal(m, 6, n) for m in means]), 0, 255).astype(np.uint8)
+
+
+def test_eq_11_minimised_is_otsu_and_three_classes_split_three_materials() -> None:
+    rng = np.random.default_rng(0)
+    img = bimodal(rng, (60, 170)).reshape(80, 100)
+    t_cv, _ = cv2.threshold(img, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
+    assert abs(otsu_threshold(histogram(img)) - (t_cv + 1)) <= 1
+    # eq. (11) by its definition at one split, against the vectorised form
+    t = 100
+    lo, hi = img[img < t].astype(float), img[img >= t].astype(float)
+    by_hand = (lo.size * lo.var() + hi.size * hi.var()) / img.size
+    assert within_class_variance(histogram(img))[t - 1] == pytest.approx(by_hand, rel=1e-9)
+    assert 80 < triangle_threshold(img) < 170
+
+    sky_veg_pavement = bimodal(rng, (10, 120, 200)).reshape(120, 100)
+    t1, t2 = three_class_thresholds(histogram(sky_veg_pavement))
+    assert 25 < t1 < 105 and 135 < t2 < 185
+    hist = histogram(sky_veg_pavement)
+    g1, g2 = genetic_thresholds(hist, seed=3, budget_s=1.0)
+    # any split in the empty gaps between the modes is as good: the GA finds one as good as the search's
+    assert 25 < g1 < 105 and 135 < g2 < 185
+    assert three_class_objective(hist, g1, g2) <= 1.01 * three_class_objective(hist, t1, t2)
+    assert genetic_thresholds(histogram(sky_veg_pavement), seed=3, budget_s=1.0) == (g1, g2)  # seeded
+
+
+def test_region_growing_keeps_only_the_seeded_parts() -> None:
+    img = np.zeros((40, 40), np.uint8)
+    img[5:15, 5:15] = 100  # seeded
+    img[25:35, 25:35] = 100  # same temperature, not connected, no seed
+    seeds = np.zeros_like(img, bool)
+    seeds[8, 8] = True
+    region = grow(img, seeds, 90, 110)
+    assert region[5:15, 5:15].all() and not region[25:35, 25:35].any() and region.sum() == 100
+
+
+def test_trf_drops_what_fools_the_index() -> None:
+    """Grass (cool, low red), pavement (warm, high red), and a red-absorbing painted panel (warm, low
+    red): MNDVI marks the grass and the panel; TRF keeps the grass."""
+    red = np.full((60, 90), 150, np.uint8)
+    ir = np.full((60, 90), 200, np.uint8)
+    red[:, :30], ir[:, :30] = 50, 130  # grass
+    red[:, 60:], ir[:, 60:] = 35, 215  # paint
+    red[:10], ir[:10] = 160, 0  # sky
+    rng = np.random.default_rng(1)
+    ir = np.clip(ir + rng.normal(0, 2, ir.shape), 0, 255).astype(np.uint8)
+    s = segment(red, ir, TrfParams())
+    assert s.index_mask[20:, :30].all() and s.index_mask[20:, 60:].all()
+    assert s.trf[20:, :30].mean() > 0.98 and not s.trf[:, 60:].any()
+    nonveg = segment(red, ir, TrfParams(fusion="nonvegetation"))
+    assert not nonveg.trf[:, 60:].any() and nonveg.trf.sum() <= s.trf.sum()
+
+
+def terrain_scores(rig_edit: dict[str, object] | None, seeds: range) -> tuple[dict[str, float], dict[str, float]]:
+    """MNDVI alone and TRF against the scene's labels, through the rig's own steps: the simulated
+    cameras render, the terrain worker registers (unwraps) and segments; the labels go the same
+    way (nearest neighbour)."""
+    from service import keys
+    from tests.helpers.steps import node, only
+
+    index, fused = [], []
+    for seed in seeds:
+        def edit(raw: dict[str, object], seed: int = seed) -> None:
+            if rig_edit:
+                for s in raw["sensors"]:  # type: ignore[attr-defined]
+                    s.update(rig_edit)
+                raw["workers"]["terrain"].update(color_omni=None, thermal_omni=None)  # type: ignore[index]
+                raw["workers"]["detect"].update(enabled=False)  # type: ignore[index]  # no panorama to detect on
+        cfg = rig_config("omni-terrain", seed, edit if rig_edit else None)
+        rgb, ir, terrain = node("omni_rgb", cfg), node("omni_ir", cfg), node("terrain", cfg)
+        for e in ir.tick():
+            terrain.feed(e.key, e.body, e.stamp_ns)
+        out = only(rgb.tick(), keys.raw("rgbd", "omni_rgb"))
+        step = terrain.step
+        reg = step.analyzer.register(out.body.color, ir.step.last_celsius)  # type: ignore[attr-defined]
+        seg = step.analyzer.segment(reg)  # type: ignore[attr-defined]
+        labels = rgb.step.render(frame(rgb.step.world, (out.stamp_ns - cfg.sim.epoch_ns) / 1e9)[2],  # type: ignore[attr-defined]
+                                 cv2.INTER_NEAREST)
+        if reg.panorama is not None:
+            labels = reg.panorama.unwrap(labels, cv2.INTER_NEAREST)
+        truth = np.isin(labels, VEGETATION_LABELS)
+        index.append(mask_rates(seg.index_mask, truth, reg.valid))
+        fused.append(mask_rates(seg.trf, truth, reg.valid))
+    return summary(index), summary(fused)
+
+
+@pytest.mark.parametrize("rig", ["omni", "camera"])
+def test_trf_has_fewer_false_positives_than_mndvi_at_the_same_true_positives(rig: str) -> None:
+    edit = None if rig == "omni" else {"view": "camera", "centre_deg": 0.0}
+    for seeds in (TUNED_SEEDS, HELD_OUT_SEEDS):
+        index, fused = terrain_scores(edit, seeds)
+        print(f"{rig} seeds {seeds.start}-{seeds.stop - 1}: MNDVI {index}  TRF {fused}")
+        assert fused["fpr"] < 0.5 * index["fpr"] and fused["fp_per_tp"] < 0.5 * index["fp_per_tp"]
+        assert fused["tpr"] > index["tpr"] - 0.05
+
+
+def test_panorama_detection_wraps_across_the_seam() -> None:
+    """A fake detector that finds the one dark figure in whatever tile it is given: the figure
+    standing on the seam comes back once, whole, centred within the panorama."""
+    pano = np.full((100, 800, 3), 200, np.uint8)
+    pano[30:90, 790:] = 0
+    pano[30:90, :12] = 0  # 22 px wide, across column 0
+
+    def dark(tile: np.ndarray) -> Detections:
+        cols = np.flatnonzero((tile[..., 0] == 0).any(axis=0))
+        if cols.size == 0 or cols[0] == 0 or cols[-1] == tile.shape[1] - 1:  # cut by the tile edge: no person
+            return Detections.empty()
+        return Detections(np.array([[cols[0], 30, cols[-1] - cols[0] + 1, 60]], float), np.array([0.9]))
+
+    found = detect_panorama(dark, pano)
+    assert len(found) == 1
+    x, _, w, _ = found.boxes[0]
+    assert w == 22 and 0 <= x + w / 2 < 800 and x == -10
+    bearings = (np.arange(800) * 2 * np.pi / 800).astype(np.float32)
+    assert bearing_of_box(found.boxes[0], bearings) == pytest.approx(np.deg2rad(0.45), abs=1e-6)
+
+
+needs_model = pytest.mark.skipif(not MODEL.exists(), reason="../shared/models/yolox_nano.onnx is not there")
+
+
+@needs_model
+def test_people_on_the_simulated_omni_rig_have_their_bearings() -> None:
+    """The rig's steps (cameras, terrain worker, detector with YOLOX-Nano on the panorama) over
+    6 s on two scenes: every person in view counted, matched to the truth by bearing (5 deg)."""
+    from service import keys
+    from tests.helpers.steps import START_S, node, only
+
+    tp = fp = fn = 0
+    for seed in (3, 104):
+        cfg = rig_config("omni-terrain", seed, lambda raw: raw["workers"]["detect"].update(model=str(MODEL)))
+        rgb, ir, terrain, detect = (node(n, cfg) for n in ("omni_rgb", "omni_ir", "terrain", "detect"))
+        rgb.subscribed.add(keys.SIM_TRUTH)
+        for k in range(60):
+            for n in (rgb, ir, terrain, detect):
+                n.now_s = START_S + k / 10
+            assert ir.core.ticker is not None
+            if ir.core.ticker.next_ns <= ir.now_s * 1e9:  # the IR camera at its own 8.7 Hz
+                for e in ir.tick():
+                    terrain.feed(e.key, e.body, e.stamp_ns)
+            out = rgb.tick()
+            f = only(out, keys.raw("rgbd", "omni_rgb"))
+            pano = only(terrain.feed(f.key, f.body, f.stamp_ns), keys.fused("omni_rgb"))
+            people = only(detect.feed(pano.key, pano.body, pano.stamp_ns), keys.PEOPLE).body.people
+            if k < 10:  # tracks are born after min_hits frames
+                continue
+            truth = [np.arctan2(p.position_m[1], p.position_m[0]) for p in only(out, keys.SIM_TRUTH).body.people]
+            found = [p.bearing_rad for p in people]
+            assert all(b is not None for b in found)
+            unmatched = list(truth)
+            for b in found:
+                d = [abs((b - t + np.pi) % (2 * np.pi) - np.pi) for t in unmatched]  # type: ignore[operator]
+                if d and min(d) < np.deg2rad(5):
+                    unmatched.pop(int(np.argmin(d)))
+                    tp += 1
+                else:
+                    fp += 1
+            fn += len(unmatched)
+    precision, recall = tp / max(tp + fp, 1), tp / max(tp + fn, 1)
+    print(f"omni rig people: P {precision:.3f} R {recall:.3f} ({tp} matched, {fp} false, {fn} missed)")
+    assert precision >= 0.9 and recall >= 0.9
+
+
+def test_a_terrain_worker_without_its_cameras_is_one_line() -> None:
+    with pytest.raises(ValueError, match=r"workers.terrain.thermal: names sensor 'omni_ir'"):
+        FusewatchConfig.model_validate({"sensors": [{"kind": "sim_terrain_rgb", "name": "omni_rgb"}],
+                                        "workers": {"terrain": {"enabled": True}, "fusion": {"enabled": False},
+                                                    "radar": {"enabled": False}, "detect": {"enabled": False}}})
+    with pytest.raises(ValueError, match=r"outer_px 10.0 must be larger than inner_px 20.0"):
+        FusewatchConfig.model_validate({"workers": {"terrain": {"color_omni": {"inner_px": 20, "outer_px": 10}}}})
+
+
+@needs_model
+def test_the_omni_terrain_rig_runs_through_real_processes(tmp_path: Path, endpoint: str, spawn) -> None:
+    """`fusewatch run` on deploy/rigs/omni-terrain.toml: a subscriber gets Terrain at the configured
+    2 Hz (vegetation mask as PNG, passability per sector) and people with bearings."""
+    import threading
+    import time
+
+    from schemas import People, Terrain, decode
+    from tests.conftest import session
+    from tests.test_rigs import rig
+
+    cfg = rig("omni-terrain", endpoint, tmp_path, "omni")
+    spawn("run", "--config", str(cfg), "--model", str(MODEL), name="run")
+    got: dict[str, list[tuple[float, object]]] = {"terrain": [], "people": []}
+    lock = threading.Lock()
+
+    def on(kind: str, cls: type) -> Callable[[object], None]:
+        def cb(s: object) -> None:
+            with lock:
+                got[kind].append((time.monotonic(), decode(s.payload.to_bytes(), cls).body))  # type: ignore[attr-defined]
+        return cb
+
+    with session(endpoint) as z:
+        z.declare_subscriber("fusewatch/omni/terrain", on("terrain", Terrain))
+        z.declare_subscriber("fusewatch/omni/people", on("people", People))
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline:
+            with lock:
+                if len(got["terrain"]) >= 12 and any(p.people for _, p in got["people"][-5:]):  # type: ignore[attr-defined]
+                    break
+            time.sleep(0.5)
+    with lock:
+        terrain = [t for _, t in got["terrain"]]
+        stamps = [s for s, _ in got["terrain"]]
+        people = [q for _, p in got["people"] for q in p.people]  # type: ignore[attr-defined]
+    assert len(terrain) >= 12, len(terrain)
+    rate = (len(stamps) - 1) / (stamps[-1] - stamps[1])
+    assert 1.0 <= rate <= 5.0, rate
+    last = terrain[-1]
+    assert isinstance(last, Terrain) and last.panorama and len(last.sector_passable) == 12
+    assert 0.05 < last.vegetation_fraction < last.index_fraction < 0.6
+    mask = cv2.imdecode(np.frombuffer(last.mask_png or b"", np.uint8), cv2.IMREAD_GRAYSCALE)
+    assert mask.shape == (181, 1760) and abs((mask > 0).mean() - last.vegetation_fraction) < 0.05
+    assert people and all(q.bearing_rad is not None and q.distance_m is None for q in people)
