@@ -131,3 +131,31 @@ def test_served_off_loopback_the_dashboard_asks_for_its_token(tmp_path, endpoint
     assert get("/api/state", {"Cookie": f"fusewatch_token={token}"})[0] == 200
     assert get("/api/state", {"Authorization": f"Bearer {token}"})[0] == 200
     assert get("/api/state", {"Cookie": "fusewatch_token=guess"})[0] == 401
+
+
+def test_dashboard_shows_the_terrain_panel_of_the_omni_rig(tmp_path, endpoint, spawn) -> None:
+    """The omni-terrain rig (people detection off: it needs a model): the terrain panel appears with
+    the vegetation share, the mask image, and one cell per bearing sector."""
+    from playwright.sync_api import sync_playwright
+
+    from tests.test_rigs import rig
+
+    cfg = rig("omni-terrain", endpoint, tmp_path, "dashomni",
+              {'[workers.detect]              # YOLOX-like models on tiles around the panorama: --model M.onnx':
+               "[workers.detect]\nenabled = false"})
+    spawn("run", "--config", str(cfg), name="run")
+    port = free_port()
+    dash = spawn("dash", "--connect", endpoint, "--robot", "dashomni", "--port", str(port), name="dash")
+    wait_for(lambda: f"http://127.0.0.1:{port}/" in dash.output(), 20, what="the dashboard to print its URL")
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        page = browser.new_page(viewport={"width": 1400, "height": 1200})
+        page.goto(f"http://127.0.0.1:{port}/?robot=dashomni")
+        page.wait_for_selector("#terrain-panel:not([hidden])", timeout=60_000)
+        info = page.inner_text("#terrain-info")
+        share = float(re.search(r"vegetation ([0-9.]+) %", info).group(1))  # type: ignore[union-attr]
+        index = float(re.search(r"index alone ([0-9.]+) %", info).group(1))  # type: ignore[union-attr]
+        assert 5 < share < index < 60, info
+        assert page.eval_on_selector_all("#sectors .sector", "s => s.length") == 12
+        page.wait_for_function("document.getElementById('terrain').naturalWidth === 1760", timeout=10_000)
+        browser.close()

@@ -258,3 +258,22 @@ def test_the_omni_terrain_rig_runs_through_real_processes(tmp_path: Path, endpoi
     mask = cv2.imdecode(np.frombuffer(last.mask_png or b"", np.uint8), cv2.IMREAD_GRAYSCALE)
     assert mask.shape == (181, 1760) and abs((mask > 0).mean() - last.vegetation_fraction) < 0.05
     assert people and all(q.bearing_rad is not None and q.distance_m is None for q in people)
+
+
+def test_config_check_names_a_missing_or_bad_mirror_calibration(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    bad = tmp_path / "mirror.yaml"
+    bad.write_text("K: [1, 2]\nD: [0, 0, 0, 0]\nXi: [1.5]\n")
+    rig = (ROOT / "deploy" / "rigs" / "omni-terrain.toml").read_text()
+    cfg = tmp_path / "omni.toml"
+    cfg.write_text(rig.replace("[workers.terrain.color_omni]   # the simulated mirror of a 640x480 image",
+                               f'[workers.terrain.color_omni]\nmodel = "{bad}"'))
+    r = subprocess.run([sys.executable, "-m", "service.cli", "config", "check", str(cfg)], cwd=ROOT, capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 1, r.stdout + r.stderr  # config check: 1 when the configuration has problems
+    assert f"{bad}: not an OCamCalib or Mei calibration (K needs 9 numbers, D 4 (k1 k2 p1 p2), Xi 1) " \
+           "(workers.terrain.color_omni.model)" in r.stdout + r.stderr

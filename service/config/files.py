@@ -28,6 +28,15 @@ def check_files(cfg: FusewatchConfig) -> None:
             load_calibration(cfg.workers.fusion.calibration)
         except CalibrationError as exc:
             problems.append(str(exc))
+    terrain = cfg.workers.terrain
+    for name, cam in (("color_omni", terrain.color_omni), ("thermal_omni", terrain.thermal_omni)):
+        if terrain.enabled and cam is not None and cam.model:
+            from service.terrain.omni import load_omni_model
+
+            try:
+                load_omni_model(cam.model)
+            except CalibrationError as exc:
+                problems.append(f"{exc} (workers.terrain.{name}.model)")
     model = cfg.workers.detect.model
     if cfg.workers.detect.enabled and model and not Path(model).is_file():
         problems.append(f"{model}: (model): no such file (workers.detect.model)")

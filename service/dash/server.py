@@ -28,7 +28,7 @@ from service.runtime.process import Process
 
 logger = logging.getLogger(__name__)
 
-KEYS = ["people", "health/*", "radar/targets", "radar/range_doppler"]
+KEYS = ["people", "health/*", "radar/targets", "radar/range_doppler", "terrain"]
 FUSED = "fusewatch/*/fused/*"
 FUSED_IDLE_S = 5.0  # stop taking fused frames (3-4 MB each) when no page has asked for one lately
 COOKIE = "fusewatch_token"
@@ -101,6 +101,9 @@ def make_handler(state: DashState, page: bytes, stop: threading.Event,
                 state.fused_wanted = time.monotonic()
                 img = state.fused_jpeg(robot)
                 self._send(200, "image/jpeg", img) if img else self._send(204, "text/plain", b"")
+            elif url.path == "/terrain.png":
+                img = state.terrain_png(robot)
+                self._send(200, "image/png", img) if img else self._send(204, "text/plain", b"")
             elif url.path == "/rdmap.png":
                 img = state.rdmap_png(robot)
                 self._send(200, "image/png", img) if img else self._send(204, "text/plain", b"")

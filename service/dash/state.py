@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 import zenoh
 
-from schemas import FusedFrame, Health, Message, People, RadarTargets, RangeDopplerMap, SchemaError, decode
+from schemas import FusedFrame, Health, Message, People, RadarTargets, RangeDopplerMap, SchemaError, Terrain, decode
 from service import keys
 
 M = TypeVar("M", bound=Message)
@@ -23,6 +23,7 @@ class RobotState:
     health: dict[str, Health] = field(default_factory=dict)
     health_seen: dict[str, int] = field(default_factory=dict)
     radar: RadarTargets | None = None
+    terrain: tuple[int, Terrain] | None = None  # (receive time ns, message)
     fused_raw: bytes | None = None  # decoded only when an image is asked for
     rdmap_raw: bytes | None = None
     seq: int = 0
@@ -67,6 +68,8 @@ class DashState:
                 r.health_seen[env.body.process] = time.time_ns()
             elif isinstance(env.body, RadarTargets):
                 r.radar = env.body
+            elif isinstance(env.body, Terrain):
+                r.terrain = (time.time_ns(), env.body)
             r.seq += 1
             self.changed.notify_all()
 
@@ -87,6 +90,10 @@ class DashState:
             out["health"] = [{**h.model_dump(exclude={"info"}), "age_s": (now - r.health_seen[n]) / 1e9}
                              for n, h in sorted(r.health.items())]
             out["radar"] = [t.model_dump() for t in r.radar.targets] if r.radar else []
+            if r.terrain is not None:
+                t, terrain = r.terrain
+                out["terrain_age_s"] = (now - t) / 1e9
+                out["terrain"] = terrain.model_dump(exclude={"mask_png"})
             out["seq"] = r.seq
         return out
 
@@ -114,6 +121,22 @@ class DashState:
             return None
         img = cv2.applyColorMap(np.clip(m.power_db * 6, 0, 255).astype(np.uint8), cv2.COLORMAP_VIRIDIS)
         img = cv2.resize(img.transpose(1, 0, 2)[::-1], (240, 320), interpolation=cv2.INTER_NEAREST)  # range up
+        ok, buf = cv2.imencode(".png", img)
+        return buf.tobytes() if ok else None
+
+
+    def terrain_png(self, robot: str | None) -> bytes | None:
+        """The latest vegetation mask, green on black (a panorama: bearing across)."""
+        with self.lock:
+            r = self._pick(robot)
+            png = r.terrain[1].mask_png if r and r.terrain else None
+        if png is None:
+            return None
+        mask = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_GRAYSCALE)
+        if mask is None:
+            return None
+        img = np.zeros(mask.shape + (3,), np.uint8)
+        img[mask > 0] = (70, 200, 70)
         ok, buf = cv2.imencode(".png", img)
         return buf.tobytes() if ok else None
 
