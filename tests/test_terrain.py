@@ -11,11 +11,10 @@ import cv2
 import numpy as np
 import pytest
 
-from drivers.sim.terrain_scene import VEGETATION_LABELS, frame
 from service.config import FusewatchConfig
 from service.detect.detections import Detections
 from service.detect.panorama import bearing_of_box, detect_panorama
-from service.evaluate.terrain import mask_rates, summary
+from service.evaluate.terrain import score_pairs, sim_pairs, summary
 from service.terrain.thermal_regions import (
     genetic_thresholds,
     grow,
@@ -96,44 +95,18 @@ def test_trf_drops_what_fools_the_index() -> None:
     assert not nonveg.trf[:, 60:].any() and nonveg.trf.sum() <= s.trf.sum()
 
 
-def terrain_scores(rig_edit: dict[str, object] | None, seeds: range) -> tuple[dict[str, float], dict[str, float]]:
-    """MNDVI alone and TRF against the scene's labels, through the rig's own steps: the simulated
-    cameras render, the terrain worker registers (unwraps) and segments; the labels go the same
-    way (nearest neighbour)."""
-    from service import keys
-    from tests.helpers.steps import node, only
-
-    index, fused = [], []
-    for seed in seeds:
-        def edit(raw: dict[str, object], seed: int = seed) -> None:
-            if rig_edit:
-                for s in raw["sensors"]:  # type: ignore[attr-defined]
-                    s.update(rig_edit)
-                raw["workers"]["terrain"].update(color_omni=None, thermal_omni=None)  # type: ignore[index]
-                raw["workers"]["detect"].update(enabled=False)  # type: ignore[index]  # no panorama to detect on
-        cfg = rig_config("omni-terrain", seed, edit if rig_edit else None)
-        rgb, ir, terrain = node("omni_rgb", cfg), node("omni_ir", cfg), node("terrain", cfg)
-        for e in ir.tick():
-            terrain.feed(e.key, e.body, e.stamp_ns)
-        out = only(rgb.tick(), keys.raw("rgbd", "omni_rgb"))
-        step = terrain.step
-        reg = step.analyzer.register(out.body.color, ir.step.last_celsius)  # type: ignore[attr-defined]
-        seg = step.analyzer.segment(reg)  # type: ignore[attr-defined]
-        labels = rgb.step.render(frame(rgb.step.world, (out.stamp_ns - cfg.sim.epoch_ns) / 1e9)[2],  # type: ignore[attr-defined]
-                                 cv2.INTER_NEAREST)
-        if reg.panorama is not None:
-            labels = reg.panorama.unwrap(labels, cv2.INTER_NEAREST)
-        truth = np.isin(labels, VEGETATION_LABELS)
-        index.append(mask_rates(seg.index_mask, truth, reg.valid))
-        fused.append(mask_rates(seg.trf, truth, reg.valid))
-    return summary(index), summary(fused)
+def terrain_scores(view: str, seeds: range) -> tuple[dict[str, float], dict[str, float]]:
+    """MNDVI alone and TRF against the scene's labels, through the rig's own steps (what
+    `fusewatch eval-terrain --sim` runs)."""
+    pairs = list(sim_pairs(view, seeds))
+    rows = score_pairs([p for p, _ in pairs], pairs[0][1])
+    return summary([m for _, m, _ in rows]), summary([t for _, _, t in rows])
 
 
 @pytest.mark.parametrize("rig", ["omni", "camera"])
 def test_trf_has_fewer_false_positives_than_mndvi_at_the_same_true_positives(rig: str) -> None:
-    edit = None if rig == "omni" else {"view": "camera", "centre_deg": 0.0}
     for seeds in (TUNED_SEEDS, HELD_OUT_SEEDS):
-        index, fused = terrain_scores(edit, seeds)
+        index, fused = terrain_scores(rig, seeds)
         print(f"{rig} seeds {seeds.start}-{seeds.stop - 1}: MNDVI {index}  TRF {fused}")
         assert fused["fpr"] < 0.5 * index["fpr"] and fused["fp_per_tp"] < 0.5 * index["fp_per_tp"]
         assert fused["tpr"] > index["tpr"] - 0.05
@@ -277,3 +250,49 @@ def test_config_check_names_a_missing_or_bad_mirror_calibration(tmp_path: Path) 
     assert r.returncode == 1, r.stdout + r.stderr  # config check: 1 when the configuration has problems
     assert f"{bad}: not an OCamCalib or Mei calibration (K needs 9 numbers, D 4 (k1 k2 p1 p2), Xi 1) " \
            "(workers.terrain.color_omni.model)" in r.stdout + r.stderr
+
+
+def test_eval_terrain_on_a_folder_of_labelled_pairs_matches_the_simulated_run(tmp_path: Path) -> None:
+    """`eval-terrain --sim --write DIR` saves the pairs it scored; `eval-terrain DIR` reads them back and
+    scores the same; a folder with a pair missing its mask is one line."""
+    import json
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    def run(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([sys.executable, "-m", "service.cli", "eval-terrain", *args], cwd=ROOT, capture_output=True,
+                              text=True, timeout=120)
+
+    sim = run("--sim", "--view", "camera", "--seeds", "100", "101", "--write", str(tmp_path / "pairs"), "--json")
+    assert sim.returncode == 0, sim.stderr
+    folder = run(str(tmp_path / "pairs"), "--json")
+    assert folder.returncode == 0, folder.stderr
+
+    def table(out: str) -> dict[str, dict[str, float]]:
+        return [json.loads(line) for line in out.splitlines() if line.startswith('{"summary"')][0]["summary"]
+
+    a, b = table(sim.stdout), table(folder.stdout)
+    assert a["TRF"]["images"] == 2 and a["TRF"]["fpr"] < a["MNDVI"]["fpr"]
+    for method in ("MNDVI", "TRF"):
+        assert abs(a[method]["tpr"] - b[method]["tpr"]) < 0.01 and abs(a[method]["fpr"] - b[method]["fpr"]) < 0.01
+    (tmp_path / "pairs" / "sim100_camera_mask.png").unlink()
+    bad = run(str(tmp_path / "pairs"))
+    assert bad.returncode != 0 and "sim100_camera_rgb.png: no sim100_camera_mask.png beside it" in bad.stderr + bad.stdout
+
+
+def test_a_mirror_left_out_of_the_configuration_is_found_in_the_first_image() -> None:
+    from drivers.sim.terrain import sim_mirror
+    from service.config.workers import OmniCamera
+    from service.terrain.analyze import omni_panorama
+
+    ((_, analyzer),) = sim_pairs("omni", [100])
+    donut = analyzer.color_pano
+    assert donut is not None
+    image = np.zeros((480, 640, 3), np.uint8)
+    cv2.circle(image, (320, 240), 230, (150, 160, 170), -1)  # the mirror's disc, as in the simulated frame
+    cv2.circle(image, (320, 240), 40, (0, 0, 0), -1)
+    found = omni_panorama(OmniCamera(inner_px=40, horizon_px=160), image, 181, 1760, "color_omni")
+    given = sim_mirror(640, 480)
+    assert np.abs(found.src_xy - donut.src_xy).max() < 0.02 * given.outer_px  # within 2 % of the mirror's radius
