@@ -20,3 +20,16 @@ def omni_unwrap():
         return pano.unwrap(image)
 
     return step, {"panorama": list(pano.shape)}
+
+
+@register("terrain_trf", iterations=60, warmup=5)
+def terrain_trf():
+    """MNDVI + thermal regions + TRF on a simulated 181x1760 panorama pair (the terrain worker's segment)."""
+    from service.evaluate.terrain import sim_pairs
+
+    ((pair, analyzer),) = sim_pairs("omni", [100])
+
+    def step():
+        return analyzer.segment(pair.registered)
+
+    return step, {"panorama": list(pair.vegetation.shape)}

@@ -13,10 +13,13 @@ import pytest
 from service.errors import CalibrationError
 from service.terrain.omni import OCamModel, ParabolicMirror, load_omni_model
 from service.terrain.panorama import circle_panorama, find_mirror, model_panorama, perspective_map
-from tests.conftest import SHARED
+from tests.conftest import MODEL, SHARED
 
 OMNI = SHARED / "data" / "omni_catadioptric"
 INDOOR = OMNI / "indoor_2022-07-22"
+# the outdoor calibrations were made on crops of the 1920x1080 frame: where each crop's corner is,
+# found from the mirror's centre (the camera's dark reflection at (911, 588) in the frame)
+OUTDOOR_OFFSETS = {"scara.yaml": (302.0, 98.0), "mei.yaml": (294.0, 69.0)}
 needs_data = pytest.mark.skipif(not INDOOR.exists(), reason="../shared/data/omni_catadioptric is not there")
 
 
@@ -126,7 +129,7 @@ def test_real_calibrated_image_unwraps_with_the_checkerboard_straight() -> None:
 @needs_data
 def test_the_outdoor_calibrations_load_and_unwrap() -> None:
     image = cv2.imread(str(OMNI / "outdoor_2022-07-07" / "example.jpg"))
-    for name, offset in (("scara.yaml", (302.0, 98.0)), ("mei.yaml", (294.0, 69.0))):
+    for name, offset in OUTDOOR_OFFSETS.items():
         model = load_omni_model(str(OMNI / "outdoor_2022-07-07" / name), offset)
         pano = model_panorama(model, 210, 460, 240, 1760)
         out = pano.unwrap(image)
@@ -144,3 +147,41 @@ def test_a_bad_calibration_file_is_one_line(tmp_path: Path) -> None:
     (tmp_path / "x.yaml").write_text("ss: [2, 1, 2]\n")
     with pytest.raises(CalibrationError, match=r"x.yaml: invpol: missing"):
         load_omni_model(str(tmp_path / "x.yaml"))
+
+
+@pytest.mark.skipif(not MODEL.exists() or not OMNI.exists(), reason="needs ../shared/models and omni_catadioptric")
+def test_the_person_detector_finds_the_people_in_the_real_outdoor_mirror_image() -> None:
+    """Two people stand clear in the outdoor mirror image (one walking on the left, one against
+    the low sun on the right; others are a few pixels tall). Unwrapped with its OCamCalib model,
+    YOLOX-Nano on tiles around the panorama finds both, once each."""
+    from service.detect.onnx_detector import OnnxDetector
+    from service.detect.panorama import detect_panorama
+
+    image = cv2.imread(str(OMNI / "outdoor_2022-07-07" / "example.jpg"))
+    model = load_omni_model(str(OMNI / "outdoor_2022-07-07" / "scara.yaml"), OUTDOOR_OFFSETS["scara.yaml"])
+    pano = model_panorama(model, 200, 500, 300, 1760)
+    found = detect_panorama(OnnxDetector(str(MODEL), 416, 0.3).detect, pano.unwrap(image))
+    centres = sorted(float(np.rad2deg(pano.bearing_of(b[0] + b[2] / 2))) for b in found.boxes)
+    print(f"outdoor image: 2 people seen, {len(found)} found at bearings {[round(c) for c in centres]}")
+    assert len(found) == 2 and centres[1] - centres[0] > 90  # two different people, far apart
+    assert (found.boxes[:, 3] > 100).all()  # whole people (head to feet), not a leg
+
+
+@needs_data
+def test_fusewatch_unwrap_writes_the_panorama_and_the_lines_that_reproduce_it(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    out = tmp_path / "pano.png"
+    r = subprocess.run([sys.executable, "-m", "service.cli", "unwrap", str(INDOOR / "example.jpg"), "-o", str(out),
+                        "--model", str(INDOOR / "calib_results.txt"), "--inner", "235", "--outer", "600", "--rows", "200"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    pano = cv2.imread(str(out))
+    assert pano is not None and pano.shape == (200, 1760, 3)
+    assert f'model = "{INDOOR / "calib_results.txt"}"' in r.stdout and "outer_px = 600.0" in r.stdout
+    bad = subprocess.run([sys.executable, "-m", "service.cli", "unwrap", str(tmp_path / "none.jpg"), "-o", str(out)],
+                         cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "none.jpg: not an image OpenCV can read" in bad.stderr

@@ -296,3 +296,61 @@ def test_a_mirror_left_out_of_the_configuration_is_found_in_the_first_image() ->
     found = omni_panorama(OmniCamera(inner_px=40, horizon_px=160), image, 181, 1760, "color_omni")
     given = sim_mirror(640, 480)
     assert np.abs(found.src_xy - donut.src_xy).max() < 0.02 * given.outer_px  # within 2 % of the mirror's radius
+
+
+def test_on_the_thermal_rgbd_rig_terrain_reads_the_fused_frames_and_reports_a_quiet_thermal_camera() -> None:
+    """source = "fused": the fusion worker's registered frames (of an indoor room: its bluish walls at
+    room temperature look like vegetation to both, the failure the paper names for the index)."""
+    from schemas import Terrain
+    from service import keys
+    from tests.helpers.steps import START_S, node, only
+    from tests.helpers.steps import config as sim_config
+
+    cfg = sim_config()
+    cfg.workers.terrain = cfg.workers.terrain.model_copy(update={"enabled": True, "source": "fused"})
+    thermal, rgbd, fusion, terrain = (node(n, cfg) for n in ("thermal0", "rgbd0", "fusion", "terrain"))
+    th = only(thermal.tick(), keys.raw("thermal", "thermal0"))
+    fusion.feed(th.key, th.body, th.stamp_ns)
+    rgbd.now_s = fusion.now_s = terrain.now_s = START_S + 0.03
+    frame = only(rgbd.tick(), keys.raw("rgbd", "rgbd0"))
+    fused = only(fusion.feed(frame.key, frame.body, frame.stamp_ns), keys.fused("rgbd0"))
+    out = only(terrain.feed(fused.key, fused.body, fused.stamp_ns), keys.TERRAIN).body
+    assert isinstance(out, Terrain) and not out.panorama and out.sector_passable == []
+    assert out.vegetation_fraction <= out.index_fraction and len(out.thresholds) == 2
+    mask = cv2.imdecode(np.frombuffer(out.mask_png or b"", np.uint8), cv2.IMREAD_GRAYSCALE)
+    assert mask.shape == fused.body.color.shape[:2]
+    # no thermal in the fused frames: nothing to fuse, and health says so
+    fusion.advance(1.5)
+    rgbd.now_s = terrain.now_s = fusion.now_s
+    frame = only(rgbd.tick(), keys.raw("rgbd", "rgbd0"))
+    fused = only(fusion.feed(frame.key, frame.body, frame.stamp_ns), keys.fused("rgbd0"))
+    assert terrain.feed(fused.key, fused.body, fused.stamp_ns) == []
+    assert "no-thermal" in terrain.health().degraded
+
+
+def test_a_near_ir_band_makes_the_index_the_classical_ndvi(tmp_path: Path) -> None:
+    """With NAME_nir.png beside a pair, eval-terrain scores NDVI (eq. 5): near-IR is high on leaves
+    (chlorophyll) and low on the paint, so the index alone no longer marks the paint."""
+    from service.config.workers import TerrainWorker
+    from service.evaluate.terrain import read_pairs
+    from service.terrain.analyze import TerrainAnalyzer
+
+    red = np.full((40, 60), 150, np.uint8)
+    red[:, :20], red[:, 40:] = 50, 35  # grass, paint
+    ir = np.full((40, 60), 200, np.uint8)
+    ir[:, :20] = 130
+    ir[:, 40:] = 215
+    nir = np.full((40, 60), 120, np.uint8)
+    nir[:, :20], nir[:, 40:] = 200, 30
+    truth = np.zeros((40, 60), np.uint8)
+    truth[:, :20] = 255
+    bgr = np.dstack([np.full_like(red, 90), np.full_like(red, 120), red])
+    for name, img in (("p_rgb", bgr), ("p_ir", ir), ("p_mask", truth)):
+        cv2.imwrite(str(tmp_path / f"{name}.png"), img)
+    analyzer = TerrainAnalyzer(TerrainWorker())
+    (without,) = read_pairs(tmp_path, analyzer)
+    assert analyzer.segment(without.registered).index_mask[:, 40:].all()  # MNDVI is fooled by the paint
+    cv2.imwrite(str(tmp_path / "p_nir.png"), nir)
+    (with_nir,) = read_pairs(tmp_path, analyzer)
+    seg = analyzer.segment(with_nir.registered)
+    assert seg.index_mask[:, :20].all() and not seg.index_mask[:, 20:].any()

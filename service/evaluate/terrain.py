@@ -111,7 +111,8 @@ def sim_pairs(view: str, seeds: Sequence[int], terrain: dict[str, object] | None
 
 def read_pairs(folder: Path, analyzer: TerrainAnalyzer) -> Iterator[LabelledPair]:
     """NAME_rgb.png, NAME_ir.png (8-bit: IR intensity; 16-bit: centikelvin) and NAME_mask.png
-    (vegetation where nonzero), optionally NAME_valid.png (scored where nonzero)."""
+    (vegetation where nonzero), optionally NAME_valid.png (scored where nonzero) and NAME_nir.png
+    (a near-IR band: the index is then the classical NDVI)."""
     cfg = analyzer.cfg
     for rgb_path in sorted(folder.glob("*_rgb.png")):
         stem = rgb_path.name[: -len("_rgb.png")]
@@ -132,6 +133,12 @@ def read_pairs(folder: Path, analyzer: TerrainAnalyzer) -> Iterator[LabelledPair
         if mask.shape != reg.valid.shape:
             raise FusewatchError(f"{mask_path}: {mask.shape[1]}x{mask.shape[0]}, the colour image is "
                                  f"{reg.valid.shape[1]}x{reg.valid.shape[0]}")
+        nir_path = folder / f"{stem}_nir.png"
+        if nir_path.is_file():
+            nir = cv2.imread(str(nir_path), cv2.IMREAD_GRAYSCALE)
+            if nir is None or nir.shape != mask.shape:
+                raise FusewatchError(f"{nir_path}: not a one-channel image the size of the colour image")
+            reg.nir = nir
         valid_path = folder / f"{stem}_valid.png"
         if valid_path.is_file():
             v = cv2.imread(str(valid_path), cv2.IMREAD_GRAYSCALE)

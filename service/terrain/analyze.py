@@ -15,7 +15,7 @@ from service.errors import CalibrationError
 from service.terrain.omni import ParabolicMirror, load_omni_model
 from service.terrain.panorama import Panorama, circle_panorama, find_mirror, model_panorama
 from service.terrain.trf import Segmentation, TrfParams, segment
-from service.terrain.vegetation import ir_intensity
+from service.terrain.vegetation import ir_intensity, ndvi
 
 INNER_SHARE = 0.2  # without an inner radius: the camera's own reflection fills the middle fifth
 
@@ -53,6 +53,7 @@ class Registered:
     celsius: np.ndarray  # NaN where the thermal camera does not see
     valid: np.ndarray  # bool: both see it
     panorama: Panorama | None  # the colour camera's unwrapping, when omni (its bearings and elevations)
+    nir: np.ndarray | None = None  # a near-IR band on the same pixels: classical NDVI (eq. 5) instead of MNDVI
 
 
 class TerrainAnalyzer:
@@ -84,7 +85,8 @@ class TerrainAnalyzer:
 
     def segment(self, r: Registered) -> Segmentation:
         ir8 = ir_intensity(r.celsius, self.cfg.ir_low_c, self.cfg.ir_high_c)
-        return segment(r.bgr[..., 2], ir8, self.params, r.valid)
+        index = ndvi(r.nir, r.bgr[..., 2]) if r.nir is not None else None
+        return segment(r.bgr[..., 2], ir8, self.params, r.valid, index)
 
     def terrain(self, r: Registered, s: Segmentation) -> Terrain:
         f = s.fractions(r.valid)
