@@ -185,6 +185,8 @@ def test_a_terrain_worker_without_its_cameras_is_one_line() -> None:
                                                     "radar": {"enabled": False}, "detect": {"enabled": False}}})
     with pytest.raises(ValueError, match=r"outer_px 10.0 must be larger than inner_px 20.0"):
         FusewatchConfig.model_validate({"workers": {"terrain": {"color_omni": {"inner_px": 20, "outer_px": 10}}}})
+    with pytest.raises(ValueError, match=r"set color_omni and thermal_omni together"):
+        FusewatchConfig.model_validate({"workers": {"terrain": {"color_omni": {"outer_px": 200}}}})
 
 
 @needs_model

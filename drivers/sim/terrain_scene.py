@@ -110,7 +110,7 @@ def build_world(seed: int, rows: int = 440, cols: int = 1440, people: int = 3) -
     x0 = int((c - w / 2) * deg)
     cv2.rectangle(labels, (x0, horizon - int(6 * rows / (TOP_DEG - BOTTOM_DEG))), (int(x0 + w * deg), horizon + int(
         9 * rows / (TOP_DEG - BOTTOM_DEG))), PAINT, -1)
-    labels = np.asarray(np.roll(labels, int(rng.integers(0, cols)), axis=1))  # shapes that ran past 360 wrap
+    labels = np.asarray(np.roll(labels, int(rng.integers(0, cols)), axis=1))  # the layout's edge at a random bearing
     ambient = float(rng.uniform(14.0, 28.0))
     bgr, celsius = appearance(labels, ambient, rng)
     walkers = []

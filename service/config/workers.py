@@ -186,6 +186,14 @@ class TerrainWorker(ConfigModel):
             raise ValueError(f"ir_high_c {v} must be above ir_low_c {low}")
         return v
 
+    @field_validator("thermal_omni")
+    @classmethod
+    def _both_omni(cls, v: OmniCamera | None, info: ValidationInfo) -> OmniCamera | None:
+        # one panorama and one camera image cannot be laid on each other
+        if (v is None) != (info.data.get("color_omni") is None):
+            raise ValueError("set color_omni and thermal_omni together (both cameras are mirror cameras, or neither)")
+        return v
+
 
 class Workers(ConfigModel):
     """Every worker's section; the field name is the process name and the worker's registry name."""

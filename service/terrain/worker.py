@@ -63,18 +63,15 @@ class TerrainStep(Step):
             return []
         t0 = time.perf_counter()
         if isinstance(body, FusedFrame):
-            if body.thermal_c is None:
-                self.flag("no-thermal", True)
-                return []
-            bgr, celsius, skew = body.color, body.thermal_c, body.skew_ns
+            thermal, skew = body.thermal_c, body.skew_ns
         else:
             assert isinstance(body, RGBDFrame)
             pair = self.thermal.nearest(header.stamp_ns)
-            self.flag("no-thermal", pair.item is None)
-            if pair.item is None:
-                return []
-            bgr, celsius, skew = body.color, pair.item.celsius(), pair.skew_ns
-        self.flag("no-thermal", False)
+            thermal, skew = (pair.item.celsius() if pair.item is not None else None), pair.skew_ns
+        self.flag("no-thermal", thermal is None)  # nothing to fuse: said in health, no terrain published
+        if thermal is None:
+            return []
+        bgr, celsius = body.color, thermal
         reg = self.analyzer.register(bgr, celsius)
         ctx.observe("register", time.perf_counter() - t0)
         self.info["pairs"] = int(self.info["pairs"]) + 1
