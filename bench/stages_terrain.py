@@ -33,3 +33,37 @@ def terrain_trf():
         return analyzer.segment(pair.registered)
 
     return step, {"panorama": list(pair.vegetation.shape)}
+
+
+@register("omni_people", iterations=20, warmup=2)
+def omni_people():
+    """YOLOX-Nano on a 181x1760 simulated panorama: tiles around it, two stacked per inference
+    (beside: one tile per inference, as a plain tiling does)."""
+    import time
+    from pathlib import Path
+
+    from service.detect.onnx_detector import OnnxDetector
+    from service.detect.panorama import OVERLAP, TILE_ASPECT, detect_panorama
+    from service.evaluate.terrain import sim_pairs
+
+    model = Path(__file__).resolve().parents[1].parent / "shared" / "models" / "yolox_nano.onnx"
+    if not model.is_file():
+        return (lambda: None), {"skipped": f"no model at {model}"}
+    ((pair, _),) = sim_pairs("omni", [100])
+    image = pair.registered.bgr
+    det = OnnxDetector(str(model), 416, 0.3)
+    h, w = image.shape[:2]
+    tile = int(TILE_ASPECT * h)
+    ring = np.concatenate([image, image[:, :tile]], axis=1)
+    starts = range(0, w, int(tile * (1 - OVERLAP)))
+    for _ in range(2):
+        [det.detect(ring[:, x0:x0 + tile]) for x0 in starts]
+    t0 = time.perf_counter()
+    for _ in range(10):
+        [det.detect(ring[:, x0:x0 + tile]) for x0 in starts]
+    single_ms = (time.perf_counter() - t0) / 10 * 1000
+
+    def step():
+        return detect_panorama(det.detect, image)
+
+    return step, {"one_tile_per_inference_ms": round(single_ms, 2), "tiles": len(starts)}

@@ -120,10 +120,9 @@ def test_panorama_detection_wraps_across_the_seam() -> None:
     pano[30:90, :12] = 0  # 22 px wide, across column 0
 
     def dark(tile: np.ndarray) -> Detections:
-        cols = np.flatnonzero((tile[..., 0] == 0).any(axis=0))
-        if cols.size == 0 or cols[0] == 0 or cols[-1] == tile.shape[1] - 1:  # cut by the tile edge: no person
-            return Detections.empty()
-        return Detections(np.array([[cols[0], 30, cols[-1] - cols[0] + 1, 60]], float), np.array([0.9]))
+        n, _, stats, _ = cv2.connectedComponentsWithStats((tile[..., 0] == 0).astype(np.uint8))
+        whole = [s for s in stats[1:] if s[0] > 0 and s[0] + s[2] < tile.shape[1]]  # cut by the tile edge: no one
+        return Detections(np.array([s[:4] for s in whole], float).reshape(-1, 4), np.full(len(whole), 0.9))
 
     found = detect_panorama(dark, pano)
     assert len(found) == 1

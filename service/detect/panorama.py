@@ -1,7 +1,9 @@
 """A person detector on a 360° panorama: overlapping tiles around it (the last wraps across the
 0/360 seam), so a person standing on the seam is found whole, and a detector made for ordinary
-photos sees people at a size it knows. Boxes come back in panorama pixels, each centre in
-[0, width); the duplicates tiles overlap in are merged with an IoU that wraps too."""
+photos sees people at a size it knows. Tiles are twice as wide as the panorama is high, and two
+are stacked into one square input, so one inference covers two tiles. Boxes come back in
+panorama pixels, each centre in [0, width); the duplicates tiles overlap in are merged with an
+IoU that wraps too."""
 
 from __future__ import annotations
 
@@ -34,15 +36,25 @@ def detect_panorama(detect: Callable[[np.ndarray], Detections], image: np.ndarra
     tile = min(int(TILE_ASPECT * h), w)
     step = max(int(tile * (1 - OVERLAP)), 1)
     ring = np.concatenate([image, image[:, :tile]], axis=1)  # wraps: the tile at the end reads the start
+    starts = list(range(0, w, step))
+    stack = max(1, min(int(round(tile / h)), len(starts)))  # tiles per (square) input
     boxes, scores = [], []
-    for x0 in range(0, w, step):
-        d = detect(ring[:, x0:x0 + tile])
-        if len(d):
-            b = d.boxes.copy()
-            b[:, 0] += x0
-            b[:, 0] = np.mod(b[:, 0] + b[:, 2] / 2, w) - b[:, 2] / 2  # centre into [0, w)
-            boxes.append(b)
-            scores.append(d.scores)
+    for i in range(0, len(starts), stack):
+        group = starts[i:i + stack]
+        d = detect(np.concatenate([ring[:, x0:x0 + tile] for x0 in group], axis=0))
+        if not len(d):
+            continue
+        cy = d.boxes[:, 1] + d.boxes[:, 3] / 2
+        row = np.clip((cy // h).astype(int), 0, len(group) - 1)  # which tile of the stack each box is in
+        b = d.boxes.copy()
+        b[:, 1] -= row * h
+        inside = (b[:, 1] > -0.25 * b[:, 3]) & (b[:, 1] + b[:, 3] < h + 0.25 * b[:, 3])  # not across two tiles
+        b[:, 3] = np.minimum(b[:, 1] + b[:, 3], h) - np.maximum(b[:, 1], 0)
+        b[:, 1] = np.maximum(b[:, 1], 0)
+        b[:, 0] += np.asarray(group)[row]
+        b[:, 0] = np.mod(b[:, 0] + b[:, 2] / 2, w) - b[:, 2] / 2  # centre into [0, w)
+        boxes.append(b[inside])
+        scores.append(d.scores[inside])
     if not boxes:
         return Detections.empty()
     all_boxes, all_scores = np.concatenate(boxes), np.concatenate(scores)

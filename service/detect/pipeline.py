@@ -150,6 +150,9 @@ class DetectionPipeline:
                     refine=c.region is not None, region_only=c.exact, warm_c=warm_c)
             for c in dets
         ]
+        if f.depth_m is None:  # a camera with no depth: depth is not missing, it was never there
+            for m in ms:
+                m.degraded = [d for d in m.degraded if d != "depth"]
         if laser is not None:
             for m in ms:
                 if m.distance_m is None:
