@@ -53,6 +53,24 @@ def samples(root: Path) -> list[Sample]:
     return out
 
 
+def coco_samples(root: Path) -> list[Sample]:
+    """Person boxes of a COCO-format folder: annotations/*.json over images/ (visible only)."""
+    import json
+
+    out = []
+    for ann in sorted((root / "annotations").glob("*.json")):
+        doc = json.loads(ann.read_text())
+        boxes: dict[int, list[list[float]]] = {}
+        for a in doc.get("annotations", []):
+            if a.get("category_id") == 1:
+                boxes.setdefault(int(a["image_id"]), []).append([float(v) for v in a["bbox"]])
+        for img in doc.get("images", []):
+            path = root / "images" / img["file_name"]
+            if path.is_file():
+                out.append(Sample(path.stem, path, None, np.asarray(boxes.get(int(img["id"]), []), float).reshape(-1, 4)))
+    return out
+
+
 def normalise_thermal(gray: np.ndarray) -> np.ndarray:
     """Thermal contrast normalisation: local histogram equalisation lifts people out of a flat night scene."""
     return cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8)).apply(gray)

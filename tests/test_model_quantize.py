@@ -1,0 +1,34 @@
+"""`fusewatch model quantize`: an INT8 model that loads and detects, scored beside the FP32 one,
+with a verdict that follows from the figures it prints."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from tests.conftest import MODEL, ROOT, requires_model
+
+
+@requires_model()
+def test_quantize_writes_an_int8_model_and_scores_it_beside_fp32(tmp_path: Path) -> None:
+    from service.detect.onnx_detector import OnnxDetector
+    from service.tools.model import LOSS_LIMIT_F1
+
+    out = tmp_path / "int8.onnx"
+    r = subprocess.run([sys.executable, "-m", "service.cli", "model", "quantize", str(MODEL), str(out), "--frames", "16",
+                        "--json"], cwd=ROOT, capture_output=True, text=True, timeout=170)
+    assert r.returncode == 0, r.stderr[-2000:]
+    result = json.loads(r.stdout.strip().splitlines()[-1])
+    assert result["calibration_frames"] == 16
+    det = OnnxDetector(str(out))  # an ONNX model onnxruntime runs, in the layout the detector reads
+    assert det.layout == "yolox"
+    for name in ("fp32", "int8"):
+        assert result[name]["llvip_images"] == 33 and result[name]["coco_images"] == 20
+    assert result["fp32"]["coco_f1"] > 0.7  # the FP32 model is scored as `fusewatch eval` scores it
+    loses = any(result["fp32"][k] - result["int8"][k] > LOSS_LIMIT_F1 for k in ("llvip_f1", "coco_f1"))
+    assert result["verdict"].startswith("LOSES MORE THAN" if loses else "within")
+    bad = subprocess.run([sys.executable, "-m", "service.cli", "model", "quantize", str(tmp_path / "none.onnx"), str(out)],
+                         cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "none.onnx: no such model" in bad.stderr
