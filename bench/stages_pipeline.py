@@ -47,7 +47,9 @@ def _start_service() -> tuple[subprocess.Popen[bytes], str]:
     ep = f"tcp/127.0.0.1:{port}"
     cfg = Path(tempfile.mkdtemp()) / "bench.toml"
     cfg.write_text(f'robot = "bench"\n[zenoh]\nlisten = ["{ep}"]\n')
-    proc = subprocess.Popen([sys.executable, "-m", "service.cli", "run", "--config", str(cfg)],
+    model = os.environ.get("FUSEWATCH_BENCH_MODEL")  # `fusewatch bench pipeline --model M.onnx`
+    proc = subprocess.Popen([sys.executable, "-m", "service.cli", "run", "--config", str(cfg),
+                             *(["--model", model] if model else [])],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     return proc, ep
 
@@ -75,6 +77,7 @@ def pipeline() -> dict:
     proc, ep = _start_service()
     lat: list[float] = []
     from_driver: list[float] = []
+    gaps: dict[str, list[float]] = {}
     health: dict[str, Health] = {}
     lock = threading.Lock()
     measuring = threading.Event()
@@ -89,6 +92,11 @@ def pipeline() -> dict:
                 # rendering, which a real camera does not do, is not part of the pipeline)
                 if "rgbd0" in env.header.stages:
                     from_driver.append((now - env.header.stages["rgbd0"]) / 1e6)
+                # where the time goes: capture -> each process that passed it on -> this subscriber
+                marks = [("capture", env.header.stamp_ns), *sorted(env.header.stages.items(), key=lambda kv: kv[1]),
+                         ("subscriber", now)]
+                for (a, ta), (b, tb) in zip(marks, marks[1:]):
+                    gaps.setdefault(f"{a}->{b}", []).append((tb - ta) / 1e6)
 
     def on_health(sample) -> None:
         h = decode(sample.payload.to_bytes(), Health).body
@@ -121,8 +129,10 @@ def pipeline() -> dict:
         "driver_to_people_p50_ms": round(float(np.percentile(b, 50)), 2) if b.size else None,
         "driver_to_people_p99_ms": round(float(np.percentile(b, 99)), 2) if b.size else None,
         "rgbd_hz": round(rgbd.rates_out_hz.get("raw/rgbd/rgbd0", 0.0), 1) if rgbd else None,
+        "gap_p50_ms": {k: round(float(np.percentile(v, 50)), 2) for k, v in gaps.items() if len(v) > 10},
         "fused_frames_skipped_by_detect": dropped(det1) - dropped(det0),
         "fused_frames_received_by_detect": received(det1) - received(det0),
         **memory,
         "cores": os.cpu_count(),
+        "model": os.environ.get("FUSEWATCH_BENCH_MODEL"),
     }

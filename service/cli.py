@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 from pathlib import Path
 
@@ -86,6 +87,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if unknown:
         print(f"unknown stage(s) {', '.join(unknown)}; known: {', '.join(known)}", file=sys.stderr)
         return 2
+    if args.model:  # for the stages that run the whole service (the pipeline)
+        os.environ["FUSEWATCH_BENCH_MODEL"] = str(Path(args.model).resolve())
     for name in names:
         if name in MEASURED:
             result = {"stage": name, **MEASURED[name]()}
@@ -96,8 +99,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
             print(json.dumps(result), flush=True)
         else:
             extra = {k: v for k, v in result.items() if k not in ("stage", "p50_ms", "p99_ms", "per_s")}
-            print(f"{name:12s} p50 {result['p50_ms']:8.3f} ms  p99 {result['p99_ms']:8.3f} ms  "
-                  f"{result['per_s']:9.1f}/s  {extra}", flush=True)
+            if "p50_ms" in result and result["p50_ms"] is not None:
+                print(f"{name:12s} p50 {result['p50_ms']:8.3f} ms  p99 {result['p99_ms']:8.3f} ms  "
+                      f"{result['per_s']:9.1f}/s  {extra}", flush=True)
+            else:
+                print(f"{name:12s} {extra}", flush=True)
     return 0
 
 
@@ -144,6 +150,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("stages", nargs="*")
     p.add_argument("--json", action="store_true")
     p.add_argument("--iterations", type=int)
+    p.add_argument("--model", help="pipeline: run the service with this ONNX detector (as `fusewatch run --model`)")
     p.set_defaults(func=cmd_bench)
 
     from service import tools
