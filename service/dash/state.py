@@ -124,7 +124,6 @@ class DashState:
         ok, buf = cv2.imencode(".png", img)
         return buf.tobytes() if ok else None
 
-
     def terrain_png(self, robot: str | None) -> bytes | None:
         """The latest vegetation mask, green on black (a panorama: bearing across)."""
         with self.lock:

@@ -85,6 +85,7 @@ class DetectionPipeline:
                                high_score=max(self.cfg.score_threshold, 0.5), low_score=min(self.cfg.score_threshold, 0.2),
                                jerk_sigma=self.cfg.jerk_sigma)
         self.times = StepTimes()
+        self.last_detections: list[Candidate] = []  # this frame's, before tracking (peers' trackers are scored on them)
         self._temps: dict[int, list[tuple[int, float]]] = {}  # per track: (stamp, reading) of the last few
 
     def detections(self, f: FusedFrame, stamp_ns: int, warm_c: float | None = None) -> list[Candidate]:
@@ -142,7 +143,7 @@ class DetectionPipeline:
         # the thermal detector's warm threshold, once a frame, from the samples it takes (every
         # other pixel): for its mask, and for which readings are skin
         warm_c = self.thermal.warm_c(f.thermal_c[::2, ::2]) if f.thermal_c is not None else None
-        dets = self.detections(f, stamp_ns, warm_c)
+        dets = self.last_detections = self.detections(f, stamp_ns, warm_c)
         t1 = time.perf_counter()
         depth = f.depth_m if f.depth_m is not None else no_depth(f.color.shape[:2])
         ms: list[Measurement] = [

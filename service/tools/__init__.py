@@ -10,7 +10,8 @@ TOOL_MODULES = ["service.tools.record", "service.tools.replay", "service.tools.q
                 "service.tools.detect", "service.tools.dash", "service.tools.router", "service.tools.demo",
                 "service.tools.metrics", "service.tools.foxglove", "service.tools.doctor",
                 "service.tools.certs", "service.tools.devices", "service.tools.export", "service.tools.eval_terrain",
-                "service.tools.unwrap", "service.tools.model"]
+                "service.tools.unwrap", "service.tools.model",
+                "service.tools.eval_tracking"]
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]

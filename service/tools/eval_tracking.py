@@ -1,0 +1,38 @@
+"""``fusewatch eval-tracking``: MOTA, IDF1 and identity switches (py-motmetrics) of fusewatch's
+tracker and of motpy on the same detections, on the simulated scenes."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from service.errors import FusewatchError
+
+
+def cmd_eval_tracking(args: argparse.Namespace) -> int:
+    import importlib.util
+
+    missing = [m for m in ("motmetrics", "motpy") if importlib.util.find_spec(m) is None]
+    if missing:
+        raise FusewatchError(f"eval-tracking needs {', '.join(missing)}: pip install 'fusewatch[eval]'")
+    from service.evaluate.tracking import tracking_run
+
+    table = tracking_run(args.seeds, args.seconds, args.scenario)
+    if args.json:
+        print(json.dumps({"seeds": args.seeds, "seconds": args.seconds, "scenario": args.scenario, "trackers": table}))
+        return 0
+    print(f"{'tracker':<11}{'MOTA':>7}{'IDF1':>7}{'ID sw':>7}{'prec':>7}{'recall':>7}   ({len(args.seeds)} scenes x "
+          f"{args.seconds:.0f} s, every person in view)")
+    for name, m in table.items():
+        print(f"{name:<11}{m['mota']:>7.3f}{m['idf1']:>7.3f}{int(m['num_switches']):>7d}{m['precision']:>7.3f}"
+              f"{m['recall']:>7.3f}")
+    return 0
+
+
+def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    e = sub.add_parser("eval-tracking", help="MOTA / IDF1 of fusewatch's tracker beside motpy on the same detections")
+    e.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4])
+    e.add_argument("--seconds", type=float, default=30.0)
+    e.add_argument("--scenario", default="default", help="default, dark, glass, far")
+    e.add_argument("--json", action="store_true")
+    e.set_defaults(func=cmd_eval_tracking)

@@ -1,0 +1,45 @@
+"""Tracking metrics: py-motmetrics on a hand-made sequence whose MOTA and IDF1 are worked out by
+hand, then fusewatch's tracker beside motpy on the same detections of a simulated scene."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("motmetrics", reason="the [eval] extra (motmetrics, motpy) is not installed")
+
+from service.evaluate.tracking import distances, summarise, tracking_run  # noqa: E402
+
+
+def test_distances_are_one_minus_iou_and_nan_past_half() -> None:
+    truth = np.array([[0, 0, 10, 10]], float)
+    d = distances(truth, np.array([[0, 0, 10, 10], [2, 0, 10, 10], [6, 0, 10, 10]], float))
+    assert d[0, 0] == pytest.approx(0.0)
+    assert d[0, 1] == pytest.approx(1 - 80 / 120)  # IoU 2/3
+    assert np.isnan(d[0, 2])  # IoU 0.25: cannot match
+
+
+def test_mota_and_idf1_of_a_sequence_with_one_swap_match_the_hand_count() -> None:
+    """Two people, four frames; the tracker swaps their ids from frame 3 and misses B in frame 4.
+    GT 8, misses 1, false positives 0, switches 2: MOTA = 1 - 3/8. IDF1: the best one-to-one
+    pairing (1-A, 2-B) holds for frames 1-2 only: IDTP 4, so IDF1 = 2*4 / (8 + 7)."""
+    import motmetrics as mm
+
+    a, b = [0, 0, 10, 20], [50, 0, 10, 20]
+    acc = mm.MOTAccumulator(auto_id=True)
+    frames = [([1, 2], [a, b]), ([1, 2], [a, b]), ([1, 2], [b, a]), ([2], [a])]
+    for hyp_ids, boxes in frames:
+        acc.update([101, 102], hyp_ids, distances(np.array([a, b], float), np.array(boxes, float)))
+    m = summarise({"t": acc})["t"]
+    assert m["num_switches"] == 2 and m["num_objects"] == 8
+    assert m["mota"] == pytest.approx(1 - 3 / 8)
+    assert m["idf1"] == pytest.approx(8 / 15)
+
+
+def test_fusewatch_and_motpy_are_scored_on_the_same_people() -> None:
+    pytest.importorskip("motpy")
+    table = tracking_run([1], 8.0)
+    ours, peer = table["fusewatch"], table["motpy"]
+    print({k: {m: round(v, 3) for m, v in t.items()} for k, t in table.items()})
+    assert ours["num_objects"] == peer["num_objects"] > 500 and ours["num_frames"] == 240
+    assert ours["mota"] >= 0.7 and ours["idf1"] >= 0.8
