@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test check bench venv clean
+.PHONY: demo test check bench eval venv clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -26,8 +26,12 @@ check: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 
+# every benchmark / every evaluation; each writes its JSON to docs/report/ and docs/REPORT.md
 bench: $(STAMP)
-	$(BIN)/fusewatch bench --json
+	$(BIN)/python -m bench.report bench
+
+eval: $(STAMP)
+	$(BIN)/python -m bench.report eval
 
 clean:
 	rm -rf $(VENV) .pytest_cache

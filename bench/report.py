@@ -1,0 +1,252 @@
+"""``make bench`` / ``make eval``: run every benchmark or every evaluation as the commands a user
+would run (`fusewatch bench ... --json`, `fusewatch eval... --json`), keep their JSON lines in
+docs/report/, and write docs/REPORT.md from them: each figure beside its reference (the paper's,
+or a peer measured in the same run), the machine, the package versions and the git revision.
+
+    python -m bench.report bench      # docs/report/bench.jsonl, then REPORT.md
+    python -m bench.report eval       # docs/report/eval.jsonl, then REPORT.md
+    python -m bench.report write      # REPORT.md from the JSON already there
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared"
+MODEL = SHARED / "models" / "yolox_nano.onnx"
+OUT = ROOT / "docs" / "report"
+REPORT = ROOT / "docs" / "REPORT.md"
+
+# (name, fusewatch arguments, what it needs to exist)
+BENCH_RUNS: list[tuple[str, list[str], list[Path]]] = [
+    ("stages", ["bench", "--json"], []),
+    ("sim", ["bench", "sim", "--json"], []),
+    ("onnx_options", ["bench", "onnx_options", "--json"], [MODEL]),
+    ("pipeline", ["bench", "pipeline", "--json"], []),
+    ("pipeline_model", ["bench", "pipeline", "--model", str(MODEL), "--json"], [MODEL]),
+]
+LLVIP = SHARED / "data" / "llvip_visible_thermal" / "annotated_pairs"
+EVAL_RUNS: list[tuple[str, list[str], list[Path]]] = [
+    ("llvip", ["eval", str(LLVIP), "--model", str(MODEL), "--json"], [LLVIP, MODEL]),
+    ("people_sim", ["eval", "--sim", "--seeds", "1", "2", "3", "4", "--seconds", "20", "--json"], []),
+    ("people_sim_held_out", ["eval", "--sim", "--seeds", "9", "10", "--seconds", "20", "--json"], []),
+    ("tracking", ["eval-tracking", "--seeds", "1", "2", "3", "4", "--seconds", "20", "--json"], []),
+    ("terrain_omni", ["eval-terrain", "--sim", "--seeds", *map(str, range(100, 110)), "--roc", "--json"], []),
+    ("terrain_camera", ["eval-terrain", "--sim", "--view", "camera", "--seeds", *map(str, range(100, 110)), "--json"], []),
+]
+
+
+def run_all(kind: str, runs: list[tuple[str, list[str], list[Path]]]) -> None:
+    OUT.mkdir(parents=True, exist_ok=True)
+    lines = []
+    for i, (name, args, needs) in enumerate(runs, 1):
+        missing = [str(p) for p in needs if not p.exists()]
+        print(f"[{i}/{len(runs)}] {name}: fusewatch {' '.join(args)}", file=sys.stderr, flush=True)
+        if missing:
+            lines.append({"run": name, "skipped": f"not there: {', '.join(missing)}"})
+            print(f"    skipped: {missing}", file=sys.stderr, flush=True)
+            continue
+        t0 = time.monotonic()
+        r = subprocess.run([sys.executable, "-m", "service.cli", *args], cwd=ROOT, capture_output=True, text=True)
+        took = round(time.monotonic() - t0, 1)
+        if r.returncode != 0:
+            lines.append({"run": name, "failed": (r.stderr or r.stdout).strip().splitlines()[-1:], "seconds": took})
+            print(f"    failed in {took} s", file=sys.stderr, flush=True)
+            continue
+        for line in r.stdout.splitlines():
+            if line.startswith("{"):
+                lines.append({"run": name, **json.loads(line)})
+        print(f"    {took} s", file=sys.stderr, flush=True)
+    (OUT / f"{kind}.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
+
+
+def machine() -> dict[str, Any]:
+    cpu = ""
+    try:
+        cpu = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                   if line.startswith("model name"))
+    except (OSError, StopIteration):
+        cpu = platform.processor()
+    rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    dirty = subprocess.run(["git", "status", "--porcelain"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    versions = {}
+    for pkg in ("numpy", "opencv-python-headless", "onnxruntime", "eclipse-zenoh", "scipy", "pydantic", "motmetrics",
+                "motpy"):
+        try:
+            versions[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            versions[pkg] = "not installed"
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "system": platform.platform(),
+            "git": rev + (" (with uncommitted changes)" if dirty else ""), "packages": versions}
+
+
+def _load(out: Path, kind: str) -> list[dict[str, Any]]:
+    path = out / f"{kind}.jsonl"
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
+
+
+def _f(v: Any, digits: int = 2) -> str:
+    return "–" if v is None else (f"{v:.{digits}f}" if isinstance(v, float) else str(v))
+
+
+def bench_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
+    out = ["## Benchmarks (`make bench`)", ""]
+    stages = [r for r in rows if r.get("run") == "stages"]
+    papers = {"fusion": "paper 20 ms a frame", "radar": "paper 4 ms", "omni_unwrap": "≤ 2 ms (issue)"}
+    if stages:
+        out += ["One core, one thread, the code the service runs.", "", "| stage | p50 ms | p99 ms | beside it |",
+                "| --- | --- | --- | --- |"]
+        for r in stages:
+            extra = {k: v for k, v in r.items() if k not in ("run", "stage", "p50_ms", "p99_ms", "mean_ms", "per_s",
+                                                              "iterations")}
+            beside = "; ".join(x for x in [papers.get(r["stage"], ""), ", ".join(f"{k} {v}" for k, v in extra.items())]
+                               if x)
+            out.append(f"| {r['stage']} | {_f(r.get('p50_ms'), 3)} | {_f(r.get('p99_ms'), 3)} | {beside} |")
+        out.append("")
+    for name, title in (("pipeline", "thermal detector"), ("pipeline_model", "YOLOX-Nano")):
+        p = next((r for r in rows if r.get("run") == name and "p50_ms" in r), None)
+        skipped = next((r for r in rows if r.get("run") == name and ("skipped" in r or "failed" in r)), None)
+        if p is None:
+            if skipped:
+                out += [f"Whole service, {title}: {skipped.get('skipped') or skipped.get('failed')}", ""]
+            continue
+        out += [f"### Whole service, {title} (`fusewatch bench pipeline`{' --model' if name == 'pipeline_model' else ''})",
+                "", f"capture → `people` as a subscriber receives it: p50 {_f(p['p50_ms'])} ms, p99 {_f(p['p99_ms'])} ms, "
+                f"{_f(p['per_s'], 1)} people messages/s (target p50 ≤ 30 / p99 ≤ 60 ms with the model, ≤ 20 / 40 without; "
+                f"the paper's whole system: 3.5 frames/s); {p.get('fused_frames_skipped_by_detect')} fused frames skipped "
+                f"by the detector of {p.get('fused_frames_received_by_detect')}. Where the time goes (p50 ms): "
+                + ", ".join(f"{k} {v}" for k, v in (p.get("gap_p50_ms") or {}).items()) + ".", "",
+                f"Memory, proportional set size of all {p.get('processes')} processes: {_f(p.get('pss_total_mb'), 1)} MB "
+                "(target ≤ 400): " + ", ".join(f"{k} {v}" for k, v in (p.get("pss_by_process_mb") or {}).items()), ""]
+        if f"memory_{name}.png" in plots:
+            out += [f"![memory per process](report/memory_{name}.png)", ""]
+    for name in ("sim", "onnx_options"):
+        r = next((r for r in rows if r.get("run") == name and "skipped" not in r and "failed" not in r), None)
+        if r:
+            out += [f"`bench {name}`: " + ", ".join(f"{k} {v}" for k, v in r.items() if k not in ("run", "stage")), ""]
+    return out + not_run(rows)
+
+
+def not_run(rows: list[dict[str, Any]]) -> list[str]:
+    """A run skipped (its data or model is not there) or failed, and why."""
+    lines = [f"- {r['run']}: {'skipped, ' + r['skipped'] if 'skipped' in r else 'failed: ' + str(r['failed'])}"
+             for r in rows if "skipped" in r or "failed" in r]
+    return lines + [""] if lines else []
+
+
+def eval_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
+    out = ["## Evaluations (`make eval`)", ""]
+    llvip = [r for r in rows if r.get("run") == "llvip" and "input" in r]
+    if llvip:
+        out += ["### Detection on the real LLVIP pairs (YOLOX-Nano, pretrained)", "",
+                "| input | images | P | R | F1 | AP50 |", "| --- | --- | --- | --- | --- | --- |"]
+        out += [f"| {r['input']} | {r['images']} | {r['precision']} | {r['recall']} | {r['f1']} | {r['ap50']} |" for r in llvip]
+        out += ["", "The paper: pretrained 0.3-gray F1 0.7985, trained 0.94. These 33 pairs were looked at while "
+                "building the detector (in-sample); no held-out figure yet.", ""]
+    for name, title in (("people_sim", "seeds 1-4"), ("people_sim_held_out", "seeds 9-10, held out")):
+        total = next((r for r in rows if r.get("run") == name and r.get("seed") == "all"), None)
+        if total:
+            out += [f"### The people record on the simulated scene ({title}, 20 s each)", "",
+                    ", ".join(f"{k} {_f(v, 3) if isinstance(v, float) else v}" for k, v in total.items()
+                              if k not in ("run", "seed")), "", "Reference: direction error 0.146 rad (the paper's).", ""]
+    trk = next((r for r in rows if r.get("run") == "tracking" and "trackers" in r), None)
+    if trk:
+        out += ["### Tracking (py-motmetrics, IoU ≥ 0.5, every person in view)", "",
+                "| tracker | MOTA | IDF1 | ID switches | precision | recall |", "| --- | --- | --- | --- | --- | --- |"]
+        for name, m in trk["trackers"].items():
+            out.append(f"| {name} | {m['mota']:.3f} | {m['idf1']:.3f} | {int(m['num_switches'])} | {m['precision']:.3f} | "
+                       f"{m['recall']:.3f} |")
+        out += ["", "motpy is fed the very detections fusewatch's tracker got. HOTA (TrackEval) and norfair are "
+                "not run: both pin numpy < 2.", ""]
+    for name, title in (("terrain_omni", "mirror cameras"), ("terrain_camera", "ordinary cameras")):
+        s = next((r for r in rows if r.get("run") == name and "summary" in r), None)
+        if s:
+            out += [f"### Vegetation, {title} (simulated terrain scene, seeds 100-109)", "",
+                    "| method | TP rate | FP rate | FP/TP | peak FP/TP |", "| --- | --- | --- | --- | --- |"]
+            for method, m in s["summary"].items():
+                out.append(f"| {method} | {m['tpr']:.3f} | {m['fpr']:.3f} | {m['fp_per_tp']:.3f} | {m['peak_fp_per_tp']:.3f} |")
+            out += ["| the paper, MNDVI → TRF (average) | 0.867 → 0.752 | 0.325 → 0.118 | 0.373 → 0.156 | 0.685 → 0.394 |", ""]
+            if f"roc_{name}.png" in plots:
+                out += [f"![ROC](report/roc_{name}.png)", ""]
+    return out + not_run(rows)
+
+
+def make_plots(out: Path, bench: list[dict[str, Any]], evals: list[dict[str, Any]]) -> list[str]:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return []
+    made = []
+    for r in bench:
+        if r.get("run", "").startswith("pipeline") and r.get("pss_by_process_mb"):
+            fig, ax = plt.subplots(figsize=(7, 3))
+            items = sorted(r["pss_by_process_mb"].items(), key=lambda kv: -kv[1])
+            ax.bar([k for k, _ in items], [v for _, v in items])
+            ax.set_ylabel("PSS MB")
+            ax.set_title(f"memory per process ({r['run']}): {r['pss_total_mb']} MB")
+            ax.tick_params(axis="x", rotation=30)
+            fig.tight_layout()
+            fig.savefig(out / f"memory_{r['run']}.png", dpi=90)
+            plt.close(fig)
+            made.append(f"memory_{r['run']}.png")
+    for r in evals:
+        if "roc" in r:
+            fig, ax = plt.subplots(figsize=(4, 4))
+            for method in ("mndvi", "trf"):
+                pts = sorted(p[method] for p in r["roc"])
+                ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", label=method.upper())
+            ax.set_xlabel("false-positive rate")
+            ax.set_ylabel("true-positive rate")
+            ax.set_title(f"vegetation ROC ({r['run']})")
+            ax.legend()
+            fig.tight_layout()
+            fig.savefig(out / f"roc_{r['run']}.png", dpi=90)
+            plt.close(fig)
+            made.append(f"roc_{r['run']}.png")
+    return made
+
+
+def write_report(out: Path = OUT, report: Path = REPORT) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    bench, evals = _load(out, "bench"), _load(out, "eval")
+    plots = make_plots(out, bench, evals)
+    m = machine()
+    lines = ["# fusewatch: measured figures", "",
+             "Written by `make bench` and `make eval` (bench/report.py) from the JSON lines they keep in "
+             "docs/report/; nothing here is typed by hand.", "",
+             f"- machine: {m['cpu']}, {m['cores']} cores; {m['system']}; Python {m['python']}",
+             "- packages: " + ", ".join(f"{k} {v}" for k, v in m["packages"].items()),
+             f"- git revision: {m['git']}", ""]
+    lines += bench_section(bench, plots) if bench else ["## Benchmarks", "", "Not run yet: `make bench`.", ""]
+    lines += eval_section(evals, plots) if evals else ["## Evaluations", "", "Not run yet: `make eval`.", ""]
+    report.write_text("\n".join(lines) + "\n")
+    print(f"wrote {report}", file=sys.stderr)
+
+
+def main(argv: list[str]) -> int:
+    what = argv[0] if argv else "write"
+    if what == "bench":
+        run_all("bench", BENCH_RUNS)
+    elif what == "eval":
+        run_all("eval", EVAL_RUNS)
+    elif what != "write":
+        print("usage: python -m bench.report bench|eval|write", file=sys.stderr)
+        return 2
+    write_report()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,42 @@
+"""docs/REPORT.md is written from the JSON lines the benchmarks and evaluations printed: the
+figures in it are those, a run that was skipped says why, and the machine and revision are named."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from bench.report import write_report
+
+
+def test_the_report_carries_the_json_it_was_given(tmp_path: Path) -> None:
+    out = tmp_path / "report"
+    out.mkdir()
+    bench = [
+        {"run": "stages", "stage": "fusion", "p50_ms": 0.4711, "p99_ms": 0.9, "mean_ms": 0.5, "per_s": 2000, "iterations": 9},
+        {"run": "pipeline_model", "p50_ms": 66.1, "p99_ms": 100.46, "per_s": 28.5, "gap_p50_ms": {"fusion->detect": 46.41},
+         "fused_frames_skipped_by_detect": 16, "fused_frames_received_by_detect": 301, "pss_total_mb": 488.6,
+         "pss_by_process_mb": {"detect": 106.6, "fusion": 84.1}, "processes": 9},
+        {"run": "onnx_options", "skipped": "not there: /x/yolox_nano.onnx"},
+    ]
+    evals = [
+        {"run": "tracking", "trackers": {"fusewatch": {"mota": 0.798, "idf1": 0.882, "num_switches": 24.0, "precision": 0.949,
+                                                       "recall": 0.844},
+                                         "motpy": {"mota": 0.622, "idf1": 0.396, "num_switches": 249.0, "precision": 0.813,
+                                                   "recall": 0.818}}},
+        {"run": "terrain_omni", "summary": {"MNDVI": {"tpr": 0.9, "fpr": 0.085, "fp_per_tp": 0.25, "peak_fp_per_tp": 0.32},
+                                            "TRF": {"tpr": 0.873, "fpr": 0.0085, "fp_per_tp": 0.026, "peak_fp_per_tp": 0.037}}},
+        {"run": "llvip", "failed": ["boom"]},
+    ]
+    (out / "bench.jsonl").write_text("".join(json.dumps(r) + "\n" for r in bench))
+    (out / "eval.jsonl").write_text("".join(json.dumps(r) + "\n" for r in evals))
+    report = tmp_path / "REPORT.md"
+    write_report(out, report)
+    text = report.read_text()
+    assert "| fusion | 0.471 | 0.900 | paper 20 ms a frame |" in text
+    assert "p50 66.10 ms, p99 100.46 ms, 28.5 people messages/s" in text and "fusion->detect 46.41" in text
+    assert "488.6 MB" in text and "detect 106.6" in text
+    assert "| fusewatch | 0.798 | 0.882 | 24 | 0.949 | 0.844 |" in text and "| motpy | 0.622 | 0.396 | 249 |" in text
+    assert "| TRF | 0.873 | 0.009 | 0.026 | 0.037 |" in text
+    assert "onnx_options: skipped, not there: /x/yolox_nano.onnx" in text and "llvip: failed: ['boom']" in text
+    assert "git revision:" in text and "cores" in text
