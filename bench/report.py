@@ -77,7 +77,8 @@ def machine() -> dict[str, Any]:
     except (OSError, StopIteration):
         cpu = platform.processor()
     rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    dirty = subprocess.run(["git", "status", "--porcelain"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    dirty = subprocess.run(["git", "status", "--porcelain", "--", ".", ":!docs"], cwd=ROOT, capture_output=True,
+                           text=True).stdout.strip()  # the report's own files do not count
     versions = {}
     for pkg in ("numpy", "opencv-python-headless", "onnxruntime", "eclipse-zenoh", "scipy", "pydantic", "motmetrics",
                 "motpy"):
