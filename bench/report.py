@@ -36,7 +36,7 @@ BENCH_RUNS: list[tuple[str, list[str], list[Path]]] = [
 ]
 LLVIP = SHARED / "data" / "llvip_visible_thermal" / "annotated_pairs"
 EVAL_RUNS: list[tuple[str, list[str], list[Path]]] = [
-    ("llvip", ["eval", str(LLVIP), "--model", str(MODEL), "--json"], [LLVIP, MODEL]),
+    ("llvip", ["eval", str(LLVIP), "--model", str(MODEL), "--cv", "5", "--json"], [LLVIP, MODEL]),
     ("people_sim", ["eval", "--sim", "--seeds", "1", "2", "3", "4", "--seconds", "20", "--json"], []),
     ("people_sim_held_out", ["eval", "--sim", "--seeds", "9", "10", "--seconds", "20", "--json"], []),
     ("tracking", ["eval-tracking", "--seeds", "1", "2", "3", "4", "--seconds", "20", "--json"], []),
@@ -152,7 +152,12 @@ def eval_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
                 "| input | images | P | R | F1 | AP50 |", "| --- | --- | --- | --- | --- | --- |"]
         out += [f"| {r['input']} | {r['images']} | {r['precision']} | {r['recall']} | {r['f1']} | {r['ap50']} |" for r in llvip]
         out += ["", "The paper: pretrained 0.3-gray F1 0.7985, trained 0.94. These 33 pairs were looked at while "
-                "building the detector (in-sample); no held-out figure yet.", ""]
+                "building the detector (in-sample).", ""]
+        cv = next((r for r in rows if r.get("run") == "llvip" and "cross_validated_f1" in r), None)
+        if cv:
+            out += [f"Input form and operating threshold chosen by {cv['folds']}-fold cross-validation, scored on the "
+                    f"folds left out: F1 {cv['cross_validated_f1']} (in-sample best: {cv['in_sample_best']} at "
+                    f"{cv['in_sample_threshold']}, F1 {cv['in_sample_f1']}; the folds chose {', '.join(cv['picks'])}).", ""]
     for name, title in (("people_sim", "seeds 1-4"), ("people_sim_held_out", "seeds 9-10, held out")):
         total = next((r for r in rows if r.get("run") == name and r.get("seed") == "all"), None)
         if total:

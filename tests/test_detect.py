@@ -221,3 +221,22 @@ def test_an_execution_provider_this_onnxruntime_lacks_falls_back_to_cpu_and_says
     health = detect.health()
     assert health.info["provider"] == "CPUExecutionProvider"
     assert "TensorrtExecutionProvider" in str(health.info["provider_note"]) and "provider-fallback" in health.degraded
+
+
+def test_cross_validation_scores_a_choice_on_images_it_was_not_made_on() -> None:
+    """Two input forms: 'good' finds everyone on even images only, 'odd' on odd images only. Any
+    choice made on some folds is wrong on about half the others: the cross-validated F1 is far
+    below the in-sample best, which a choice per image would reach."""
+    from service.evaluate.dataset import cross_validate
+
+    truth = [np.array([[10.0, 10.0, 20.0, 40.0]]) for _ in range(10)]
+    hit = Detections(np.array([[10.0, 10.0, 20.0, 40.0]]), np.array([0.9]))
+    miss = Detections.empty()
+    dets = {"even": [hit if i % 2 == 0 else miss for i in range(10)],
+            "all": [hit for _ in range(10)]}
+    cv = cross_validate(dets, truth, folds=5)
+    assert cv.f1 == pytest.approx(1.0) and all(p[0] == "all" for p in cv.picks)  # the right choice holds out too
+    dets = {"even": dets["even"], "odd": [miss if i % 2 == 0 else hit for i in range(10)]}
+    cv = cross_validate(dets, truth, folds=2)  # interleaved folds: fold 0 is the even images, fold 1 the odd
+    assert cv.in_sample[2] == pytest.approx(2 / 3)  # either form: precision 1, recall 1/2
+    assert cv.f1 == pytest.approx(0.0)  # chosen on the even images, "even" misses every odd one, and back

@@ -196,3 +196,45 @@ def score(dets: list[Detections], truths: list[np.ndarray], iou: float = 0.5, th
     p = tp_t / max(len(at), 1)
     r = tp_t / max(n_true, 1)
     return PR(p, r, 2 * p * r / max(p + r, 1e-9), ap, len(at))
+
+
+THRESHOLDS = (0.2, 0.25, 0.3, 0.35, 0.4, 0.5)
+
+
+@dataclass
+class CrossValidated:
+    f1: float  # F1 of every held-out fold's detections under the choice made without it
+    picks: list[tuple[str, float]]  # the (input form, threshold) each fold chose
+    in_sample: tuple[str, float, float]  # the best (form, threshold) on all images, and its F1
+    folds: int
+
+
+def cross_validate(dets: dict[str, list[Detections]], truths: list[np.ndarray], folds: int,
+                   thresholds: tuple[float, ...] = THRESHOLDS) -> CrossValidated:
+    """Choose the input form and operating threshold on k-1 folds, score the fold left out; the F1
+    of all held-out detections together is what the choice is worth on images it never saw.
+    ``dets`` holds each form's detections of the same images (scored at any threshold)."""
+    n = len(truths)
+    folds = max(2, min(folds, n))
+    fold_of = np.arange(n) % folds  # interleaved: each fold takes images from all over the set
+
+    def f1(form: str, th: float, idx: np.ndarray) -> float:
+        return score([dets[form][i] for i in idx], [truths[i] for i in idx], threshold=th).f1
+
+    choices = [(form, th) for form in dets for th in thresholds]
+    kept: list[Detections] = []
+    kept_truths: list[np.ndarray] = []
+    picks = []
+    for k in range(folds):
+        train, test = np.flatnonzero(fold_of != k), np.flatnonzero(fold_of == k)
+        form, th = max(choices, key=lambda c: f1(c[0], c[1], train))
+        picks.append((form, th))
+        for i in test:  # the held-out detections, cut at the chosen threshold
+            d = dets[form][i]
+            keep = d.scores >= th
+            kept.append(Detections(d.boxes[keep], d.scores[keep]))
+            kept_truths.append(truths[i])
+    everything = np.arange(n)
+    best = max(choices, key=lambda c: f1(c[0], c[1], everything))
+    return CrossValidated(score(kept, kept_truths, threshold=0.0).f1, picks,
+                          (best[0], best[1], f1(best[0], best[1], everything)), folds)

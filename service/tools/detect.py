@@ -9,7 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from service.detect.detections import ImageDetector
+from service.detect.detections import Detections, ImageDetector
 from service.errors import FusewatchError
 
 DEFAULT_MODEL = Path(__file__).resolve().parents[2].parent / "shared" / "models" / "yolox_nano.onnx"
@@ -90,10 +90,13 @@ def cmd_eval(args: argparse.Namespace) -> int:
     modes = args.inputs or (["rgb", "thermal", "late"] + [f"fused:{f}" for f in all_forms()
                                                           if f.kind not in ("depth", "rgb") and str(f) != "thermal:gray"])
     rows = []
+    by_form: dict[str, list[Detections]] = {}  # on the paired images, for the cross-validation
     for mode in modes:
         use = [s for s in (data if mode == "thermal" else paired) if (mode != "thermal" or s.infrared is not None)]
         dets = [run_input(det, mode, _read(str(s.visible)) if s.visible else None, _read(str(s.infrared)), args.tiles)
                 for s in use]
+        if use == paired:
+            by_form[mode] = dets
         pr = score(dets, [s.boxes for s in use])
         rows.append({"input": mode, "images": len(use), "precision": round(pr.precision, 3), "recall": round(pr.recall, 3),
                      "f1": round(pr.f1, 3), "ap50": round(pr.ap, 3)})
@@ -102,6 +105,20 @@ def cmd_eval(args: argparse.Namespace) -> int:
         else:
             print(f"{mode:16s} images {len(use):3d}  P {pr.precision:.3f}  R {pr.recall:.3f}  F1 {pr.f1:.3f}"
                   f"  AP50 {pr.ap:.3f}", flush=True)
+    if args.cv and by_form:
+        from service.evaluate.dataset import cross_validate
+
+        cv = cross_validate(by_form, [s.boxes for s in paired], args.cv)
+        form, th, f1 = cv.in_sample
+        picks = [f"{f}@{t}" for f, t in cv.picks]
+        row = {"cross_validated_f1": round(cv.f1, 3), "folds": cv.folds, "in_sample_best": form,
+               "in_sample_threshold": th, "in_sample_f1": round(f1, 3), "picks": picks}
+        if args.json:
+            print(json.dumps(row), flush=True)
+        else:
+            print(f"\ninput form and threshold chosen on {cv.folds - 1} of {cv.folds} folds, scored on the one left out: "
+                  f"F1 {cv.f1:.3f}; the best on all images (in-sample): {form} at {th}, F1 {f1:.3f}\n"
+                  f"  each fold chose: {', '.join(picks)}", flush=True)
     return 0
 
 
@@ -127,5 +144,7 @@ def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     e.add_argument("--model", default=str(DEFAULT_MODEL) if DEFAULT_MODEL.is_file() else None)
     e.add_argument("--inputs", nargs="*", help="input forms to evaluate (default: all)")
     e.add_argument("--tiles", type=int, default=1)
+    e.add_argument("--cv", type=int, metavar="K", help="also choose the input form and threshold by K-fold "
+                                                      "cross-validation and score it on the folds left out")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_eval)
