@@ -42,6 +42,7 @@ EVAL_RUNS: list[tuple[str, list[str], list[Path]]] = [
     ("tracking", ["eval-tracking", "--seeds", "1", "2", "3", "4", "--seconds", "20", "--json"], []),
     ("terrain_omni", ["eval-terrain", "--sim", "--seeds", *map(str, range(100, 110)), "--roc", "--json"], []),
     ("terrain_camera", ["eval-terrain", "--sim", "--view", "camera", "--seeds", *map(str, range(100, 110)), "--json"], []),
+    ("laser", ["eval-laser", "--json"], [SHARED / "data" / "laser_leg_tracker" / "training_scans_res0.33"]),
 ]
 
 
@@ -134,6 +135,14 @@ def bench_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
         r = next((r for r in rows if r.get("run") == name and "skipped" not in r and "failed" not in r), None)
         if r:
             out += [f"`bench {name}`: " + ", ".join(f"{k} {v}" for k, v in r.items() if k not in ("run", "stage")), ""]
+    laser = next((r for r in rows if r.get("run") == "laser" and "recall" in r), None)
+    if laser:
+        neg = laser.get("negative") or [{}]
+        out += ["### Legs in the real leg_tracker laser scans (geometry alone)", "",
+                f"{laser['annotated_legs']} annotated legs: recall {laser['recall']}, precision {laser['precision']} "
+                "inside the box the annotations were made in; in the empty rooms "
+                f"{_f(neg[0].get('false_legs_per_scan'))} false legs a scan (furniture legs): a baseline, not a person "
+                "detector (leg_tracker itself trains a classifier).", ""]
     return out + not_run(rows)
 
 

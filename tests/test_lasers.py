@@ -21,6 +21,7 @@ from drivers.sim.scene import build_scene
 from schemas import LaserScan
 from service.config import SimScene
 from service.runtime import Context, Emit, Step
+from tests.conftest import SHARED
 
 
 def scan_source(angles_rad: np.ndarray) -> Callable[[], np.ndarray]:
@@ -211,3 +212,38 @@ def test_a_scanner_plugged_in_after_start_is_waited_for_and_its_loss_marks_the_p
         finally:
             emu.close()
         assert {name: h.pid for name, h in health.items() if name in pids} == pids  # nothing was restarted
+
+
+def test_legs_are_found_in_a_scan_and_paired_into_people() -> None:
+    """A wall 3 m ahead and, 1.5 m in front of it, two leg-sized arcs 0.3 m apart: two legs, one
+    person; the wall is no leg."""
+    from service.laser.legs import legs, people_from_legs
+
+    angles = np.deg2rad(np.arange(-90, 90, 0.35))
+    ranges = 3.0 / np.maximum(np.cos(angles), 1e-3)  # the wall x = 3
+    for cy in (-0.15, 0.15):  # legs of radius 6 cm centred at (1.5, cy)
+        c = np.array([1.5, cy])
+        d = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+        b = d @ c
+        disc = b * b - (c @ c - 0.06 ** 2)
+        hit = disc > 0
+        ranges = np.where(hit, np.minimum(ranges, b - np.sqrt(np.where(hit, disc, 0))), ranges)
+    found = legs(ranges.astype(np.float32), float(angles[0]), float(np.deg2rad(0.35)))
+    assert len(found) == 2 and np.allclose(sorted(found[:, 1]), [-0.15, 0.15], atol=0.04)
+    people = people_from_legs(found)
+    assert len(people) == 1 and np.allclose(people[0], [1.47, 0.0], atol=0.05)
+
+
+LEGS = SHARED / "data" / "laser_leg_tracker" / "training_scans_res0.33"
+
+
+@pytest.mark.skipif(not LEGS.exists(), reason="../shared/data/laser_leg_tracker is not there")
+def test_eval_laser_on_the_leg_tracker_recordings() -> None:
+    from service.evaluate.laser import evaluate
+
+    result = evaluate(LEGS)
+    print({k: v for k, v in result.items() if k != "files"})
+    assert result["annotated_legs"] == 1164 and len(result["files"]) == 4  # type: ignore[arg-type]
+    assert result["recall"] >= 0.85 and result["precision"] >= 0.65  # measured 0.892 / 0.71
+    (neg,) = result["negative"]  # type: ignore[misc]
+    assert neg["scans"] > 1000
