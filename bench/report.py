@@ -43,6 +43,7 @@ EVAL_RUNS: list[tuple[str, list[str], list[Path]]] = [
     ("terrain_omni", ["eval-terrain", "--sim", "--seeds", *map(str, range(100, 110)), "--roc", "--json"], []),
     ("terrain_camera", ["eval-terrain", "--sim", "--view", "camera", "--seeds", *map(str, range(100, 110)), "--json"], []),
     ("laser", ["eval-laser", "--json"], [SHARED / "data" / "laser_leg_tracker" / "training_scans_res0.33"]),
+    ("radar", ["eval-radar", "--json"], [SHARED / "data"]),
 ]
 
 
@@ -135,6 +136,11 @@ def bench_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
         r = next((r for r in rows if r.get("run") == name and "skipped" not in r and "failed" not in r), None)
         if r:
             out += [f"`bench {name}`: " + ", ".join(f"{k} {v}" for k, v in r.items() if k not in ("run", "stage")), ""]
+    radar = [r for r in rows if r.get("run") == "radar" and "recording" in r]
+    if radar:
+        out += ["### The radar chain on the real recordings (no positions in any: what each SOURCE.md says)", ""]
+        out += ["- " + ", ".join(f"{k} {v}" for k, v in r.items() if k != "run") for r in radar]
+        out += ["", "Reference: the paper's chain 4 ms a frame.", ""]
     laser = next((r for r in rows if r.get("run") == "laser" and "recall" in r), None)
     if laser:
         neg = laser.get("negative") or [{}]

@@ -278,3 +278,17 @@ def test_raw_cube_files_load_with_their_parameters(tmp_path) -> None:
     (tmp_path / "cap.json").write_text(json.dumps(meta))
     with pytest.raises(DriverError, match="cap.json: bandwidth_hz: missing"):
         load(tmp_path / "cap.bin")
+
+
+@pytest.mark.skipif(not (ROOT.parent / "shared" / "data" / "radar_ti_openradar_adc").exists(), reason="no recordings")
+def test_eval_radar_on_the_real_recordings_agrees_with_what_their_sources_say() -> None:
+    from service.evaluate.radar import evaluate
+
+    rows = {r["recording"]: r for r in evaluate(ROOT.parent / "shared" / "data")}
+    person = rows["bgt60_person_breathing"]
+    assert person["frames_with_target"] > 0.9  # type: ignore[operator]
+    assert abs(person["median_range_m"] - person["moving_energy_peak_m"]) <= 1.5 * person["range_resolution_m"]  # type: ignore[operator]
+    mover = rows["openradar_simple_frame_1"]  # the notebook: a target moving towards the radar near bin 40
+    assert abs(mover["nearest_to_mover_m"] - mover["mover_said_m"]) <= 2 * mover["range_resolution_m"]  # type: ignore[operator]
+    for n in (2, 3):  # corner reflectors, no positions documented: at least that many targets stay with clutter off
+        assert rows[f"bgt60_{n}_reflectors"]["targets_per_frame_median"] >= n  # type: ignore[operator]

@@ -48,8 +48,9 @@ class RadarWorker(ConfigModel):
     threshold_db: float = Field(15.0, gt=0, le=40)
     eps_m: float = Field(0.35, gt=0, le=5, description="DBSCAN neighbourhood")
     min_samples: int = Field(1, ge=1, le=32, description="DBSCAN core size")
-    clutter: Literal["chirp_mean", "frame_average"] = Field(
-        "chirp_mean", description="static clutter removal: mean over a frame's chirps, or a moving average over frames")
+    clutter: Literal["chirp_mean", "frame_average", "none"] = Field(
+        "chirp_mean", description="static clutter removal: mean over a frame's chirps, or a moving average over frames; "
+                                  "none keeps static targets (corner reflectors)")
     mount: RadarMount = Field(default_factory=RadarMount)
     angle_method: Literal["capon", "bartlett"] = "capon"
     max_range_m: float = Field(4.5, gt=0, le=100)

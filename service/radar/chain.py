@@ -75,7 +75,7 @@ class ChainConfig:
     min_samples: int = 1
     max_cells: int = 64
     loading: float = 0.05  # diagonal loading for Capon, relative to the snapshot power
-    clutter: str = "chirp_mean"  # chirp_mean: what does not change within a frame | frame_average
+    clutter: str = "chirp_mean"  # chirp_mean: what does not change within a frame | frame_average | none
     clutter_alpha: float = 0.05  # frame_average: weight of each new frame in the background
 
 
@@ -145,7 +145,7 @@ class RadarChain:
                 self._background = mean.copy()
             r -= self._background
             self._background += self.config.clutter_alpha * (mean - self._background)
-        else:
+        elif self.config.clutter != "none":  # none: static targets stay (corner reflectors, a calibration)
             r -= mean  # static clutter: what does not change over the chirps of a frame
         r *= self.doppler_window
         return sfft.fft(r, axis=1, overwrite_x=True)
