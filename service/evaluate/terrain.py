@@ -52,6 +52,9 @@ def summary(rates: Sequence[MaskRates]) -> dict[str, float]:
             "peak_fp_per_tp": float(np.max(ratios))}
 
 
+SIM_START_S = 1_000.0  # the simulated cameras' clock starts here, and so does their scene
+
+
 @dataclass
 class LabelledPair:
     """A registered colour + far-IR pair with its vegetation labels, ready to segment."""
@@ -79,8 +82,6 @@ def sim_config(seed: int, view: str, terrain: dict[str, object] | None = None) -
         "workers": {"terrain": worker, "fusion": {"enabled": False}, "radar": {"enabled": False},
                     "detect": {"enabled": False}}})
 
-
-SIM_START_S = 1_000.0
 
 
 def sim_pairs(view: str, seeds: Sequence[int], terrain: dict[str, object] | None = None

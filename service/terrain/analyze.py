@@ -24,23 +24,16 @@ def omni_panorama(cam: OmniCamera, image: np.ndarray, rows: int, cols: int, what
     """The unwrapping of one mirror camera, from its configuration and (for what it leaves out)
     its first image."""
     centre, outer = cam.centre_px, cam.outer_px
-    if cam.model is None and (centre is None or outer is None):
+    if outer is None or (cam.model is None and centre is None):  # a calibrated model knows its own centre
         found = find_mirror(image)
         if found is None:
             raise CalibrationError(f"workers.terrain.{what}: no mirror circle found in the image; set centre_px and "
                                    "outer_px")
-        centre = centre or found[0]
-        outer = outer or found[1]
-    if cam.model is not None:
-        model = load_omni_model(cam.model, cam.offset_px)
-        if outer is None:
-            found = find_mirror(image)
-            if found is None:
-                raise CalibrationError(f"workers.terrain.{what}.outer_px: needed (no mirror circle found in the image)")
-            outer = found[1]
-        return model_panorama(model, cam.inner_px or INNER_SHARE * outer, outer, rows, cols, cam.bearing0_deg)
-    assert centre is not None and outer is not None
+        centre, outer = centre or found[0], outer or found[1]
     inner = cam.inner_px or INNER_SHARE * outer
+    if cam.model is not None:
+        return model_panorama(load_omni_model(cam.model, cam.offset_px), inner, outer, rows, cols, cam.bearing0_deg)
+    assert centre is not None
     mirror = ParabolicMirror(centre, inner, outer, cam.horizon_px or (inner + outer) / 2)
     return circle_panorama(mirror, rows, cols, cam.bearing0_deg)
 

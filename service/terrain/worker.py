@@ -48,11 +48,10 @@ class TerrainStep(Step):
             self.inputs = (Input(self.frame_key, (RGBDFrame,), depth=1, source="color", stale_after_s=tc.stale_after_s),
                            Input(self.thermal_key, (ThermalFrame,), depth=2, source="thermal",
                                  stale_after_s=tc.stale_after_s))
-        outputs = [Output(keys.TERRAIN, Terrain)]
         self.pano_key = keys.fused(tc.color)
-        if self.omni and tc.publish_panorama and tc.source == "raw":
-            outputs.append(Output(self.pano_key, FusedFrame))
-        self.outputs = tuple(outputs)
+        self.publishes_panorama = self.omni and tc.publish_panorama and tc.source == "raw"
+        self.outputs = (Output(keys.TERRAIN, Terrain),) + ((Output(self.pano_key, FusedFrame),) if self.publishes_panorama
+                                                           else ())
         self.thermal: NearestBuffer[ThermalFrame] = NearestBuffer(int(tc.max_skew_ms * 1e6), size=4)
         self.last_terrain_ns = 0
         self.info["pairs"] = 0
@@ -76,7 +75,7 @@ class TerrainStep(Step):
         ctx.observe("register", time.perf_counter() - t0)
         self.info["pairs"] = int(self.info["pairs"]) + 1
         out: list[Emit] = []
-        if any(o.key == self.pano_key for o in self.outputs):
+        if self.publishes_panorama:
             out.append(Emit(self.pano_key, self.panorama_frame(reg, skew), header.stamp_ns, header.frame_id, header.stages))
         if header.stamp_ns - self.last_terrain_ns >= 1e9 / self.tc.rate_hz:
             self.last_terrain_ns = header.stamp_ns
