@@ -103,6 +103,8 @@ def _f(v: Any, digits: int = 2) -> str:
 
 def bench_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
     out = ["## Benchmarks (`make bench`)", ""]
+    if "latency_cdf.png" in plots:
+        out += ["![latency CDF](report/latency_cdf.png)", ""]
     stages = [r for r in rows if r.get("run") == "stages"]
     papers = {"fusion": "paper 20 ms a frame", "radar": "paper 4 ms", "omni_unwrap": "≤ 2 ms (issue)"}
     if stages:
@@ -168,6 +170,8 @@ def eval_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
         out += [f"| {r['input']} | {r['images']} | {r['precision']} | {r['recall']} | {r['f1']} | {r['ap50']} |" for r in llvip]
         out += ["", "The paper: pretrained 0.3-gray F1 0.7985, trained 0.94. These 33 pairs were looked at while "
                 "building the detector (in-sample).", ""]
+        if "pr_llvip.png" in plots:
+            out += ["![precision-recall curves](report/pr_llvip.png)", ""]
         cv = next((r for r in rows if r.get("run") == "llvip" and "cross_validated_f1" in r), None)
         if cv:
             out += [f"Input form and operating threshold chosen by {cv['folds']}-fold cross-validation, scored on the "
@@ -222,6 +226,33 @@ def make_plots(out: Path, bench: list[dict[str, Any]], evals: list[dict[str, Any
             fig.savefig(out / f"memory_{r['run']}.png", dpi=90)
             plt.close(fig)
             made.append(f"memory_{r['run']}.png")
+    curves = [r for r in evals if r.get("run") == "llvip" and r.get("pr_curve")]
+    if curves:
+        fig, ax = plt.subplots(figsize=(4.5, 4))
+        for r in curves:
+            if r["input"] in ("rgb", "thermal", "late", "fused:gray:0.3", "fused:color:0.3"):
+                ax.plot([p[0] for p in r["pr_curve"]], [p[1] for p in r["pr_curve"]], label=f"{r['input']} (AP {r['ap50']})")
+        ax.set_xlabel("recall")
+        ax.set_ylabel("precision")
+        ax.set_title("LLVIP pairs, YOLOX-Nano")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(out / "pr_llvip.png", dpi=90)
+        plt.close(fig)
+        made.append("pr_llvip.png")
+    cdfs = [r for r in bench if r.get("run", "").startswith("pipeline") and r.get("latency_cdf_ms")]
+    if cdfs:
+        fig, ax = plt.subplots(figsize=(5, 3))
+        for r in cdfs:
+            ax.plot(r["latency_cdf_ms"], [q / 100 for q in range(0, 101, 5)], label=r["run"])
+        ax.axvline(30, color="grey", linestyle=":", label="p50 target (model)")
+        ax.set_xlabel("capture -> people as a subscriber gets it, ms")
+        ax.set_ylabel("share of messages")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(out / "latency_cdf.png", dpi=90)
+        plt.close(fig)
+        made.append("latency_cdf.png")
     for r in evals:
         if "roc" in r:
             fig, ax = plt.subplots(figsize=(4, 4))

@@ -125,6 +125,7 @@ def pipeline() -> dict:
     return {
         "p50_ms": round(float(np.percentile(a, 50)), 2) if a.size else None,
         "p99_ms": round(float(np.percentile(a, 99)), 2) if a.size else None,
+        "latency_cdf_ms": [round(float(np.percentile(a, q)), 2) for q in range(0, 101, 5)] if a.size else [],
         "per_s": round(a.size / DURATION_S, 1),
         "driver_to_people_p50_ms": round(float(np.percentile(b, 50)), 2) if b.size else None,
         "driver_to_people_p99_ms": round(float(np.percentile(b, 99)), 2) if b.size else None,

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -163,6 +163,7 @@ class PR:
     f1: float
     ap: float
     boxes: int
+    curve: list[tuple[float, float]] = field(default_factory=list)  # (recall, precision) down the scores, ≤ 50 points
 
 
 def score(dets: list[Detections], truths: list[np.ndarray], iou: float = 0.5, threshold: float = OPERATING) -> PR:
@@ -195,7 +196,9 @@ def score(dets: list[Detections], truths: list[np.ndarray], iou: float = 0.5, th
     tp_t = sum(h for _, h in at)
     p = tp_t / max(len(at), 1)
     r = tp_t / max(n_true, 1)
-    return PR(p, r, 2 * p * r / max(p + r, 1e-9), ap, len(at))
+    pick = np.unique(np.linspace(0, len(recs) - 1, min(len(recs), 50)).astype(int)) if recs else np.zeros(0, int)
+    curve = [(round(float(rec_curve[i]), 4), round(float(prec_curve[i]), 4)) for i in pick]
+    return PR(p, r, 2 * p * r / max(p + r, 1e-9), ap, len(at), curve)
 
 
 THRESHOLDS = (0.2, 0.25, 0.3, 0.35, 0.4, 0.5)

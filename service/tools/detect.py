@@ -101,7 +101,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         rows.append({"input": mode, "images": len(use), "precision": round(pr.precision, 3), "recall": round(pr.recall, 3),
                      "f1": round(pr.f1, 3), "ap50": round(pr.ap, 3)})
         if args.json:
-            print(json.dumps(rows[-1]), flush=True)
+            print(json.dumps({**rows[-1], "pr_curve": pr.curve}), flush=True)
         else:
             print(f"{mode:16s} images {len(use):3d}  P {pr.precision:.3f}  R {pr.recall:.3f}  F1 {pr.f1:.3f}"
                   f"  AP50 {pr.ap:.3f}", flush=True)
