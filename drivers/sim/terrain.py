@@ -80,6 +80,8 @@ class SimTerrainColorStep(SimTerrainStep):
         if self.truth:
             self.outputs += (Output(keys.SIM_TRUTH, SimTruth),)
         w, h = self.size
+        # what an ordinary camera of this field of view has; a mirror image has no pinhole, and the
+        # terrain worker unwraps it with the mirror of its configuration instead
         self.intrinsics = Intrinsics(fx=w / 2 / np.tan(np.deg2rad(spec.fov_deg) / 2), fy=w / 2 / np.tan(
             np.deg2rad(spec.fov_deg) / 2), cx=(w - 1) / 2, cy=(h - 1) / 2)
 
@@ -102,7 +104,7 @@ def truth(w: TerrainWorld, t: float) -> SimTruth:
         xy = (p.distance_m * np.cos(bearing), p.distance_m * np.sin(bearing))
         v = p.omega_radps * p.distance_m
         people.append(TruthPerson(id=pid, distance_m=p.distance_m, position_m=(xy[0], xy[1], 0.0),
-                                  temperature_c=w.ambient_c + 11.0, velocity_mps=(-v * np.sin(bearing), v * np.cos(bearing)),
+                                  temperature_c=p.walker.skin_c, velocity_mps=(-v * np.sin(bearing), v * np.cos(bearing)),
                                   visible=True, visible_fraction=1.0))
     return SimTruth(scenario="terrain", people=people)
 

@@ -33,7 +33,7 @@ LOOKS = {
     ASPHALT: ((55, 55, 60), 19.0),
     WALL: ((70, 85, 150), 8.0),
     PAINT: ((160, 150, 35), 16.0),
-    PERSON: ((90, 80, 140), 11.0),
+    PERSON: ((90, 80, 140), 11.0),  # a placeholder for the tables: people are drawn by the body renderer
 }
 SKY_C = -25.0
 TOP_DEG, BOTTOM_DEG = 40.0, -70.0  # the world panorama's elevation span
