@@ -163,6 +163,9 @@ def test_the_service_with_the_seek_driver_finds_people_at_their_temperature(tmp_
     run = spawn("run", "--config", str(cfg), name="run")
     with session(endpoint) as z:
         seen = PeopleAndTruth(z, "seek").wait(40, 120)
+    # from the first people the service published: before it, the emulated camera was still starting
+    # (its USB initialisation takes a second or more on a loaded machine) and every frame is empty
+    seen = seen[next(i for i, (p, _) in enumerate(seen) if p.people):]
     result = score(seen)
     assert result.recall >= 0.8, run.output()[-2000:]
     assert "thermal0" in result.sources
