@@ -25,6 +25,8 @@ SHARED = ROOT.parent / "shared"
 MODEL = SHARED / "models" / "yolox_nano.onnx"
 OUT = ROOT / "docs" / "report"
 REPORT = ROOT / "docs" / "REPORT.md"
+README = ROOT / "README.md"
+BEGIN, END = "<!-- figures: written by make bench / make eval from docs/report/*.jsonl -->", "<!-- figures end -->"
 
 # (name, fusewatch arguments, what it needs to exist)
 BENCH_RUNS: list[tuple[str, list[str], list[Path]]] = [
@@ -270,7 +272,54 @@ def make_plots(out: Path, bench: list[dict[str, Any]], evals: list[dict[str, Any
     return made
 
 
-def write_report(out: Path = OUT, report: Path = REPORT) -> None:
+def headline(bench: list[dict[str, Any]], evals: list[dict[str, Any]]) -> list[str]:
+    """The README's table of the latest run: a row per figure a user checks first, from the JSON."""
+    def find(kind: list[dict[str, Any]], run: str, key: str, value: Any = None) -> dict[str, Any] | None:
+        return next((r for r in kind if r.get("run") == run and key in r and (value is None or r.get(key) == value)), None)
+
+    rows = []
+    for run, title, target in (("pipeline", "thermal detector", "20 / 40"), ("pipeline_model", "YOLOX-Nano", "30 / 60")):
+        p = find(bench, run, "p50_ms")
+        if p:
+            rows.append(f"| whole service, {title}: capture → people p50 / p99, PSS | {_f(p['p50_ms'])} / "
+                        f"{_f(p['p99_ms'])} ms, {_f(p.get('pss_total_mb'), 1)} MB | ≤ {target} ms, ≤ 400 MB |")
+    for stage, ref in (("fusion", "paper 20 ms"), ("radar", "paper 4 ms"), ("omni_unwrap", "≤ 2 ms")):
+        s = find(bench, "stages", "stage", stage)
+        if s:
+            rows.append(f"| `bench {stage}` p50 | {_f(s['p50_ms'], 3)} ms | {ref} |")
+    late = find(evals, "llvip", "input", "late")
+    cv = find(evals, "llvip", "cross_validated_f1")
+    if late:
+        rows.append(f"| LLVIP late fusion F1 (in-sample / 5-fold CV) | {late['f1']} / "
+                    f"{cv['cross_validated_f1'] if cv else '–'} | paper pretrained 0.7985 |")
+    trk = find(evals, "tracking", "trackers")
+    if trk:
+        ours, peer = trk["trackers"]["fusewatch"], trk["trackers"]["motpy"]
+        rows.append(f"| tracking MOTA / IDF1 | {ours['mota']:.3f} / {ours['idf1']:.3f} | motpy on the same detections "
+                    f"{peer['mota']:.3f} / {peer['idf1']:.3f} |")
+    veg = find(evals, "terrain_omni", "summary")
+    if veg:
+        m, t = veg["summary"]["MNDVI"], veg["summary"]["TRF"]
+        rows.append(f"| vegetation TP / FP rate, MNDVI → TRF (omni, held-out scenes) | {m['tpr']:.3f} / {m['fpr']:.3f} → "
+                    f"{t['tpr']:.3f} / {t['fpr']:.3f} | paper 0.867 / 0.325 → 0.752 / 0.118 |")
+    if not rows:
+        return []
+    return ["| figure (latest `make bench` / `make eval`) | measured | reference |", "| --- | --- | --- |", *rows]
+
+
+def update_readme(readme: Path, table: list[str]) -> bool:
+    """Put the table between the README's markers (nothing happens without them)."""
+    if not readme.exists():
+        return False
+    text = readme.read_text()
+    a, b = text.find(BEGIN), text.find(END)
+    if a < 0 or b < a:
+        return False
+    readme.write_text(text[: a + len(BEGIN)] + "\n" + "\n".join(table) + "\n" + text[b:])
+    return True
+
+
+def write_report(out: Path = OUT, report: Path = REPORT, readme: Path = README) -> None:
     out.mkdir(parents=True, exist_ok=True)
     bench, evals = _load(out, "bench"), _load(out, "eval")
     plots = make_plots(out, bench, evals)
@@ -285,6 +334,9 @@ def write_report(out: Path = OUT, report: Path = REPORT) -> None:
     lines += eval_section(evals, plots) if evals else ["## Evaluations", "", "Not run yet: `make eval`.", ""]
     report.write_text("\n".join(lines) + "\n")
     print(f"wrote {report}", file=sys.stderr)
+    table = headline(bench, evals)
+    if table and update_readme(readme, table):
+        print(f"updated the figures table of {readme}", file=sys.stderr)
 
 
 def main(argv: list[str]) -> int:

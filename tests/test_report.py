@@ -30,8 +30,10 @@ def test_the_report_carries_the_json_it_was_given(tmp_path: Path) -> None:
     ]
     (out / "bench.jsonl").write_text("".join(json.dumps(r) + "\n" for r in bench))
     (out / "eval.jsonl").write_text("".join(json.dumps(r) + "\n" for r in evals))
-    report = tmp_path / "REPORT.md"
-    write_report(out, report)
+    report, readme = tmp_path / "REPORT.md", tmp_path / "README.md"
+    readme.write_text("# x\n<!-- figures: written by make bench / make eval from docs/report/*.jsonl -->\nold\n"
+                      "<!-- figures end -->\ntail\n")
+    write_report(out, report, readme)
     text = report.read_text()
     assert "| fusion | 0.471 | 0.900 | paper 20 ms a frame |" in text
     assert "p50 66.10 ms, p99 100.46 ms, 28.5 people messages/s" in text and "fusion->detect 46.41" in text
@@ -40,3 +42,7 @@ def test_the_report_carries_the_json_it_was_given(tmp_path: Path) -> None:
     assert "| TRF | 0.873 | 0.009 | 0.026 | 0.037 |" in text
     assert "onnx_options: skipped, not there: /x/yolox_nano.onnx" in text and "llvip: failed: ['boom']" in text
     assert "git revision:" in text and "cores" in text
+    table = readme.read_text()  # the README's figures, from the same JSON
+    assert "old" not in table and table.endswith("<!-- figures end -->\ntail\n")
+    assert "| whole service, YOLOX-Nano: capture → people p50 / p99, PSS | 66.10 / 100.46 ms, 488.6 MB | ≤ 30 / 60 ms" in table
+    assert "| tracking MOTA / IDF1 | 0.798 / 0.882 | motpy on the same detections 0.622 / 0.396 |" in table
