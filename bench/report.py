@@ -1,7 +1,8 @@
 """``make bench`` / ``make eval``: run every benchmark or every evaluation as the commands a user
 would run (`fusewatch bench ... --json`, `fusewatch eval... --json`), keep their JSON lines in
 docs/report/, and write docs/REPORT.md from them: each figure beside its reference (the paper's,
-or a peer measured in the same run), the machine, the package versions and the git revision.
+or a peer measured in the same run), the machine, the package versions and the git revision;
+and the README's table of the latest run (between its `figures` markers) from the same JSON.
 
     python -m bench.report bench      # docs/report/bench.jsonl, then REPORT.md
     python -m bench.report eval       # docs/report/eval.jsonl, then REPORT.md
