@@ -21,9 +21,10 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from service.shared_files import DATA, REFERENCE_MODEL
+
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared"
-MODEL = SHARED / "models" / "yolox_nano.onnx"
+MODEL = REFERENCE_MODEL
 OUT = ROOT / "docs" / "report"
 REPORT = ROOT / "docs" / "REPORT.md"
 README = ROOT / "README.md"
@@ -37,7 +38,7 @@ BENCH_RUNS: list[tuple[str, list[str], list[Path]]] = [
     ("pipeline", ["bench", "pipeline", "--json"], []),
     ("pipeline_model", ["bench", "pipeline", "--model", str(MODEL), "--json"], [MODEL]),
 ]
-LLVIP = SHARED / "data" / "llvip_visible_thermal" / "annotated_pairs"
+LLVIP = DATA / "llvip_visible_thermal" / "annotated_pairs"
 EVAL_RUNS: list[tuple[str, list[str], list[Path]]] = [
     ("llvip", ["eval", str(LLVIP), "--model", str(MODEL), "--cv", "5", "--json"], [LLVIP, MODEL]),
     ("people_sim", ["eval", "--sim", "--seeds", "1", "2", "3", "4", "--seconds", "20", "--json"], []),
@@ -45,8 +46,8 @@ EVAL_RUNS: list[tuple[str, list[str], list[Path]]] = [
     ("tracking", ["eval-tracking", "--seeds", "1", "2", "3", "4", "--seconds", "20", "--json"], []),
     ("terrain_omni", ["eval-terrain", "--sim", "--seeds", *map(str, range(100, 110)), "--roc", "--json"], []),
     ("terrain_camera", ["eval-terrain", "--sim", "--view", "camera", "--seeds", *map(str, range(100, 110)), "--json"], []),
-    ("laser", ["eval-laser", "--json"], [SHARED / "data" / "laser_leg_tracker" / "training_scans_res0.33"]),
-    ("radar", ["eval-radar", "--json"], [SHARED / "data"]),
+    ("laser", ["eval-laser", "--json"], [DATA / "laser_leg_tracker" / "training_scans_res0.33"]),
+    ("radar", ["eval-radar", "--json"], [DATA]),
 ]
 
 

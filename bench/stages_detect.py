@@ -46,12 +46,11 @@ def detect_thermal():
 @register("detect_onnx_overhead", iterations=120)
 def detect_onnx_overhead():
     """ONNX detector path: the worker's time per frame minus the model's own inference time."""
-    from pathlib import Path
-
     from schemas import Header, encode
     from service.evaluate.sim_run import detect_step
+    from service.shared_files import REFERENCE_MODEL
 
-    model = Path(__file__).resolve().parents[1].parent / "shared" / "models" / "yolox_nano.onnx"
+    model = REFERENCE_MODEL
     if not model.is_file():
         return (lambda: None), {"skipped": f"no model at {model}"}
     frames = _ten_people_frames(30)

@@ -4,14 +4,14 @@ settings on the same fused-size input: what each option buys (or costs) on this 
 from __future__ import annotations
 
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from bench.harness import register_measured
+from service.shared_files import REFERENCE_MODEL
 
-MODEL = Path(__file__).resolve().parents[1].parent / "shared" / "models" / "yolox_nano.onnx"
+MODEL = REFERENCE_MODEL
 RUNS = 60
 
 

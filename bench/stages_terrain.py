@@ -40,13 +40,13 @@ def omni_people():
     """YOLOX-Nano on a 181x1760 simulated panorama: tiles around it, two stacked per inference
     (beside: one tile per inference, as a plain tiling does)."""
     import time
-    from pathlib import Path
 
     from service.detect.onnx_detector import OnnxDetector
     from service.detect.panorama import OVERLAP, TILE_ASPECT, detect_panorama
     from service.evaluate.terrain import sim_pairs
+    from service.shared_files import REFERENCE_MODEL
 
-    model = Path(__file__).resolve().parents[1].parent / "shared" / "models" / "yolox_nano.onnx"
+    model = REFERENCE_MODEL
     if not model.is_file():
         return (lambda: None), {"skipped": f"no model at {model}"}
     ((pair, _),) = sim_pairs("omni", [100])

@@ -11,8 +11,9 @@ import numpy as np
 
 from service.detect.detections import Detections, ImageDetector
 from service.errors import FusewatchError
+from service.shared_files import REFERENCE_MODEL
 
-DEFAULT_MODEL = Path(__file__).resolve().parents[2].parent / "shared" / "models" / "yolox_nano.onnx"
+DEFAULT_MODEL = REFERENCE_MODEL
 
 
 def _detector(model: str | None, threshold: float) -> ImageDetector:

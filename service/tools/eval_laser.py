@@ -8,8 +8,9 @@ import json
 from pathlib import Path
 
 from service.errors import FusewatchError
+from service.shared_files import DATA
 
-DEFAULT = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "laser_leg_tracker" / "training_scans_res0.33"
+DEFAULT = DATA / "laser_leg_tracker" / "training_scans_res0.33"
 
 
 def cmd_eval_laser(args: argparse.Namespace) -> int:

@@ -8,8 +8,9 @@ import json
 from pathlib import Path
 
 from service.errors import FusewatchError
+from service.shared_files import DATA
 
-DEFAULT = Path(__file__).resolve().parents[2].parent / "shared" / "data"
+DEFAULT = DATA
 
 
 def cmd_eval_radar(args: argparse.Namespace) -> int:

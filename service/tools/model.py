@@ -16,8 +16,8 @@ import cv2
 import numpy as np
 
 from service.errors import FusewatchError
+from service.shared_files import DATA
 
-SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 LOSS_LIMIT_F1 = 0.01
 
 
@@ -27,7 +27,7 @@ def calibration_images(frames: int, seed: int = 0) -> Iterator[np.ndarray]:
     from service.config import SimScene
     from service.evaluate.sim_run import SimChain
 
-    real = sorted((SHARED / "llvip_visible_thermal" / "unannotated_pairs").glob("*/*.jpg"))
+    real = sorted((DATA / "llvip_visible_thermal" / "unannotated_pairs").glob("*/*.jpg"))
     n_real = min(len(real), frames // 2)
     for path in real[:n_real]:
         img = cv2.imread(str(path), cv2.IMREAD_COLOR)
@@ -97,8 +97,8 @@ def compare(model: str) -> dict[str, float]:
 
     det = OnnxDetector(model, score_threshold=LOW_SCORE)
     out: dict[str, float] = {}
-    for name, data in (("llvip", samples(SHARED / "llvip_visible_thermal" / "annotated_pairs")),
-                       ("coco", coco_samples(SHARED / "coco_person_subset"))):
+    for name, data in (("llvip", samples(DATA / "llvip_visible_thermal" / "annotated_pairs")),
+                       ("coco", coco_samples(DATA / "coco_person_subset"))):
         use = [s for s in data if s.visible is not None]
         if not use:
             continue
