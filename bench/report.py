@@ -217,7 +217,14 @@ def make_plots(out: Path, bench: list[dict[str, Any]], evals: list[dict[str, Any
         import matplotlib.pyplot as plt
     except ImportError:
         return []
-    made = []
+    made: list[str] = []
+
+    def save(fig: Any, name: str) -> None:
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=90)
+        plt.close(fig)
+        made.append(name)
+
     for r in bench:
         if r.get("run", "").startswith("pipeline") and r.get("pss_by_process_mb"):
             fig, ax = plt.subplots(figsize=(7, 3))
@@ -226,10 +233,7 @@ def make_plots(out: Path, bench: list[dict[str, Any]], evals: list[dict[str, Any
             ax.set_ylabel("PSS MB")
             ax.set_title(f"memory per process ({r['run']}): {r['pss_total_mb']} MB")
             ax.tick_params(axis="x", rotation=30)
-            fig.tight_layout()
-            fig.savefig(out / f"memory_{r['run']}.png", dpi=90)
-            plt.close(fig)
-            made.append(f"memory_{r['run']}.png")
+            save(fig, f"memory_{r['run']}.png")
     curves = [r for r in evals if r.get("run") == "llvip" and r.get("pr_curve")]
     if curves:
         fig, ax = plt.subplots(figsize=(4.5, 4))
@@ -240,23 +244,18 @@ def make_plots(out: Path, bench: list[dict[str, Any]], evals: list[dict[str, Any
         ax.set_ylabel("precision")
         ax.set_title("LLVIP pairs, YOLOX-Nano")
         ax.legend(fontsize=7)
-        fig.tight_layout()
-        fig.savefig(out / "pr_llvip.png", dpi=90)
-        plt.close(fig)
-        made.append("pr_llvip.png")
+        save(fig, "pr_llvip.png")
     cdfs = [r for r in bench if r.get("run", "").startswith("pipeline") and r.get("latency_cdf_ms")]
     if cdfs:
         fig, ax = plt.subplots(figsize=(5, 3))
         for r in cdfs:
-            ax.plot(r["latency_cdf_ms"], [q / 100 for q in range(0, 101, 5)], label=r["run"])
+            cdf = r["latency_cdf_ms"]  # evenly spaced percentiles, 0 to 100
+            ax.plot(cdf, [i / (len(cdf) - 1) for i in range(len(cdf))], label=r["run"])
         ax.axvline(30, color="grey", linestyle=":", label="p50 target (model)")
         ax.set_xlabel("capture -> people as a subscriber gets it, ms")
         ax.set_ylabel("share of messages")
         ax.legend(fontsize=7)
-        fig.tight_layout()
-        fig.savefig(out / "latency_cdf.png", dpi=90)
-        plt.close(fig)
-        made.append("latency_cdf.png")
+        save(fig, "latency_cdf.png")
     for r in evals:
         if "roc" in r:
             fig, ax = plt.subplots(figsize=(4, 4))
@@ -267,10 +266,7 @@ def make_plots(out: Path, bench: list[dict[str, Any]], evals: list[dict[str, Any
             ax.set_ylabel("true-positive rate")
             ax.set_title(f"vegetation ROC ({r['run']})")
             ax.legend()
-            fig.tight_layout()
-            fig.savefig(out / f"roc_{r['run']}.png", dpi=90)
-            plt.close(fig)
-            made.append(f"roc_{r['run']}.png")
+            save(fig, f"roc_{r['run']}.png")
     return made
 
 
