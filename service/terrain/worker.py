@@ -60,6 +60,9 @@ class TerrainStep(Step):
         if isinstance(body, ThermalFrame):
             self.thermal.add(header.stamp_ns, body)
             return []
+        due = header.stamp_ns - self.last_terrain_ns >= 1e9 / self.tc.rate_hz
+        if not (due or self.publishes_panorama):  # nothing to publish from this frame: no work on it
+            return []
         t0 = time.perf_counter()
         if isinstance(body, FusedFrame):
             thermal, skew = body.thermal_c, body.skew_ns
@@ -77,7 +80,7 @@ class TerrainStep(Step):
         out: list[Emit] = []
         if self.publishes_panorama:
             out.append(Emit(self.pano_key, self.panorama_frame(reg, skew), header.stamp_ns, header.frame_id, header.stages))
-        if header.stamp_ns - self.last_terrain_ns >= 1e9 / self.tc.rate_hz:
+        if due:
             self.last_terrain_ns = header.stamp_ns
             t1 = time.perf_counter()
             seg = self.analyzer.segment(reg)
