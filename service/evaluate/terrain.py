@@ -10,9 +10,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from drivers.sim.frames import CENTIKELVIN, KELVIN_OFFSET_C
 from service.config import FusewatchConfig
 from service.errors import FusewatchError
 from service.terrain.analyze import Registered, TerrainAnalyzer
+from service.terrain.vegetation import intensity_celsius
 
 
 @dataclass(frozen=True)
@@ -127,9 +129,9 @@ def read_pairs(folder: Path, analyzer: TerrainAnalyzer) -> Iterator[LabelledPair
         if bgr is None or ir is None or mask is None or ir.ndim != 2:
             raise FusewatchError(f"{folder}/{stem}_*.png: cannot read the images (the IR image must be one channel)")
         if ir.dtype == np.uint16:
-            celsius = ir.astype(np.float32) * 0.01 - 273.15
+            celsius = ir.astype(np.float32) * np.float32(CENTIKELVIN) + np.float32(KELVIN_OFFSET_C)
         else:
-            celsius = cfg.ir_low_c + ir.astype(np.float32) * ((cfg.ir_high_c - cfg.ir_low_c) / 255.0)
+            celsius = intensity_celsius(ir, cfg.ir_low_c, cfg.ir_high_c)
         reg = analyzer.register(bgr, celsius)
         if mask.shape != reg.valid.shape:
             raise FusewatchError(f"{mask_path}: {mask.shape[1]}x{mask.shape[0]}, the colour image is "

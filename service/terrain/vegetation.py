@@ -30,3 +30,8 @@ def ir_intensity(celsius: np.ndarray, low_c: float, high_c: float) -> np.ndarray
     cooler scene reads darker, as the paper's IR images do); NaN (no reading) is 0."""
     scaled = (np.nan_to_num(celsius, nan=low_c) - low_c) * (255.0 / (high_c - low_c))
     return np.asarray(np.clip(scaled, 0, 255).astype(np.uint8))
+
+
+def intensity_celsius(intensity: np.ndarray, low_c: float, high_c: float) -> np.ndarray:
+    """The inverse of ir_intensity: an 8-bit IR image on that span back to °C."""
+    return np.asarray(low_c + intensity.astype(np.float32) * np.float32((high_c - low_c) / 255.0))
