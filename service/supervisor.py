@@ -1,8 +1,9 @@
 """``fusewatch run``: start every configured process, restart the ones that die, stop cleanly.
 
 Each driver and worker runs as its own process (``fusewatch node NAME``), so any of them can
-crash, be restarted, or be replaced by a replay without the others noticing. The supervisor's
-own Zenoh session is the local hub the children connect to.
+crash, be restarted, or be replaced by a replay without the others noticing; only the simulated
+sensors share one, 'sim' (``sim.one_process``). The supervisor's own Zenoh session is the local
+hub the children connect to.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from service.arguments import Overrides
 from service.bus import Bus, local_endpoint, open_session, supervisor_config
 from service.config import FusewatchConfig
 from service.errors import EXIT_CANNOT_START, ConfigError, FusewatchError
+from service.placement import pin, placement
 from service.queries import serve_config_and_health
 from service.restart_policy import Child, RestartPolicy
 from service.runtime.process import setup_process
@@ -48,10 +50,11 @@ def _set_name(name: str) -> None:
         pass
 
 
-def child_main(name: str, ov: Overrides, connect: list[str], epoch_ns: int) -> None:
-    """What a child process runs: the same as ``fusewatch node NAME``."""
+def child_main(name: str, ov: Overrides, connect: list[str], epoch_ns: int, cpus: list[int] | None) -> None:
+    """What a child process runs: the same as ``fusewatch node NAME``, on its CPUs."""
     os.environ["FUSEWATCH_SIM_EPOCH_NS"] = str(epoch_ns)
     _set_name(name)
+    pin(cpus)
     try:
         code = run_process(name, ov.load(), connect)
     except ConfigError as exc:
@@ -76,9 +79,14 @@ class Supervisor:
         child_ov = replace(ov, config=str(Path(ov.config).resolve()) if ov.config else None, robot=cfg.robot)
         # Every sim driver renders the same scene; they agree on its time zero through this.
         epoch = cfg.sim.epoch_ns or time.time_ns()
-        self.args = {name: (name, child_ov, endpoints, epoch) for name in cfg.processes()}
+        groups = cfg.process_groups()  # each child runs one process, or the simulated sensors together
+        self.cpus = placement(cfg)
+        pin(self.cpus.get("supervisor"))
+        self.args = {name: (name, child_ov, endpoints, epoch, self.cpus.get(name)) for name in groups}
         required = set(cfg.processes() if cfg.supervisor.required is None else cfg.supervisor.required)
-        self.children = [Child(name, required=name in required) for name in cfg.processes()]
+        self.children = [Child(name, required=bool(required & {name, *members})) for name, members in groups.items()]
+        # health comes from each process by its own name, also from one that shares a child
+        self.child_of = {m: c for c in self.children for m in groups[c.name]}
         self.procs: dict[str, multiprocessing.process.BaseProcess] = {}
         self.policy = RestartPolicy(cfg.supervisor)
         self.exit_code = 0
@@ -123,7 +131,7 @@ class Supervisor:
     def _on_health(self, header: Header, body: Health) -> None:
         with self._lock:
             self.latest_health[body.process] = (header, body)
-        child = next((c for c in self.children if c.name == body.process), None)
+        child = self.child_of.get(body.process)
         if child is not None and body.alive:
             self.policy.heard(child, body.pid, time.monotonic())
 
@@ -137,6 +145,8 @@ class Supervisor:
                 info[f"last_exit.{c.name}"] = c.last_exit
             if c.pid is not None:
                 info[f"pid.{c.name}"] = c.pid
+            if c.name in self.cpus:
+                info[f"cpus.{c.name}"] = ",".join(map(str, self.cpus[c.name]))
         degraded = sorted(f"{c.name}-{'failed' if c.state == 'failed' else 'down'}" for c in self.children
                           if c.state in ("waiting", "failed"))
         last = next((f"{c.name}: {c.why}" for c in self.children if c.state == "failed"), None)

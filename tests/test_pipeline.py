@@ -121,7 +121,8 @@ def test_without_calibration_and_with_a_stalled_camera_it_says_so(tmp_path, endp
     # a camera that stalls (alive but silent) is reported, not waited for
     port = endpoint.rsplit(":", 1)[1]
     cfg2 = write_config(tmp_path / "c2.toml", endpoint.replace(port, str(int(port) + 1)),
-                        robot="stall", extra="[workers.radar]\nenabled = false\n[workers.detect]\ndetector = \"late\"\n"
+                        robot="stall", extra="[sim]\none_process = false\n"  # a sensor process to stop
+                                             "[workers.radar]\nenabled = false\n[workers.detect]\ndetector = \"late\"\n"
                                              "laser = \"\"\nradar_targets = false\n"
                                              "[[sensors]]\nname = \"rgbd0\"\nkind = \"sim_rgbd\"\nrate_hz = 10\n"
                                              "[[sensors]]\nname = \"thermal0\"\nkind = \"sim_thermal\"\n")

@@ -167,7 +167,7 @@ def test_a_simulated_sensor_renders_only_for_subscribers_and_counts_missed_ticks
     laser.advance(0.35)  # the host was busy for three and a half periods
     second = only(laser.tick(), keys.raw("laser", "laser0"))
     assert laser.health().drops["capture"] == 2
-    assert 0.3 <= (second.stamp_ns - first.stamp_ns) / 1e9 <= 0.36
+    assert (second.stamp_ns - first.stamp_ns) / 1e9 == pytest.approx(0.3, abs=0.004)  # tick 3, less jitter
 
 
 def test_the_default_configuration_names_a_step_for_every_process() -> None:

@@ -105,7 +105,8 @@ def test_a_stopped_child_is_killed_and_restarted_and_its_liveliness_token_comes_
 
 def test_too_many_crashes_fail_a_process_that_is_not_required_and_the_rest_goes_on(tmp_path, endpoint, spawn) -> None:
     extra = ONLY_LASER + ("[[sensors]]\nname = \"thermal0\"\nkind = \"sim_thermal\"\n"
-                          "[supervisor]\nmax_restarts = 1\nrequired = [\"thermal0\"]\n")
+                          "[supervisor]\nmax_restarts = 1\nrequired = [\"thermal0\"]\n"
+                          "[sim]\none_process = false\n")  # laser0 crashes alone
     cfg = write_config(tmp_path / "c.toml", endpoint, robot="crash1", extra=extra)
     run = spawn("run", "--config", str(cfg), name="run")
     latest, on_health = _health_of()

@@ -38,14 +38,18 @@ def test_run_restarts_a_killed_child_and_stops_everything_on_sigterm(tmp_path, e
                 pass
         assert b"READY=1" in notes and b"WATCHDOG=1" in notes and b"STATUS=" in notes
 
+        # the simulated sensors share one process, 'sim'; each still reports as itself
+        sims = ("rgbd0", "thermal0", "radar0", "laser0")
         victim = latest["thermal0"].pid
+        assert {latest[s].pid for s in sims} == {victim} == {latest["supervisor"].info["pid.sim"]}
+        assert len({latest[p].pid for p in ("fusion", "radar", "detect", "supervisor")} | {victim}) == 5
         pids = {p: h.pid for p, h in latest.items()}
         os.kill(victim, signal.SIGKILL)
         killed_at = time.monotonic()
-        wait_for(lambda: latest["thermal0"].pid != victim and latest["thermal0"].alive, 10, what="thermal0 restarted")
+        wait_for(lambda: all(latest[s].pid != victim and latest[s].alive for s in sims), 10, what="the sensors restarted")
         # health is published once a second, so the new process existed up to 1 s before we heard of it
         assert time.monotonic() - killed_at < 2.0 + 1.0
-        wait_for(lambda: latest["supervisor"].info.get("restarts.thermal0", 0) >= 1, 3, what="restart counted")
+        wait_for(lambda: latest["supervisor"].info.get("restarts.sim", 0) >= 1, 3, what="restart counted")
         pids["thermal0"] = latest["thermal0"].pid
 
         run.popen.send_signal(signal.SIGTERM)

@@ -32,8 +32,7 @@ class SimLaserStep(SimSensorStep):
         super().__init__(spec, cfg, "laser", LaserScan, seed=4)
         self.rng = np.random.default_rng(cfg.sim.seed + 5)  # range noise
 
-    def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
-        stamp, t = self.clock.stamp(ctx)
+    def capture(self, tick: int, stamp: int, t: float, ctx: Context) -> list[Emit]:
         scan = LaserScan(angle_min_rad=float(LASER_ANGLES[0]), angle_increment_rad=float(LASER_ANGLES[1] - LASER_ANGLES[0]),
                          range_min_m=0.05, range_max_m=10.0, ranges_m=laser_scan(self.scene, t, self.rng))
         return [Emit(self.key, scan, stamp, frame_id=self.spec.name)]

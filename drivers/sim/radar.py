@@ -52,8 +52,7 @@ class SimRadarStep(SimSensorStep):
         if spec.publish_truth:
             self.outputs += (Output(keys.SIM_TRUTH, SimTruth),)
 
-    def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
-        stamp, t = self.clock.stamp(ctx)
+    def capture(self, tick: int, stamp: int, t: float, ctx: Context) -> list[Emit]:
         cube = radar_cube(self.scene, t, self.params, self.rng, self.noise)
         out = [Emit(self.key, cube_message(cube, self.params), stamp, frame_id=self.spec.name)]
         if self.spec.publish_truth and ctx.wanted(keys.SIM_TRUTH):

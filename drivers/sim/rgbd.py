@@ -44,8 +44,7 @@ class SimRGBDStep(SimSensorStep):
         self.views = {"thermal": thermal_view(), "tof": tof_view()}
         self.info["scenario"] = self.scene.cfg.scenario
 
-    def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
-        stamp, t = self.clock.stamp(ctx)
+    def capture(self, tick: int, stamp: int, t: float, ctx: Context) -> list[Emit]:
         t0 = time.perf_counter()
         encoding = self.spec.depth_encoding
         color, depth, ids = rgbd_frame(self.scene, self.cache, t, tick, "mm" if encoding == "none" else encoding)

@@ -85,8 +85,7 @@ class SimTerrainColorStep(SimTerrainStep):
         self.intrinsics = Intrinsics(fx=w / 2 / np.tan(np.deg2rad(spec.fov_deg) / 2), fy=w / 2 / np.tan(
             np.deg2rad(spec.fov_deg) / 2), cx=(w - 1) / 2, cy=(h - 1) / 2)
 
-    def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
-        stamp, t = self.clock.stamp(ctx)
+    def capture(self, tick: int, stamp: int, t: float, ctx: Context) -> list[Emit]:
         t0 = time.perf_counter()
         bgr, _, _ = frame(self.world, t)
         out = [Emit(self.key, RGBDFrame(color=self.render(bgr), intrinsics=self.intrinsics), stamp,
@@ -125,8 +124,7 @@ class SimTerrainThermalStep(SimTerrainStep):
         super().__init__(spec, cfg, "thermal", ThermalFrame, seed=12)
         self.last_celsius: np.ndarray | None = None  # what the last frame's counts say, for scoring
 
-    def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
-        stamp, t = self.clock.stamp(ctx)
+    def capture(self, tick: int, stamp: int, t: float, ctx: Context) -> list[Emit]:
         t0 = time.perf_counter()
         _, celsius, _ = frame(self.world, t)
         kelvin = self.render(celsius - KELVIN_OFFSET_C)  # 0 K outside the mirror ring: no reading

@@ -33,8 +33,7 @@ class SimThermalStep(SimSensorStep):
         super().__init__(spec, cfg, "thermal", ThermalFrame, seed=2)
         self.cache = make_cache(thermal_view(), self.scene, color=False, temp=True)
 
-    def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
-        stamp, t = self.clock.stamp(ctx)
+    def capture(self, tick: int, stamp: int, t: float, ctx: Context) -> list[Emit]:
         t0 = time.perf_counter()
         counts, _ = thermal_frame(self.scene, self.cache, t, tick)
         ctx.observe("render", time.perf_counter() - t0)

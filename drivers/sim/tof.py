@@ -41,11 +41,10 @@ class SimToFStep(SimSensorStep):
             self.rgb_cache = make_cache(rgb_view(), self.scene, color=False, temp=False)
         self.info["idle_frames"] = 0
 
-    def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
-        stamp, t = self.clock.stamp(ctx)
-        if not ctx.wanted(self.key):  # nobody uses the ToF camera now: skip the rendering
-            self.info["idle_frames"] = int(self.info["idle_frames"]) + 1
-            return []
+    def skip(self, ctx: Context) -> bool:
+        return not ctx.wanted(self.key)  # nobody uses the ToF camera now: no rendering
+
+    def capture(self, tick: int, stamp: int, t: float, ctx: Context) -> list[Emit]:
         depth, amp, ids = tof_frame(self.scene, self.cache, t, tick)
         out = [Emit(self.key, ToFFrame(depth_m=depth, amplitude=amp, intrinsics=rig.TOF_INTRINSICS), stamp,
                     frame_id=self.spec.name)]

@@ -40,5 +40,11 @@ def check_files(cfg: FusewatchConfig) -> None:
     model = cfg.workers.detect.model
     if cfg.workers.detect.enabled and model and not Path(model).is_file():
         problems.append(f"{model}: (model): no such file (workers.detect.model)")
+    from service.placement import placement  # CPUs named that this machine does not have
+
+    try:
+        placement(cfg)
+    except ConfigError as exc:
+        problems += exc.problems
     if problems:
         raise ConfigError(problems)

@@ -46,6 +46,7 @@ class SensorSpec(ConfigModel):
 
     usb_ids: ClassVar[UsbIds] = {}
     serial_ids: ClassVar[UsbIds] = {}
+    simulated: ClassVar[bool] = False  # renders the simulated scene: may share the one 'sim' process
 
     name: str = Field(pattern=r"^[A-Za-z0-9_\-]+$", description="sensor id: the last key element and process name")
     enabled: bool = True

@@ -31,7 +31,8 @@ DEFAULT_SENSORS: list[dict[str, Any]] = [
     {"kind": "sim_radar", "name": "radar0"},
     {"kind": "sim_laser", "name": "laser0"},
 ]
-PROCESS_NAMES_TAKEN = ("supervisor",)
+SIM_PROCESS = "sim"  # the process the simulated sensors share (sim.one_process)
+PROCESS_NAMES_TAKEN = ("supervisor", SIM_PROCESS)
 
 
 def default_sensors() -> list[SensorSpec]:
@@ -65,6 +66,19 @@ class FusewatchConfig(ConfigModel):
     def processes(self) -> list[str]:
         """Names of every process the supervisor starts: enabled drivers, then enabled workers."""
         return [s.name for s in self.sensors if s.enabled] + self.workers.enabled()
+
+    def process_groups(self) -> dict[str, list[str]]:
+        """The operating-system processes the supervisor starts, each with the processes of
+        ``processes()`` it runs: one each, but the simulated sensors together in 'sim' when
+        ``sim.one_process`` (and there are two or more)."""
+        sims = [s.name for s in self.sensors if s.enabled and s.simulated] if self.sim.one_process else []
+        groups: dict[str, list[str]] = {}
+        for name in self.processes():
+            if len(sims) > 1 and name in sims:
+                groups.setdefault(SIM_PROCESS, []).append(name)
+            else:
+                groups[name] = [name]
+        return groups
 
 
 def check_sensor_names_unique(cfg: FusewatchConfig) -> None:
@@ -130,7 +144,7 @@ def check_inputs_produced(cfg: FusewatchConfig) -> None:
 
 
 def check_required_processes(cfg: FusewatchConfig) -> None:
-    names = set(cfg.processes())
+    names = set(cfg.processes()) | set(cfg.process_groups())
     unknown = [n for n in cfg.supervisor.required or [] if n not in names]
     if unknown:
         raise ValueError(f"supervisor.required: names {unknown}, which are not enabled processes ({sorted(names)})")

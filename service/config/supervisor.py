@@ -1,3 +1,5 @@
+from typing import Literal
+
 from pydantic import Field, model_validator
 
 from service.config.base import ConfigModel
@@ -24,9 +26,16 @@ class SupervisorSettings(ConfigModel):
     start_grace_s: float = Field(60.0, gt=0, le=600, description="how long a new child may take to report health")
     required: list[str] | None = Field(
         None, description="processes whose failure stops the supervisor (exit 1); default: every process")
+    cpus: Literal["auto", "off"] | dict[str, list[int]] = Field(
+        "auto", description="CPUs per process ('*': every process not named), e.g. {detect = [3], '*' = [0, 1, 2]}; "
+                            "auto: an ONNX detector gets the last core to itself; off: the kernel decides")
 
     @model_validator(mode="after")
     def _backoff(self) -> "SupervisorSettings":
         if self.backoff_max_s < self.backoff_first_s:
             raise ValueError("backoff_max_s is less than backoff_first_s")
+        if isinstance(self.cpus, dict):
+            for name, ids in self.cpus.items():
+                if not ids or min(ids) < 0:
+                    raise ValueError(f"cpus.{name}: give one or more CPU numbers (0, 1, ...)")
         return self

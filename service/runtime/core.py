@@ -35,6 +35,7 @@ class StepCore:
         self.staleness = Staleness({i.source: i.stale_after_s for i in step.inputs if i.source}, monotonic())
         self.ticker = Ticker(step.rate_hz, wall_ns()) if step.rate_hz else None
         self.wanted: Callable[[str], bool] = lambda _key: True
+        self._ticked = False
 
     def context(self, tick_ns: int = 0) -> Context:
         return Context(now_ns=self.wall_ns(), stale=self.staleness.stale(self.monotonic()), tick_ns=tick_ns,
@@ -82,10 +83,19 @@ class StepCore:
             if due is not None:
                 ctx = self.context(tick_ns=due[1])
                 out += self._done(ctx, self.step.on_tick(due[0], ctx))
+                self._ticked = True
         if self.step.polls:
             ctx = self.context()
             out += self._done(ctx, self.step.poll(ctx))
         return out
+
+    def prepare(self) -> None:
+        """After a tick's messages are published: the step's work ahead for the next tick."""
+        if self._ticked and self.ticker is not None:
+            self._ticked = False
+            ctx = self.context(tick_ns=self.ticker.next_ns)
+            self.step.prepare(self.ticker.tick, ctx)
+            self.report.observe(ctx.timings)
 
     def degraded(self) -> list[str]:
         stale = self.staleness.stale(self.monotonic())

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import ctypes
 import faulthandler
 import logging
 import os
@@ -21,6 +22,18 @@ from service.config import FusewatchConfig
 from service.runtime.health import HealthReport
 
 logger = logging.getLogger(__name__)
+
+# Start-up (imports, caches, the first frames) leaves freed memory in malloc's heap that glibc
+# keeps; handing it back a few times early on saves about 13 MB over the default run. Not done
+# periodically: trimming while frames come and go made the latency worse.
+TRIM_AT_BEATS = (2, 5, 10)
+
+
+def _malloc_trim() -> None:
+    try:
+        ctypes.CDLL(None).malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc
+        pass
 
 
 def setup_process(name: str) -> threading.Event:
@@ -99,7 +112,11 @@ class Process:
         self._health_pub.put(self.health(alive), time.time_ns())
 
     def _health_loop(self) -> None:
+        beat = 0
         while not self.stop.wait(1.0):
+            beat += 1
+            if beat in TRIM_AT_BEATS:
+                _malloc_trim()
             try:
                 self._publish_health(alive=True)
             except Exception:

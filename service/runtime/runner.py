@@ -4,6 +4,7 @@ emits, serves its queries, ticks or polls it, and reports its health, until the 
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import Callable
 
 from schemas import Header, Message
@@ -12,7 +13,7 @@ from service.config import FusewatchConfig
 from service.config.kinds import build_step
 from service.errors import ConfigError
 from service.runtime.core import StepCore
-from service.runtime.process import Process
+from service.runtime.process import Process, setup_process
 from service.runtime.step import Answer, Emit, Step
 
 logger = logging.getLogger(__name__)
@@ -21,13 +22,50 @@ IDLE_WAIT_S = 0.5  # longest wait for input: how soon a stop is noticed
 
 
 def run_process(name: str, cfg: FusewatchConfig, connect: list[str] | None) -> int:
-    """Run configured process NAME (a sensor's driver or a worker) until SIGTERM or SIGINT."""
+    """Run configured process NAME (a sensor's driver, a worker, or 'sim', the simulated sensors
+    together) until SIGTERM or SIGINT."""
+    members = cfg.process_groups().get(name, [name])
+    if members != [name]:
+        return run_together(name, members, cfg, connect)
     step = build_step(name, cfg)
     if step is None:
         known = [s.name for s in cfg.sensors if s.enabled] + cfg.workers.enabled()
         raise ConfigError([f"no process named {name!r}; configured: {', '.join(known)}"])
     with Process(name, cfg, connect, service=True) as process:
         run_step(process, step)
+    return 0
+
+
+def run_together(group: str, names: list[str], cfg: FusewatchConfig, connect: list[str] | None) -> int:
+    """Several steps in one operating-system process, each in its own thread with its own session,
+    health and liveliness token, as if it were a process of its own. One that fails stops them all
+    (and the supervisor restarts the group)."""
+    steps = {}
+    for name in names:
+        step = build_step(name, cfg)
+        if step is None:
+            raise ConfigError([f"no process named {name!r} in {group}"])
+        steps[name] = step
+    stop = setup_process(group)
+    failed: list[BaseException] = []
+
+    def member(name: str, step: Step) -> None:
+        try:
+            with Process(name, cfg, connect, stop=stop, service=True) as process:
+                run_step(process, step)
+        except BaseException as exc:  # handed to the main thread, which raises it
+            logger.exception("%s failed; stopping %s", name, group)
+            failed.append(exc)
+        finally:
+            stop.set()
+
+    threads = [threading.Thread(target=member, args=item, name=item[0]) for item in steps.items()]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    if failed:
+        raise failed[0]
     return 0
 
 
@@ -46,6 +84,7 @@ def run_step(process: Process, step: Step) -> None:
             for ev in bus.events(timeout=core.wait_s(IDLE_WAIT_S)):
                 publish(pubs, core.message(ev.sub.name, ev.header, ev.body))
             publish(pubs, core.tick())
+            core.prepare()
     finally:
         step.close()
 

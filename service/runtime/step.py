@@ -103,6 +103,11 @@ class Step:
     def poll(self, ctx: Context) -> list[Emit]:
         return []
 
+    def prepare(self, tick: int, ctx: Context) -> None:
+        """Called once a tick's messages are out, with the next tick's number (``ctx.tick_ns``
+        when it is due): work done ahead for it, so it is ready the moment it is due (a simulator
+        renders its next frame)."""
+
     def queries(self) -> Mapping[str, Answer]:
         return {}
 

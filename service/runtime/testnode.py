@@ -58,6 +58,7 @@ class TestNode:
             if self.core.ticker is not None:
                 self.now_s = max(self.now_s, self.core.ticker.next_ns / 1e9)
             out += self._out(self.core.tick())
+            self.core.prepare()
         return out
 
     def query(self, suffix: str, params: str = "") -> list[Emit]:
