@@ -57,13 +57,16 @@ def _start_service() -> tuple[subprocess.Popen[bytes], str]:
 def _memory(health: dict, service_pid: int) -> dict:
     """Memory of every process of the service, as the kernel counts it."""
     pids = [h.pid for h in health.values()]
-    # the fork server the children come from holds its share of their common pages
+    # the zygote the children are forked from holds its share of their common pages
     parents = {int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1]) for pid in pids
                if Path(f"/proc/{pid}/stat").exists()}
     pids = sorted(set(pids) | (parents - {os.getpid(), service_pid}) | {service_pid})
     rss, pss = _memory_mb(pids, "Rss"), _memory_mb(pids, "Pss")
-    by_process = {name: _memory_mb([h.pid], "Pss") for name, h in sorted(health.items())}
-    by_process["supervisor+forkserver"] = round(pss - sum(by_process.values()), 1)
+    names: dict[int, list[str]] = {}  # the simulated sensors share one process
+    for name, h in sorted(health.items()):
+        names.setdefault(h.pid, []).append(name)
+    by_process = {"+".join(ns): _memory_mb([pid], "Pss") for pid, ns in names.items()}
+    by_process["zygote"] = round(pss - sum(by_process.values()), 1)
     return {"rss_total_mb": rss, "pss_total_mb": pss, "pss_by_process_mb": by_process, "processes": len(pids)}
 
 

@@ -1,7 +1,7 @@
-"""What the supervisor's fork server imports once, before it forks any child.
+"""What the supervisor imports once, before it forks the zygote its children come from.
 
-Children are forked from that server, so these modules' code and data pages are shared by every
-process instead of repeated in each (about 400 MB less for the default pipeline, whose processes
+Children are forked from the zygote, so these modules' code and data pages are shared by every
+process (the supervisor's included) instead of repeated in each (about 400 MB less for the default pipeline, whose processes
 would otherwise each import numpy, OpenCV, Zenoh...). The registry's kinds are found here too:
 every driver and worker module, imported once for all.
 """

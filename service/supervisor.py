@@ -11,8 +11,6 @@ from __future__ import annotations
 import ctypes
 import json
 import logging
-import multiprocessing
-import multiprocessing.context
 import os
 import sys
 import threading
@@ -34,12 +32,20 @@ from service.restart_policy import Child, RestartPolicy
 from service.runtime.process import setup_process
 from service.runtime.runner import run_process
 from service.sdnotify import Notifier
+from service.zygote import ForkedChild, Zygote
 
 logger = logging.getLogger(__name__)
 
 STOP_GRACE_S = 3.5
 
-PRELOAD = ["service.preload"]  # what the fork server imports once for every child (see there)
+M_ARENA_MAX = -8  # mallopt(3)
+
+
+def _mallopt(param: int, value: int) -> None:
+    try:
+        ctypes.CDLL(None).mallopt(param, value)
+    except (OSError, AttributeError):  # not glibc
+        pass
 
 
 def _set_name(name: str) -> None:
@@ -87,19 +93,18 @@ class Supervisor:
         self.children = [Child(name, required=bool(required & {name, *members})) for name, members in groups.items()]
         # health comes from each process by its own name, also from one that shares a child
         self.child_of = {m: c for c in self.children for m in groups[c.name]}
-        self.procs: dict[str, multiprocessing.process.BaseProcess] = {}
+        self.procs: dict[str, ForkedChild] = {}
         self.policy = RestartPolicy(cfg.supervisor)
         self.exit_code = 0
-        # Two malloc arenas are plenty for processes that are a loop and a health thread (glibc
-        # would make up to 8 per core). The fork server reads this at start; children inherit it.
-        os.environ.setdefault("MALLOC_ARENA_MAX", "2")
-        self.ctx = multiprocessing.get_context("forkserver")
-        self.ctx.set_forkserver_preload(PRELOAD)
+        # Two malloc arenas are plenty for processes that are a loop and a few threads (glibc
+        # would make up to 8 per core); set before the fork, every child has it.
+        _mallopt(M_ARENA_MAX, 2)
+        import service.preload  # noqa: F401  # what every child shares with us (see there)
+
+        self.zygote = Zygote(child_main)  # before our Zenoh session: children are forked from it
 
     def _spawn(self, c: Child, now: float) -> None:
-        proc = self.ctx.Process(target=child_main, args=self.args[c.name], name=f"fusewatch-{c.name}")
-        proc.start()
-        assert proc.pid is not None
+        proc = self.zygote.spawn(self.args[c.name])
         self.procs[c.name] = proc
         self.policy.started(c, proc.pid, now)
         logger.info("started %s (pid %d)", c.name, proc.pid)
@@ -111,7 +116,8 @@ class Supervisor:
         proc = self.procs.get(c.name)
         if proc is None or c.state != "running":
             return
-        if proc.exitcode is None:
+        code = proc.exitcode
+        if code is None:
             if self.policy.stalled(c, now):
                 quiet = now - (c.last_heard if c.last_heard is not None else c.started)
                 logger.error("%s (pid %s) has not reported health for %.1f s: stopped responding; killing it",
@@ -119,9 +125,8 @@ class Supervisor:
                 proc.kill()  # its exit is handled on a later pass, as any other
                 c.last_heard = now  # one kill: not again while the kernel takes it down
             return
-        proc.join(0)  # reap
         del self.procs[c.name]
-        state = self.policy.exited(c, int(proc.exitcode), now)
+        state = self.policy.exited(c, code, now)
         (logger.error if state == "failed" else logger.warning)("%s: %s", c.name, c.why)
         if state == "failed" and c.required:
             logger.error("%s is required: stopping everything (exit 1) for systemd to restart the service", c.name)
@@ -206,4 +211,5 @@ class Supervisor:
                 logger.warning("pid %s did not stop in %.1f s; killing it", proc.pid, STOP_GRACE_S)
                 proc.kill()
                 proc.join()
+        self.zygote.close()
         logger.info("all processes stopped")

@@ -38,7 +38,7 @@ def _malloc_trim() -> None:
 
 def setup_process(name: str) -> threading.Event:
     """Logging, faulthandler, and SIGINT/SIGTERM turned into a stop event."""
-    logging.basicConfig(level=os.environ.get("FUSEWATCH_LOG", "INFO"),
+    logging.basicConfig(level=os.environ.get("FUSEWATCH_LOG", "INFO"), force=True,  # a forked child names itself
                         format=f"%(asctime)s {name} %(levelname)s %(name)s: %(message)s")
     faulthandler.enable()
     stop = threading.Event()
