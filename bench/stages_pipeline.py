@@ -46,7 +46,7 @@ def _start_service() -> tuple[subprocess.Popen[bytes], str]:
         port = s.getsockname()[1]
     ep = f"tcp/127.0.0.1:{port}"
     cfg = Path(tempfile.mkdtemp()) / "bench.toml"
-    cfg.write_text(f'robot = "bench"\n[zenoh]\nlisten = ["{ep}"]\n')
+    cfg.write_text(f'robot = "bench"\n[zenoh]\nlisten = ["{ep}"]\n' + os.environ.get("FUSEWATCH_BENCH_EXTRA", ""))
     model = os.environ.get("FUSEWATCH_BENCH_MODEL")  # `fusewatch bench pipeline --model M.onnx`
     proc = subprocess.Popen([sys.executable, "-m", "service.cli", "run", "--config", str(cfg),
                              *(["--model", model] if model else [])],

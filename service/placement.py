@@ -1,10 +1,11 @@
 """Which CPUs each process of ``fusewatch run`` may run on (``[supervisor] cpus``).
 
-A neural detector takes most of a core for most of each frame; when the simulators, fusion and
-the radar chain are scheduled on the same core at the same moment, inference takes half as long
-again and frames queue behind it (measured on 2 cores: capture -> people p50 82 ms unpinned, 58 ms
-with the detector on a core of its own). ``auto`` gives the detector the last core to itself when
-it runs an ONNX model on a machine of two or more cores, and everything else the others.
+A neural detector takes most of the machine for most of each frame. ``auto``, when it runs an
+ONNX model on two or more cores, keeps the last core for the detector alone and lets it use the
+others too (one onnxruntime thread per CPU, not spinning), while every other process runs on the
+others. Measured on 2 cores, three runs each, capture -> people p50 / p99 (ms): one thread on a core
+of its own 37-41 / 44-51; two threads anywhere, nothing pinned 30-32 / 49-61; two threads, the rest
+kept off the detector's core (auto) 31-36 / 37-47; unpinned with one thread, before: 66-82 / 96-114.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ def placement(cfg: FusewatchConfig, cpus: list[int] | None = None) -> dict[str, 
         d = cfg.workers.detect
         if len(cpus) < 2 or not d.enabled or not d.model:
             return {}
-        return {name: [cpus[-1]] if name == "detect" else cpus[:-1] for name in names}
+        return {name: cpus if name == "detect" else cpus[:-1] for name in names}
     wrong = sorted({c for ids in setting.values() for c in ids} - set(cpus))
     if wrong:
         raise ConfigError([f"supervisor.cpus: CPUs {wrong} are not among this machine's {cpus}"])

@@ -87,7 +87,8 @@ class DetectWorker(ConfigModel):
     input_size: int = Field(416, ge=64, le=1920)
     score_threshold: float = Field(0.3, ge=0, le=1)
     nms_iou: float = Field(0.45, gt=0, le=1)
-    threads: int = Field(1, ge=1, le=16)
+    threads: int | None = Field(None, ge=1, le=16, description="onnxruntime intra-op threads; default: one per CPU "
+                                                               "the detect process may use")
     providers: list[str] = Field(default_factory=lambda: ["CPUExecutionProvider"],
                                  description="onnxruntime execution providers, best first (a Jetson: "
                                              "TensorrtExecutionProvider, CUDAExecutionProvider); ones this "

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +25,7 @@ class RgbDetector:
 def rgb_detector(dc: DetectWorker) -> RgbDetector:
     """The image detector: the ONNX model when one is configured, else OpenCV's HOG."""
     if dc.model:
-        return RgbDetector("rgb", OnnxDetector(dc.model, dc.input_size, dc.score_threshold, dc.nms_iou, dc.threads,
+        threads = dc.threads or len(os.sched_getaffinity(0))  # the CPUs placement gave this process
+        return RgbDetector("rgb", OnnxDetector(dc.model, dc.input_size, dc.score_threshold, dc.nms_iou, threads,
                                                dc.providers))
     return RgbDetector("rgb", HogDetector(dc.score_threshold, dc.nms_iou))

@@ -69,6 +69,9 @@ class OnnxDetector:
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads
         opts.inter_op_num_threads = 1
+        # Threads that spin between runs take the CPU from the processes that feed the detector
+        # (measured with 2 threads: capture -> people p50 59-64 ms spinning, 30-33 ms not).
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
         wanted = providers or ["CPUExecutionProvider"]
         here = set(ort.get_available_providers())
         usable = [p for p in wanted if p in here] or ["CPUExecutionProvider"]
