@@ -29,7 +29,7 @@ def test_the_unit_runs_hardened_with_a_watchdog_and_somewhere_to_write() -> None
     keys = dict(line.split("=", 1) for line in UNIT.read_text().splitlines() if "=" in line and not line.startswith("#"))
     assert keys["Type"] == "notify" and int(keys["WatchdogSec"]) >= 3
     assert keys["ProtectSystem"] == "strict" and keys["NoNewPrivileges"] == "yes" and keys["User"] == "fusewatch"
-    # the fork server's socket and tempfiles: a runtime directory, and TMPDIR pointing there
+    # temporary files: a runtime directory, and TMPDIR pointing there
     assert keys["RuntimeDirectory"] == "fusewatch" and keys["Environment"].endswith("TMPDIR=/run/fusewatch")
     assert keys["StateDirectory"] == "fusewatch"
 

@@ -49,7 +49,7 @@ def test_three_times_the_sensor_rates_for_a_minute(tmp_path, endpoint, spawn) ->
         while time.monotonic() - start < RUN_S:
             time.sleep(5.0)
             with lock:
-                now_pids = [h.pid for h in health.values()]
+                now_pids = {h.pid for h in health.values()}  # the simulated sensors share one
             memory.append((time.monotonic() - start, sum(_pss_mb(p) for p in now_pids)))
         with lock:
             final = dict(health)
@@ -61,7 +61,7 @@ def test_three_times_the_sensor_rates_for_a_minute(tmp_path, endpoint, spawn) ->
     late = np.median([m for t, m in memory if t >= RUN_S - 15])
     assert late <= early + 40, memory
     # latency: bounded, and not growing through the minute (a queue that grew would add seconds; the
-    # margins are for a shared machine, where other work slows everyone: alone here p99 is 0.13-0.16 s)
+    # margins are for a shared machine, where other work slows everyone: alone here p99 is 0.05 s)
     first = np.percentile([v for t, v in lat if t < 20], 99)
     last = np.percentile([v for t, v in lat if t >= RUN_S - 20], 99)
     first_median = np.median([v for t, v in lat if t < 20])
