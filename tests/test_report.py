@@ -46,3 +46,33 @@ def test_the_report_carries_the_json_it_was_given(tmp_path: Path) -> None:
     assert "old" not in table and table.endswith("<!-- figures end -->\ntail\n")
     assert "| whole service, YOLOX-Nano: capture → people p50 / p99, PSS | 66.10 / 100.46 ms, 488.6 MB | ≤ 30 / 60 ms" in table
     assert "| tracking MOTA / IDF1 | 0.798 / 0.882 | motpy on the same detections 0.622 / 0.396 |" in table
+
+
+def test_a_long_evaluation_shows_progress_on_a_terminal_and_keeps_stdout_for_its_results() -> None:
+    import fcntl
+    import os
+    import struct
+    import subprocess
+    import sys
+    import termios
+
+    from tests.conftest import ROOT
+
+    cmd = [sys.executable, "-m", "service.cli", "eval", "--sim", "--seeds", "1", "2", "--seconds", "1", "--json"]
+    master, slave = os.openpty()  # stderr on a terminal of 80x24, as a user at a shell has it
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 80, 0, 0))
+    r = subprocess.run(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=slave, timeout=300)
+    os.close(slave)
+    shown = b""
+    try:
+        while chunk := os.read(master, 65536):
+            shown += chunk
+    except OSError:  # the terminal's other end is closed: all read
+        pass
+    os.close(master)
+    assert r.returncode == 0
+    assert b"scenes" in shown and b"2/2" in shown  # the bar, to its end
+    rows = [json.loads(line) for line in r.stdout.decode().splitlines()]
+    assert rows and all("precision" in row for row in rows)
+    piped = subprocess.run(cmd, cwd=ROOT, capture_output=True, timeout=300)  # a log or CI: no bar
+    assert piped.returncode == 0 and b"scenes" not in piped.stderr

@@ -13,6 +13,7 @@ import numpy as np
 from drivers.sim.frames import CENTIKELVIN, KELVIN_OFFSET_C
 from service.config import FusewatchConfig
 from service.errors import FusewatchError
+from service.progress import progress
 from service.terrain.analyze import Registered, TerrainAnalyzer
 from service.terrain.vegetation import intensity_celsius
 
@@ -96,7 +97,7 @@ def sim_pairs(view: str, seeds: Sequence[int], terrain: dict[str, object] | None
     from service.runtime.testnode import TestNode
     from service.terrain.worker import TerrainStep
 
-    for seed in seeds:
+    for seed in progress(seeds, "scenes"):
         cfg = sim_config(seed, view, terrain)
         rgb_step, ir_step, step = (build_step(n, cfg) for n in ("omni_rgb", "omni_ir", "terrain"))
         assert isinstance(rgb_step, SimTerrainColorStep) and isinstance(ir_step, SimTerrainThermalStep)

@@ -12,6 +12,7 @@ import numpy as np
 from schemas import People, SimTruth
 from service.config import SimScene
 from service.detect.boxes import iou_matrix
+from service.progress import progress
 
 METRICS = ("mota", "idf1", "num_switches", "precision", "recall", "num_frames", "num_objects")
 MAX_IOU_DISTANCE = 0.5  # a hypothesis matches a person at IoU >= 0.5
@@ -53,7 +54,7 @@ def tracking_run(seeds: Sequence[int], seconds: float, scenario: str = "default"
     def number(track: str) -> int:  # motmetrics takes numeric ids; motpy's are uuids
         return numbers.setdefault(track, len(numbers))
 
-    for seed in seeds:
+    for seed in progress(seeds, "scenes"):
         chain = SimChain(SimScene(seed=seed, scenario=scenario))  # type: ignore[arg-type]
         step = detect_step()
         peer = MultiObjectTracker(dt=1 / chain.rgb_hz, tracker_kwargs={"max_staleness": 12},

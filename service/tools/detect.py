@@ -11,6 +11,7 @@ import numpy as np
 
 from service.detect.detections import Detections, ImageDetector
 from service.errors import FusewatchError
+from service.progress import progress
 from service.shared_files import REFERENCE_MODEL
 
 DEFAULT_MODEL = REFERENCE_MODEL
@@ -59,7 +60,7 @@ def cmd_eval_sim(args: argparse.Namespace) -> int:
 
     total = Score()
     frames = int(args.seconds * 30)
-    for seed in args.seeds:
+    for seed in progress(args.seeds, "scenes"):
         s = score_scene(SimScene(scenario=args.scenario, seed=seed), frames)
         for name in ("tp", "fp", "fn", "id_switches"):
             setattr(total, name, getattr(total, name) + getattr(s, name))
@@ -92,7 +93,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
                                                           if f.kind not in ("depth", "rgb") and str(f) != "thermal:gray"])
     rows = []
     by_form: dict[str, list[Detections]] = {}  # on the paired images, for the cross-validation
-    for mode in modes:
+    for mode in progress(modes, "input forms"):
         use = [s for s in (data if mode == "thermal" else paired) if (mode != "thermal" or s.infrared is not None)]
         dets = [run_input(det, mode, _read(str(s.visible)) if s.visible else None, _read(str(s.infrared)), args.tiles)
                 for s in use]
