@@ -6,6 +6,7 @@ Each test builds the situation that once cost an identity or a person on the sim
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from schemas.messages import Intrinsics
 from service.config import SimScene
@@ -66,6 +67,15 @@ def test_coasting_acceleration_fades() -> None:
         kf.predict(1 / 30)
     assert abs(kf.x[4]) < 0.1  # after 3 s the person is no longer accelerating
     assert np.hypot(*kf.velocity) <= MAX_SPEED_MPS
+
+
+def test_a_doppler_reading_sets_the_velocity_along_the_line_of_sight_only() -> None:
+    kf = GroundKalman(np.array([3.0, 0.0]), 0.2)  # straight ahead of the radar, velocity unknown
+    for _ in range(10):
+        kf.update_radial(np.array([1.0, 0.0]), -1.2, 0.3)  # walking towards the radar at 1.2 m/s
+    assert kf.velocity[0] == pytest.approx(-1.2, abs=0.05)
+    assert abs(kf.velocity[1]) < 1e-9 and np.allclose(kf.position, [3.0, 0.0])  # across the beam: unknown
+    assert kf.P[2, 2] < 0.02 < kf.P[3, 3]
 
 
 def test_a_warm_region_holding_two_tracked_people_is_cut_between_them() -> None:

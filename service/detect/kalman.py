@@ -92,6 +92,17 @@ class GroundKalman:
         self.x = self.x + gain @ y
         self.P = self.P - gain @ self.P[:2, :]
 
+    def update_radial(self, u: np.ndarray, radial_mps: float, sigma: float) -> None:
+        """A Doppler reading: the velocity along unit vector ``u`` (from the radar to the person)."""
+        n = self.x.shape[0]
+        h = np.zeros(n)
+        h[2:4] = u
+        ph = self.P @ h
+        s = float(h @ ph) + sigma * sigma
+        gain = ph / s
+        self.x = self.x + gain * (radial_mps - float(h @ self.x))
+        self.P = self.P - np.outer(gain, ph)
+
     def mahalanobis(self, xy: np.ndarray, pos_sigma: float) -> float:
         a, b, c, det = self._innovation(pos_sigma)
         if det <= 0:

@@ -37,6 +37,10 @@ STOPPED_MPS = 0.3
 # few tenths of a metre across the beam, far less well than depth's.
 RADAR_SIGMA_M = 0.2
 RADAR_SIGMA_PER_M = 0.02
+# The Doppler velocity of a radar-only person, trusted to this (m/s): its bins are 0.26 m/s wide,
+# and arms and legs move faster than the body. Speed RMS over seeds 3, 11, 12 (chosen on) and 20,
+# 21 (held out): 0.271 m/s without it, 0.224 with it; 0.5 gave 0.230.
+RADIAL_SIGMA_MPS = 0.3
 HIDDEN_COVER = 0.8  # ... unless someone nearer, seen this frame, covers this much of its box
 SPLIT_MIN_PIXELS = 200  # a person cut from a shared warm region has at least this many pixels
 TEMPERATURE_READINGS = 7  # a person's temperature is the median of their last readings ...
@@ -76,6 +80,7 @@ class DetectionPipeline:
     rgb_name: str = "rgbd"
     thermal_name: str = "thermal"
     laser_pose: CameraPose = field(default_factory=lambda: CameraPose(height_m=0.3))
+    radar_xy: tuple[float, float] = (0.0, 0.0)  # where the radar is on the ground (base frame)
 
     def __post_init__(self) -> None:
         self.thermal = ThermalDetector()
@@ -83,7 +88,10 @@ class DetectionPipeline:
         self.rgb: RgbDetector | None = rgb_detector(self.cfg) if self.cfg.detector in ("onnx", "hog", "late") else None
         self.tracker = Tracker(min_hits=self.cfg.min_hits, timeout_s=self.cfg.track_timeout_s,
                                high_score=max(self.cfg.score_threshold, 0.5), low_score=min(self.cfg.score_threshold, 0.2),
-                               jerk_sigma=self.cfg.jerk_sigma)
+                               jerk_sigma=self.cfg.jerk_sigma,
+                               # radar alone: its Doppler reading steadies the velocity its coarse angles leave noisy
+                               radial_sigma=RADIAL_SIGMA_MPS if self.cfg.detector == "radar" else None,
+                               radar_xy=self.radar_xy)
         self.times = StepTimes()
         self.last_detections: list[Candidate] = []  # this frame's, before tracking (peers' trackers are scored on them)
         self._temps: dict[int, list[tuple[int, float]]] = {}  # per track: (stamp, reading) of the last few

@@ -68,7 +68,8 @@ def _last_xy(t: Track) -> np.ndarray:
 
 class Tracker:
     def __init__(self, min_hits: int = 3, timeout_s: float = 1.0, high_score: float = 0.5, low_score: float = 0.2,
-                 accel_sigma: float = 2.5, jerk_sigma: float | None = None) -> None:
+                 accel_sigma: float = 2.5, jerk_sigma: float | None = None, radial_sigma: float | None = None,
+                 radar_xy: tuple[float, float] = (0.0, 0.0)) -> None:
         if min_hits < 1:
             raise ValueError(f"min_hits must be >= 1, got {min_hits}")
         if timeout_s <= 0:
@@ -77,6 +78,7 @@ class Tracker:
             raise ValueError(f"need 0 <= low_score ({low_score}) <= high_score ({high_score}) <= 1")
         self.min_hits, self.timeout_s = min_hits, timeout_s
         self.high, self.low, self.accel_sigma, self.jerk_sigma = high_score, low_score, accel_sigma, jerk_sigma
+        self.radial_sigma, self.radar_xy = radial_sigma, np.asarray(radar_xy, float)
         self.tracks: list[Track] = []
         self._ids = itertools.count(1)
         self._last_ns: int | None = None
@@ -192,6 +194,11 @@ class Tracker:
                     # trusted less, so one bad frame does not throw the velocity off (Huber)
                     sigma *= float(np.sqrt(m2 / ROBUST_CHI2))
                 t.kf.update(d.ground_xy, sigma)
+            if self.radial_sigma is not None and d.radar_velocity_mps is not None:
+                los = t.kf.position - self.radar_xy
+                norm = float(np.hypot(*los))
+                if norm > 0.3:
+                    t.kf.update_radial(los / norm, d.radar_velocity_mps, self.radial_sigma)
         frame_dt = max((stamp_ns - t.last_ns) / 1e9, 1e-3)
         v_img = (d.box[:2] + d.box[2:] / 2 - t.box_centre) / frame_dt
         t.image_velocity = 0.7 * t.image_velocity + 0.3 * v_img  # smoothed image-plane motion

@@ -28,12 +28,14 @@ OPTIONAL_SOURCES = ("radar", "laser")  # used when they are fresh; the frame's t
 
 
 class DetectStep(Step):
-    def __init__(self, dc: DetectWorker, rgbd: str, thermal: str, radar: str = "radar0") -> None:
+    def __init__(self, dc: DetectWorker, rgbd: str, thermal: str, radar: str = "radar0",
+                 radar_xy: tuple[float, float] = (0.0, 0.0)) -> None:
         super().__init__()
         self.dc = dc
         lm = dc.laser_mount
         self.pipeline = DetectionPipeline(dc, CameraPose(**dc.camera.model_dump()), rgb_name=rgbd, thermal_name=thermal,
-                                          laser_pose=CameraPose(x_m=lm.x_m, y_m=lm.y_m, height_m=lm.z_m, yaw_rad=lm.yaw_rad))
+                                          laser_pose=CameraPose(x_m=lm.x_m, y_m=lm.y_m, height_m=lm.z_m, yaw_rad=lm.yaw_rad),
+                                          radar_xy=radar_xy)
         limit = dc.stale_after_s
         self.radar_name = radar
         self.outputs = (Output(keys.PEOPLE, People), Output(keys.OBSTACLES, Obstacles))
@@ -115,4 +117,6 @@ def obstacles(people: People, dc: DetectWorker) -> Obstacles:
 @worker("detect")
 def build(cfg: FusewatchConfig) -> Step:
     dc = cfg.workers.detect
-    return DetectStep(dc, dc.frames or cfg.workers.fusion.rgbd, cfg.workers.fusion.thermal, cfg.workers.radar.radar)
+    mount = cfg.workers.radar.mount
+    return DetectStep(dc, dc.frames or cfg.workers.fusion.rgbd, cfg.workers.fusion.thermal, cfg.workers.radar.radar,
+                      (mount.x_m, mount.y_m))
