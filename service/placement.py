@@ -1,11 +1,13 @@
 """Which CPUs each process of ``fusewatch run`` may run on (``[supervisor] cpus``).
 
 A neural detector takes most of the machine for most of each frame. ``auto``, when it runs an
-ONNX model on two or more cores, keeps the last core for the detector alone and lets it use the
-others too (one onnxruntime thread per CPU, not spinning), while every other process runs on the
-others. Measured on 2 cores, three runs each, capture -> people p50 / p99 (ms): one thread on a core
-of its own 37-41 / 44-51; two threads anywhere, nothing pinned 30-32 / 49-61; two threads, the rest
-kept off the detector's core (auto) 31-36 / 37-47; unpinned with one thread, before: 66-82 / 96-114.
+ONNX model on two or more cores, keeps the last core for the frame path (the worker that makes
+the fused frame, then the detector: one runs while the other waits for it) and lets it use the
+others too (onnxruntime: one thread per CPU, not spinning), while every other process (the
+sensors, the radar chain, the supervisor) runs on the others. Measured on 2 cores, capture ->
+people p50 / p99 (ms): unpinned with one thread, before: 66-82 / 96-114; the detector alone on a
+core of its own, one thread 37-41 / 44-51; two threads, nothing pinned 30-32 / 49-61; two threads,
+the rest kept off the detector's core 31-36 / 37-47; and fusion with it (auto) 27.6-28.5 / 33-40.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from service.config import FusewatchConfig
 from service.errors import ConfigError
 
 EVERY_OTHER = "*"  # the key of [supervisor] cpus for every process not named
+FRAME_PATH = ("fusion", "tof", "terrain", "detect")  # the workers a frame passes through, one after another
 
 
 def available_cpus() -> list[int]:
@@ -34,7 +37,7 @@ def placement(cfg: FusewatchConfig, cpus: list[int] | None = None) -> dict[str, 
         d = cfg.workers.detect
         if len(cpus) < 2 or not d.enabled or not d.model:
             return {}
-        return {name: cpus if name == "detect" else cpus[:-1] for name in names}
+        return {name: cpus if name in FRAME_PATH else cpus[:-1] for name in names}
     wrong = sorted({c for ids in setting.values() for c in ids} - set(cpus))
     if wrong:
         raise ConfigError([f"supervisor.cpus: CPUs {wrong} are not among this machine's {cpus}"])

@@ -36,10 +36,10 @@ def test_sim_is_not_a_name_a_sensor_may_take() -> None:
         FusewatchConfig.model_validate({"workers": WORKERS_OFF, "sensors": [{"name": "sim", "kind": "sim_laser"}]})
 
 
-def test_an_onnx_detector_keeps_a_core_for_itself_and_the_rest_share_the_others() -> None:
+def test_the_frame_path_of_an_onnx_detector_keeps_a_core_and_the_rest_share_the_others() -> None:
     with_model = FusewatchConfig.model_validate({"workers": {"detect": {"detector": "onnx", "model": "m.onnx"}}})
     assert placement(with_model, cpus=[0, 1, 2, 3]) == {
-        "sim": [0, 1, 2], "fusion": [0, 1, 2], "radar": [0, 1, 2], "detect": [0, 1, 2, 3], "supervisor": [0, 1, 2]}
+        "sim": [0, 1, 2], "fusion": [0, 1, 2, 3], "radar": [0, 1, 2], "detect": [0, 1, 2, 3], "supervisor": [0, 1, 2]}
     assert placement(with_model, cpus=[0]) == {}  # one core: nothing to separate
     assert placement(load_config(None), cpus=[0, 1]) == {}  # the thermal detector: the kernel decides
     off = with_model.model_copy(update={"supervisor": with_model.supervisor.model_copy(update={"cpus": "off"})})

@@ -28,8 +28,8 @@ class SupervisorSettings(ConfigModel):
         None, description="processes whose failure stops the supervisor (exit 1); default: every process")
     cpus: Literal["auto", "off"] | dict[str, list[int]] = Field(
         "auto", description="CPUs per process ('*': every process not named), e.g. {detect = [3], '*' = [0, 1, 2]}; "
-                            "auto: an ONNX detector has the last core to itself (and the others too); off: the "
-                            "kernel decides")
+                            "auto: with an ONNX detector, the frame path (fusion, detect) has the last core to "
+                            "itself (and the others too); off: the kernel decides")
 
     @model_validator(mode="after")
     def _backoff(self) -> "SupervisorSettings":
