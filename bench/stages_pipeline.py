@@ -23,6 +23,9 @@ import numpy as np
 from bench.harness import register_measured
 
 DURATION_S = float(os.environ.get("FUSEWATCH_BENCH_PIPELINE_S", "20"))
+# TOML added to the run's configuration, to measure a setting beside the default (the placements
+# in service/placement.py were compared so: FUSEWATCH_BENCH_EXTRA='[supervisor]\ncpus = "off"')
+EXTRA_CONFIG = os.environ.get("FUSEWATCH_BENCH_EXTRA", "")
 
 
 def _memory_mb(pids: list[int], field: str) -> float:
@@ -46,7 +49,7 @@ def _start_service() -> tuple[subprocess.Popen[bytes], str]:
         port = s.getsockname()[1]
     ep = f"tcp/127.0.0.1:{port}"
     cfg = Path(tempfile.mkdtemp()) / "bench.toml"
-    cfg.write_text(f'robot = "bench"\n[zenoh]\nlisten = ["{ep}"]\n' + os.environ.get("FUSEWATCH_BENCH_EXTRA", ""))
+    cfg.write_text(f'robot = "bench"\n[zenoh]\nlisten = ["{ep}"]\n' + EXTRA_CONFIG)
     model = os.environ.get("FUSEWATCH_BENCH_MODEL")  # `fusewatch bench pipeline --model M.onnx`
     proc = subprocess.Popen([sys.executable, "-m", "service.cli", "run", "--config", str(cfg),
                              *(["--model", model] if model else [])],

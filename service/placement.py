@@ -53,7 +53,7 @@ def pin(cpus: list[int] | None) -> None:
     """Run this process (and the threads it starts from now on) on ``cpus``, with OpenCV's
     threads one per CPU it has and one BLAS thread: each process is one loop over small arrays,
     and BLAS worker threads that spin between calls cost more than they give (measured: the
-    simulators' process at 85 % of a core with them, 31 % without)."""
+    simulators' process at 85 % of a core with them, 29 % without)."""
     import cv2
     from threadpoolctl import threadpool_limits
 

@@ -65,7 +65,6 @@ class SimSensorStep(Step):
         self.outputs: tuple[Output, ...] = (Output(self.key, message),)
         self.scene = build_scene(cfg.sim)
         self.clock = CaptureClock(spec.jitter_ms, cfg.sim.seed + seed, scene_epoch_ns(cfg.sim))
-
         self._ready: tuple[int, list[Emit]] | None = None  # (tick, its messages), rendered ahead
 
     def capture(self, tick: int, stamp: int, t: float, ctx: Context) -> list[Emit]:
