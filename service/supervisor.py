@@ -180,6 +180,12 @@ class Supervisor:
             while not self.stop.is_set():
                 for ev in bus.events(timeout=0.1):
                     self._on_health(ev.header, ev.body)
+                if not self.zygote.alive():
+                    # no child could be started again, nor its exit seen: systemd starts us afresh
+                    logger.error("the zygote (pid %d) the children are forked from is gone: stopping everything "
+                                 "(exit 1) for systemd to restart the service", self.zygote.pid)
+                    self.exit_code = 1
+                    break
                 now = time.monotonic()
                 for c in self.children:
                     self._check(c, now)

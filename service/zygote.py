@@ -46,6 +46,7 @@ class Zygote:
         self._tokens = itertools.count()
         self._started: dict[int, int] = {}  # request token -> child pid
         self._exits: dict[int, int] = {}  # child pid -> exit code (negative: killed by that signal)
+        self._gone = False
 
     def spawn(self, args: tuple[Any, ...], timeout: float = 10.0) -> ForkedChild:
         token = next(self._tokens)
@@ -76,12 +77,22 @@ class Zygote:
             self._exits[a] = b
         return True
 
+    def alive(self) -> bool:
+        if self._gone:
+            return False
+        try:
+            self._gone = os.waitpid(self.pid, os.WNOHANG)[0] != 0
+        except ChildProcessError:
+            self._gone = True
+        return not self._gone
+
     def close(self) -> None:
         self.conn.close()
-        try:
-            os.waitpid(self.pid, 0)
-        except ChildProcessError:
-            pass
+        if not self._gone:
+            try:
+                os.waitpid(self.pid, 0)
+            except ChildProcessError:
+                pass
 
 
 class ForkedChild:
@@ -92,13 +103,19 @@ class ForkedChild:
 
     @property
     def exitcode(self) -> int | None:
-        return self.zygote.exitcode(self.pid)
+        code = self.zygote.exitcode(self.pid)
+        if code is None and not self.zygote.alive() and not _exists(self.pid):
+            return -signal.SIGKILL  # its parent is gone, and so is it: how it ended is not known
+        return code
 
     def is_alive(self) -> bool:
         return self.exitcode is None
 
     def join(self, timeout: float | None = None) -> None:
-        self.zygote.exitcode(self.pid, wait_s=1e9 if timeout is None else timeout)
+        deadline = time.monotonic() + (1e9 if timeout is None else timeout)
+        self.zygote.exitcode(self.pid, wait_s=deadline - time.monotonic())
+        while self.exitcode is None and time.monotonic() < deadline:  # no zygote to tell us
+            time.sleep(POLL_S)
 
     def terminate(self) -> None:
         self._signal(signal.SIGTERM)
@@ -112,6 +129,21 @@ class ForkedChild:
                 os.kill(self.pid, sig)
             except ProcessLookupError:
                 pass
+
+
+def _exists(pid: int) -> bool:
+    """Whether ``pid`` still runs (a zombie no one reaps has ended)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (FileNotFoundError, IndexError):
+        return False
+    except OSError:  # no /proc: ask the kernel
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        return True
 
 
 def _serve(conn: Connection, target: Callable[..., None]) -> int:

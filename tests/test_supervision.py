@@ -126,6 +126,23 @@ def test_too_many_crashes_fail_a_process_that_is_not_required_and_the_rest_goes_
         assert "fusewatch/crash1/alive/laser0" not in alive and "fusewatch/crash1/alive/thermal0" in alive
 
 
+def test_when_the_zygote_children_come_from_dies_the_supervisor_stops_everything_and_exits_1(
+        tmp_path, endpoint, spawn) -> None:
+    """Without it no child could be restarted nor its exit seen: systemd is left to start afresh."""
+    cfg = write_config(tmp_path / "c.toml", endpoint, robot="zyg1", extra=ONLY_LASER)
+    run = spawn("run", "--config", str(cfg), name="run")
+    latest, on_health = _health_of()
+    with session(endpoint) as s:
+        s.declare_subscriber("fusewatch/zyg1/health/*", on_health)
+        wait_for(lambda: "laser0" in latest, 30, what="laser0 health")
+        laser = latest["laser0"].pid
+        zygote = int(Path(f"/proc/{laser}/stat").read_text().rsplit(")", 1)[1].split()[1])  # its parent
+        assert zygote not in (run.popen.pid, os.getpid())
+        os.kill(zygote, signal.SIGKILL)
+        assert run.popen.wait(timeout=10) == 1
+        wait_for(lambda: _gone(laser), 5, what="laser0 stopped with the rest")
+
+
 def _gone(pid: int) -> bool:
     try:
         os.kill(pid, 0)
