@@ -43,3 +43,24 @@ def test_fusewatch_and_motpy_are_scored_on_the_same_people() -> None:
     print({k: {m: round(v, 3) for m, v in t.items()} for k, t in table.items()})
     assert ours["num_objects"] == peer["num_objects"] > 500 and ours["num_frames"] == 240
     assert ours["mota"] >= 0.7 and ours["idf1"] >= 0.8
+
+
+def test_people_less_than_half_visible_are_counted_apart_and_young_tracks_scored_when_asked() -> None:
+    from schemas import People, Person, SimTruth, TruthPerson
+    from service.evaluate.metrics import Score, score_frame
+
+    def truth_person(i: int, x: float, visible: float) -> TruthPerson:
+        return TruthPerson(id=i, distance_m=3.0, position_m=(3.0, x, 0.9), temperature_c=34.0, velocity_mps=(1.0, 0.0),
+                           visible=True, visible_fraction=visible, boxes={"rgbd": (100.0 * i, 100.0, 50.0, 120.0)})
+
+    truth = SimTruth(people=[truth_person(1, 0.0, 1.0), truth_person(2, 1.0, 0.3), truth_person(3, 2.0, 0.4)])
+    seen = [Person(id=10 + i, stamp_ns=0, bbox=(100.0 * i, 100.0, 50.0, 120.0), confidence=0.9, distance_m=3.0,
+                   position_m=(3.0, float(i - 1), 0.9), speed_mps=1.5, age_s=0.2) for i in (1, 2)]
+    s = Score()
+    score_frame(s, People(people=seen), truth, 1 / 30)
+    assert (s.tp, s.fp, s.fn) == (1, 0, 0)  # the two hidden ones are neither required nor wrong
+    assert (s.partial, s.partial_found) == (2, 1) and s.summary()["recall_less_than_half_visible"] == 0.5
+    assert s.speed_err == []  # a track younger than a second: not scored by default ...
+    young = Score()
+    score_frame(young, People(people=seen), truth, 1 / 30, speed_min_age_s=0.0)
+    assert young.speed_err == [pytest.approx(0.5)]  # ... and scored when asked

@@ -23,6 +23,8 @@ class Score:
     heading_err: list[float] = field(default_factory=list)
     id_switches: int = 0
     track_seconds: float = 0.0
+    partial: int = 0  # people in range less than half visible (not scored) ...
+    partial_found: int = 0  # ... and of them, those a published person's box matches
     _last_id: dict[int, int] = field(default_factory=dict)
 
     @property
@@ -45,6 +47,7 @@ class Score:
             "heading_mean_err_rad": round(float(np.mean(np.abs(self.heading_err))) if self.heading_err else float("nan"), 4),
             "id_switches": self.id_switches, "track_seconds": round(self.track_seconds, 1),
             "id_switches_per_100_track_s": round(100 * self.id_switches / max(self.track_seconds, 1e-9), 3),
+            "recall_less_than_half_visible": round(self.partial_found / self.partial, 4) if self.partial else float("nan"),
         }
 
 
@@ -54,9 +57,11 @@ def evaluated(p_truth: TruthPerson, min_d: float, max_d: float, min_visible: flo
 
 
 def score_frame(s: Score, people: People, truth: SimTruth, dt: float, min_d: float = 0.5, max_d: float = 6.0,
-                min_visible: float = 0.8, iou_thr: float = 0.4) -> None:
+                min_visible: float = 0.8, iou_thr: float = 0.4, speed_min_age_s: float = 1.0) -> None:
     """Match published people to truth by box IoU. Truth people partly hidden or out of range are
-    neither required nor counted against (a detection of them is not a false positive)."""
+    neither required nor counted against (a detection of them is not a false positive); those
+    less than half visible are counted apart (``recall_less_than_half_visible``). Speed and
+    heading are scored for tracks older than ``speed_min_age_s`` (0: a track's first second too)."""
     gts = [p for p in truth.people if p.visible and "rgbd" in p.boxes]
     want = [evaluated(p, min_d, max_d, min_visible) for p in gts]
     dets = people.people
@@ -69,6 +74,9 @@ def score_frame(s: Score, people: People, truth: SimTruth, dt: float, min_d: flo
         pairs = []
     matched_g = {r for r, _ in pairs}
     matched_d = {c for _, c in pairs}
+    partial = [i for i, g in enumerate(gts) if g.visible_fraction < 0.5 and evaluated(g, min_d, max_d, 0.0)]
+    s.partial += len(partial)
+    s.partial_found += sum(1 for i in partial if i in matched_g)
     for r, c in pairs:
         g, d = gts[r], dets[c]
         if not want[r]:
@@ -80,7 +88,7 @@ def score_frame(s: Score, people: People, truth: SimTruth, dt: float, min_d: flo
         if d.temperature_c is not None:
             s.temperature_err.append(d.temperature_c - g.temperature_c)
         true_speed = math.hypot(*g.velocity_mps)
-        if d.speed_mps is not None and d.age_s > 1.0:
+        if d.speed_mps is not None and d.age_s > speed_min_age_s:
             s.speed_err.append(d.speed_mps - true_speed)
             if true_speed > 0.5 and d.heading_rad is not None:
                 err = math.atan2(math.sin(d.heading_rad - math.atan2(g.velocity_mps[1], g.velocity_mps[0])),

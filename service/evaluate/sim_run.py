@@ -115,13 +115,15 @@ def detect_step(**overrides: Any) -> DetectStep:
 
 
 def score_scene(scene: SimScene, frames: int, score: Score | None = None, warmup_s: float = 0.5,
-                **overrides: Any) -> Score:
+                min_visible: float = 0.8, speed_min_age_s: float = 1.0, **overrides: Any) -> Score:
     """Every frame's people scored against the truth of that frame (tracks are born during the
-    first ``warmup_s``); identities are per scene. ``overrides`` go to [workers.detect]."""
+    first ``warmup_s``); identities are per scene. ``min_visible`` and ``speed_min_age_s`` as in
+    ``score_frame``; ``overrides`` go to [workers.detect]."""
     chain = SimChain(scene)
     s = score or Score()
     s._last_id.clear()
     for step in chain.run(detect_step(**overrides), frames):
         if step.t >= warmup_s and step.people is not None:
-            score_frame(s, step.people, step.truth, 1 / chain.rgb_hz)
+            score_frame(s, step.people, step.truth, 1 / chain.rgb_hz, min_visible=min_visible,
+                        speed_min_age_s=speed_min_age_s)
     return s

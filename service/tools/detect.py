@@ -61,8 +61,9 @@ def cmd_eval_sim(args: argparse.Namespace) -> int:
     total = Score()
     frames = int(args.seconds * 30)
     for seed in progress(args.seeds, "scenes"):
-        s = score_scene(SimScene(scenario=args.scenario, seed=seed), frames)
-        for name in ("tp", "fp", "fn", "id_switches"):
+        s = score_scene(SimScene(scenario=args.scenario, seed=seed), frames, min_visible=args.min_visible,
+                        speed_min_age_s=args.speed_from_age)
+        for name in ("tp", "fp", "fn", "id_switches", "partial", "partial_found"):
             setattr(total, name, getattr(total, name) + getattr(s, name))
         for name in ("distance_err", "temperature_err", "speed_err", "heading_err"):
             getattr(total, name).extend(getattr(s, name))
@@ -143,6 +144,10 @@ def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     e.add_argument("--scenario", default="default", help="with --sim: default, dark, glass, far, empty")
     e.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5, 6, 7, 8], help="with --sim")
     e.add_argument("--seconds", type=float, default=30.0, help="with --sim: scene length per seed")
+    e.add_argument("--min-visible", type=float, default=0.8,
+                   help="with --sim: people at least this visible are scored (0.5: every person half visible)")
+    e.add_argument("--speed-from-age", type=float, default=1.0,
+                   help="with --sim: speed and heading scored on tracks older than this (s; 0: from the first frame)")
     e.add_argument("--model", default=str(DEFAULT_MODEL) if DEFAULT_MODEL.is_file() else None)
     e.add_argument("--inputs", nargs="*", help="input forms to evaluate (default: all)")
     e.add_argument("--tiles", type=int, default=1)
