@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -26,6 +26,17 @@ class Score:
     partial: int = 0  # people in range less than half visible (not scored) ...
     partial_found: int = 0  # ... and of them, those a published person's box matches
     _last_id: dict[int, int] = field(default_factory=dict)
+
+    def add(self, other: Score) -> None:
+        """Take in another scene's counts and errors (identities stay per scene)."""
+        for f in fields(self):
+            if f.name.startswith("_"):
+                continue
+            mine, theirs = getattr(self, f.name), getattr(other, f.name)
+            if isinstance(mine, list):
+                mine.extend(theirs)
+            else:
+                setattr(self, f.name, mine + theirs)
 
     @property
     def precision(self) -> float:

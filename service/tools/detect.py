@@ -63,11 +63,7 @@ def cmd_eval_sim(args: argparse.Namespace) -> int:
     for seed in progress(args.seeds, "scenes"):
         s = score_scene(SimScene(scenario=args.scenario, seed=seed), frames, min_visible=args.min_visible,
                         speed_min_age_s=args.speed_from_age)
-        for name in ("tp", "fp", "fn", "id_switches", "partial", "partial_found"):
-            setattr(total, name, getattr(total, name) + getattr(s, name))
-        for name in ("distance_err", "temperature_err", "speed_err", "heading_err"):
-            getattr(total, name).extend(getattr(s, name))
-        total.track_seconds += s.track_seconds
+        total.add(s)
         _print_row({"scenario": args.scenario, "seed": seed, **s.summary()}, args.json)
     _print_row({"scenario": args.scenario, "seed": "all", **total.summary()}, args.json)
     return 0
