@@ -3,6 +3,7 @@ emits, serves its queries, ticks or polls it, and reports its health, until the 
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
 from collections.abc import Callable
@@ -49,21 +50,23 @@ def run_together(group: str, names: list[str], cfg: FusewatchConfig, connect: li
     stop = setup_process(group)
     failed: list[BaseException] = []
 
-    def member(name: str, step: Step) -> None:
+    def member(process: Process, step: Step) -> None:
         try:
-            with Process(name, cfg, connect, stop=stop, service=True) as process:
-                run_step(process, step)
+            run_step(process, step)
         except BaseException as exc:  # handed to the main thread, which raises it
-            logger.exception("%s failed; stopping %s", name, group)
+            logger.exception("%s failed; stopping %s", process.name, group)
             failed.append(exc)
         finally:
             stop.set()
 
-    threads = [threading.Thread(target=member, args=item, name=item[0]) for item in steps.items()]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
+    with contextlib.ExitStack() as sessions:
+        # every member on the bus before any captures: no sensor starts while another is still connecting
+        processes = [sessions.enter_context(Process(name, cfg, connect, stop=stop, service=True)) for name in steps]
+        threads = [threading.Thread(target=member, args=(p, steps[p.name]), name=p.name) for p in processes]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
     if failed:
         raise failed[0]
     return 0
