@@ -85,14 +85,14 @@ def gtrack_agreement(cfg: FusewatchConfig) -> tuple[float, float, int]:
 @pytest.mark.skipif(not GTRACK_MAT.is_file(), reason="the gtrack recording is not in ../shared")
 def test_radar_only_people_agree_with_ti_gtrack_on_its_own_recording() -> None:
     """TI's people-counting recording (up to 4 people) with gtrack's tracks (gtrack is TI's tracker,
-    not truth). Measured: the count agrees in 78 % of the 400 frames (fusewatch starts the
-    fourth person's track about 4 s before gtrack does, and lets a track go when its person is
-    lost while walking, where gtrack keeps it); matched positions differ by 7 cm median. The target
-    is 90 %: not reached."""
+    not truth). Measured: the count agrees in 95.3 % of the 400 frames (80 % before a person who
+    leaves the point cloud while standing was held where they stood: one did for 3 s, and gtrack
+    holds them too; the rest is fusewatch starting the fourth person's track 0.5 s before gtrack
+    does); matched positions differ by 7 cm median. The targets: 90 %, 0.3 m."""
     cfg = load_config(RIGS / "radar-only.toml")
     same, median_m, n = gtrack_agreement(cfg)
     print({"frames": n, "count_agreement": round(same, 3), "position_median_diff_m": round(median_m, 3)})
-    assert same >= 0.7 and median_m <= 0.3
+    assert same >= 0.9 and median_m <= 0.3
 
 
 @pytest.mark.skipif(not GTRACK.is_dir(), reason="the gtrack recording is not in ../shared")
@@ -290,10 +290,13 @@ def radar_only_run(seconds: float, seed: int) -> dict[str, float]:
 
 
 def test_the_radar_only_rig_on_the_simulated_scene() -> None:
-    """Measured on seeds 3, 11, 12: precision 0.97-1.0, recall 0.72-0.93 (mean 0.85; people who stop
-    walking fade from a Doppler radar), positions 5-7 cm, speed RMS 0.22-0.24 m/s with the Doppler
+    """Measured on seeds 3, 11, 12 (8 s): precision 0.97-1.0, recall 0.81-0.93 (mean 0.89; people who
+    stop walking fade from a Doppler radar: held where they stood if the track saw them stop, never
+    found if they stood from the start), positions 6-7 cm, speed RMS 0.21-0.22 m/s with the Doppler
     reading in the filter (0.24-0.43 without; the target is 0.2: not reached, the small array's
-    coarse angle), heading 0.23-0.33 rad. Three seeds, so one lucky or unlucky seed does not decide."""
+    coarse angle), heading 0.25-0.33 rad. Three seeds, so one lucky or unlucky seed does not decide.
+    Over 20 s on 11 seeds (3, 11, 12, 20, 21, 30-35) the figures are lower: precision 0.93, recall
+    0.74, speed RMS 0.29 m/s (0.97, 0.73, 0.31 before people lost while standing were held)."""
     results = [radar_only_run(8.0, seed=seed) for seed in (3, 11, 12)]
     for result in results:
         print({k: round(v, 3) for k, v in result.items()})

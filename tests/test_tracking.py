@@ -60,6 +60,43 @@ def test_a_hidden_person_comes_back_to_their_own_track_not_a_new_one() -> None:
     assert [tr.id for tr in t.tracks] == [first.id] and first.time_since_update_s == 0.0
 
 
+def _noisy(rng: np.random.Generator, x: float, y: float) -> Measurement:
+    return _det(x + rng.normal(0, 0.1), y + rng.normal(0, 0.1))
+
+
+def test_a_person_lost_while_standing_is_held_where_they_stood_and_comes_back_to_the_same_track() -> None:
+    """A Doppler radar loses people who stand still (TI's gtrack recording: one for 3 s)."""
+    rng = np.random.default_rng(0)
+    t = Tracker(min_hits=3, timeout_s=1.0, jerk_sigma=12.0, still_timeout_s=10.0)
+    stamp = 0
+    for i in range(30):  # walks 1 m/s, slows and stands, seen all the while (noisy, as a radar)
+        t.update([_noisy(rng, 3.0 + min(i, 15) * 0.033 * (1 - i / 30), 0.5)], stamp)
+        stamp += FRAME_NS
+    for _ in range(30):
+        t.update([_noisy(rng, 3.25, 0.5)], stamp)
+        stamp += FRAME_NS
+    (track,) = t.tracks
+    for _ in range(150):  # 5 s with no points: longer than timeout_s, shorter than still_timeout_s
+        t.update([], stamp)
+        stamp += FRAME_NS
+    assert t.tracks == [track] and track.still
+    assert np.hypot(*(track.kf.position - [3.25, 0.5])) < 0.15 and np.hypot(*track.kf.velocity) == 0.0
+    t.update([_det(3.4, 0.6)], stamp)  # walks off
+    assert t.tracks == [track] and not track.still and track.time_since_update_s == 0.0
+
+
+def test_a_person_lost_while_walking_is_not_held() -> None:
+    t = Tracker(min_hits=3, timeout_s=1.0, jerk_sigma=12.0, still_timeout_s=10.0)
+    stamp = 0
+    for i in range(60):
+        t.update([_det(3.0, -1.0 + 0.04 * i)], stamp)  # 1.2 m/s
+        stamp += FRAME_NS
+    for _ in range(40):
+        t.update([], stamp)
+        stamp += FRAME_NS
+    assert t.tracks == []  # gone after timeout_s, as without still_timeout_s
+
+
 def test_coasting_acceleration_fades() -> None:
     kf = GroundKalman(np.zeros(2), 0.05, jerk_sigma=12.0)
     kf.x[4:6] = [1.5, 0.0]  # speeding up when last seen

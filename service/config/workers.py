@@ -96,6 +96,9 @@ class DetectWorker(ConfigModel):
     min_hits: int = Field(3, ge=1, le=30, description="track births after this many hits")
     track_timeout_s: float = Field(4.0, gt=0, le=30,
         description="a track lives this long without detections (people hidden behind others come back)")
+    still_timeout_s: float | None = Field(None, gt=0, le=600,
+        description="a track whose person stood still when lost is held where they stood this long (a "
+                    "Doppler radar does not see people who stand still); none: as track_timeout_s")
     jerk_sigma: float | None = Field(12.0, gt=0, le=100,
         description="tracker: constant-acceleration model with this white jerk (m/s³); none = constant velocity")
     history_s: float = Field(120.0, gt=0, le=3600, description="q/people/history buffer length")

@@ -32,7 +32,6 @@ PUBLISH_COAST_S = 0.2  # a track missed for less than this is still published
 RADAR_SCORE_PER_CELL = 0.1
 RADAR_SCORE_PER_DB = 0.02  # above RADAR_STRONG_DB: one strong reflection counts as a few points
 RADAR_STRONG_DB = 20.0
-STOPPED_MPS = 0.3
 # A small array's angle is coarse (a 2x2 array resolves ~30°): a radar position is known to a
 # few tenths of a metre across the beam, far less well than depth's.
 RADAR_SIGMA_M = 0.2
@@ -91,7 +90,7 @@ class DetectionPipeline:
                                jerk_sigma=self.cfg.jerk_sigma,
                                # radar alone: its Doppler reading steadies the velocity its coarse angles leave noisy
                                radial_sigma=RADIAL_SIGMA_MPS if self.cfg.detector == "radar" else None,
-                               radar_xy=self.radar_xy)
+                               radar_xy=self.radar_xy, still_timeout_s=self.cfg.still_timeout_s)
         self.times = StepTimes()
         self.last_detections: list[Candidate] = []  # this frame's, before tracking (peers' trackers are scored on them)
         self._temps: dict[int, list[tuple[int, float]]] = {}  # per track: (stamp, reading) of the last few
@@ -195,11 +194,11 @@ class DetectionPipeline:
         ms = radar_measurements(targets, radar_name, self.cfg.score_threshold)
         t1 = time.perf_counter()
         tracks = self.tracker.update(ms, stamp_ns)
-        # A person who stands still leaves a Doppler radar's point cloud: a track that was slowing
-        # to a stop when it was lost is published for as long as it lives (as TI's gtrack does);
-        # one lost while walking has left the field of view or is hidden, and goes as usual.
+        # A person who stands still leaves a Doppler radar's point cloud: a track held where its
+        # person stood is published for as long as it lives (as TI's gtrack does); one lost while
+        # walking has left the field of view or is hidden, and goes as usual.
         people = [self._person(t, stamp_ns, stale or [], boxes=False) for t in tracks
-                  if t.time_since_update_s <= PUBLISH_COAST_S or _stopped(t)]
+                  if t.time_since_update_s <= PUBLISH_COAST_S or t.still]
         self.times = StepTimes(0.0, t1 - t0, time.perf_counter() - t1)
         return People(people=people)
 
@@ -250,10 +249,6 @@ def radar_measurements(targets: RadarTargets, radar_name: str, min_score: float)
                                position_m=xyz, radar_velocity_mps=float(t.radial_velocity_mps),
                                position_sigma_m=RADAR_SIGMA_M + RADAR_SIGMA_PER_M * float(t.range_m)))
     return out
-
-
-def _stopped(t: Track) -> bool:
-    return t.confirmed and t.kf is not None and float(np.hypot(*t.kf.velocity)) < STOPPED_MPS
 
 
 def _published(tracks: list[Track]) -> list[Track]:

@@ -6,11 +6,15 @@ to break ties); then low-score detections may extend tracks that are still unmat
 start one. A track that has lost its person matches either where its filter says they went or
 where they were last seen (they may have stopped), and never on top of someone seen a moment
 ago. A track is confirmed after ``min_hits`` hits and dies after ``timeout_s`` without one.
+
+With ``still_timeout_s`` (a Doppler radar, which does not see people who stand still), a track
+whose person was standing when it lost them is held where they stood, at rest, that long.
 """
 
 from __future__ import annotations
 
 import itertools
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,6 +33,11 @@ LOST_AFTER_S = 0.3  # a track missed this long has lost its person (for now)
 SEEN_WITHIN_S = 0.1  # a track updated this recently knows where its person is
 ROBUST_CHI2 = 6.0  # beyond this squared innovation a measurement counts for less (95 % for 2 dof)
 HIDDEN_DRIFT_MPS = 1.0  # how fast a hidden person's place becomes uncertain, if they stopped or turned
+STILL_WINDOW_S = 2.0  # a track's measured positions kept this long, to tell standing from walking
+STILL_MIN_SPAN_S = 1.0  # ... spanning at least this, or the track is too young to tell
+STILL_MPS = 0.3  # slower than this over the window (or by the filter) when lost: standing
+STILL_AFTER_S = 0.15  # missed this long, a standing person is taken to have left the point cloud
+STILL_REACH_M = 1.0  # a person held where they stood comes back within this of it
 
 
 def position_sigma(distance_m: float | None) -> float:
@@ -53,6 +62,8 @@ class Track:
     last: Measurement | None = None
     image_velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
     time_since_update_s: float = 0.0
+    recent: deque[tuple[int, np.ndarray]] = field(default_factory=deque)  # (stamp, ground xy) measured
+    still: bool = False  # held where its person stood when lost (see Tracker's still_timeout_s)
 
     @property
     def box_centre(self) -> np.ndarray:
@@ -69,14 +80,16 @@ def _last_xy(t: Track) -> np.ndarray:
 class Tracker:
     def __init__(self, min_hits: int = 3, timeout_s: float = 1.0, high_score: float = 0.5, low_score: float = 0.2,
                  accel_sigma: float = 2.5, jerk_sigma: float | None = None, radial_sigma: float | None = None,
-                 radar_xy: tuple[float, float] = (0.0, 0.0)) -> None:
+                 radar_xy: tuple[float, float] = (0.0, 0.0), still_timeout_s: float | None = None) -> None:
         if min_hits < 1:
             raise ValueError(f"min_hits must be >= 1, got {min_hits}")
         if timeout_s <= 0:
             raise ValueError(f"timeout_s must be > 0, got {timeout_s}")
         if not 0 <= low_score <= high_score <= 1:
             raise ValueError(f"need 0 <= low_score ({low_score}) <= high_score ({high_score}) <= 1")
-        self.min_hits, self.timeout_s = min_hits, timeout_s
+        if still_timeout_s is not None and still_timeout_s <= 0:
+            raise ValueError(f"still_timeout_s must be > 0, got {still_timeout_s}")
+        self.min_hits, self.timeout_s, self.still_timeout_s = min_hits, timeout_s, still_timeout_s
         self.high, self.low, self.accel_sigma, self.jerk_sigma = high_score, low_score, accel_sigma, jerk_sigma
         self.radial_sigma, self.radar_xy = radial_sigma, np.asarray(radar_xy, float)
         self.tracks: list[Track] = []
@@ -87,7 +100,8 @@ class Tracker:
         """Advance to ``stamp_ns`` and take this frame's detections; returns the confirmed, live tracks."""
         dt = 0.0 if self._last_ns is None else max(0.0, (stamp_ns - self._last_ns) / 1e9)
         self._last_ns = stamp_ns
-        GroundKalman.predict_all([t.kf for t in self.tracks if t.kf is not None], dt)
+        # a person held where they stood does not move until seen again
+        GroundKalman.predict_all([t.kf for t in self.tracks if t.kf is not None and not t.still], dt)
         for t in self.tracks:
             t.time_since_update_s += dt
         high = [d for d in dets if d.score >= self.high]
@@ -104,8 +118,15 @@ class Tracker:
         for di in unmatched_high:
             if not self._crowded(high[di]):
                 self._birth(high[di], stamp_ns)
-        self.tracks = [t for t in self.tracks if t.time_since_update_s <= self.timeout_s]
+        if self.still_timeout_s is not None:
+            for t in self.tracks:
+                if not t.still and t.confirmed and t.time_since_update_s > STILL_AFTER_S and _standing(t):
+                    _hold(t)
+        self.tracks = [t for t in self.tracks if t.time_since_update_s <= self._timeout(t)]
         return [t for t in self.tracks if t.confirmed]
+
+    def _timeout(self, t: Track) -> float:
+        return self.still_timeout_s if t.still and self.still_timeout_s is not None else self.timeout_s
 
     def predicted_xy(self, stamp_ns: int, max_coast_s: float = 1.0) -> np.ndarray:
         """[T, 2] where the confirmed tracks' people should be at ``stamp_ns`` (those seen within
@@ -142,6 +163,10 @@ class Tracker:
             seen = np.array([_last_xy(tracks[i]) for i in ti])
             missed = np.array([tracks[i].time_since_update_s for i in ti])
             reach = WALK_GATE_MPS * missed + WALK_GATE_MARGIN_M
+            still = np.array([tracks[i].still for i in ti])
+            if still.any():  # standing, they come back where they stood, however long it took
+                missed = np.where(still, np.minimum(missed, STILL_REACH_M / HIDDEN_DRIFT_MPS), missed)
+                reach = np.where(still, STILL_REACH_M, reach)
             walk = np.hypot(z[None, :, 0] - seen[:, None, 0], z[None, :, 1] - seen[:, None, 1])
             with np.errstate(divide="ignore", invalid="ignore"):
                 nll = m2 + np.log(np.maximum(det, 1e-12))
@@ -205,6 +230,13 @@ class Tracker:
         t.box, t.last, t.last_ns = d.box.copy(), d, stamp_ns
         t.hits += 1
         t.time_since_update_s = 0.0
+        if t.still and t.kf is not None:
+            t.still = False
+            t.kf.P[2:, 2:] = np.diag(np.full(t.kf.x.shape[0] - 2, 1.0))  # they may walk off at any pace
+        if d.ground_xy is not None and self.still_timeout_s is not None:
+            t.recent.append((stamp_ns, np.asarray(d.ground_xy, float)))
+            while stamp_ns - t.recent[0][0] > STILL_WINDOW_S * 1e9:
+                t.recent.popleft()
         if t.hits >= self.min_hits:
             t.confirmed = True
 
@@ -227,3 +259,35 @@ class Tracker:
         t = Track(id=next(self._ids), kf=kf, box=d.box.copy(), first_ns=stamp_ns, last_ns=stamp_ns, last=d)
         t.confirmed = self.min_hits <= 1
         self.tracks.append(t)
+
+
+def _standing(t: Track) -> bool:
+    """Whether the track's person was standing when last seen: the filter says they were slow,
+    or their measured positions barely moved over the last window (the filter's velocity from a
+    few noisy radar points can say 0.3 m/s of someone who stands)."""
+    if len(t.recent) < 4 or (t.recent[-1][0] - t.recent[0][0]) / 1e9 < STILL_MIN_SPAN_S:
+        return False  # too young to tell (a new filter's velocity is its prior, not a measurement)
+    if t.kf is not None and float(np.hypot(*t.kf.velocity)) < STILL_MPS:
+        return True
+    stamps = np.array([s for s, _ in t.recent], float) / 1e9
+    xy = np.array([p for _, p in t.recent])
+    half = len(stamps) // 2  # the mean place of the window's later half against its earlier half's
+    dt = float(stamps[half:].mean() - stamps[:half].mean())
+    moved = float(np.hypot(*(xy[half:].mean(axis=0) - xy[:half].mean(axis=0))))
+    return moved / dt < STILL_MPS
+
+
+def _hold(t: Track) -> None:
+    """Hold a lost, standing person where they stood, at rest."""
+    t.still = True
+    if t.kf is None:
+        return
+    if t.recent:
+        last = list(t.recent)[len(t.recent) // 2:]  # where they stood, not the filter's last guess
+        t.kf.x[:2] = np.mean([p for _, p in last], axis=0)
+    t.kf.x[2:] = 0.0
+    n = t.kf.x.shape[0]
+    pos = t.kf.P[:2, :2].copy()
+    t.kf.P = np.zeros((n, n))
+    t.kf.P[:2, :2] = pos
+    t.kf.P[2:, 2:] = np.diag(np.full(n - 2, 1e-4))
