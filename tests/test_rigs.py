@@ -389,3 +389,35 @@ def test_the_tof_radar_rig_runs_through_real_processes(tmp_path: Path, endpoint:
     assert np.count_nonzero(np.stack([f.unified[:, :, 2] for f in fused[-30:] if f.unified is not None])) > 0  # the radar image
     seen = [q for p in people for q in p.people]
     assert any(q.radial_velocity_mps is not None for q in seen) and all(q.temperature_c is None for q in seen)
+
+
+def test_a_rig_without_an_image_is_scored_on_the_ground() -> None:
+    from schemas import People, Person, SimTruth, TruthPerson
+    from service.evaluate.metrics import Score, score_frame
+
+    def truth_person(i: int, x: float, y: float, visible: bool = True) -> TruthPerson:
+        return TruthPerson(id=i, distance_m=float(np.hypot(x, y)), position_m=(x, y, 0.9), temperature_c=34.0,
+                           velocity_mps=(0.0, 1.0), visible=visible, visible_fraction=1.0 if visible else 0.0)
+
+    truth = SimTruth(people=[truth_person(1, 2.0, 0.0), truth_person(2, 3.0, 1.0), truth_person(3, 2.0, -3.0, False)])
+    placed = [(2.3, 0.1), (4.0, -1.0), (2.1, -2.9)]  # by 1; by no one; by 3, whom the radar cannot see
+    people = [Person(id=10 + i, stamp_ns=0, bbox=None, confidence=0.9, position_m=(x, y, 0.9), speed_mps=1.2, age_s=2.0)
+              for i, (x, y) in enumerate(placed)]
+    s = Score()
+    score_frame(s, People(people=people), truth, 0.05, max_d=4.5, view=None)
+    assert (s.tp, s.fp, s.fn) == (1, 1, 1) and s.speed_err == [pytest.approx(0.2)]
+
+
+def test_eval_sim_scores_a_rig_with_every_process_step_on_one_clock() -> None:
+    import json
+
+    r = subprocess.run([sys.executable, "-m", "service.cli", "eval", "--sim", "--rig", str(RIGS / "radar-only.toml"),
+                        "--seeds", "3", "--seconds", "8", "--json"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    rows = [json.loads(line) for line in r.stdout.splitlines()]
+    assert [row["seed"] for row in rows] == [3, "all"] and rows[-1]["rig"] == "radar-only"
+    total = rows[-1]
+    print(total)
+    # measured: precision 0.92, recall 0.79 (people who stood still from the start are never seen)
+    assert total["tp"] + total["fn"] > 100 and total["precision"] >= 0.85 and total["recall"] >= 0.65
+    assert total["temperature_median_err_c"] != total["temperature_median_err_c"]  # NaN: no thermal camera, none made up

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from schemas import People, SimTruth, TruthPerson
+from schemas import People, Person, SimTruth, TruthPerson
 from service.detect.boxes import covered, iou_matrix
 
 
@@ -62,30 +62,30 @@ class Score:
         }
 
 
-def evaluated(p_truth: TruthPerson, min_d: float, max_d: float, min_visible: float) -> bool:
+GROUND_GATE_M = 0.5  # on the ground, a published person this close to a true one is them
+
+
+def evaluated(p_truth: TruthPerson, min_d: float, max_d: float, min_visible: float, view: str | None = "rgbd") -> bool:
     return (p_truth.visible and p_truth.visible_fraction >= min_visible and min_d <= p_truth.distance_m <= max_d
-            and "rgbd" in p_truth.boxes)
+            and (view is None or view in p_truth.boxes))
 
 
 def score_frame(s: Score, people: People, truth: SimTruth, dt: float, min_d: float = 0.5, max_d: float = 6.0,
-                min_visible: float = 0.8, iou_thr: float = 0.4, speed_min_age_s: float = 1.0) -> None:
-    """Match published people to truth by box IoU. Truth people partly hidden or out of range are
-    neither required nor counted against (a detection of them is not a false positive); those
-    less than half visible are counted apart (``recall_less_than_half_visible``). Speed and
-    heading are scored for tracks older than ``speed_min_age_s`` (0: a track's first second too)."""
-    gts = [p for p in truth.people if p.visible and "rgbd" in p.boxes]
-    want = [evaluated(p, min_d, max_d, min_visible) for p in gts]
+                min_visible: float = 0.8, iou_thr: float = 0.4, speed_min_age_s: float = 1.0,
+                view: str | None = "rgbd") -> None:
+    """Match published people to truth by box IoU in the truth's ``view`` image (None: by
+    position on the ground, within GROUND_GATE_M, for a rig with no image). Truth people partly
+    hidden or out of range are neither required nor counted against (a detection of them is not
+    a false positive); those less than half visible are counted apart
+    (``recall_less_than_half_visible``). Speed and heading are scored for tracks older than
+    ``speed_min_age_s`` (0: a track's first second too)."""
+    gts = [p for p in truth.people if p.visible and (view is None or view in p.boxes)]
+    want = [evaluated(p, min_d, max_d, min_visible, view) for p in gts]
     dets = people.people
-    if gts and dets:
-        ov = iou_matrix(np.array([p.boxes["rgbd"] for p in gts]),
-                        np.array([d.bbox if d.bbox is not None else (0.0, 0.0, 0.0, 0.0) for d in dets]))
-        rows, cols = linear_sum_assignment(-ov)
-        pairs = [(r, c) for r, c in zip(rows, cols) if ov[r, c] >= iou_thr]
-    else:
-        pairs = []
+    pairs = _pairs(gts, dets, view, iou_thr)
     matched_g = {r for r, _ in pairs}
     matched_d = {c for _, c in pairs}
-    partial = [i for i, g in enumerate(gts) if g.visible_fraction < 0.5 and evaluated(g, min_d, max_d, 0.0)]
+    partial = [i for i, g in enumerate(gts) if g.visible_fraction < 0.5 and evaluated(g, min_d, max_d, 0.0, view)]
     s.partial += len(partial)
     s.partial_found += sum(1 for i in partial if i in matched_g)
     for r, c in pairs:
@@ -112,21 +112,48 @@ def score_frame(s: Score, people: People, truth: SimTruth, dt: float, min_d: flo
     if ground and placed:
         dist = np.array([[math.dist(g.position_m[:2], xyz[:2]) for _, xyz in placed] for _, g in ground])
         rows, cols = linear_sum_assignment(dist)
-        for r, c in zip(rows, cols):
-            if dist[r, c] > 0.5:
+        for gi, pj in zip(rows, cols):
+            if dist[gi, pj] > GROUND_GATE_M:
                 continue
-            g, d = ground[r][1], dets[placed[c][0]]
+            g, d = ground[gi][1], dets[placed[pj][0]]
             prev = s._last_id.get(g.id)
             if prev is not None and prev != d.id:
                 s.id_switches += 1
             s._last_id[g.id] = d.id
     s.fn += sum(1 for i, w in enumerate(want) if w and i not in matched_g)
-    s.fp += sum(1 for c in range(len(dets)) if c not in matched_d and not _on_unscored(dets[c].bbox, gts, want))
+    if view is None:  # on the ground: someone out of view or range is neither right nor wrong
+        unscored = [g for g in truth.people if not evaluated(g, min_d, max_d, min_visible, None)]
+        s.fp += sum(1 for c, d in enumerate(dets) if c not in matched_d and not _near(d.position_m, unscored))
+    else:
+        s.fp += sum(1 for c in range(len(dets))
+                    if c not in matched_d and not _on_unscored(dets[c].bbox, gts, want, view))
 
 
-def _on_unscored(box: tuple[float, float, float, float] | None, gts: list[TruthPerson], want: list[bool]) -> bool:
+def _pairs(gts: list[TruthPerson], dets: list[Person], view: str | None, iou_thr: float) -> list[tuple[int, int]]:
+    """(truth, detection) index pairs: the best overall assignment, by box overlap in ``view``
+    or, with none, by distance on the ground."""
+    if not gts or not dets:
+        return []
+    if view is not None:
+        ov = iou_matrix(np.array([p.boxes[view] for p in gts]),
+                        np.array([d.bbox if d.bbox is not None else (0.0, 0.0, 0.0, 0.0) for d in dets]))
+        rows, cols = linear_sum_assignment(-ov)
+        return [(int(r), int(c)) for r, c in zip(rows, cols) if ov[r, c] >= iou_thr]
+    far = 1e6  # a person with no position matches no one
+    dist = np.array([[math.dist(g.position_m[:2], d.position_m[:2]) if d.position_m is not None else far for d in dets]
+                     for g in gts])
+    rows, cols = linear_sum_assignment(dist)
+    return [(int(r), int(c)) for r, c in zip(rows, cols) if dist[r, c] <= GROUND_GATE_M]
+
+
+def _near(xyz: tuple[float, float, float] | None, truths: list[TruthPerson]) -> bool:
+    return xyz is not None and any(math.dist(g.position_m[:2], xyz[:2]) <= GROUND_GATE_M for g in truths)
+
+
+def _on_unscored(box: tuple[float, float, float, float] | None, gts: list[TruthPerson], want: list[bool],
+                 view: str) -> bool:
     """A detection mostly on a person who is not scored (partly hidden, out of range) is neither
     right nor wrong: its box is of the visible part, which the truth box may not match."""
     if box is None:
         return False
-    return any(not wanted and covered(np.asarray(box), np.asarray(g.boxes["rgbd"])) >= 0.5 for g, wanted in zip(gts, want))
+    return any(not wanted and covered(np.asarray(box), np.asarray(g.boxes[view])) >= 0.5 for g, wanted in zip(gts, want))

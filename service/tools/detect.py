@@ -58,14 +58,40 @@ def cmd_eval_sim(args: argparse.Namespace) -> int:
     from service.evaluate.metrics import Score
     from service.evaluate.sim_run import score_scene
 
+    if args.rig:
+        return cmd_eval_rig(args)
     total = Score()
     frames = int(args.seconds * 30)
+    min_visible = 0.8 if args.min_visible is None else args.min_visible
     for seed in progress(args.seeds, "scenes"):
-        s = score_scene(SimScene(scenario=args.scenario, seed=seed), frames, min_visible=args.min_visible,
+        s = score_scene(SimScene(scenario=args.scenario, seed=seed), frames, min_visible=min_visible,
                         speed_min_age_s=args.speed_from_age)
         total.add(s)
         _print_row({"scenario": args.scenario, "seed": seed, **s.summary()}, args.json)
     _print_row({"scenario": args.scenario, "seed": "all", **total.summary()}, args.json)
+    return 0
+
+
+def cmd_eval_rig(args: argparse.Namespace) -> int:
+    """A rig's configuration on the simulated scene, every process's step on one clock, scored
+    by the same scoring for every rig."""
+    from service.config import load_config
+    from service.evaluate.metrics import Score
+    from service.evaluate.rig_run import score_rig
+
+    cfg = load_config(args.rig)
+    if cfg.workers.detect.detector in ("onnx", "late") and cfg.workers.detect.model is None:
+        if args.model is None:
+            raise FusewatchError(f"{args.rig}: its detector ({cfg.workers.detect.detector}) needs an ONNX model: --model")
+        cfg.workers.detect.model = args.model
+    name = Path(args.rig).stem
+    total = Score()
+    min_visible = 0.5 if args.min_visible is None else args.min_visible
+    for seed in progress(args.seeds, "scenes"):
+        s = score_rig(cfg, seed, args.seconds, min_visible=min_visible, speed_min_age_s=args.speed_from_age)
+        total.add(s)
+        _print_row({"rig": name, "seed": seed, **s.summary()}, args.json)
+    _print_row({"rig": name, "seed": "all", **total.summary()}, args.json)
     return 0
 
 
@@ -140,8 +166,11 @@ def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     e.add_argument("--scenario", default="default", help="with --sim: default, dark, glass, far, empty")
     e.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5, 6, 7, 8], help="with --sim")
     e.add_argument("--seconds", type=float, default=30.0, help="with --sim: scene length per seed")
-    e.add_argument("--min-visible", type=float, default=0.8,
-                   help="with --sim: people at least this visible are scored (0.5: every person half visible)")
+    e.add_argument("--rig", metavar="FILE", help="with --sim: score this rig's configuration (deploy/rigs/NAME.toml), "
+                                                 "every process's step on one simulated clock")
+    e.add_argument("--min-visible", type=float,
+                   help="with --sim: people at least this visible are scored (default 0.8; with --rig 0.5, "
+                        "every person half visible within the rig's range)")
     e.add_argument("--speed-from-age", type=float, default=1.0,
                    help="with --sim: speed and heading scored on tracks older than this (s; 0: from the first frame)")
     e.add_argument("--model", default=str(DEFAULT_MODEL) if DEFAULT_MODEL.is_file() else None)
