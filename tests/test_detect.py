@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 
@@ -240,3 +241,29 @@ def test_cross_validation_scores_a_choice_on_images_it_was_not_made_on() -> None
     cv = cross_validate(dets, truth, folds=2)  # interleaved folds: fold 0 is the even images, fold 1 the odd
     assert cv.in_sample[2] == pytest.approx(2 / 3)  # either form: precision 1, recall 1/2
     assert cv.f1 == pytest.approx(0.0)  # chosen on the even images, "even" misses every odd one, and back
+
+
+def test_the_laser_ranges_a_whole_person_by_the_thing_at_their_boxs_range_not_the_legs_in_front() -> None:
+    """Someone nearer stands across the middle of a far person's box: the box's height says the
+    person is about 4 m away, so the points at 4 m are theirs; a box cut by the image's edge
+    (a near person, height unknown) takes the nearest thing."""
+    from schemas.messages import Intrinsics
+    from service.detect.attributes import TORSO_AHEAD_OF_LEGS_M, laser_measure
+    from service.detect.camera import CameraPose
+
+    k = Intrinsics(fx=525.0, fy=525.0, cx=320.0, cy=240.0)
+    step = math.radians(0.5)
+    angles = -math.pi / 2 + step * np.arange(361)
+    ranges = np.full(361, np.inf)
+    ranges[np.abs(angles) < math.radians(3.0)] = 4.0  # the far person's legs, straight ahead
+    ranges[np.abs(angles - math.radians(0.5)) < math.radians(1.2)] = 1.5  # someone nearer, in front of them
+    h = 525.0 * 1.72 / 4.0
+
+    def ranged(box: tuple[float, float, float, float]) -> float | None:
+        m = Measurement(box=np.array(box), score=0.9, sources=["rgbd0"])
+        ok = laser_measure(m, ranges, -math.pi / 2, step, k, CameraPose(height_m=1.0), CameraPose(height_m=0.3), 480)
+        return m.distance_m if ok else None
+
+    assert ranged((287.0, 120.0, 66.0, h)) == pytest.approx(4.0 - TORSO_AHEAD_OF_LEGS_M, abs=0.02)
+    assert ranged((287.0, 0.0, 66.0, 400.0)) == pytest.approx(1.5 - TORSO_AHEAD_OF_LEGS_M, abs=0.02)
+    assert ranged((287.0, 120.0, 66.0, 525.0 * 1.72 / 8.0)) is None  # a person at 8 m: the laser has nothing there

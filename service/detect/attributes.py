@@ -21,6 +21,15 @@ DEPTH_TOLERANCE_M = 0.35
 # Adults' torso front (half-depth ~0.11-0.13 m) is ahead of their shins' front (radius ~0.05 m)
 # by about this much: what a knee-height laser sees is that much behind the body's front.
 TORSO_AHEAD_OF_LEGS_M = 0.07
+# A whole person's box says roughly how far they are: people are 1.5-1.95 m tall (the middle
+# 1.72 m, so the range it gives is within about 13 % either way).
+PERSON_HEIGHT_M = 1.72
+HEIGHT_RANGE_RATIO = 1.35  # a laser cluster further off the box's range than this is someone else
+LASER_GAP_M = 0.3  # laser points further apart in range than this are different things
+# A knee-height laser sees legs, which swing a stride about the body as a person walks: a place
+# from them is known to about this. Camera-laser rig, speed RMS (chosen on seeds 3, 11; held out
+# 20, 21, 30): 0.59 m/s with depth's noise model, 0.49 with 0.15, 0.38 with 0.35, 0.35 with 0.5.
+LASER_SIGMA_M = 0.35
 TEMPERATURE_PERCENTILE = 98.0
 BOX_SAMPLES = 3000  # pixels sampled from a box: their medians place a person to well under a centimetre
 
@@ -38,6 +47,9 @@ class Measurement:
     radar_velocity_mps: float | None = None
     degraded: list[str] = field(default_factory=list)
     position_sigma_m: float | None = None  # None: depth's noise model
+    # the position comes from a reading an earlier frame already gave (a laser scans at a third of
+    # the camera's rate): it places the person for matching, but does not update the filter again
+    position_repeated: bool = False
 
     @property
     def ground_xy(self) -> np.ndarray | None:
@@ -212,12 +224,15 @@ def _person_depth(box: np.ndarray, depth_m: np.ndarray, region: np.ndarray | Non
 
 
 def laser_measure(m: Measurement, ranges_m: np.ndarray, angle_min: float, angle_step: float, k: Intrinsics,
-                  pose: CameraPose, laser: CameraPose) -> bool:
+                  pose: CameraPose, laser: CameraPose, image_h: int | None = None) -> bool:
     """Distance and position from the laser points that project into the box, when depth has none
     (camera-laser-fusion-amr-fleet.txt: laser points through the camera model into the image).
 
-    ``laser`` is the laser's pose on the robot (its height, offsets and yaw; pitch unused).
-    Returns whether the laser gave a measurement.
+    ``laser`` is the laser's pose on the robot (its height, offsets and yaw; pitch unused). The
+    points in the box are split into things by range; the person is the nearest thing, unless
+    the box is of a whole person (``image_h`` given and the box not cut by the image's edge),
+    whose height says how far they are: then the thing at about that range (the legs of someone
+    nearer, across the box's columns, are not theirs). Returns whether the laser gave a measurement.
     """
     ang = angle_min + angle_step * np.arange(ranges_m.shape[0])
     ok = np.isfinite(ranges_m) & (ranges_m > 0.05)
@@ -238,16 +253,44 @@ def laser_measure(m: Measurement, ranges_m: np.ndarray, angle_min: float, angle_
         inside = (u >= x) & (u <= x + w)
     if inside.sum() < 2:
         return False
-    # the person's legs are the nearest thing inside the box; the wall behind is not the person
-    rng = np.linalg.norm(opt[inside], axis=1)
-    near = rng <= np.min(rng) + DEPTH_TOLERANCE_M
-    p_base = np.median(base[inside][near], axis=0)
+    pts = base[inside]
+    ground = np.hypot(pts[:, 0] - pose.x_m, pts[:, 1] - pose.y_m)
+    near = _person_points(ground, m.box, k, image_h)
+    if near is None:
+        return False
+    p_base = np.median(pts[near], axis=0)
     # the record's distance is to the body's front at the camera's height, not down to the knees:
     # the range on the ground from the camera to the legs, less how far the torso stands out
-    ground = np.hypot(base[inside][near][:, 0] - pose.x_m, base[inside][near][:, 1] - pose.y_m)
+    ground = ground[near]
     m.distance_m = float(np.median(ground)) - TORSO_AHEAD_OF_LEGS_M
     m.position_m = p_base
+    m.position_sigma_m = LASER_SIGMA_M
     m.sources.append("laser")
     if "depth" in m.degraded:
         m.degraded.remove("depth")
     return True
+
+
+def _person_points(ground: np.ndarray, box: np.ndarray, k: Intrinsics, image_h: int | None) -> np.ndarray | None:
+    """Which of the laser points in a box (their ranges on the ground) are the person's: one
+    thing (a run of ranges with no gap over LASER_GAP_M), the nearest or the one at the range
+    the box's height says; None when no thing fits."""
+    order = np.argsort(ground)
+    r = ground[order]
+    starts = np.flatnonzero(np.r_[True, np.diff(r) > LASER_GAP_M])
+    ends = np.r_[starts[1:], r.shape[0]]
+    things = [(s, e) for s, e in zip(starts, ends) if e - s >= 2] or [(s, e) for s, e in zip(starts, ends)]
+    _, y, _, h = box
+    whole = image_h is not None and y > 2 and y + h < image_h - 2 and h > 0
+    if whole:
+        expected = k.fy * PERSON_HEIGHT_M / h
+        ratio = np.array([max(float(np.median(r[s:e])) / expected, expected / float(np.median(r[s:e])))
+                          for s, e in things])
+        if ratio.min() > HEIGHT_RANGE_RATIO:
+            return None  # nothing in the box at the person's range: the laser does not see them
+        s, e = things[int(np.argmin(ratio))]
+    else:
+        s, e = things[0]  # cut by the image's edge (near): the person's legs are the nearest thing
+    near = np.zeros(ground.shape[0], bool)
+    near[order[s:e]] = True
+    return near

@@ -212,7 +212,7 @@ class Tracker:
             sigma = measurement_sigma(d)
             if t.kf is None:
                 t.kf = GroundKalman(d.ground_xy, sigma, self.accel_sigma, self.jerk_sigma)
-            else:
+            elif not d.position_repeated:
                 m2 = t.kf.mahalanobis(d.ground_xy, sigma)
                 if m2 > ROBUST_CHI2:
                     # an unlikely jump (half the person hidden, depth from what is behind them):
