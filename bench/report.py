@@ -40,6 +40,12 @@ BENCH_RUNS: list[tuple[str, list[str], list[Path]]] = [
     ("pipeline_model", ["bench", "pipeline", "--model", str(MODEL), "--json"], [MODEL]),
 ]
 LLVIP = DATA / "llvip_visible_thermal" / "annotated_pairs"
+RIGS = ROOT / "deploy" / "rigs"
+RIG_NAMES = ("thermal-rgbd", "tof-radar", "camera-laser", "radar-only")
+RIG_SEEDS = ("40", "41")
+# the targets per rig: P and R, distance median, speed RMS
+RIG_TARGETS = {"thermal-rgbd": "P, R ≥ 0.95; 5 cm; 0.15 m/s", "tof-radar": "P, R ≥ 0.95; 5 cm; 0.2 m/s",
+               "camera-laser": "P, R ≥ 0.95; 10 cm; 0.2 m/s", "radar-only": "P, R ≥ 0.9; –; 0.2 m/s"}
 EVAL_RUNS: list[tuple[str, list[str], list[Path]]] = [
     ("llvip", ["eval", str(LLVIP), "--model", str(MODEL), "--cv", "5", "--json"], [LLVIP, MODEL]),
     ("people_sim", ["eval", "--sim", "--seeds", "1", "2", "3", "4", "--seconds", "20", "--json"], []),
@@ -48,6 +54,10 @@ EVAL_RUNS: list[tuple[str, list[str], list[Path]]] = [
     ("terrain_omni", ["eval-terrain", "--sim", "--seeds", *map(str, range(100, 110)), "--roc", "--json"], []),
     ("terrain_camera", ["eval-terrain", "--sim", "--view", "camera", "--seeds", *map(str, range(100, 110)), "--json"], []),
     ("laser", ["eval-laser", "--json"], [DATA / "laser_leg_tracker" / "training_scans_res0.33"]),
+    # each rig on scenes no choice was made on (seeds 40, 41)
+    *[(f"rig_{name}", ["eval", "--sim", "--rig", str(RIGS / f"{name}.toml"), "--model", str(MODEL), "--seeds", *RIG_SEEDS,
+                       "--seconds", "15", "--json"], [MODEL] if name == "camera-laser" else [])
+      for name in RIG_NAMES],
     ("radar", ["eval-radar", "--json"], [DATA]),
 ]
 
@@ -103,7 +113,9 @@ def _load(out: Path, kind: str) -> list[dict[str, Any]]:
 
 
 def _f(v: Any, digits: int = 2) -> str:
-    return "–" if v is None else (f"{v:.{digits}f}" if isinstance(v, float) else str(v))
+    if v is None or (isinstance(v, float) and v != v):  # none, or NaN: nothing measured it
+        return "–"
+    return f"{v:.{digits}f}" if isinstance(v, float) else str(v)
 
 
 def bench_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
@@ -188,6 +200,19 @@ def eval_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
             out += [f"### The people record on the simulated scene ({title}, 20 s each)", "",
                     ", ".join(f"{k} {_f(v, 3) if isinstance(v, float) else v}" for k, v in total.items()
                               if k not in ("run", "seed")), "", "Reference: direction error 0.146 rad (the paper's).", ""]
+    rigs = [(name, r) for name in RIG_NAMES for r in rows if r.get("run") == f"rig_{name}" and r.get("seed") == "all"]
+    if rigs:
+        out += [f"### Each rig on the simulated scene (`eval --sim --rig`, seeds {', '.join(RIG_SEEDS)}, 15 s each)", "",
+                "Every process's own step on one simulated clock; every person at least half visible within the rig's "
+                "range (6 m with RGB-D, 4.5 m with ToF or radar alone), the same scoring for every rig.", "",
+                "| rig | P | R | distance median | speed RMS | heading | recall < half visible | target |",
+                "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for name, r in rigs:
+            out.append(f"| {name} | {_f(r['precision'], 3)} | {_f(r['recall'], 3)} "
+                       f"| {_f(100 * r['distance_median_err_m'], 1)} cm "
+                       f"| {_f(r['speed_rms_err_mps'], 3)} m/s | {_f(r['heading_mean_err_rad'], 3)} rad "
+                       f"| {_f(r['recall_less_than_half_visible'], 3)} | {RIG_TARGETS[name]} |")
+        out += ["", "Reference: heading error 0.146 rad (the ToF paper's).", ""]
     trk = next((r for r in rows if r.get("run") == "tracking" and "trackers" in r), None)
     if trk:
         out += ["### Tracking (py-motmetrics, IoU ≥ 0.5, every person in view)", "",
@@ -286,16 +311,41 @@ def headline(bench: list[dict[str, Any]], evals: list[dict[str, Any]]) -> list[s
         s = find(bench, "stages", "stage", stage)
         if s:
             rows.append(f"| `bench {stage}` p50 | {_f(s['p50_ms'], 3)} ms | {ref} |")
+    for run, title in (("people_sim", "seeds 1-4"), ("people_sim_held_out", "seeds 9-10, held out")):
+        r = find(evals, run, "seed", "all")
+        if r:
+            rows.append(f"| simulated scene, {title}, 20 s each (`eval --sim`): P / R, distance, temperature, speed "
+                        f"RMS, heading, id switches per 100 track-s | {_f(r['precision'], 3)} / {_f(r['recall'], 3)}, "
+                        f"{_f(100 * r['distance_median_err_m'], 1)} cm, {_f(r['temperature_median_err_c'], 3)} °C, "
+                        f"{_f(r['speed_rms_err_mps'], 3)} m/s, {_f(r['heading_mean_err_rad'], 3)} rad, "
+                        f"{_f(r['id_switches_per_100_track_s'], 2)} | P, R ≥ 0.95; 5 cm; 0.5 °C; 0.15 m/s; paper "
+                        "0.146 rad; ≤ 1 |")
     late = find(evals, "llvip", "input", "late")
     cv = find(evals, "llvip", "cross_validated_f1")
     if late:
         rows.append(f"| LLVIP late fusion F1 (in-sample / 5-fold CV) | {late['f1']} / "
                     f"{cv['cross_validated_f1'] if cv else '–'} | paper pretrained 0.7985 |")
+    for name in RIG_NAMES:
+        r = find(evals, f"rig_{name}", "seed", "all")
+        if r:
+            rows.append(f"| rig `{name}` (simulated, seeds {'-'.join(RIG_SEEDS)}): P / R, distance, speed RMS | "
+                        f"{_f(r['precision'], 3)} / {_f(r['recall'], 3)}, {_f(100 * r['distance_median_err_m'], 1)} cm, "
+                        f"{_f(r['speed_rms_err_mps'], 3)} m/s | {RIG_TARGETS[name]} |")
     trk = find(evals, "tracking", "trackers")
     if trk:
         ours, peer = trk["trackers"]["fusewatch"], trk["trackers"]["motpy"]
         rows.append(f"| tracking MOTA / IDF1 | {ours['mota']:.3f} / {ours['idf1']:.3f} | motpy on the same detections "
                     f"{peer['mota']:.3f} / {peer['idf1']:.3f} |")
+    legs = find(evals, "laser", "recall")
+    if legs:
+        rows.append(f"| legs in the real leg_tracker scans (`eval-laser`): recall / precision | {_f(legs['recall'], 3)} / "
+                    f"{_f(legs['precision'], 3)} of {legs['annotated_legs']} legs | geometry alone, a baseline |")
+    breathing = find(evals, "radar", "recording", "bgt60_person_breathing")
+    if breathing:
+        rows.append(f"| radar on the real BGT60 person recording (`eval-radar`): frames with a target, range, chain | "
+                    f"{_f(breathing['frames_with_target'], 3)}, {_f(breathing['median_range_m'], 2)} m (the mover: "
+                    f"{_f(breathing['moving_energy_peak_m'], 3)} m), {_f(breathing['chain_ms_per_frame'], 2)} ms a frame "
+                    "| paper 4 ms |")
     veg = find(evals, "terrain_omni", "summary")
     if veg:
         m, t = veg["summary"]["MNDVI"], veg["summary"]["TRF"]
