@@ -40,6 +40,8 @@ BENCH_RUNS: list[tuple[str, list[str], list[Path]]] = [
     ("pipeline_model", ["bench", "pipeline", "--model", str(MODEL), "--json"], [MODEL]),
 ]
 LLVIP = DATA / "llvip_visible_thermal" / "annotated_pairs"
+LLVIP_TRIED = {"flip": ["--tta", "flip"], "tiles": ["--tiles", "2"], "flip_tiles": ["--tta", "flip", "--tiles", "2"]}
+LLVIP_TRIED_FORMS = ("rgb", "fused:gray:0.3", "late", "late:wbf")
 RIGS = ROOT / "deploy" / "rigs"
 RIG_NAMES = ("thermal-rgbd", "tof-radar", "camera-laser", "radar-only")
 RIG_SEEDS = ("40", "41")
@@ -48,6 +50,9 @@ RIG_TARGETS = {"thermal-rgbd": "P, R ≥ 0.95; 5 cm; 0.15 m/s", "tof-radar": "P,
                "camera-laser": "P, R ≥ 0.95; 10 cm; 0.2 m/s", "radar-only": "P, R ≥ 0.9; –; 0.2 m/s"}
 EVAL_RUNS: list[tuple[str, list[str], list[Path]]] = [
     ("llvip", ["eval", str(LLVIP), "--model", str(MODEL), "--cv", "5", "--json"], [LLVIP, MODEL]),
+    # what the field does for small, dark people, each kept only if it raises the cross-validated F1
+    *[(f"llvip_{name}", ["eval", str(LLVIP), "--model", str(MODEL), "--inputs", *LLVIP_TRIED_FORMS, *extra, "--cv", "5",
+                         "--json"], [LLVIP, MODEL]) for name, extra in LLVIP_TRIED.items()],
     ("people_sim", ["eval", "--sim", "--seeds", "1", "2", "3", "4", "--seconds", "20", "--json"], []),
     ("people_sim_held_out", ["eval", "--sim", "--seeds", "9", "10", "--seconds", "20", "--json"], []),
     ("tracking", ["eval-tracking", "--seeds", "1", "2", "3", "4", "--seconds", "20", "--json"], []),
@@ -194,6 +199,18 @@ def eval_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
             out += [f"Input form and operating threshold chosen by {cv['folds']}-fold cross-validation, scored on the "
                     f"folds left out: F1 {cv['cross_validated_f1']} (in-sample best: {cv['in_sample_best']} at "
                     f"{cv['in_sample_threshold']}, F1 {cv['in_sample_f1']}; the folds chose {', '.join(cv['picks'])}).", ""]
+        tried = [(name, r) for name in LLVIP_TRIED for r in rows if r.get("run") == f"llvip_{name}" and "cross_validated_f1" in r]
+        if tried and cv:
+            out += ["Tried for small and dark people (test-time mirror image, a 2x2 grid of tiles, weighted box fusion "
+                    "`late:wbf` beside late fusion's probabilistic OR; thermal contrast is normalised per image (CLAHE) in "
+                    f"every form), each over {', '.join(LLVIP_TRIED_FORMS)}, kept only if the cross-validated F1 rises:", "",
+                    "| variant | cross-validated F1 | in-sample best | better than none |", "| --- | --- | --- | --- |",
+                    f"| none | {cv['cross_validated_f1']} | {cv['in_sample_best']} at {cv['in_sample_threshold']}, "
+                    f"{cv['in_sample_f1']} | (what runs) |"]
+            out += [f"| {name.replace('_', ' + ')} | {r['cross_validated_f1']} | {r['in_sample_best']} at "
+                    f"{r['in_sample_threshold']}, {r['in_sample_f1']} | "
+                    f"{'yes' if r['cross_validated_f1'] > cv['cross_validated_f1'] else 'no'} |" for name, r in tried]
+            out.append("")
     for name, title in (("people_sim", "seeds 1-4"), ("people_sim_held_out", "seeds 9-10, held out")):
         total = next((r for r in rows if r.get("run") == name and r.get("seed") == "all"), None)
         if total:

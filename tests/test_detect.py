@@ -267,3 +267,26 @@ def test_the_laser_ranges_a_whole_person_by_the_thing_at_their_boxs_range_not_th
     assert ranged((287.0, 120.0, 66.0, h)) == pytest.approx(4.0 - TORSO_AHEAD_OF_LEGS_M, abs=0.02)
     assert ranged((287.0, 0.0, 66.0, 400.0)) == pytest.approx(1.5 - TORSO_AHEAD_OF_LEGS_M, abs=0.02)
     assert ranged((287.0, 120.0, 66.0, 525.0 * 1.72 / 8.0)) is None  # a person at 8 m: the laser has nothing there
+
+
+def test_flip_tta_fuses_the_two_views_boxes_and_halves_what_only_one_saw() -> None:
+    from service.detect.tta import FlipAveraged, fuse_boxes
+
+    class OneSided:
+        """Sees a person at x 100-150 in both views, and a ghost only in the unmirrored one."""
+
+        def detect(self, image: np.ndarray) -> Detections:
+            w = image.shape[1]
+            person = [100.0, 50.0, 50.0, 120.0] if image[0, 0] == 0 else [w - 150.0 + 4.0, 50.0, 50.0, 120.0]
+            if image[0, 0] == 0:
+                return Detections(np.array([person, [400.0, 10.0, 30.0, 60.0]]), np.array([0.8, 0.6]))
+            return Detections(np.array([person]), np.array([0.4]))
+
+    image = np.zeros((240, 640), np.uint8)
+    image[0, -1] = 1  # the mirror image starts with a 1: the fake detector knows which view it sees
+    d = FlipAveraged(OneSided()).detect(image)
+    order = np.argsort(-d.scores)
+    assert d.scores[order] == pytest.approx([0.6, 0.3])  # both views: the mean; one view: half
+    # the fused box: the score-weighted mean of 100 and the mirror's 96, back in the image's columns
+    assert d.boxes[order[0]][0] == pytest.approx((0.8 * 100 + 0.4 * 96) / 1.2)
+    assert fuse_boxes([Detections.empty(), Detections.empty()]).scores.shape == (0,)

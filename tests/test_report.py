@@ -27,6 +27,11 @@ def test_the_report_carries_the_json_it_was_given(tmp_path: Path) -> None:
         {"run": "terrain_omni", "summary": {"MNDVI": {"tpr": 0.9, "fpr": 0.085, "fp_per_tp": 0.25, "peak_fp_per_tp": 0.32},
                                             "TRF": {"tpr": 0.873, "fpr": 0.0085, "fp_per_tp": 0.026, "peak_fp_per_tp": 0.037}}},
         {"run": "llvip", "failed": ["boom"]},
+        {"run": "llvip", "input": "late", "images": 33, "precision": 0.853, "recall": 0.78, "f1": 0.815, "ap50": 0.798},
+        {"run": "llvip", "cross_validated_f1": 0.815, "folds": 5, "in_sample_best": "late", "in_sample_threshold": 0.3,
+         "in_sample_f1": 0.815, "picks": ["late@0.3"] * 5},
+        {"run": "llvip_flip", "cross_validated_f1": 0.782, "folds": 5, "in_sample_best": "late", "in_sample_threshold": 0.3,
+         "in_sample_f1": 0.787, "picks": ["late@0.3"] * 5},
         {"run": "rig_radar-only", "rig": "radar-only", "seed": "all", "precision": 0.9224, "recall": 0.7926,
          "distance_median_err_m": 0.0254, "speed_rms_err_mps": 0.2162, "heading_mean_err_rad": 0.3005,
          "recall_less_than_half_visible": float("nan")},
@@ -34,7 +39,7 @@ def test_the_report_carries_the_json_it_was_given(tmp_path: Path) -> None:
     (out / "bench.jsonl").write_text("".join(json.dumps(r) + "\n" for r in bench))
     (out / "eval.jsonl").write_text("".join(json.dumps(r) + "\n" for r in evals))
     report, readme = tmp_path / "REPORT.md", tmp_path / "README.md"
-    readme.write_text("# x\n<!-- figures: written by make bench / make eval from docs/report/*.jsonl -->\nold\n"
+    readme.write_text("# x\n<!-- figures: written by make bench / make eval from docs/report/*.jsonl -->\nOLD TABLE\n"
                       "<!-- figures end -->\ntail\n")
     write_report(out, report, readme)
     text = report.read_text()
@@ -45,9 +50,10 @@ def test_the_report_carries_the_json_it_was_given(tmp_path: Path) -> None:
     assert "| TRF | 0.873 | 0.009 | 0.026 | 0.037 |" in text
     assert "onnx_options: skipped, not there: /x/yolox_nano.onnx" in text and "llvip: failed: ['boom']" in text
     assert "| radar-only | 0.922 | 0.793 | 2.5 cm | 0.216 m/s | 0.300 rad | – | P, R ≥ 0.9; –; 0.2 m/s |" in text
+    assert "| flip | 0.782 | late at 0.3, 0.787 | no |" in text  # a variant tried, beside what runs
     assert "git revision:" in text and "cores" in text
     table = readme.read_text()  # the README's figures, from the same JSON
-    assert "old" not in table and table.endswith("<!-- figures end -->\ntail\n")
+    assert "OLD TABLE" not in table and table.endswith("<!-- figures end -->\ntail\n")
     assert "| whole service, YOLOX-Nano: capture → people p50 / p99, PSS | 66.10 / 100.46 ms, 488.6 MB | ≤ 30 / 60 ms" in table
     assert "| tracking MOTA / IDF1 | 0.798 / 0.882 | motpy on the same detections 0.622 / 0.396 |" in table
     assert "| rig `radar-only` (simulated, seeds 40-41): P / R, distance, speed RMS | 0.922 / 0.793, 2.5 cm, 0.216 m/s |" in table

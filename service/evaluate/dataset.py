@@ -12,6 +12,7 @@ import numpy as np
 from service.detect.boxes import iou_matrix, nms
 from service.detect.detections import Detections, ImageDetector
 from service.detect.late import merge
+from service.detect.tta import fuse_boxes
 from service.fusion.unified import Form, parse_form
 
 LOW_SCORE = 0.05  # keep low-score boxes for AP; F1 is taken at the operating threshold
@@ -136,14 +137,16 @@ def run_input(detector: ImageDetector, mode: str, visible: np.ndarray | None, in
         form = parse_form(mode.split(":", 1)[1] if ":" in mode else "gray:0.3")
         img = unify_u8(form, visible, thermal)
         return detect_tiled(detector, img if img.ndim == 3 else cv2.cvtColor(img, cv2.COLOR_GRAY2BGR), tiles)
-    if mode == "late":
+    if mode in ("late", "late:wbf"):
         # Three views of one scene vote: RGB, thermal, and the 0.3-gray unified image. Boxes that
-        # match are one person with the probabilistic OR of their scores; the rest keep theirs.
+        # match are one person with the probabilistic OR of their scores, the rest keep theirs;
+        # or (late:wbf) weighted box fusion, where a view that missed someone votes zero.
         rgb = detect_tiled(detector, visible, tiles)
         th = detect_tiled(detector, cv2.cvtColor(thermal, cv2.COLOR_GRAY2BGR), tiles)
-        uni = cv2.cvtColor(unify_u8(parse_form("gray:0.3"), visible, thermal), cv2.COLOR_GRAY2BGR)
-        return _merge_nms(_merge_nms(th, rgb), detect_tiled(detector, uni, tiles))
-    raise ValueError(f"unknown input {mode!r}; use rgb, thermal, fused, fused:FORM or late")
+        uni = detect_tiled(detector, cv2.cvtColor(unify_u8(parse_form("gray:0.3"), visible, thermal), cv2.COLOR_GRAY2BGR),
+                           tiles)
+        return fuse_boxes([th, rgb, uni]) if mode == "late:wbf" else _merge_nms(_merge_nms(th, rgb), uni)
+    raise ValueError(f"unknown input {mode!r}; use rgb, thermal, fused, fused:FORM, late or late:wbf")
 
 
 def _merge_nms(a: Detections, b: Detections) -> Detections:
@@ -201,7 +204,7 @@ def score(dets: list[Detections], truths: list[np.ndarray], iou: float = 0.5, th
     return PR(p, r, 2 * p * r / max(p + r, 1e-9), ap, len(at), curve)
 
 
-THRESHOLDS = (0.2, 0.25, 0.3, 0.35, 0.4, 0.5)
+THRESHOLDS = (0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.5, 0.6, 0.7)
 
 
 @dataclass

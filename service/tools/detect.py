@@ -17,13 +17,13 @@ from service.shared_files import REFERENCE_MODEL
 DEFAULT_MODEL = REFERENCE_MODEL
 
 
-def _detector(model: str | None, threshold: float) -> ImageDetector:
+def _detector(model: str | None, threshold: float, tta: str | None = None) -> ImageDetector:
     from service.detect.hog import HogDetector
     from service.detect.onnx_detector import OnnxDetector
+    from service.detect.tta import FlipAveraged
 
-    if model:
-        return OnnxDetector(model, score_threshold=threshold)
-    return HogDetector(score_threshold=threshold)
+    det: ImageDetector = OnnxDetector(model, score_threshold=threshold) if model else HogDetector(score_threshold=threshold)
+    return FlipAveraged(det) if tta == "flip" else det
 
 
 def _read(path: str | None) -> np.ndarray | None:
@@ -41,7 +41,7 @@ def cmd_detect(args: argparse.Namespace) -> int:
     vis, ir = _read(args.visible), _read(args.thermal)
     if args.input != "rgb" and ir is None:
         raise FusewatchError(f"--input {args.input} needs --thermal")
-    det = run_input(_detector(args.model, args.threshold), args.input, vis, ir, args.tiles)
+    det = run_input(_detector(args.model, args.threshold, args.tta), args.input, vis, ir, args.tiles)
     people = [{"bbox": [round(float(v), 1) for v in b], "confidence": round(float(s), 4)}
               for b, s in zip(det.boxes, det.scores) if s >= max(args.threshold, OPERATING if not args.all else 0)]
     if args.json:
@@ -110,7 +110,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     data = samples(Path(args.dataset))
     if not data:
         raise FusewatchError(f"{args.dataset}: no Annotations/*.xml with visible/ or infrared/ images")
-    det = _detector(args.model, LOW_SCORE)
+    det = _detector(args.model, LOW_SCORE, args.tta)
     paired = [s for s in data if s.visible is not None and s.infrared is not None]
     modes = args.inputs or (["rgb", "thermal", "late"] + [f"fused:{f}" for f in all_forms()
                                                           if f.kind not in ("depth", "rgb") and str(f) != "thermal:gray"])
@@ -157,6 +157,7 @@ def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     p.add_argument("--threshold", type=float, default=0.3)
     p.add_argument("--tiles", type=int, default=1, help="also detect on an NxN grid of tiles (small people)")
     p.add_argument("--all", action="store_true", help="print boxes below the operating threshold too")
+    p.add_argument("--tta", choices=["flip"], help="test-time augmentation: also the mirror image, boxes fused (WBF)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_detect)
 
@@ -175,7 +176,8 @@ def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
                    help="with --sim: speed and heading scored on tracks older than this (s; 0: from the first frame)")
     e.add_argument("--model", default=str(DEFAULT_MODEL) if DEFAULT_MODEL.is_file() else None)
     e.add_argument("--inputs", nargs="*", help="input forms to evaluate (default: all)")
-    e.add_argument("--tiles", type=int, default=1)
+    e.add_argument("--tiles", type=int, default=1, help="also detect on an NxN grid of tiles (small people)")
+    e.add_argument("--tta", choices=["flip"], help="test-time augmentation: also the mirror image, boxes fused (WBF)")
     e.add_argument("--cv", type=int, metavar="K", help="also choose the input form and threshold by K-fold "
                                                       "cross-validation and score it on the folds left out")
     e.add_argument("--json", action="store_true")
