@@ -232,13 +232,15 @@ def eval_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
         out += ["", "Reference: heading error 0.146 rad (the ToF paper's).", ""]
     trk = next((r for r in rows if r.get("run") == "tracking" and "trackers" in r), None)
     if trk:
-        out += ["### Tracking (py-motmetrics, IoU ≥ 0.5, every person in view)", "",
-                "| tracker | MOTA | IDF1 | ID switches | precision | recall |", "| --- | --- | --- | --- | --- | --- |"]
+        out += ["### Tracking (py-motmetrics at IoU ≥ 0.5, TrackEval's HOTA; every person in view)", "",
+                "| tracker | MOTA | IDF1 | HOTA | DetA | AssA | ID switches | precision | recall |",
+                "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for name, m in trk["trackers"].items():
-            out.append(f"| {name} | {m['mota']:.3f} | {m['idf1']:.3f} | {int(m['num_switches'])} | {m['precision']:.3f} | "
-                       f"{m['recall']:.3f} |")
-        out += ["", "motpy is fed the very detections fusewatch's tracker got. HOTA (TrackEval) and norfair are "
-                "not run: both pin numpy < 2.", ""]
+            out.append(f"| {name} | {m['mota']:.3f} | {m['idf1']:.3f} | {_f(m.get('hota'), 3)} | {_f(m.get('deta'), 3)} "
+                       f"| {_f(m.get('assa'), 3)} | {int(m['num_switches'])} | {m['precision']:.3f} | {m['recall']:.3f} |")
+        out += ["", "The peers (motpy, norfair) are fed the very detections fusewatch's tracker got."]
+        out += [f"{module} was not installed, not scored: {how}." for module, how in trk.get("not_run", {}).items()]
+        out.append("")
     for name, title in (("terrain_omni", "mirror cameras"), ("terrain_camera", "ordinary cameras")):
         s = next((r for r in rows if r.get("run") == name and "summary" in r), None)
         if s:
@@ -350,9 +352,11 @@ def headline(bench: list[dict[str, Any]], evals: list[dict[str, Any]]) -> list[s
                         f"{_f(r['speed_rms_err_mps'], 3)} m/s | {RIG_TARGETS[name]} |")
     trk = find(evals, "tracking", "trackers")
     if trk:
-        ours, peer = trk["trackers"]["fusewatch"], trk["trackers"]["motpy"]
-        rows.append(f"| tracking MOTA / IDF1 | {ours['mota']:.3f} / {ours['idf1']:.3f} | motpy on the same detections "
-                    f"{peer['mota']:.3f} / {peer['idf1']:.3f} |")
+        def mi(m: dict[str, float]) -> str:
+            return f"{m['mota']:.3f} / {m['idf1']:.3f} / {_f(m.get('hota'), 3)}"
+
+        peers = ", ".join(f"{name} {mi(m)}" for name, m in trk["trackers"].items() if name != "fusewatch")
+        rows.append(f"| tracking MOTA / IDF1 / HOTA | {mi(trk['trackers']['fusewatch'])} | on the same detections: {peers} |")
     legs = find(evals, "laser", "recall")
     if legs:
         rows.append(f"| legs in the real leg_tracker scans (`eval-laser`): recall / precision | {_f(legs['recall'], 3)} / "

@@ -21,7 +21,7 @@ def test_the_report_carries_the_json_it_was_given(tmp_path: Path) -> None:
     ]
     evals = [
         {"run": "tracking", "trackers": {"fusewatch": {"mota": 0.798, "idf1": 0.882, "num_switches": 24.0, "precision": 0.949,
-                                                       "recall": 0.844},
+                                                       "recall": 0.844, "hota": 0.701, "deta": 0.8, "assa": 0.62},
                                          "motpy": {"mota": 0.622, "idf1": 0.396, "num_switches": 249.0, "precision": 0.813,
                                                    "recall": 0.818}}},
         {"run": "terrain_omni", "summary": {"MNDVI": {"tpr": 0.9, "fpr": 0.085, "fp_per_tp": 0.25, "peak_fp_per_tp": 0.32},
@@ -46,7 +46,7 @@ def test_the_report_carries_the_json_it_was_given(tmp_path: Path) -> None:
     assert "| fusion | 0.471 | 0.900 | paper 20 ms a frame |" in text
     assert "p50 66.10 ms, p99 100.46 ms, 28.5 people messages/s" in text and "fusion->detect 46.41" in text
     assert "488.6 MB" in text and "detect 106.6" in text
-    assert "| fusewatch | 0.798 | 0.882 | 24 | 0.949 | 0.844 |" in text and "| motpy | 0.622 | 0.396 | 249 |" in text
+    assert "| fusewatch | 0.798 | 0.882 | 0.701 | 0.800 | 0.620 | 24 | 0.949 | 0.844 |" in text and "| motpy | 0.622 | 0.396 | – |" in text
     assert "| TRF | 0.873 | 0.009 | 0.026 | 0.037 |" in text
     assert "onnx_options: skipped, not there: /x/yolox_nano.onnx" in text and "llvip: failed: ['boom']" in text
     assert "| radar-only | 0.922 | 0.793 | 2.5 cm | 0.216 m/s | 0.300 rad | – | P, R ≥ 0.9; –; 0.2 m/s |" in text
@@ -55,7 +55,7 @@ def test_the_report_carries_the_json_it_was_given(tmp_path: Path) -> None:
     table = readme.read_text()  # the README's figures, from the same JSON
     assert "OLD TABLE" not in table and table.endswith("<!-- figures end -->\ntail\n")
     assert "| whole service, YOLOX-Nano: capture → people p50 / p99, PSS | 66.10 / 100.46 ms, 488.6 MB | ≤ 30 / 60 ms" in table
-    assert "| tracking MOTA / IDF1 | 0.798 / 0.882 | motpy on the same detections 0.622 / 0.396 |" in table
+    assert "| tracking MOTA / IDF1 / HOTA | 0.798 / 0.882 / 0.701 | on the same detections: motpy 0.622 / 0.396 / – |" in table
     assert "| rig `radar-only` (simulated, seeds 40-41): P / R, distance, speed RMS | 0.922 / 0.793, 2.5 cm, 0.216 m/s |" in table
 
 

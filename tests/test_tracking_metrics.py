@@ -36,13 +36,37 @@ def test_mota_and_idf1_of_a_sequence_with_one_swap_match_the_hand_count() -> Non
     assert m["idf1"] == pytest.approx(8 / 15)
 
 
-def test_fusewatch_and_motpy_are_scored_on_the_same_people() -> None:
+def test_hota_of_a_track_that_changes_id_halfway_matches_the_hand_count() -> None:
+    """One person, four frames, always found exactly (IoU 1): DetA 1 at every threshold. Their
+    track is A for two frames and B for two: each match's association accuracy is
+    TPA / (TPA + FNA + FPA) = 2 / (2 + 2 + 0), so AssA 0.5 and HOTA = sqrt(DetA * AssA)."""
+    pytest.importorskip("trackeval", reason="TrackEval is installed by make (pip --no-deps)")
+    from service.evaluate.tracking import HotaSequence, hota
+
+    box = np.array([[0.0, 0.0, 10.0, 20.0]])
+    seq = HotaSequence()
+    for track in ("A", "A", "B", "B"):
+        seq.add(["person"], box, [track], box)
+    kept = HotaSequence()
+    for _ in range(4):
+        kept.add(["person"], box, ["A"], box)
+    assert hota([seq]) == pytest.approx({"hota": 0.5**0.5, "deta": 1.0, "assa": 0.5})
+    assert hota([kept]) == pytest.approx({"hota": 1.0, "deta": 1.0, "assa": 1.0})
+    both = hota([seq, kept])  # over scenes: TrackEval's own combination
+    assert 0.5**0.5 < both["hota"] < 1.0
+
+
+def test_fusewatch_and_the_peers_are_scored_on_the_same_people() -> None:
     pytest.importorskip("motpy")
     table = tracking_run([1], 8.0)
     ours, peer = table["fusewatch"], table["motpy"]
     print({k: {m: round(v, 3) for m, v in t.items()} for k, t in table.items()})
     assert ours["num_objects"] == peer["num_objects"] > 500 and ours["num_frames"] == 240
     assert ours["mota"] >= 0.7 and ours["idf1"] >= 0.8
+    if "norfair" in table:  # installed by make
+        assert table["norfair"]["num_objects"] == ours["num_objects"]
+    if "hota" in ours:
+        assert ours["hota"] >= 0.6 and all("hota" in t for t in table.values())
 
 
 def test_people_less_than_half_visible_are_counted_apart_and_young_tracks_scored_when_asked() -> None:

@@ -1,10 +1,13 @@
-"""Tracking scored with py-motmetrics (MOTA, IDF1, identity switches) on the simulated scene: for
-fusewatch's tracker, and for a peer from PyPI (motpy) fed the very detections fusewatch's tracker
-got, frame by frame. Ground truth is every person in the RGB-D view with a box."""
+"""Tracking scored with py-motmetrics (MOTA, IDF1, identity switches) and TrackEval (HOTA) on the
+simulated scene: for fusewatch's tracker, and for peers from PyPI (motpy, norfair) fed the very
+detections fusewatch's tracker got, frame by frame. Ground truth is every person in the RGB-D
+view with a box."""
 
 from __future__ import annotations
 
+import importlib.util
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -39,16 +42,56 @@ def summarise(accs: dict[str, Any]) -> dict[str, dict[str, float]]:
     return {name: {m: float(table.loc[name, m]) for m in METRICS} for name in accs}
 
 
+@dataclass
+class HotaSequence:
+    """One scene as TrackEval's HOTA takes it: per frame the true and the tracker's ids (numbered
+    from 0 in the scene) and their IoU."""
+
+    gt_ids: list[np.ndarray] = field(default_factory=list)
+    tracker_ids: list[np.ndarray] = field(default_factory=list)
+    similarity: list[np.ndarray] = field(default_factory=list)
+    _gt: dict[object, int] = field(default_factory=dict)
+    _tracker: dict[object, int] = field(default_factory=dict)
+
+    def add(self, gt: Sequence[object], gt_boxes: np.ndarray, tracks: Sequence[object], boxes: np.ndarray) -> None:
+        self.gt_ids.append(np.array([self._gt.setdefault(g, len(self._gt)) for g in gt], int))
+        self.tracker_ids.append(np.array([self._tracker.setdefault(t, len(self._tracker)) for t in tracks], int))
+        self.similarity.append(iou_matrix(gt_boxes.reshape(-1, 4), boxes.reshape(-1, 4)))
+
+    def data(self) -> dict[str, Any]:
+        return {"num_timesteps": len(self.gt_ids), "num_gt_ids": len(self._gt), "num_tracker_ids": len(self._tracker),
+                "num_gt_dets": int(sum(len(g) for g in self.gt_ids)),
+                "num_tracker_dets": int(sum(len(t) for t in self.tracker_ids)),
+                "gt_ids": self.gt_ids, "tracker_ids": self.tracker_ids, "similarity_scores": self.similarity}
+
+
+def hota(sequences: Sequence[HotaSequence]) -> dict[str, float]:
+    """HOTA, DetA and AssA (TrackEval's, averaged over its IoU thresholds 0.05-0.95) over scenes."""
+    from trackeval.metrics import HOTA
+
+    metric = HOTA()
+    res = metric.combine_sequences({str(i): metric.eval_sequence(s.data()) for i, s in enumerate(sequences)})
+    return {k.lower(): float(np.mean(res[k])) for k in ("HOTA", "DetA", "AssA")}
+
+
+def have(module: str) -> bool:
+    return importlib.util.find_spec(module) is not None
+
+
 def tracking_run(seeds: Sequence[int], seconds: float, scenario: str = "default") -> dict[str, dict[str, float]]:
     """Every seed's scene through the simulated chain and the detection step: fusewatch's people
-    and motpy's tracks on the same detections, each into one accumulator per tracker."""
+    and the peers' tracks on the same detections, each into one accumulator per tracker (and one
+    HOTA sequence per tracker and scene, when TrackEval is installed). norfair is scored when it
+    is installed."""
     import motmetrics as mm
     from motpy import Detection, MultiObjectTracker
 
     from service import keys
     from service.evaluate.sim_run import SimChain, deliver, detect_step
 
-    accs = {"fusewatch": mm.MOTAccumulator(auto_id=True), "motpy": mm.MOTAccumulator(auto_id=True)}
+    names = ["fusewatch", "motpy"] + (["norfair"] if have("norfair") else [])
+    accs = {name: mm.MOTAccumulator(auto_id=True) for name in names}
+    sequences: dict[str, list[HotaSequence]] = {name: [] for name in names}
     numbers: dict[str, int] = {}
 
     def number(track: str) -> int:  # motmetrics takes numeric ids; motpy's are uuids
@@ -60,6 +103,9 @@ def tracking_run(seeds: Sequence[int], seconds: float, scenario: str = "default"
         peer = MultiObjectTracker(dt=1 / chain.rgb_hz, tracker_kwargs={"max_staleness": 12},
                                   matching_fn_kwargs={"min_iou": 0.25},
                                   active_tracks_kwargs={"min_steps_alive": step.pipeline.cfg.min_hits, "max_staleness": 6})
+        norfair = NorfairPeer(step.pipeline.cfg.min_hits) if "norfair" in names else None
+        for seq in sequences.values():
+            seq.append(HotaSequence())
         for k in range(int(seconds * chain.rgb_hz)):
             s = chain.frame(k)
             gt_ids, gt_boxes = in_view(s.truth)
@@ -70,6 +116,7 @@ def tracking_run(seeds: Sequence[int], seconds: float, scenario: str = "default"
             shown = [p for p in people.people if p.bbox is not None]
             ours = np.array([p.bbox for p in shown], float).reshape(-1, 4)
             accs["fusewatch"].update(gt_ids, [number(f"{seed}:{p.id}") for p in shown], distances(gt_boxes, ours))
+            sequences["fusewatch"][-1].add(gt_ids, gt_boxes, [p.id for p in shown], ours)
             dets = [Detection(box=np.array([c.box[0], c.box[1], c.box[0] + c.box[2], c.box[1] + c.box[3]]), score=c.score)
                     for c in step.pipeline.last_detections]
             peer.step(dets)
@@ -77,4 +124,33 @@ def tracking_run(seeds: Sequence[int], seconds: float, scenario: str = "default"
             boxes = np.array([[t.box[0], t.box[1], t.box[2] - t.box[0], t.box[3] - t.box[1]] for t in tracks],
                              float).reshape(-1, 4)
             accs["motpy"].update(gt_ids, [number(f"motpy {seed}:{t.id}") for t in tracks], distances(gt_boxes, boxes))
-    return summarise(accs)
+            sequences["motpy"][-1].add(gt_ids, gt_boxes, [t.id for t in tracks], boxes)
+            if norfair is not None:
+                ids, boxes = norfair.step(step.pipeline.last_detections)
+                accs["norfair"].update(gt_ids, [number(f"norfair {seed}:{i}") for i in ids], distances(gt_boxes, boxes))
+                sequences["norfair"][-1].add(gt_ids, gt_boxes, ids, boxes)
+    table = summarise(accs)
+    if have("trackeval"):
+        for name in names:
+            table[name].update(hota(sequences[name]))
+    return table
+
+
+class NorfairPeer:
+    """norfair's tracker on boxes (as two points, its IoU distance), with fusewatch's birth delay."""
+
+    def __init__(self, min_hits: int) -> None:
+        from norfair.tracker import Tracker
+
+        self.tracker = Tracker(distance_function="iou", distance_threshold=0.75, hit_counter_max=12,
+                               initialization_delay=min_hits)
+
+    def step(self, candidates: Sequence[Any]) -> tuple[list[int], np.ndarray]:
+        from norfair.tracker import Detection
+
+        dets = [Detection(points=np.array([[c.box[0], c.box[1]], [c.box[0] + c.box[2], c.box[1] + c.box[3]]]),
+                          scores=np.array([c.score, c.score])) for c in candidates]
+        tracks = [t for t in self.tracker.update(detections=dets) if t.id is not None]
+        boxes = np.array([[t.estimate[0, 0], t.estimate[0, 1], t.estimate[1, 0] - t.estimate[0, 0],
+                           t.estimate[1, 1] - t.estimate[0, 1]] for t in tracks], float).reshape(-1, 4)
+        return [int(t.id or 0) for t in tracks], boxes
