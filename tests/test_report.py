@@ -46,7 +46,8 @@ def test_the_report_carries_the_json_it_was_given(tmp_path: Path) -> None:
     assert "| fusion | 0.471 | 0.900 | paper 20 ms a frame |" in text
     assert "p50 66.10 ms, p99 100.46 ms, 28.5 people messages/s" in text and "fusion->detect 46.41" in text
     assert "488.6 MB" in text and "detect 106.6" in text
-    assert "| fusewatch | 0.798 | 0.882 | 0.701 | 0.800 | 0.620 | 24 | 0.949 | 0.844 |" in text and "| motpy | 0.622 | 0.396 | – |" in text
+    assert "| fusewatch | 0.798 | 0.882 | 0.701 | 0.800 | 0.620 | 24 | 0.949 | 0.844 |" in text
+    assert "| motpy | 0.622 | 0.396 | – |" in text
     assert "| TRF | 0.873 | 0.009 | 0.026 | 0.037 |" in text
     assert "onnx_options: skipped, not there: /x/yolox_nano.onnx" in text and "llvip: failed: ['boom']" in text
     assert "| radar-only | 0.922 | 0.793 | 2.5 cm | 0.216 m/s | 0.300 rad | – | P, R ≥ 0.9; –; 0.2 m/s |" in text

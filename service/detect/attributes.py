@@ -47,9 +47,9 @@ class Measurement:
     radar_velocity_mps: float | None = None
     degraded: list[str] = field(default_factory=list)
     position_sigma_m: float | None = None  # None: depth's noise model
-    # the position comes from a reading an earlier frame already gave (a laser scans at a third of
-    # the camera's rate): it places the person for matching, but does not update the filter again
-    position_repeated: bool = False
+    # the number of the reading the position comes from, when readings come slower than frames (a
+    # laser scans at a third of the camera's rate): a track's filter takes each reading once
+    position_reading: int | None = None
 
     @property
     def ground_xy(self) -> np.ndarray | None:

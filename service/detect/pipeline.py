@@ -94,7 +94,8 @@ class DetectionPipeline:
         self.times = StepTimes()
         self.last_detections: list[Candidate] = []  # this frame's, before tracking (peers' trackers are scored on them)
         self._temps: dict[int, list[tuple[int, float]]] = {}  # per track: (stamp, reading) of the last few
-        self._laser_used: LaserScan | None = None  # the scan the last frame's positions came from
+        self._laser_used: LaserScan | None = None  # the scan the last frame's positions came from ...
+        self._laser_reading = 0  # ... and its number
 
     def detections(self, f: FusedFrame, stamp_ns: int, warm_c: float | None = None) -> list[Candidate]:
         """This frame's detections, per the configured detector (``warm_c``: the frame's warm threshold)."""
@@ -163,13 +164,13 @@ class DetectionPipeline:
             for m in ms:
                 m.degraded = [d for d in m.degraded if d != "depth"]
         if laser is not None:
-            repeated = laser is self._laser_used
-            self._laser_used = laser
+            if laser is not self._laser_used:
+                self._laser_used, self._laser_reading = laser, self._laser_reading + 1
             for m in ms:
                 if m.distance_m is None and laser_measure(m, laser.ranges_m, laser.angle_min_rad,
                                                           laser.angle_increment_rad, f.intrinsics, self.pose,
                                                           self.laser_pose, f.color.shape[0]):
-                    m.position_repeated = repeated
+                    m.position_reading = self._laser_reading
         if radar is not None and radar.targets:
             txy = np.array([t.base_xyz_m[:2] if t.base_xyz_m else t.xyz_m[:2] for t in radar.targets], float)
             for pi, ti in associate([m.ground_xy for m in ms], txy).items():
@@ -220,9 +221,9 @@ class DetectionPipeline:
             temp = float(recent[len(recent) // 2])  # a short median: one frame's glint does not move it
         speed = float(np.hypot(*vel)) if vel is not None else None
         position = m.position_m
-        if position is not None and t.kf is not None and (t.time_since_update_s > 0 or m.position_repeated):
-            # missed this frame, or placed by an old reading: where the filter says the person is
-            # now, not where they were
+        if position is not None and t.kf is not None and (t.time_since_update_s > 0 or m.position_reading is not None):
+            # missed this frame, or placed by a reading slower than the frames: where the filter
+            # says the person is now, not where they were
             position = np.array([t.kf.position[0], t.kf.position[1], position[2]])
         degraded = sorted(set(stale) | set(m.degraded))
         return Person(

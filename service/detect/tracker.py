@@ -64,6 +64,7 @@ class Track:
     time_since_update_s: float = 0.0
     recent: deque[tuple[int, np.ndarray]] = field(default_factory=deque)  # (stamp, ground xy) measured
     still: bool = False  # held where its person stood when lost (see Tracker's still_timeout_s)
+    last_reading: int | None = None  # the slow reading its filter last took (Measurement.position_reading)
 
     @property
     def box_centre(self) -> np.ndarray:
@@ -212,7 +213,7 @@ class Tracker:
             sigma = measurement_sigma(d)
             if t.kf is None:
                 t.kf = GroundKalman(d.ground_xy, sigma, self.accel_sigma, self.jerk_sigma)
-            elif not d.position_repeated:
+            elif d.position_reading is None or d.position_reading != t.last_reading:
                 m2 = t.kf.mahalanobis(d.ground_xy, sigma)
                 if m2 > ROBUST_CHI2:
                     # an unlikely jump (half the person hidden, depth from what is behind them):
@@ -227,6 +228,8 @@ class Tracker:
         frame_dt = max((stamp_ns - t.last_ns) / 1e9, 1e-3)
         v_img = (d.box[:2] + d.box[2:] / 2 - t.box_centre) / frame_dt
         t.image_velocity = 0.7 * t.image_velocity + 0.3 * v_img  # smoothed image-plane motion
+        if d.ground_xy is not None:
+            t.last_reading = d.position_reading
         t.box, t.last, t.last_ns = d.box.copy(), d, stamp_ns
         t.hits += 1
         t.time_since_update_s = 0.0
