@@ -234,12 +234,9 @@ def laser_measure(m: Measurement, ranges_m: np.ndarray, angle_min: float, angle_
     whose height says how far they are: then the thing at about that range (the legs of someone
     nearer, across the box's columns, are not theirs). Returns whether the laser gave a measurement.
     """
-    ang = angle_min + angle_step * np.arange(ranges_m.shape[0])
-    ok = np.isfinite(ranges_m) & (ranges_m > 0.05)
-    if not ok.any():
+    base = laser_points(ranges_m, angle_min, angle_step, laser)
+    if not base.shape[0]:
         return False
-    r, a = ranges_m[ok].astype(float), ang[ok] + laser.yaw_rad
-    base = np.stack([laser.x_m + r * np.cos(a), laser.y_m + r * np.sin(a), np.full_like(r, laser.height_m)], axis=1)
     opt = pose.to_optical(base)
     front = opt[:, 2] > 0.1
     if not front.any():
@@ -269,6 +266,14 @@ def laser_measure(m: Measurement, ranges_m: np.ndarray, angle_min: float, angle_
     if "depth" in m.degraded:
         m.degraded.remove("depth")
     return True
+
+
+def laser_points(ranges_m: np.ndarray, angle_min: float, angle_step: float, laser: CameraPose) -> np.ndarray:
+    """[N, 3] the scan's valid points in the base frame, at the laser's height."""
+    ang = angle_min + angle_step * np.arange(ranges_m.shape[0])
+    ok = np.isfinite(ranges_m) & (ranges_m > 0.05)
+    r, a = ranges_m[ok].astype(float), ang[ok] + laser.yaw_rad
+    return np.stack([laser.x_m + r * np.cos(a), laser.y_m + r * np.sin(a), np.full_like(r, laser.height_m)], axis=1)
 
 
 def _person_points(ground: np.ndarray, box: np.ndarray, k: Intrinsics, image_h: int | None) -> np.ndarray | None:
