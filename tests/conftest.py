@@ -92,6 +92,21 @@ def wait_for(pred: Callable[[], object], timeout: float, step: float = 0.05, wha
     raise AssertionError(f"timed out after {timeout:.1f} s waiting for {what}")
 
 
+def listening(endpoint: str, timeout: float = 60.0) -> None:
+    """Wait until a process listens on ENDPOINT (``tcp/`` or ``tls/``, host:port): a client opened
+    before a router is up fails after its connect timeout, which a busy machine can outlast."""
+    host, port = endpoint.split("/", 1)[1].rsplit(":", 1)
+
+    def accepts() -> bool:
+        try:
+            with socket.create_connection((host, int(port)), timeout=0.5):
+                return True
+        except OSError:
+            return False
+
+    wait_for(accepts, timeout, step=0.1, what=f"a listener on {endpoint}")
+
+
 def alive(pid: int) -> bool:
     """Whether process ``pid`` runs (a zombie, not reaped yet, does not)."""
     try:

@@ -13,7 +13,7 @@ from pathlib import Path
 import zenoh
 
 from schemas import Header, People, Person, decode, encode
-from tests.conftest import ROOT, free_port, wait_for
+from tests.conftest import ROOT, free_port, listening, wait_for
 from tests.test_fleet import LIGHT
 
 TLS = """[zenoh.tls]
@@ -48,6 +48,7 @@ def test_a_tls_fleet_lets_each_robot_speak_only_for_itself(tmp_path, spawn) -> N
     router = f"tls/127.0.0.1:{free_port()}"
     spawn("router", "--listen", router, "--tls", str(certs), "--robot", "alpha", "--robot", "bravo", "--viewer", "dash",
           name="router")
+    listening(router)
     cfg = tmp_path / "alpha.toml"
     cfg.write_text(LIGHT.format(robot="alpha", port=free_port(), x=0.0, y=0.0, yaw=0.0) + TLS.format(certs=certs))
     spawn("run", "--config", str(cfg), "--connect", router, name="alpha")
