@@ -160,19 +160,6 @@ def bench_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
         r = next((r for r in rows if r.get("run") == name and "skipped" not in r and "failed" not in r), None)
         if r:
             out += [f"`bench {name}`: " + ", ".join(f"{k} {v}" for k, v in r.items() if k not in ("run", "stage")), ""]
-    radar = [r for r in rows if r.get("run") == "radar" and "recording" in r]
-    if radar:
-        out += ["### The radar chain on the real recordings (no positions in any: what each SOURCE.md says)", ""]
-        out += ["- " + ", ".join(f"{k} {v}" for k, v in r.items() if k != "run") for r in radar]
-        out += ["", "Reference: the paper's chain 4 ms a frame.", ""]
-    laser = next((r for r in rows if r.get("run") == "laser" and "recall" in r), None)
-    if laser:
-        neg = laser.get("negative") or [{}]
-        out += ["### Legs in the real leg_tracker laser scans (geometry alone)", "",
-                f"{laser['annotated_legs']} annotated legs: recall {laser['recall']}, precision {laser['precision']} "
-                "inside the box the annotations were made in; in the empty rooms "
-                f"{_f(neg[0].get('false_legs_per_scan'))} false legs a scan (furniture legs): a baseline, not a person "
-                "detector (leg_tracker itself trains a classifier).", ""]
     return out + not_run(rows)
 
 
@@ -217,6 +204,23 @@ def eval_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
             out += [f"### The people record on the simulated scene ({title}, 20 s each)", "",
                     ", ".join(f"{k} {_f(v, 3) if isinstance(v, float) else v}" for k, v in total.items()
                               if k not in ("run", "seed")), "", "Reference: direction error 0.146 rad (the paper's).", ""]
+    radar = [r for r in rows if r.get("run") == "radar" and "recording" in r]
+    if radar:
+        out += ["### The radar chain on the real recordings (no positions in any: what each SOURCE.md says)", ""]
+        out += ["- " + ", ".join(f"{k} {v}" for k, v in r.items() if k not in ("run", "range_doppler_db"))
+                for r in radar]
+        out += ["", "Reference: the paper's chain 4 ms a frame.", ""]
+        out += [f"![range-Doppler map](report/rd_{r['recording']}.png)" for r in radar
+                if f"rd_{r['recording']}.png" in plots]
+        out.append("")
+    laser = next((r for r in rows if r.get("run") == "laser" and "recall" in r), None)
+    if laser:
+        neg = laser.get("negative") or [{}]
+        out += ["### Legs in the real leg_tracker laser scans (geometry alone)", "",
+                f"{laser['annotated_legs']} annotated legs: recall {laser['recall']}, precision {laser['precision']} "
+                "inside the box the annotations were made in; in the empty rooms "
+                f"{_f(neg[0].get('false_legs_per_scan'))} false legs a scan (furniture legs): a baseline, not a person "
+                "detector (leg_tracker itself trains a classifier).", ""]
     rigs = [(name, r) for name in RIG_NAMES for r in rows if r.get("run") == f"rig_{name}" and r.get("seed") == "all"]
     if rigs:
         out += [f"### Each rig on the simulated scene (`eval --sim --rig`, seeds {', '.join(RIG_SEEDS)}, 15 s each)", "",
@@ -239,6 +243,8 @@ def eval_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
             out.append(f"| {name} | {m['mota']:.3f} | {m['idf1']:.3f} | {_f(m.get('hota'), 3)} | {_f(m.get('deta'), 3)} "
                        f"| {_f(m.get('assa'), 3)} | {int(m['num_switches'])} | {m['precision']:.3f} | {m['recall']:.3f} |")
         out += ["", "The peers (motpy, norfair) are fed the very detections fusewatch's tracker got."]
+        if "tracking.png" in plots:
+            out += ["", "![tracking metrics](report/tracking.png)"]
         out += [f"{module} was not installed, not scored: {how}." for module, how in trk.get("not_run", {}).items()]
         out.append("")
     for name, title in (("terrain_omni", "mirror cameras"), ("terrain_camera", "ordinary cameras")):
@@ -301,7 +307,27 @@ def make_plots(out: Path, bench: list[dict[str, Any]], evals: list[dict[str, Any
         ax.set_ylabel("share of messages")
         ax.legend(fontsize=7)
         save(fig, "latency_cdf.png")
+    trk = next((r for r in evals if r.get("run") == "tracking" and "trackers" in r), None)
+    if trk:
+        fig, ax = plt.subplots(figsize=(5, 3))
+        metrics = [m for m in ("mota", "idf1", "hota") if all(m in t for t in trk["trackers"].values())]
+        for i, (name, t) in enumerate(trk["trackers"].items()):
+            ax.bar([j + 0.25 * i for j in range(len(metrics))], [t[m] for m in metrics], width=0.25, label=name)
+        ax.set_xticks([j + 0.25 for j in range(len(metrics))], [m.upper() for m in metrics])
+        ax.set_ylim(0, 1)
+        ax.set_title("tracking on the same detections (simulated scenes)", fontsize=9)
+        ax.legend(fontsize=7)
+        save(fig, "tracking.png")
     for r in evals:
+        if r.get("run") == "radar" and r.get("range_doppler_db"):
+            fig, ax = plt.subplots(figsize=(5, 3))
+            v, rmax = r["velocity_max_mps"], r["range_max_m"]
+            im = ax.imshow(r["range_doppler_db"], aspect="auto", origin="lower", extent=(0, rmax, -v, v), cmap="viridis")
+            fig.colorbar(im, ax=ax, label="dB over the median cell")
+            ax.set_xlabel("range, m")
+            ax.set_ylabel("radial velocity, m/s")
+            ax.set_title(f"range-Doppler, {r['recording']} (middle frame)", fontsize=9)
+            save(fig, f"rd_{r['recording']}.png")
         if "roc" in r:
             fig, ax = plt.subplots(figsize=(4, 4))
             for method in ("mndvi", "trf"):

@@ -17,12 +17,26 @@ from service.radar.worker import cube_params
 OPENRADAR_MOVER_BIN = 40  # the notebook: "a target moving towards the radar near range bin ~40"
 
 
-def _run(msgs: list[RadarCube], cfg: ChainConfig) -> tuple[list[np.ndarray], float]:
+def _run(msgs: list[RadarCube], cfg: ChainConfig) -> tuple[list[np.ndarray], float, dict[str, object]]:
+    """Every frame's target ranges, the chain's ms a frame, and the middle frame's range-Doppler map."""
     chain = RadarChain(cube_params(msgs[0]), cfg)
     ranges, t0 = [], time.perf_counter()
-    for m in msgs:
-        ranges.append(np.asarray(chain.process(m.adc).targets.range_m, float))
-    return ranges, (time.perf_counter() - t0) / len(msgs) * 1000
+    middle = None
+    for i, m in enumerate(msgs):
+        out = chain.process(m.adc)
+        ranges.append(np.asarray(out.targets.range_m, float))
+        if i == len(msgs) // 2:
+            middle = out.power
+    ms = (time.perf_counter() - t0) / len(msgs) * 1000
+    assert middle is not None
+    return ranges, ms, range_doppler(middle, chain)
+
+
+def range_doppler(power: np.ndarray, chain: RadarChain) -> dict[str, object]:
+    """A frame's range-Doppler map for the report: dB over the median cell, zero velocity in the middle."""
+    db = 10 * np.log10(np.fft.fftshift(power, axes=0) / (np.median(power) + 1e-20) + 1e-12)
+    return {"range_doppler_db": np.round(db, 1).tolist(), "range_max_m": round(float(chain.ranges[-1]), 3),
+            "velocity_max_mps": round(float(np.abs(chain.velocities).max()), 3)}
 
 
 def bgt60(root: Path, cfg: ChainConfig) -> tuple[list[RadarCube], float]:
@@ -37,7 +51,7 @@ def bgt60(root: Path, cfg: ChainConfig) -> tuple[list[RadarCube], float]:
 def person_breathing(root: Path) -> dict[str, object]:
     msgs, hz = bgt60(root, ChainConfig())
     # a person breathing is still within a frame: only the average over frames removes the room
-    ranges, ms = _run(msgs, ChainConfig(max_range_m=0.87, min_range_m=0.05, threshold_db=10, clutter="frame_average"))
+    ranges, ms, rd = _run(msgs, ChainConfig(max_range_m=0.87, min_range_m=0.05, threshold_db=10, clutter="frame_average"))
     found = [r for r in ranges if r.size]
     # what moves between frames, in plain numpy (range FFT minus the mean over frames): the
     # recording's only reference for where the person is
@@ -50,12 +64,12 @@ def person_breathing(root: Path) -> dict[str, object]:
             "frames_with_target": round(len(found) / len(msgs), 3),
             "median_range_m": round(float(np.median(nearest)), 3) if nearest.size else None,
             "moving_energy_peak_m": round((int(np.argmax(moving[2:])) + 2) * res, 3), "range_resolution_m": round(res, 4),
-            "chain_ms_per_frame": round(ms, 3)}
+            "chain_ms_per_frame": round(ms, 3), **rd}
 
 
 def reflectors(root: Path, count: int) -> dict[str, object]:
     msgs, hz = bgt60(root, ChainConfig())
-    ranges, ms = _run(msgs, ChainConfig(max_range_m=4.0, min_range_m=0.2, clutter="none"))
+    ranges, ms, _ = _run(msgs, ChainConfig(max_range_m=4.0, min_range_m=0.2, clutter="none"))
     per_frame = [len(r) for r in ranges]
     return {"recording": f"bgt60_{count}_reflectors", "frames": len(msgs), "frame_rate_hz": round(hz, 2),
             "reflectors_said": count, "targets_per_frame_median": float(np.median(per_frame)),
@@ -76,13 +90,13 @@ def openradar(path: Path) -> dict[str, object]:
     # the notebooks' parameters: 2.5 Msps, 60 MHz/us, 128 samples, 77.42 GHz
     msg = RadarCube(adc=cube, carrier_hz=77.42e9, bandwidth_hz=60e12 * 128 / 2.5e6, sample_rate_hz=2.5e6,
                     chirp_duration_s=128 / 2.5e6, chirp_period_s=92e-6, num_tx=1, rx_positions_lambda=[(0.0, 0.0)])
-    (ranges,), ms = _run([msg], ChainConfig(max_range_m=8.0))
+    (ranges,), ms, rd = _run([msg], ChainConfig(max_range_m=8.0))
     res = cube_params(msg).range_resolution_m
     mover_m = OPENRADAR_MOVER_BIN * res
     return {"recording": "openradar_simple_frame_1", "frames": 1, "targets": len(ranges),
             "ranges_m": sorted(round(float(v), 2) for v in ranges), "mover_said_m": round(mover_m, 2),
             "nearest_to_mover_m": round(float(ranges[np.argmin(np.abs(ranges - mover_m))]), 2) if ranges.size else None,
-            "range_resolution_m": round(res, 4), "chain_ms_per_frame": round(ms, 3)}
+            "range_resolution_m": round(res, 4), "chain_ms_per_frame": round(ms, 3), **rd}
 
 
 def evaluate(data: Path) -> list[dict[str, object]]:
