@@ -40,8 +40,13 @@ BENCH_RUNS: list[tuple[str, list[str], list[Path]]] = [
     ("pipeline_model", ["bench", "pipeline", "--model", str(MODEL), "--json"], [MODEL]),
 ]
 LLVIP = DATA / "llvip_visible_thermal" / "annotated_pairs"
-LLVIP_TRIED = {"flip": ["--tta", "flip"], "tiles": ["--tiles", "2"], "flip_tiles": ["--tta", "flip", "--tiles", "2"]}
 LLVIP_TRIED_FORMS = ("rgb", "fused:gray:0.3", "late", "late:wbf")
+# name: (input forms, more arguments); each scored by the cross-validated F1 beside what runs
+LLVIP_TRIED: dict[str, tuple[tuple[str, ...], list[str]]] = {
+    "flip": (LLVIP_TRIED_FORMS, ["--tta", "flip"]), "tiles": (LLVIP_TRIED_FORMS, ["--tiles", "2"]),
+    "flip_tiles": (LLVIP_TRIED_FORMS, ["--tta", "flip", "--tiles", "2"]),
+    "box_matching": (("late", "late:iou=0.3", "late:iou=0.6"), []),
+}
 RIGS = ROOT / "deploy" / "rigs"
 RIG_NAMES = ("thermal-rgbd", "tof-radar", "camera-laser", "radar-only")
 RIG_SEEDS = ("40", "41")
@@ -51,8 +56,8 @@ RIG_TARGETS = {"thermal-rgbd": "P, R ≥ 0.95; 5 cm; 0.15 m/s", "tof-radar": "P,
 EVAL_RUNS: list[tuple[str, list[str], list[Path]]] = [
     ("llvip", ["eval", str(LLVIP), "--model", str(MODEL), "--cv", "5", "--json"], [LLVIP, MODEL]),
     # what the field does for small, dark people, each kept only if it raises the cross-validated F1
-    *[(f"llvip_{name}", ["eval", str(LLVIP), "--model", str(MODEL), "--inputs", *LLVIP_TRIED_FORMS, *extra, "--cv", "5",
-                         "--json"], [LLVIP, MODEL]) for name, extra in LLVIP_TRIED.items()],
+    *[(f"llvip_{name}", ["eval", str(LLVIP), "--model", str(MODEL), "--inputs", *forms, *extra, "--cv", "5", "--json"],
+       [LLVIP, MODEL]) for name, (forms, extra) in LLVIP_TRIED.items()],
     ("people_sim", ["eval", "--sim", "--seeds", "1", "2", "3", "4", "--seconds", "20", "--json"], []),
     ("people_sim_held_out", ["eval", "--sim", "--seeds", "9", "10", "--seconds", "20", "--json"], []),
     ("tracking", ["eval-tracking", "--seeds", "1", "2", "3", "4", "--seconds", "20", "--json"], []),
@@ -190,7 +195,8 @@ def eval_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
         if tried and cv:
             out += ["Tried for small and dark people (test-time mirror image, a 2x2 grid of tiles, weighted box fusion "
                     "`late:wbf` beside late fusion's probabilistic OR; thermal contrast is normalised per image (CLAHE) in "
-                    f"every form), each over {', '.join(LLVIP_TRIED_FORMS)}, kept only if the cross-validated F1 rises:", "",
+                    f"every form), each over {', '.join(LLVIP_TRIED_FORMS)}; and late fusion's box matching (IoU 0.3, "
+                    "0.45, 0.6) chosen by the folds. Each is kept only if the cross-validated F1 rises:", "",
                     "| variant | cross-validated F1 | in-sample best | better than none |", "| --- | --- | --- | --- |",
                     f"| none | {cv['cross_validated_f1']} | {cv['in_sample_best']} at {cv['in_sample_threshold']}, "
                     f"{cv['in_sample_f1']} | (what runs) |"]

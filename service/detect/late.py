@@ -13,9 +13,10 @@ from service.detect.boxes import iou_matrix
 from service.detect.detections import Detections
 
 Merged = tuple[np.ndarray, float, list[str], int, int]
+MATCH_IOU = 0.45  # two views' boxes overlapping this much are one person
 
 
-def merge(a: Detections, b: Detections, names: tuple[str, str], iou: float = 0.4) -> list[Merged]:
+def merge(a: Detections, b: Detections, names: tuple[str, str], iou: float = MATCH_IOU) -> list[Merged]:
     """Merged detections as (box, score, sources, index in a or -1, index in b or -1)."""
     out: list[Merged] = []
     used_a: set[int] = set()

@@ -11,7 +11,7 @@ import numpy as np
 
 from service.detect.boxes import iou_matrix, nms
 from service.detect.detections import Detections, ImageDetector
-from service.detect.late import merge
+from service.detect.late import MATCH_IOU, merge
 from service.detect.tta import fuse_boxes
 from service.fusion.unified import Form, parse_form
 
@@ -137,7 +137,7 @@ def run_input(detector: ImageDetector, mode: str, visible: np.ndarray | None, in
         form = parse_form(mode.split(":", 1)[1] if ":" in mode else "gray:0.3")
         img = unify_u8(form, visible, thermal)
         return detect_tiled(detector, img if img.ndim == 3 else cv2.cvtColor(img, cv2.COLOR_GRAY2BGR), tiles)
-    if mode in ("late", "late:wbf"):
+    if mode == "late" or mode.startswith("late:"):
         # Three views of one scene vote: RGB, thermal, and the 0.3-gray unified image. Boxes that
         # match are one person with the probabilistic OR of their scores, the rest keep theirs;
         # or (late:wbf) weighted box fusion, where a view that missed someone votes zero.
@@ -145,12 +145,15 @@ def run_input(detector: ImageDetector, mode: str, visible: np.ndarray | None, in
         th = detect_tiled(detector, cv2.cvtColor(thermal, cv2.COLOR_GRAY2BGR), tiles)
         uni = detect_tiled(detector, cv2.cvtColor(unify_u8(parse_form("gray:0.3"), visible, thermal), cv2.COLOR_GRAY2BGR),
                            tiles)
-        return fuse_boxes([th, rgb, uni]) if mode == "late:wbf" else _merge_nms(_merge_nms(th, rgb), uni)
-    raise ValueError(f"unknown input {mode!r}; use rgb, thermal, fused, fused:FORM, late or late:wbf")
+        if mode == "late:wbf":
+            return fuse_boxes([th, rgb, uni])
+        iou = float(mode.split("=", 1)[1]) if mode.startswith("late:iou=") else MATCH_IOU
+        return _merge_nms(_merge_nms(th, rgb, iou), uni, iou)
+    raise ValueError(f"unknown input {mode!r}; use rgb, thermal, fused, fused:FORM, late, late:iou=X or late:wbf")
 
 
-def _merge_nms(a: Detections, b: Detections) -> Detections:
-    merged = merge(a, b, ("a", "b"), iou=0.45)
+def _merge_nms(a: Detections, b: Detections, iou: float = MATCH_IOU) -> Detections:
+    merged = merge(a, b, ("a", "b"), iou=iou)
     if not merged:
         return Detections.empty()
     boxes = np.array([m[0] for m in merged])
