@@ -47,6 +47,8 @@ LLVIP_TRIED: dict[str, tuple[tuple[str, ...], list[str]]] = {
     "flip_tiles": (LLVIP_TRIED_FORMS, ["--tta", "flip", "--tiles", "2"]),
     "box_matching": (("late", "late:iou=0.3", "late:iou=0.6"), []),
 }
+LLVIP_TRIED_LABELS = {"flip": "mirror image", "tiles": "tiles", "flip_tiles": "mirror image + tiles",
+                      "box_matching": "box matching IoU, by the folds"}
 RIGS = ROOT / "deploy" / "rigs"
 RIG_NAMES = ("thermal-rgbd", "tof-radar", "camera-laser", "radar-only")
 RIG_SEEDS = ("40", "41")
@@ -200,7 +202,7 @@ def eval_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
                     "| variant | cross-validated F1 | in-sample best | better than none |", "| --- | --- | --- | --- |",
                     f"| none | {cv['cross_validated_f1']} | {cv['in_sample_best']} at {cv['in_sample_threshold']}, "
                     f"{cv['in_sample_f1']} | (what runs) |"]
-            out += [f"| {name.replace('_', ' + ')} | {r['cross_validated_f1']} | {r['in_sample_best']} at "
+            out += [f"| {LLVIP_TRIED_LABELS[name]} | {r['cross_validated_f1']} | {r['in_sample_best']} at "
                     f"{r['in_sample_threshold']}, {r['in_sample_f1']} | "
                     f"{'yes' if r['cross_validated_f1'] > cv['cross_validated_f1'] else 'no'} |" for name, r in tried]
             out.append("")

@@ -53,7 +53,7 @@ def test_the_report_carries_the_json_it_was_given(tmp_path: Path) -> None:
     assert "| TRF | 0.873 | 0.009 | 0.026 | 0.037 |" in text
     assert "onnx_options: skipped, not there: /x/yolox_nano.onnx" in text and "llvip: failed: ['boom']" in text
     assert "| radar-only | 0.922 | 0.793 | 2.5 cm | 0.216 m/s | 0.300 rad | – | P, R ≥ 0.9; –; 0.2 m/s |" in text
-    assert "| flip | 0.782 | late at 0.3, 0.787 | no |" in text  # a variant tried, beside what runs
+    assert "| mirror image | 0.782 | late at 0.3, 0.787 | no |" in text  # a variant tried, beside what runs
     assert "recording openradar_simple_frame_1, targets 4, range_max_m 6.2" in text and "[[0.0" not in text
     assert "![range-Doppler map](report/rd_openradar_simple_frame_1.png)" in text
     assert (out / "rd_openradar_simple_frame_1.png").is_file()
