@@ -11,8 +11,8 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[test]'
-	# peers for eval-tracking whose metadata pip cannot satisfy here (service/tools/eval_tracking.py)
-	$(BIN)/pip install --quiet --no-deps norfair==2.3.0 filterpy==2.0.0 trackeval==1.3.0
+	# peers whose metadata pip cannot satisfy here (service/tools/eval_tracking.py, bench/openradar_peer.py)
+	$(BIN)/pip install --quiet --no-deps norfair==2.3.0 filterpy==2.0.0 trackeval==1.3.0 openradar==1.0.1
 	touch $(STAMP)
 
 venv: $(STAMP)

@@ -1,7 +1,8 @@
 """The same radar steps with OpenRadar's DSP functions (pip package ``openradar``), for comparison.
 
-Run by the bench's radar stage in a separate environment (OpenRadar needs numpy's removed aliases
-np.complex/np.float/np.int, restored here):
+Run by the bench's radar stage in a process of its own, with this environment's Python when
+OpenRadar is installed here (`make` installs it with pip --no-deps: its package declares nothing;
+it needs numpy's removed aliases np.complex/np.float/np.int, restored here), or another's:
 
     FUSEWATCH_OPENRADAR_PYTHON=/path/to/openradar-venv/bin/python fusewatch bench radar --json
 

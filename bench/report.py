@@ -363,6 +363,9 @@ def headline(bench: list[dict[str, Any]], evals: list[dict[str, Any]]) -> list[s
     for stage, ref in (("fusion", "paper 20 ms"), ("radar", "paper 4 ms"), ("omni_unwrap", "≤ 2 ms")):
         s = find(bench, "stages", "stage", stage)
         if s:
+            peer = s.get("openradar_p50_ms")
+            if isinstance(peer, float):  # a number when OpenRadar ran beside it, else why not
+                ref += f"; OpenRadar's DSP functions on the same cube {peer:.3f} ms ({peer / s['p50_ms']:.1f}x)"
             rows.append(f"| `bench {stage}` p50 | {_f(s['p50_ms'], 3)} ms | {ref} |")
     for run, title in (("people_sim", "seeds 1-4"), ("people_sim_held_out", "seeds 9-10, held out")):
         r = find(evals, run, "seed", "all")

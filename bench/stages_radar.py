@@ -33,15 +33,17 @@ def radar_chain():
 
     def openradar() -> object:
         """OpenRadar's DSP functions on the same cube, when an environment for it is given."""
+        import importlib.util
         import json
         import os
         import subprocess
+        import sys
         import tempfile
         from pathlib import Path
 
-        py = os.environ.get("FUSEWATCH_OPENRADAR_PYTHON")
+        py = os.environ.get("FUSEWATCH_OPENRADAR_PYTHON") or (sys.executable if importlib.util.find_spec("mmwave") else None)
         if not py:
-            return "set FUSEWATCH_OPENRADAR_PYTHON to a python with openradar installed"
+            return "openradar is not installed (make installs it; or set FUSEWATCH_OPENRADAR_PYTHON to a python that has it)"
         with tempfile.TemporaryDirectory() as d:
             path = Path(d) / "cube.npy"
             np.save(path, adc)

@@ -14,6 +14,8 @@ def test_the_report_carries_the_json_it_was_given(tmp_path: Path) -> None:
     out.mkdir()
     bench = [
         {"run": "stages", "stage": "fusion", "p50_ms": 0.4711, "p99_ms": 0.9, "mean_ms": 0.5, "per_s": 2000, "iterations": 9},
+        {"run": "stages", "stage": "radar", "p50_ms": 0.336, "p99_ms": 0.38, "mean_ms": 0.34, "per_s": 2900, "iterations": 9,
+         "openradar_p50_ms": 1.611},
         {"run": "pipeline_model", "p50_ms": 66.1, "p99_ms": 100.46, "per_s": 28.5, "gap_p50_ms": {"fusion->detect": 46.41},
          "fused_frames_skipped_by_detect": 16, "fused_frames_received_by_detect": 301, "pss_total_mb": 488.6,
          "pss_by_process_mb": {"detect": 106.6, "fusion": 84.1}, "processes": 9},
@@ -60,6 +62,7 @@ def test_the_report_carries_the_json_it_was_given(tmp_path: Path) -> None:
     assert "![tracking metrics](report/tracking.png)" in text
     assert "git revision:" in text and "cores" in text
     table = readme.read_text()  # the README's figures, from the same JSON
+    assert "| `bench radar` p50 | 0.336 ms | paper 4 ms; OpenRadar's DSP functions on the same cube 1.611 ms (4.8x) |" in table
     assert "OLD TABLE" not in table and table.endswith("<!-- figures end -->\ntail\n")
     assert "| whole service, YOLOX-Nano: capture → people p50 / p99, PSS | 66.10 / 100.46 ms, 488.6 MB | ≤ 30 / 60 ms" in table
     assert "| tracking MOTA / IDF1 / HOTA | 0.798 / 0.882 / 0.701 | on the same detections: motpy 0.622 / 0.396 / – |" in table
