@@ -21,9 +21,7 @@ from service.config import FusewatchConfig
 from service.config.kinds import build_step
 from service.errors import FusewatchError
 from service.evaluate.metrics import Score, score_frame
-from service.runtime.testnode import TestNode
-
-START_S = 1_000.0  # the nodes' clock and the scene's time zero
+from service.runtime.testnode import START_S, TestNode
 
 
 @dataclass(frozen=True)

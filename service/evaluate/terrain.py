@@ -14,6 +14,7 @@ from drivers.sim.frames import CENTIKELVIN, KELVIN_OFFSET_C
 from service.config import FusewatchConfig
 from service.errors import FusewatchError
 from service.progress import progress
+from service.runtime.testnode import START_S, TestNode
 from service.terrain.analyze import Registered, TerrainAnalyzer
 from service.terrain.vegetation import intensity_celsius
 
@@ -55,9 +56,6 @@ def summary(rates: Sequence[MaskRates]) -> dict[str, float]:
             "peak_fp_per_tp": float(np.max(ratios))}
 
 
-SIM_START_S = 1_000.0  # the simulated cameras' clock starts here, and so does their scene
-
-
 @dataclass
 class LabelledPair:
     """A registered colour + far-IR pair with its vegetation labels, ready to segment."""
@@ -81,7 +79,7 @@ def sim_config(seed: int, view: str, terrain: dict[str, object] | None = None) -
             m = sim_mirror(int(fields["width"].default), int(fields["height"].default))
             worker[name] = {"centre_px": m.centre, "inner_px": m.inner_px, "outer_px": m.outer_px, "horizon_px": m.h_px}
     return FusewatchConfig.model_validate({
-        "sim": {"seed": seed, "epoch_ns": int(SIM_START_S * 1e9)}, "sensors": sensors,
+        "sim": {"seed": seed, "epoch_ns": int(START_S * 1e9)}, "sensors": sensors,
         "workers": {"terrain": worker, "fusion": {"enabled": False}, "radar": {"enabled": False},
                     "detect": {"enabled": False}}})
 
@@ -94,7 +92,6 @@ def sim_pairs(view: str, seeds: Sequence[int], terrain: dict[str, object] | None
     from drivers.sim.terrain import SimTerrainColorStep, SimTerrainThermalStep
     from drivers.sim.terrain_scene import VEGETATION_LABELS, frame
     from service.config.kinds import build_step
-    from service.runtime.testnode import TestNode
     from service.terrain.worker import TerrainStep
 
     for seed in progress(seeds, "scenes"):
@@ -102,7 +99,7 @@ def sim_pairs(view: str, seeds: Sequence[int], terrain: dict[str, object] | None
         rgb_step, ir_step, step = (build_step(n, cfg) for n in ("omni_rgb", "omni_ir", "terrain"))
         assert isinstance(rgb_step, SimTerrainColorStep) and isinstance(ir_step, SimTerrainThermalStep)
         assert isinstance(step, TerrainStep)
-        rgb, ir = TestNode(rgb_step, now_s=SIM_START_S), TestNode(ir_step, now_s=SIM_START_S)
+        rgb, ir = TestNode(rgb_step, now_s=START_S), TestNode(ir_step, now_s=START_S)
         ir.tick()
         color = next(e for e in rgb.tick() if e.key.startswith("raw/"))
         assert ir_step.last_celsius is not None

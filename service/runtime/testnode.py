@@ -10,6 +10,8 @@ from schemas import Header, Health, Message, SchemaError, decode, encode
 from service.runtime.core import StepCore
 from service.runtime.step import Emit, Step
 
+START_S = 1_000.0  # a test node's clock starts here (seconds); simulated scenes run on it start there too
+
 
 class TestNode:
     """``feed`` an input message, ``tick`` a periodic or polling step, ``query`` its queryables.
@@ -20,7 +22,7 @@ class TestNode:
 
     __test__ = False  # not a pytest test class
 
-    def __init__(self, step: Step, name: str = "step", robot: str = "test", now_s: float = 1_000.0) -> None:
+    def __init__(self, step: Step, name: str = "step", robot: str = "test", now_s: float = START_S) -> None:
         self.step, self.robot, self.now_s = step, robot, now_s
         self.core = StepCore(name, step, monotonic=lambda: self.now_s, wall_ns=lambda: int(self.now_s * 1e9))
         self.subscribed: set[str] = {o.key for o in step.outputs}

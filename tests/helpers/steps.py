@@ -5,9 +5,7 @@ from __future__ import annotations
 from service.config import FusewatchConfig, SimScene
 from service.config.kinds import build_step
 from service.runtime import Emit
-from service.runtime.testnode import TestNode
-
-START_S = 1_000.0  # every test node's clock starts here, and so does the simulated scene
+from service.runtime.testnode import START_S, TestNode
 
 
 def config(**sim: object) -> FusewatchConfig:
