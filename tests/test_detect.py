@@ -248,7 +248,7 @@ def test_the_laser_ranges_a_whole_person_by_the_thing_at_their_boxs_range_not_th
     person is about 4 m away, so the points at 4 m are theirs; a box cut by the image's edge
     (a near person, height unknown) takes the nearest thing."""
     from schemas.messages import Intrinsics
-    from service.detect.attributes import TORSO_AHEAD_OF_LEGS_M, laser_measure
+    from service.detect.attributes import TORSO_AHEAD_OF_LEGS_M, laser_in_image, laser_measure
     from service.detect.camera import CameraPose
 
     k = Intrinsics(fx=525.0, fy=525.0, cx=320.0, cy=240.0)
@@ -261,7 +261,9 @@ def test_the_laser_ranges_a_whole_person_by_the_thing_at_their_boxs_range_not_th
 
     def ranged(box: tuple[float, float, float, float]) -> float | None:
         m = Measurement(box=np.array(box), score=0.9, sources=["rgbd0"])
-        ok = laser_measure(m, ranges, -math.pi / 2, step, k, CameraPose(height_m=1.0), CameraPose(height_m=0.3), 480)
+        camera = CameraPose(height_m=1.0)
+        scan = laser_in_image(ranges, -math.pi / 2, step, CameraPose(height_m=0.3), camera, k)
+        ok = laser_measure(m, scan, k, camera, 480)
         return m.distance_m if ok else None
 
     assert ranged((287.0, 120.0, 66.0, h)) == pytest.approx(4.0 - TORSO_AHEAD_OF_LEGS_M, abs=0.02)

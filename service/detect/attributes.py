@@ -223,26 +223,35 @@ def _person_depth(box: np.ndarray, depth_m: np.ndarray, region: np.ndarray | Non
     return sample_median(near)
 
 
-def laser_measure(m: Measurement, ranges_m: np.ndarray, angle_min: float, angle_step: float, k: Intrinsics,
-                  pose: CameraPose, laser: CameraPose, image_h: int | None = None) -> bool:
+@dataclass(frozen=True)
+class LaserInImage:
+    """A scan's points in front of the camera: in the base frame, and the image column each falls in."""
+
+    base: np.ndarray  # [N, 3]
+    u: np.ndarray  # [N]
+
+
+def laser_in_image(ranges_m: np.ndarray, angle_min: float, angle_step: float, laser: CameraPose, pose: CameraPose,
+                   k: Intrinsics) -> LaserInImage:
+    """The scan through the camera model, once a frame for every box (``laser``: the laser's pose
+    on the robot, its height, offsets and yaw; pitch unused)."""
+    base = laser_points(ranges_m, angle_min, angle_step, laser)
+    opt = pose.to_optical(base) if base.shape[0] else np.zeros((0, 3))
+    front = opt[:, 2] > 0.1
+    opt, base = opt[front], base[front]
+    return LaserInImage(base, k.fx * opt[:, 0] / opt[:, 2] + k.cx)
+
+
+def laser_measure(m: Measurement, scan: LaserInImage, k: Intrinsics, pose: CameraPose, image_h: int | None = None) -> bool:
     """Distance and position from the laser points that project into the box, when depth has none
     (camera-laser-fusion-amr-fleet.txt: laser points through the camera model into the image).
 
-    ``laser`` is the laser's pose on the robot (its height, offsets and yaw; pitch unused). The
-    points in the box are split into things by range; the person is the nearest thing, unless
+    The points in the box are split into things by range; the person is the nearest thing, unless
     the box is of a whole person (``image_h`` given and the box not cut by the image's edge),
     whose height says how far they are: then the thing at about that range (the legs of someone
     nearer, across the box's columns, are not theirs). Returns whether the laser gave a measurement.
     """
-    base = laser_points(ranges_m, angle_min, angle_step, laser)
-    if not base.shape[0]:
-        return False
-    opt = pose.to_optical(base)
-    front = opt[:, 2] > 0.1
-    if not front.any():
-        return False
-    opt, base = opt[front], base[front]
-    u = k.fx * opt[:, 0] / opt[:, 2] + k.cx
+    base, u = scan.base, scan.u
     x, _, w, _ = m.box
     # the middle of the box first: at its sides are the legs of whoever stands beside or in front
     inside = (u >= x + 0.2 * w) & (u <= x + 0.8 * w)

@@ -15,7 +15,7 @@ import numpy as np
 from schemas import FusedFrame, LaserScan, People, Person, RadarTargets
 from schemas.messages import box4, vec3
 from service.config import DetectWorker
-from service.detect.attributes import Measurement, laser_measure, measure
+from service.detect.attributes import Measurement, laser_in_image, laser_measure, measure
 from service.detect.boxes import covered, region_box
 from service.detect.camera import CameraPose
 from service.detect.depth_detector import DepthDetector
@@ -166,11 +166,13 @@ class DetectionPipeline:
         if laser is not None:
             if laser is not self._laser_used:
                 self._laser_used, self._laser_reading = laser, self._laser_reading + 1
-            for m in ms:
-                if m.distance_m is None and laser_measure(m, laser.ranges_m, laser.angle_min_rad,
-                                                          laser.angle_increment_rad, f.intrinsics, self.pose,
-                                                          self.laser_pose, f.color.shape[0]):
-                    m.position_reading = self._laser_reading
+            unranged = [m for m in ms if m.distance_m is None]
+            if unranged:
+                scan = laser_in_image(laser.ranges_m, laser.angle_min_rad, laser.angle_increment_rad, self.laser_pose,
+                                      self.pose, f.intrinsics)
+                for m in unranged:
+                    if laser_measure(m, scan, f.intrinsics, self.pose, f.color.shape[0]):
+                        m.position_reading = self._laser_reading
         if radar is not None and radar.targets:
             txy = np.array([t.base_xyz_m[:2] if t.base_xyz_m else t.xyz_m[:2] for t in radar.targets], float)
             for pi, ti in associate([m.ground_xy for m in ms], txy).items():
