@@ -15,6 +15,8 @@ from service.progress import progress
 from service.shared_files import REFERENCE_MODEL
 
 DEFAULT_MODEL = REFERENCE_MODEL
+TILES_HELP = "also detect on an NxN grid of tiles (small people)"
+TTA_HELP = "test-time augmentation: also the mirror image, boxes fused (WBF)"
 
 
 def _detector(model: str | None, threshold: float, tta: str | None = None) -> ImageDetector:
@@ -155,9 +157,9 @@ def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     p.add_argument("--model", default=str(DEFAULT_MODEL) if DEFAULT_MODEL.is_file() else None,
                    help="ONNX model (YOLOX, YOLOv5, YOLOv8); default HOG when none is found")
     p.add_argument("--threshold", type=float, default=0.3)
-    p.add_argument("--tiles", type=int, default=1, help="also detect on an NxN grid of tiles (small people)")
+    p.add_argument("--tiles", type=int, default=1, help=TILES_HELP)
     p.add_argument("--all", action="store_true", help="print boxes below the operating threshold too")
-    p.add_argument("--tta", choices=["flip"], help="test-time augmentation: also the mirror image, boxes fused (WBF)")
+    p.add_argument("--tta", choices=["flip"], help=TTA_HELP)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_detect)
 
@@ -176,8 +178,8 @@ def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
                    help="with --sim: speed and heading scored on tracks older than this (s; 0: from the first frame)")
     e.add_argument("--model", default=str(DEFAULT_MODEL) if DEFAULT_MODEL.is_file() else None)
     e.add_argument("--inputs", nargs="*", help="input forms to evaluate (default: all)")
-    e.add_argument("--tiles", type=int, default=1, help="also detect on an NxN grid of tiles (small people)")
-    e.add_argument("--tta", choices=["flip"], help="test-time augmentation: also the mirror image, boxes fused (WBF)")
+    e.add_argument("--tiles", type=int, default=1, help=TILES_HELP)
+    e.add_argument("--tta", choices=["flip"], help=TTA_HELP)
     e.add_argument("--cv", type=int, metavar="K", help="also choose the input form and threshold by K-fold "
                                                       "cross-validation and score it on the folds left out")
     e.add_argument("--json", action="store_true")
