@@ -51,11 +51,11 @@ def test_every_rig_file_is_a_valid_configuration() -> None:
 
 
 def rig_config(name: str, seed: int, edit: Callable[[dict[str, Any]], None] | None = None) -> FusewatchConfig:
-    """The rig file as shipped, on the test nodes' clock and a scene seed, edited as the test needs."""
-    from tests.helpers.steps import START_S
+    """The rig file as shipped, on the test nodes' clock and a scene seed (as eval --sim --rig runs
+    it), edited as the test needs."""
+    from service.evaluate.rig_run import simulated
 
-    raw = load_config(RIGS / f"{name}.toml").model_dump()
-    raw["sim"].update(epoch_ns=int(START_S * 1e9), seed=seed)
+    raw = simulated(load_config(RIGS / f"{name}.toml"), seed).model_dump()
     if edit is not None:
         edit(raw)
     return FusewatchConfig.model_validate(raw)
