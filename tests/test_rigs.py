@@ -53,9 +53,9 @@ def test_every_rig_file_is_a_valid_configuration() -> None:
 def rig_config(name: str, seed: int, edit: Callable[[dict[str, Any]], None] | None = None) -> FusewatchConfig:
     """The rig file as shipped, on the test nodes' clock and a scene seed (as eval --sim --rig runs
     it), edited as the test needs."""
-    from service.evaluate.rig_run import simulated
+    from service.evaluate.rig_run import on_scene
 
-    raw = simulated(load_config(RIGS / f"{name}.toml"), seed).model_dump()
+    raw = on_scene(load_config(RIGS / f"{name}.toml"), seed).model_dump()
     if edit is not None:
         edit(raw)
     return FusewatchConfig.model_validate(raw)

@@ -48,18 +48,23 @@ def truth_view(cfg: FusewatchConfig) -> tuple[str, TruthView]:
                          "a rig is scored on the simulated scene's truth")
 
 
-def simulated(cfg: FusewatchConfig, seed: int) -> FusewatchConfig:
-    """The rig on a scene seed and the nodes' clock, with the truth published by its scoring sensor."""
-    name, _ = truth_view(cfg)
+def on_scene(cfg: FusewatchConfig, seed: int, truth_from: str | None = None) -> FusewatchConfig:
+    """The rig on a scene seed and the nodes' clock (every sensor simulated), with sensor
+    ``truth_from`` publishing the truth."""
     real = [s.name for s in cfg.sensors if s.enabled and not s.simulated]
     if real:
         raise FusewatchError(f"{', '.join(real)}: not a simulated sensor; a rig is scored on the simulated scene")
     raw: dict[str, Any] = cfg.model_dump()
     raw["sim"].update(epoch_ns=int(START_S * 1e9), seed=seed)
     for s in raw["sensors"]:
-        if s["name"] == name:
+        if s["name"] == truth_from:
             s["publish_truth"] = True
     return FusewatchConfig.model_validate(raw)
+
+
+def simulated(cfg: FusewatchConfig, seed: int) -> FusewatchConfig:
+    """The rig on a scene seed and the nodes' clock, with the truth published by its scoring sensor."""
+    return on_scene(cfg, seed, truth_view(cfg)[0])
 
 
 class RigRun:
