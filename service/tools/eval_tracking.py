@@ -12,13 +12,11 @@ from service.errors import FusewatchError
 
 
 def cmd_eval_tracking(args: argparse.Namespace) -> int:
-    import importlib.util
-
-    missing = [m for m in ("motmetrics", "motpy") if importlib.util.find_spec(m) is None]
-    if missing:
-        raise FusewatchError(f"eval-tracking needs {', '.join(missing)}: pip install 'fusewatch[eval]'")
     from service.evaluate.tracking import have, tracking_run
 
+    missing = [m for m in ("motmetrics", "motpy") if not have(m)]
+    if missing:
+        raise FusewatchError(f"eval-tracking needs {', '.join(missing)}: pip install 'fusewatch[eval]'")
     not_run = {m: INSTALL for m in ("norfair", "trackeval") if not have(m)}
     table = tracking_run(args.seeds, args.seconds, args.scenario)
     if args.json:
