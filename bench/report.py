@@ -17,6 +17,7 @@ import platform
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -177,8 +178,9 @@ def not_run(rows: list[dict[str, Any]]) -> list[str]:
     return lines + [""] if lines else []
 
 
-def eval_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
-    out = ["## Evaluations (`make eval`)", ""]
+def _llvip_rows(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
+    """Detection per input form on the LLVIP pairs, the cross-validation and the variants tried."""
+    out: list[str] = []
     llvip = [r for r in rows if r.get("run") == "llvip" and "input" in r]
     if llvip:
         out += ["### Detection on the real LLVIP pairs (YOLOX-Nano, pretrained)", "",
@@ -206,12 +208,24 @@ def eval_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
                     f"{r['in_sample_threshold']}, {r['in_sample_f1']} | "
                     f"{'yes' if r['cross_validated_f1'] > cv['cross_validated_f1'] else 'no'} |" for name, r in tried]
             out.append("")
+    return out
+
+
+def _people_rows(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
+    """The people record on the simulated scene, chosen-on and held-out seeds."""
+    out: list[str] = []
     for name, title in (("people_sim", "seeds 1-4"), ("people_sim_held_out", "seeds 9-10, held out")):
         total = next((r for r in rows if r.get("run") == name and r.get("seed") == "all"), None)
         if total:
             out += [f"### The people record on the simulated scene ({title}, 20 s each)", "",
                     ", ".join(f"{k} {_f(v, 3) if isinstance(v, float) else v}" for k, v in total.items()
                               if k not in ("run", "seed")), "", "Reference: direction error 0.146 rad (the paper's).", ""]
+    return out
+
+
+def _radar_laser_rows(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
+    """The radar chain and the leg finder on the real recordings."""
+    out: list[str] = []
     radar = [r for r in rows if r.get("run") == "radar" and "recording" in r]
     if radar:
         out += ["### The radar chain on the real recordings (no positions in any: what each SOURCE.md says)", ""]
@@ -229,6 +243,12 @@ def eval_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
                 "inside the box the annotations were made in; in the empty rooms "
                 f"{_f(neg[0].get('false_legs_per_scan'))} false legs a scan (furniture legs): a baseline, not a person "
                 "detector (leg_tracker itself trains a classifier).", ""]
+    return out
+
+
+def _rig_rows(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
+    """Every rig on the simulated scene."""
+    out: list[str] = []
     rigs = [(name, r) for name in RIG_NAMES for r in rows if r.get("run") == f"rig_{name}" and r.get("seed") == "all"]
     if rigs:
         out += [f"### Each rig on the simulated scene (`eval --sim --rig`, seeds {', '.join(RIG_SEEDS)}, 15 s each)", "",
@@ -242,6 +262,12 @@ def eval_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
                        f"| {_f(r['speed_rms_err_mps'], 3)} m/s | {_f(r['heading_mean_err_rad'], 3)} rad "
                        f"| {_f(r['recall_less_than_half_visible'], 3)} | {RIG_TARGETS[name]} |")
         out += ["", "Reference: heading error 0.146 rad (the ToF paper's).", ""]
+    return out
+
+
+def _tracking_rows(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
+    """fusewatch's tracker and the peers on the same detections."""
+    out: list[str] = []
     trk = next((r for r in rows if r.get("run") == "tracking" and "trackers" in r), None)
     if trk:
         out += ["### Tracking (py-motmetrics at IoU ≥ 0.5, TrackEval's HOTA; every person in view)", "",
@@ -255,6 +281,12 @@ def eval_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
             out += ["", "![tracking metrics](report/tracking.png)"]
         out += [f"{module} was not installed, not scored: {how}." for module, how in trk.get("not_run", {}).items()]
         out.append("")
+    return out
+
+
+def _terrain_rows(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
+    """Vegetation on the simulated terrain scene."""
+    out: list[str] = []
     for name, title in (("terrain_omni", "mirror cameras"), ("terrain_camera", "ordinary cameras")):
         s = next((r for r in rows if r.get("run") == name and "summary" in r), None)
         if s:
@@ -265,25 +297,18 @@ def eval_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
             out += ["| the paper, MNDVI → TRF (average) | 0.867 → 0.752 | 0.325 → 0.118 | 0.373 → 0.156 | 0.685 → 0.394 |", ""]
             if f"roc_{name}.png" in plots:
                 out += [f"![ROC](report/roc_{name}.png)", ""]
+    return out
+
+
+def eval_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
+    out = ["## Evaluations (`make eval`)", ""]
+    for section in (_llvip_rows, _people_rows, _radar_laser_rows, _rig_rows, _tracking_rows, _terrain_rows):
+        out += section(rows, plots)
     return out + not_run(rows)
 
 
-def make_plots(out: Path, bench: list[dict[str, Any]], evals: list[dict[str, Any]]) -> list[str]:
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        return []
-    made: list[str] = []
-
-    def save(fig: Any, name: str) -> None:
-        fig.tight_layout()
-        fig.savefig(out / name, dpi=90)
-        plt.close(fig)
-        made.append(name)
-
+def _plot_pipeline(plt: Any, save: Callable[[Any, str], None], bench: list[dict[str, Any]]) -> None:
+    """Memory per process and the latency CDF of each whole-service run."""
     for r in bench:
         if r.get("run", "").startswith("pipeline") and r.get("pss_by_process_mb"):
             fig, ax = plt.subplots(figsize=(7, 3))
@@ -293,17 +318,6 @@ def make_plots(out: Path, bench: list[dict[str, Any]], evals: list[dict[str, Any
             ax.set_title(f"memory per process ({r['run']}): {r['pss_total_mb']} MB")
             ax.tick_params(axis="x", rotation=30)
             save(fig, f"memory_{r['run']}.png")
-    curves = [r for r in evals if r.get("run") == "llvip" and r.get("pr_curve")]
-    if curves:
-        fig, ax = plt.subplots(figsize=(4.5, 4))
-        for r in curves:
-            if r["input"] in ("rgb", "thermal", "late", "fused:gray:0.3", "fused:color:0.3"):
-                ax.plot([p[0] for p in r["pr_curve"]], [p[1] for p in r["pr_curve"]], label=f"{r['input']} (AP {r['ap50']})")
-        ax.set_xlabel("recall")
-        ax.set_ylabel("precision")
-        ax.set_title("LLVIP pairs, YOLOX-Nano")
-        ax.legend(fontsize=7)
-        save(fig, "pr_llvip.png")
     cdfs = [r for r in bench if r.get("run", "").startswith("pipeline") and r.get("latency_cdf_ms")]
     if cdfs:
         fig, ax = plt.subplots(figsize=(5, 3))
@@ -315,6 +329,21 @@ def make_plots(out: Path, bench: list[dict[str, Any]], evals: list[dict[str, Any
         ax.set_ylabel("share of messages")
         ax.legend(fontsize=7)
         save(fig, "latency_cdf.png")
+
+
+def _plot_detection_tracking(plt: Any, save: Callable[[Any, str], None], evals: list[dict[str, Any]]) -> None:
+    """Precision-recall curves of the LLVIP inputs; the tracking metrics."""
+    curves = [r for r in evals if r.get("run") == "llvip" and r.get("pr_curve")]
+    if curves:
+        fig, ax = plt.subplots(figsize=(4.5, 4))
+        for r in curves:
+            if r["input"] in ("rgb", "thermal", "late", "fused:gray:0.3", "fused:color:0.3"):
+                ax.plot([p[0] for p in r["pr_curve"]], [p[1] for p in r["pr_curve"]], label=f"{r['input']} (AP {r['ap50']})")
+        ax.set_xlabel("recall")
+        ax.set_ylabel("precision")
+        ax.set_title("LLVIP pairs, YOLOX-Nano")
+        ax.legend(fontsize=7)
+        save(fig, "pr_llvip.png")
     trk = next((r for r in evals if r.get("run") == "tracking" and "trackers" in r), None)
     if trk:
         fig, ax = plt.subplots(figsize=(5, 3))
@@ -326,6 +355,10 @@ def make_plots(out: Path, bench: list[dict[str, Any]], evals: list[dict[str, Any
         ax.set_title("tracking on the same detections (simulated scenes)", fontsize=9)
         ax.legend(fontsize=7)
         save(fig, "tracking.png")
+
+
+def _plot_recordings(plt: Any, save: Callable[[Any, str], None], evals: list[dict[str, Any]]) -> None:
+    """A range-Doppler map per radar recording; the vegetation ROC."""
     for r in evals:
         if r.get("run") == "radar" and r.get("range_doppler_db"):
             fig, ax = plt.subplots(figsize=(5, 3))
@@ -346,14 +379,44 @@ def make_plots(out: Path, bench: list[dict[str, Any]], evals: list[dict[str, Any
             ax.set_title(f"vegetation ROC ({r['run']})")
             ax.legend()
             save(fig, f"roc_{r['run']}.png")
+
+
+def make_plots(out: Path, bench: list[dict[str, Any]], evals: list[dict[str, Any]]) -> list[str]:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return []
+    made: list[str] = []
+
+    def save(fig: Any, name: str) -> None:
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=90)
+        plt.close(fig)
+        made.append(name)
+
+    _plot_pipeline(plt, save, bench)
+    _plot_detection_tracking(plt, save, evals)
+    _plot_recordings(plt, save, evals)
     return made
 
 
 def headline(bench: list[dict[str, Any]], evals: list[dict[str, Any]]) -> list[str]:
     """The README's table of the latest run: a row per figure a user checks first, from the JSON."""
-    def find(kind: list[dict[str, Any]], run: str, key: str, value: Any = None) -> dict[str, Any] | None:
-        return next((r for r in kind if r.get("run") == run and key in r and (value is None or r.get(key) == value)), None)
+    rows = _bench_headline(bench) + _eval_headline(evals)
+    if not rows:
+        return []
+    return ["| figure (latest `make bench` / `make eval`) | measured | reference |", "| --- | --- | --- |", *rows]
 
+
+def find(kind: list[dict[str, Any]], run: str, key: str, value: Any = None) -> dict[str, Any] | None:
+    """The first row of a run that has the key (with that value, if given)."""
+    return next((r for r in kind if r.get("run") == run and key in r and (value is None or r.get(key) == value)), None)
+
+
+def _bench_headline(bench: list[dict[str, Any]]) -> list[str]:
     rows = []
     for run, title, target in (("pipeline", "thermal detector", "20 / 40"), ("pipeline_model", "YOLOX-Nano", "30 / 60")):
         p = find(bench, run, "p50_ms")
@@ -367,6 +430,11 @@ def headline(bench: list[dict[str, Any]], evals: list[dict[str, Any]]) -> list[s
             if isinstance(peer, float):  # a number when OpenRadar ran beside it, else why not
                 ref += f"; OpenRadar's DSP functions on the same cube {peer:.3f} ms ({peer / s['p50_ms']:.1f}x)"
             rows.append(f"| `bench {stage}` p50 | {_f(s['p50_ms'], 3)} ms | {ref} |")
+    return rows
+
+
+def _eval_headline(evals: list[dict[str, Any]]) -> list[str]:
+    rows = []
     for run, title in (("people_sim", "seeds 1-4"), ("people_sim_held_out", "seeds 9-10, held out")):
         r = find(evals, run, "seed", "all")
         if r:
@@ -409,9 +477,7 @@ def headline(bench: list[dict[str, Any]], evals: list[dict[str, Any]]) -> list[s
         m, t = veg["summary"]["MNDVI"], veg["summary"]["TRF"]
         rows.append(f"| vegetation TP / FP rate, MNDVI → TRF (omni, held-out scenes) | {m['tpr']:.3f} / {m['fpr']:.3f} → "
                     f"{t['tpr']:.3f} / {t['fpr']:.3f} | paper 0.867 / 0.325 → 0.752 / 0.118 |")
-    if not rows:
-        return []
-    return ["| figure (latest `make bench` / `make eval`) | measured | reference |", "| --- | --- | --- |", *rows]
+    return rows
 
 
 def update_readme(readme: Path, table: list[str]) -> bool:

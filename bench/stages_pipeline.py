@@ -122,6 +122,13 @@ def pipeline() -> dict:
     finally:
         os.killpg(proc.pid, signal.SIGTERM)
         proc.wait(10)
+    return _summary(lat, from_driver, gaps, start_health, end, memory)
+
+
+def _summary(lat: list[float], from_driver: list[float], gaps: dict[str, list[float]],
+             start_health: dict, end: dict, memory: dict) -> dict:
+    """The figures of one measured window: latency from capture and from the driver, where the
+    time went, the detector's skipped frames (health at the window's ends) and memory."""
     a = np.asarray(lat)
     b = np.asarray(from_driver)
     det0, det1 = start_health.get("detect"), end.get("detect")

@@ -48,84 +48,93 @@ def dashboard_token(host: str, given: str | None) -> str | None:
     return None if is_loopback(host) else secrets.token_urlsafe(18)
 
 
+class DashHandler(BaseHTTPRequestHandler):
+    """The page, the event stream and the images; make_handler gives it the dashboard's state."""
+
+    protocol_version = "HTTP/1.1"
+    state: DashState
+    page: bytes
+    stop: threading.Event
+    token: str | None = None
+
+    def log_message(self, fmt: str, *args: object) -> None:
+        logger.debug(fmt, *args)
+
+    def _send(self, code: int, ctype: str, body: bytes) -> None:
+        self.send_response(code)
+        self.send_header("Content-Type", ctype)
+        self.send_header("Content-Length", str(len(body)))
+        self.send_header("Cache-Control", "no-store")
+        self.end_headers()
+        self.wfile.write(body)
+
+    def _token_ok(self, query: dict[str, list[str]]) -> bool:
+        token = self.token
+        if token is None:
+            return True
+        offered = [query.get("token", [""])[0]]
+        auth = self.headers.get("Authorization", "")
+        if auth.startswith("Bearer "):
+            offered.append(auth[7:])
+        cookie = SimpleCookie(self.headers.get("Cookie", ""))
+        if COOKIE in cookie:
+            offered.append(cookie[COOKIE].value)
+        return any(o and hmac.compare_digest(o.encode(), token.encode()) for o in offered)
+
+    def do_GET(self) -> None:  # noqa: N802 (http.server's name)
+        url = urlparse(self.path)
+        query = parse_qs(url.query)
+        if not self._token_ok(query):
+            self._send(401, "text/plain; charset=utf-8", b"this dashboard needs its token: open the address "
+                                                          b"`fusewatch dash` printed (with ?token=...)\n")
+            return
+        robot = query.get("robot", [None])[0] or None
+        if url.path in ("/", "/index.html"):
+            self.send_response(200)
+            self.send_header("Content-Type", "text/html; charset=utf-8")
+            self.send_header("Content-Length", str(len(self.page)))
+            self.send_header("Cache-Control", "no-store")
+            if self.token is not None:  # the page's own requests (events, images) carry it from here on
+                self.send_header("Set-Cookie", f"{COOKIE}={self.token}; HttpOnly; SameSite=Strict; Path=/")
+            self.end_headers()
+            self.wfile.write(self.page)
+        elif url.path == "/api/state":
+            self._send(200, "application/json", json.dumps(self.state.snapshot(robot)).encode())
+        elif url.path == "/events":
+            self._events(robot)
+        elif url.path == "/fused.jpg":
+            self.state.fused_wanted = time.monotonic()
+            img = self.state.fused_jpeg(robot)
+            self._send(200, "image/jpeg", img) if img else self._send(204, "text/plain", b"")
+        elif url.path == "/terrain.png":
+            img = self.state.terrain_png(robot)
+            self._send(200, "image/png", img) if img else self._send(204, "text/plain", b"")
+        elif url.path == "/rdmap.png":
+            img = self.state.rdmap_png(robot)
+            self._send(200, "image/png", img) if img else self._send(204, "text/plain", b"")
+        else:
+            self._send(404, "text/plain", b"not found")
+
+    def _events(self, robot: str | None) -> None:
+        self.send_response(200)
+        self.send_header("Content-Type", "text/event-stream")
+        self.send_header("Cache-Control", "no-store")
+        self.send_header("Connection", "keep-alive")
+        self.end_headers()
+        try:
+            while not self.stop.is_set():
+                data = json.dumps(self.state.snapshot(robot))
+                self.wfile.write(f"retry: 1000\ndata: {data}\n\n".encode())
+                self.wfile.flush()
+                time.sleep(0.25)  # 4 updates a second is what a person can read
+        except (BrokenPipeError, ConnectionResetError):
+            pass
+
+
 def make_handler(state: DashState, page: bytes, stop: threading.Event,
                  token: str | None = None) -> type[BaseHTTPRequestHandler]:
-    class Handler(BaseHTTPRequestHandler):
-        protocol_version = "HTTP/1.1"
-
-        def log_message(self, fmt: str, *args: object) -> None:
-            logger.debug(fmt, *args)
-
-        def _send(self, code: int, ctype: str, body: bytes) -> None:
-            self.send_response(code)
-            self.send_header("Content-Type", ctype)
-            self.send_header("Content-Length", str(len(body)))
-            self.send_header("Cache-Control", "no-store")
-            self.end_headers()
-            self.wfile.write(body)
-
-        def _token_ok(self, query: dict[str, list[str]]) -> bool:
-            if token is None:
-                return True
-            offered = [query.get("token", [""])[0]]
-            auth = self.headers.get("Authorization", "")
-            if auth.startswith("Bearer "):
-                offered.append(auth[7:])
-            cookie = SimpleCookie(self.headers.get("Cookie", ""))
-            if COOKIE in cookie:
-                offered.append(cookie[COOKIE].value)
-            return any(o and hmac.compare_digest(o.encode(), token.encode()) for o in offered)
-
-        def do_GET(self) -> None:  # noqa: N802 (http.server's name)
-            url = urlparse(self.path)
-            query = parse_qs(url.query)
-            if not self._token_ok(query):
-                self._send(401, "text/plain; charset=utf-8", b"this dashboard needs its token: open the address "
-                                                              b"`fusewatch dash` printed (with ?token=...)\n")
-                return
-            robot = query.get("robot", [None])[0] or None
-            if url.path in ("/", "/index.html"):
-                self.send_response(200)
-                self.send_header("Content-Type", "text/html; charset=utf-8")
-                self.send_header("Content-Length", str(len(page)))
-                self.send_header("Cache-Control", "no-store")
-                if token is not None:  # the page's own requests (events, images) carry it from here on
-                    self.send_header("Set-Cookie", f"{COOKIE}={token}; HttpOnly; SameSite=Strict; Path=/")
-                self.end_headers()
-                self.wfile.write(page)
-            elif url.path == "/api/state":
-                self._send(200, "application/json", json.dumps(state.snapshot(robot)).encode())
-            elif url.path == "/events":
-                self._events(robot)
-            elif url.path == "/fused.jpg":
-                state.fused_wanted = time.monotonic()
-                img = state.fused_jpeg(robot)
-                self._send(200, "image/jpeg", img) if img else self._send(204, "text/plain", b"")
-            elif url.path == "/terrain.png":
-                img = state.terrain_png(robot)
-                self._send(200, "image/png", img) if img else self._send(204, "text/plain", b"")
-            elif url.path == "/rdmap.png":
-                img = state.rdmap_png(robot)
-                self._send(200, "image/png", img) if img else self._send(204, "text/plain", b"")
-            else:
-                self._send(404, "text/plain", b"not found")
-
-        def _events(self, robot: str | None) -> None:
-            self.send_response(200)
-            self.send_header("Content-Type", "text/event-stream")
-            self.send_header("Cache-Control", "no-store")
-            self.send_header("Connection", "keep-alive")
-            self.end_headers()
-            try:
-                while not stop.is_set():
-                    data = json.dumps(state.snapshot(robot))
-                    self.wfile.write(f"retry: 1000\ndata: {data}\n\n".encode())
-                    self.wfile.flush()
-                    time.sleep(0.25)  # 4 updates a second is what a person can read
-            except (BrokenPipeError, ConnectionResetError):
-                pass
-
-    return Handler
+    attrs = {"state": state, "page": page, "stop": stop, "token": token}
+    return type("Handler", (DashHandler,), attrs)
 
 
 def run_dash(node: Process, port: int, host: str = "127.0.0.1", token: str | None = None) -> None:

@@ -9,11 +9,16 @@ import threading
 import time
 from collections import deque
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import msgpack
 import zenoh
 
 from service.arguments import add_bus_args, tool_process
+from service.errors import FusewatchError
+
+if TYPE_CHECKING:
+    from service.tools.recording import Recorder, RotatingRecorder
 
 DEFAULT_KEYS = ["raw/**", "fused/**", "radar/**", "people", "obstacles", "sim/truth", "health/*"]
 
@@ -27,7 +32,6 @@ def _schema_of(payload: bytes) -> str:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
-    from service.errors import FusewatchError
     from service.tools.recording import Recorder, RotatingRecorder, recover
 
     if args.recover:
@@ -61,29 +65,8 @@ def cmd_record(args: argparse.Namespace) -> int:
         robot = node.cfg.robot if args.robot or args.config else "*"
         subs = [node.bus.session.declare_subscriber(k if k.startswith("fusewatch/") else f"fusewatch/{robot}/{k}", on_sample)
                 for k in keys]
-        start = time.monotonic()
-        last_print = start
         try:
-            while not node.stop.is_set():
-                if args.duration and time.monotonic() - start >= args.duration:
-                    break
-                with lock:
-                    if not queue:
-                        lock.wait(0.2)
-                    items = list(queue)
-                    queue.clear()
-                try:
-                    for key, payload, t in items:
-                        rec.add(key, _schema_of(payload), payload, t, t)
-                except OSError as exc:  # a full disk or a file-size limit: stop, say so; the service goes on
-                    raise FusewatchError(f"cannot write {out}: {exc.strerror or exc}; stopped after {rec.count} "
-                                         "messages (they replay; `fusewatch record --recover FILE` closes the file)") from None
-                now = time.monotonic()
-                if now - last_print >= 1.0 and not args.quiet:
-                    last_print = now
-                    el = now - start
-                    print(f"\rrecording {out}: {rec.count} messages, {rec.count / el:.0f}/s, {rec.bytes / 1e6:.1f} MB",
-                          end="", file=sys.stderr, flush=True)
+            _write_until_stopped(node.stop, queue, lock, rec, out, args)
         finally:
             for s in subs:
                 s.undeclare()
@@ -94,6 +77,32 @@ def cmd_record(args: argparse.Namespace) -> int:
     where = f"{len(rec.files)} files {rec.files[0]} .. {rec.files[-1].name}" if isinstance(rec, RotatingRecorder) else out
     print(f"\nwrote {rec.count} messages ({rec.bytes / 1e6:.1f} MB) to {where}", file=sys.stderr)
     return 0
+
+
+def _write_until_stopped(stop: threading.Event, queue: deque[tuple[str, bytes, int]], lock: threading.Condition,
+                         rec: Recorder | RotatingRecorder, out: Path, args: argparse.Namespace) -> None:
+    """Move what the subscribers queued into the recording until stopped or --duration is up."""
+    start = time.monotonic()
+    last_print = start
+    while not stop.is_set():
+        if args.duration and time.monotonic() - start >= args.duration:
+            break
+        with lock:
+            if not queue:
+                lock.wait(0.2)
+            items = list(queue)
+            queue.clear()
+        try:
+            for key, payload, t in items:
+                rec.add(key, _schema_of(payload), payload, t, t)
+        except OSError as exc:  # a full disk or a file-size limit: stop, say so; the service goes on
+            raise FusewatchError(f"cannot write {out}: {exc.strerror or exc}; stopped after {rec.count} "
+                                 "messages (they replay; `fusewatch record --recover FILE` closes the file)") from None
+        now = time.monotonic()
+        if now - last_print >= 1.0 and not args.quiet:
+            last_print = now
+            print(f"\rrecording {out}: {rec.count} messages, {rec.count / (now - start):.0f}/s, "
+                  f"{rec.bytes / 1e6:.1f} MB", end="", file=sys.stderr, flush=True)
 
 
 def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
