@@ -17,6 +17,13 @@ def add_bus_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", metavar="NAME", help="robot name (overrides the configuration)")
 
 
+def add_source_args(parser: argparse.ArgumentParser, sim: str, recording: str) -> None:
+    """--sim or --recording FILE.mcap: where a calibration or an export takes its views from."""
+    src = parser.add_mutually_exclusive_group()
+    src.add_argument("--sim", action="store_true", help=sim)
+    src.add_argument("--recording", metavar="FILE.mcap", help=recording)
+
+
 @dataclass(frozen=True)
 class Overrides:
     """A configuration file and what the command line changes in it (picklable: the supervisor

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from service.arguments import add_bus_args, config_from_args
+from service.arguments import add_bus_args, add_source_args, config_from_args
 
 Pair = tuple[str, np.ndarray, np.ndarray, np.ndarray]  # name, colour, depth m, thermal °C
 
@@ -105,9 +105,7 @@ def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     csub = p.add_subparsers(dest="what", required=True)
     t = csub.add_parser("thermal", help="two-circle target: rotation, magnification, corrections, v(d)")
     add_bus_args(t)
-    src = t.add_mutually_exclusive_group()
-    src.add_argument("--sim", action="store_true", help="use the simulator's target scene")
-    src.add_argument("--recording", metavar="FILE.mcap", help="pairs from a recording of the target")
+    add_source_args(t, "use the simulator's target scene", "pairs from a recording of the target")
     t.add_argument("--per-distance", type=int, default=5, help="simulated poses per distance")
     t.add_argument("--out", "-o", default="calibration.json")
     t.set_defaults(func=cmd_calibrate)

@@ -119,13 +119,11 @@ def cmd_calibrate_laser(args: argparse.Namespace) -> int:
 
 
 def add_parser(csub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    from service.arguments import add_bus_args
+    from service.arguments import add_bus_args, add_source_args
 
     p = csub.add_parser("laser", help="laser <-> camera (Phi, Delta) from a checkerboard seen by both")
     add_bus_args(p)
-    src = p.add_mutually_exclusive_group()
-    src.add_argument("--sim", action="store_true", help="the simulator's target")
-    src.add_argument("--recording", metavar="FILE.mcap", help="raw/rgbd/** and raw/laser/** of the board in many poses")
+    add_source_args(p, "the simulator's target", "raw/rgbd/** and raw/laser/** of the board in many poses")
     p.add_argument("--views", type=int, default=80, help="simulated board poses (the error falls as their number grows)")
     p.add_argument("--out", "-o", default="calibration.json")
     p.set_defaults(func=cmd_calibrate_laser)

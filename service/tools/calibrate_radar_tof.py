@@ -80,13 +80,11 @@ def cmd_calibrate_radar_tof(args: argparse.Namespace) -> int:
 
 
 def add_parser(csub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    from service.arguments import add_bus_args
+    from service.arguments import add_bus_args, add_source_args
 
     p = csub.add_parser("radar-tof", help="radar -> ToF camera transform from a corner reflector seen by both")
     add_bus_args(p)
-    src = p.add_mutually_exclusive_group()
-    src.add_argument("--sim", action="store_true", help="the simulator's reflector")
-    src.add_argument("--recording", metavar="FILE.mcap", help="raw/tof/** and radar/targets of a reflector moved around")
+    add_source_args(p, "the simulator's reflector", "raw/tof/** and radar/targets of a reflector moved around")
     p.add_argument("--positions", type=int, default=400, help="simulated reflector positions")
     p.add_argument("--out", "-o", default="calibration.json")
     p.set_defaults(func=cmd_calibrate_radar_tof)

@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from schemas import FusedFrame, SimTruth
+from service.arguments import add_source_args
 from service.errors import FusewatchError
 from service.fusion.unified import parse_form, unify
 
@@ -146,9 +147,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("export", help="a labelled data set (COCO or VOC) of unified images, for training a detector")
-    src = p.add_mutually_exclusive_group()
-    src.add_argument("--sim", action="store_true", help="the simulated scene (the default)")
-    src.add_argument("--recording", metavar="FILE.mcap", help="fused/** and sim/truth of a recording")
+    add_source_args(p, "the simulated scene (the default)", "fused/** and sim/truth of a recording")
     p.add_argument("--out", "-o", required=True)
     p.add_argument("--format", choices=("coco", "voc"), default="coco")
     p.add_argument("--form", default="gray:0.3", help="unified form (gray:0.3, color:0.5, rgbdt, ...)")
