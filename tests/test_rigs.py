@@ -19,6 +19,8 @@ from schemas import Obstacles, People, decode
 from service.config import FusewatchConfig, load_config
 from service.config.workers import RadarMount
 from service.detect.pipeline import DetectionPipeline
+from service.evaluate.metrics import Score
+from service.evaluate.rig_run import score_rig
 from service.radar.worker import points_to_targets, to_message
 from service.tools.datasets import ti_points
 from tests.conftest import MODEL, ROOT, SHARED, requires_model, session, wait_for
@@ -245,64 +247,26 @@ def test_the_tof_radar_rig_finds_people_from_tof_depth_with_the_radars_velocity(
     assert result["speed_rms_mps"] <= 0.25  # measured 0.13-0.21 on seeds 3, 11, 12
 
 
-def radar_only_run(seconds: float, seed: int) -> dict[str, float]:
-    """The radar-only rig's steps on test nodes over the simulated scene, scored on the ground: every
-    person in the radar's field of view and range, matched within 0.5 m."""
-    from service import keys
-    from tests.helpers.steps import START_S, node, only
-
-    cfg = rig_config("radar-only", seed, lambda raw: raw["sensors"][0].update(publish_truth=True))
-    radar0, radar, detect = (node(n, cfg) for n in ("radar0", "radar", "detect"))
-    radar0.subscribed.add(keys.SIM_TRUTH)
-    tp = fp = fn = 0
-    err: list[float] = []
-    speed_err: list[float] = []
-    heading_err: list[float] = []
-    for k in range(int(seconds * 20)):
-        for n in (radar0, radar, detect):
-            n.now_s = START_S + k / 20
-        out = radar0.tick()
-        cube, truth = only(out, keys.raw("radar", "radar0")), only(out, keys.SIM_TRUTH).body
-        people = []
-        for o in radar.feed(cube.key, cube.body, cube.stamp_ns):
-            if o.key == keys.RADAR_TARGETS:
-                people = only(detect.feed(o.key, o.body, o.stamp_ns), keys.PEOPLE).body.people  # type: ignore[attr-defined]
-        if k < 40:  # two seconds for tracks to form
-            continue
-        visible = [g for g in truth.people if g.visible]  # type: ignore[attr-defined]
-        seen = np.array([g.position_m[:2] for g in visible]).reshape(-1, 2)
-        unseen = np.array([g.position_m[:2] for g in truth.people if not g.visible]).reshape(-1, 2)  # type: ignore[attr-defined]
-        placed = np.array([p.position_m[:2] for p in people]).reshape(-1, 2)
-        d = np.linalg.norm(seen[:, None] - placed[None], axis=2)
-        rows, cols = linear_sum_assignment(d) if d.size else (np.zeros(0, int), np.zeros(0, int))
-        pairs = [(r, c) for r, c in zip(rows, cols) if d[r, c] <= 0.5]
-        tp += len(pairs)
-        fn += len(seen) - len(pairs)
-        err += [float(d[r, c]) for r, c in pairs]
-        for r, c in pairs:
-            motion(people[c], visible[r], speed_err, heading_err)
-        used = {c for _, c in pairs}
-        for j in range(len(placed)):  # someone out of the radar's view is neither right nor wrong
-            if j not in used and not (len(unseen) and np.min(np.linalg.norm(unseen - placed[j], axis=1)) <= 0.5):
-                fp += 1
-    return {"precision": tp / max(tp + fp, 1), "recall": tp / max(tp + fn, 1), "position_median_err_m": float(np.median(err)),
-            **motion_summary(speed_err, heading_err)}
-
-
 def test_the_radar_only_rig_on_the_simulated_scene() -> None:
-    """Measured on seeds 3, 11, 12 (8 s): precision 0.97-1.0, recall 0.81-0.93 (mean 0.89; people who
-    stop walking fade from a Doppler radar: held where they stood if the track saw them stop, never
-    found if they stood from the start), positions 6-7 cm, speed RMS 0.21-0.22 m/s with the Doppler
-    reading in the filter (0.24-0.43 without; the target is 0.2: not reached, the small array's
-    coarse angle), heading 0.25-0.33 rad. Three seeds, so one lucky or unlucky seed does not decide.
-    Over 20 s on 11 seeds (3, 11, 12, 20, 21, 30-35) the figures are lower: precision 0.93, recall
-    0.74, speed RMS 0.29 m/s (0.97, 0.73, 0.31 before people lost while standing were held)."""
-    results = [radar_only_run(8.0, seed=seed) for seed in (3, 11, 12)]
-    for result in results:
-        print({k: round(v, 3) for k, v in result.items()})
-        assert result["precision"] >= 0.9 and result["recall"] >= 0.65 and result["position_median_err_m"] <= 0.15
-    assert np.mean([r["recall"] for r in results]) >= 0.8
-    assert np.mean([r["speed_rms_mps"] for r in results]) <= 0.26
+    """The rig's own steps on one simulated clock, scored as `eval --sim --rig` scores every rig
+    (on the ground, every person in the radar's view within 4.5 m). Measured on seeds 3, 11, 12
+    (15 s): precision 0.89-0.91, recall 0.85-0.91, positions 5-6 cm, speed RMS 0.33-0.38 m/s (the
+    target 0.2 is not reached: the 2x2 array's coarse angle; people standing are seen now, and
+    their noisy places read as a little speed). Before people standing still were seen by their
+    breathing (the still part of frame_average), recall was 0.67: people who stood from the start
+    were never found. Seeds 20, 21, 40, 41, on which nothing was chosen: P 0.86-0.95, R 0.91-0.93."""
+    cfg = load_config(ROOT / "deploy" / "rigs" / "radar-only.toml")
+    results = [score_rig(cfg, seed, 15.0) for seed in (3, 11, 12)]
+    for r in results:
+        shown = ("precision", "recall", "position_median_err_m", "speed_rms_err_mps")
+        print({k: v for k, v in r.summary().items() if k in shown})
+        assert r.precision >= 0.85 and r.recall >= 0.8
+        assert np.median(r.position_err) <= 0.1
+    total = Score()
+    for r in results:
+        total.add(r)
+    assert total.precision >= 0.88 and total.recall >= 0.85
+    assert np.sqrt(np.mean(np.square(total.speed_err))) <= 0.4
 
 
 def test_calibrate_laser_recovers_phi_and_delta_on_the_simulators_target(tmp_path: Path) -> None:

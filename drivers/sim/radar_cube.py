@@ -49,6 +49,18 @@ class ChirpParams:
 PART_RCS = {"shirt": 1.0, "pants": 0.06, "face": 0.08, "hair": 0.0, "skin": 0.02, "shoe": 0.03}
 # Furniture and walls: strong but still, removed by static clutter removal.
 CLUTTER_BASE = ((3.9, -1.6, 0.5, 3.0), (4.4, 1.2, 1.0, 4.0), (2.2, -2.6, 0.8, 1.5))
+# Breathing: the chest wall moves a few millimetres at 12-20 breaths a minute. Within one frame
+# (10 ms) that is still, so a chirp-mean clutter filter removes a standing person; against a
+# background averaged over frames it stays, as it does in the real BGT60 breathing recording.
+BREATH_AMPLITUDE_M = 0.003
+BREATH_HZ = (0.2, 0.33)
+
+
+def breathing_m(person_id: int, t: float) -> float:
+    """How far a person's chest is out of its rest position at time t (each person their own rate)."""
+    golden = (person_id * 0.618034) % 1.0
+    hz = BREATH_HZ[0] + (BREATH_HZ[1] - BREATH_HZ[0]) * golden
+    return BREATH_AMPLITUDE_M * float(np.sin(2 * np.pi * (hz * t + (person_id * 0.414214) % 1.0)))
 
 
 def base_to_radar(p: np.ndarray) -> np.ndarray:
@@ -60,14 +72,21 @@ def base_to_radar(p: np.ndarray) -> np.ndarray:
 def scatterers(scene: Scene, t: float, dt: float = 0.01) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Radar-frame positions [K, 3], radial velocities [K] and amplitudes [K] at time t."""
     mid0, mid1, amp = [], [], []
+    radar = np.array([0.0, 0.0, rig.RADAR_HEIGHT_M])
     for s0, s1 in zip(scene.people(t), scene.people(t + dt)):
         for c0, c1 in zip(body_capsules(s0), body_capsules(s1)):
             # the torso is the one thick "shirt" capsule; the upper arms are thin ones
-            rcs = PART_RCS[c0.part] if (c0.part != "shirt" or c0.radius_m > 0.1) else PART_RCS["skin"]
+            torso = c0.part == "shirt" and c0.radius_m > 0.1
+            rcs = PART_RCS[c0.part] if (c0.part != "shirt" or torso) else PART_RCS["skin"]
             if rcs <= 0:
                 continue
-            mid0.append((c0.p0 + c0.p1) / 2)
-            mid1.append((c1.p0 + c1.p1) / 2)
+            m0, m1 = (c0.p0 + c0.p1) / 2, (c1.p0 + c1.p1) / 2
+            if torso:  # the ribcage swells on every side, so towards the radar too
+                out = (m0 - radar) / max(float(np.linalg.norm(m0 - radar)), 1e-6)
+                m0 = m0 - out * breathing_m(s0.id, t)
+                m1 = m1 - out * breathing_m(s1.id, t + dt)
+            mid0.append(m0)
+            mid1.append(m1)
             amp.append(np.sqrt(rcs))
     clutter = np.array([c[:3] for c in CLUTTER_BASE], float)
     p0 = base_to_radar(np.concatenate([np.asarray(mid0).reshape(-1, 3), clutter]))

@@ -49,8 +49,10 @@ class RadarWorker(ConfigModel):
     eps_m: float = Field(0.35, gt=0, le=5, description="DBSCAN neighbourhood")
     min_samples: int = Field(1, ge=1, le=32, description="DBSCAN core size")
     clutter: Literal["chirp_mean", "frame_average", "none"] = Field(
-        "chirp_mean", description="static clutter removal: mean over a frame's chirps, or a moving average over frames; "
-                                  "none keeps static targets (corner reflectors)")
+        "chirp_mean", description="static clutter removal: the mean over a frame's chirps; frame_average also finds "
+                                  "what changes in that mean against a slow average over frames (people standing "
+                                  "still, by their breathing) at zero Doppler; none keeps static targets (corner "
+                                  "reflectors)")
     mount: RadarMount = Field(default_factory=RadarMount)
     angle_method: Literal["capon", "bartlett"] = "capon"
     max_range_m: float = Field(4.5, gt=0, le=100)

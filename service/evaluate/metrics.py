@@ -18,6 +18,7 @@ class Score:
     fp: int = 0
     fn: int = 0
     distance_err: list[float] = field(default_factory=list)
+    position_err: list[float] = field(default_factory=list)  # on the ground, m
     temperature_err: list[float] = field(default_factory=list)
     speed_err: list[float] = field(default_factory=list)
     heading_err: list[float] = field(default_factory=list)
@@ -53,6 +54,7 @@ class Score:
         return {
             "precision": round(self.precision, 4), "recall": round(self.recall, 4), "tp": self.tp, "fp": self.fp,
             "fn": self.fn, "distance_median_err_m": round(med(self.distance_err), 4),
+            "position_median_err_m": round(med(self.position_err), 4),
             "temperature_median_err_c": round(med(self.temperature_err), 3),
             "speed_rms_err_mps": round(float(np.sqrt(np.mean(np.square(self.speed_err)))) if self.speed_err else float("nan"), 4),
             "heading_mean_err_rad": round(float(np.mean(np.abs(self.heading_err))) if self.heading_err else float("nan"), 4),
@@ -96,6 +98,8 @@ def score_frame(s: Score, people: People, truth: SimTruth, dt: float, min_d: flo
         s.track_seconds += dt
         if d.distance_m is not None:
             s.distance_err.append(d.distance_m - g.distance_m)
+        if d.position_m is not None:
+            s.position_err.append(math.dist(g.position_m[:2], d.position_m[:2]))
         if d.temperature_c is not None:
             s.temperature_err.append(d.temperature_c - g.temperature_c)
         true_speed = math.hypot(*g.velocity_mps)

@@ -62,6 +62,9 @@ class CubeParams:
         return self.wavelength_m / (2 * self.doppler_bins * self.chirp_period_s * self.num_tx)
 
 
+GONE_RATIO = 0.5  # frame_average: a range bin holding under half the background's power has lost what stood there
+
+
 @dataclass(frozen=True)
 class ChainConfig:
     cfar: str = "peaks"  # peaks | ca1d | ca2d | os2d
@@ -75,7 +78,7 @@ class ChainConfig:
     min_samples: int = 1
     max_cells: int = 64
     loading: float = 0.05  # diagonal loading for Capon, relative to the snapshot power
-    clutter: str = "chirp_mean"  # chirp_mean: what does not change within a frame | frame_average | none
+    clutter: str = "chirp_mean"  # chirp_mean: what does not change within a frame | frame_average: and the still part | none
     clutter_alpha: float = 0.05  # frame_average: weight of each new frame in the background
 
 
@@ -117,6 +120,7 @@ class RadarChain:
         self.alpha = 10 ** (self.config.threshold_db / 10)
         self._kernel = np.ones((3, 3), np.uint8)
         self._background: np.ndarray | None = None
+        self._still: np.ndarray | None = None
         self.range_ok = (self.ranges >= self.config.min_range_m) & (self.ranges <= self.config.max_range_m)
         pos = np.asarray(p.positions_lambda or [(0.0, 0.0)] * (p.rx * p.num_tx), float)
         self.row, self.col = _row_and_column(pos)
@@ -138,17 +142,39 @@ class RadarChain:
         else:
             r = sfft.fft(x * self.range_window, axis=-1)
         mean = r.mean(axis=1, keepdims=True)
+        self._still = None
         if self.config.clutter == "frame_average":
-            # Subtract a slow average over frames: a person standing still (breathing, swaying)
-            # changes from frame to frame and stays; walls and furniture do not.
-            if self._background is None or self._background.shape != mean.shape:
-                self._background = mean.copy()
-            r -= self._background
-            self._background += self.config.clutter_alpha * (mean - self._background)
-        elif self.config.clutter != "none":  # none: static targets stay (corner reflectors, a calibration)
+            self._still = self._still_part(mean[:, 0, :])
+        if self.config.clutter != "none":  # none: static targets stay (corner reflectors, a calibration)
             r -= mean  # static clutter: what does not change over the chirps of a frame
         r *= self.doppler_window
         return sfft.fft(r, axis=1, overwrite_x=True)
+
+    def _still_part(self, mean: np.ndarray) -> np.ndarray:
+        """frame_average: what changed in a frame's static part [virtual rx, range] against a slow
+        average over frames. A person standing still (breathing, swaying) changes from frame to
+        frame and stays; walls and furniture do not. Where something that stood has left (the
+        frame holds under GONE_RATIO of the background's power) the background forgets it at
+        once: its image there would be a ghost for 1/alpha frames."""
+        if self._background is None or self._background.shape != mean.shape:
+            self._background = mean.copy()
+        bg = self._background
+        gone = _power(mean) < GONE_RATIO * _power(bg)
+        bg[:, gone] = mean[:, gone]
+        still: np.ndarray = mean - bg
+        bg += self.config.clutter_alpha * still
+        return still
+
+    def _add_still(self, rd: np.ndarray, power: np.ndarray, moving: np.ndarray) -> None:
+        """Put the still part in the zero-Doppler row of the map, away (a range bin or more) from
+        where something moves: a walker's own static part would be a second target beside them."""
+        assert self._still is not None
+        s = self._still * float(self.doppler_window.sum())  # the Doppler FFT's gain at zero
+        free = np.ones(power.shape[1], bool)
+        for shift in (-1, 0, 1):
+            free[np.clip(moving + shift, 0, free.size - 1)] = False
+        rd[:, 0, free] = s[:, free]
+        power[0, free] = _power(s)[free] / s.shape[0]
 
     def detect(self, power: np.ndarray, floor: float) -> np.ndarray:
         """Detected (doppler, range) cells as an [N, 2] index array; ``floor`` is the noise level."""
@@ -215,6 +241,9 @@ class RadarChain:
         flat = power.ravel()
         noise = float(np.partition(flat, flat.size // 2)[flat.size // 2]) + 1e-20  # median: most cells are noise
         idx = self.detect(power, noise)
+        if self._still is not None:
+            self._add_still(rd, power, idx[:, 1])
+            idx = self.detect(power, noise)
         if idx.shape[0] == 0:
             return ChainOutput(_empty(), power, noise)
         snaps = rd[:, idx[:, 0], idx[:, 1]].T  # [N, V]
@@ -251,6 +280,12 @@ def _row_and_column(pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     # the row must not repeat a horizontal position (TDM arrays can overlap): keep the first of each
     row = list({round(float(pos[i, 0]), 3): i for i in reversed(row)}.values())[::-1]
     return np.asarray(sorted(row, key=lambda i: pos[i, 0])), np.asarray(sorted(col, key=lambda i: pos[i, 1]))
+
+
+def _power(x: np.ndarray) -> np.ndarray:
+    """Power summed over the receivers, per range bin, of [virtual rx, range] values."""
+    result: np.ndarray = np.einsum("vr,vr->r", x.real, x.real) + np.einsum("vr,vr->r", x.imag, x.imag)
+    return result
 
 
 def _empty() -> Targets:

@@ -98,7 +98,8 @@ class RadarStep(Step):
             targets = result.targets
             self.frames += 1
             if self.rc.rdmap_every and self.frames % self.rc.rdmap_every == 0:
-                db = 10 * np.log10(np.fft.fftshift(result.power, axes=0) / result.noise)
+                # floored 30 dB under the noise: a still bin just reset to its background holds nothing
+                db = 10 * np.log10(np.maximum(np.fft.fftshift(result.power, axes=0) / result.noise, 1e-3))
                 rd = RangeDopplerMap(power_db=db.astype(np.float32), range_resolution_m=params.range_resolution_m,
                                      velocity_resolution_mps=params.velocity_resolution_mps)
                 out.append(Emit(keys.RADAR_RDMAP, rd, header.stamp_ns, header.frame_id))
