@@ -269,6 +269,20 @@ def test_the_laser_ranges_a_whole_person_by_the_thing_at_their_boxs_range_not_th
     assert ranged((287.0, 120.0, 66.0, h)) == pytest.approx(4.0 - TORSO_AHEAD_OF_LEGS_M, abs=0.02)
     assert ranged((287.0, 0.0, 66.0, 400.0)) == pytest.approx(1.5 - TORSO_AHEAD_OF_LEGS_M, abs=0.02)
     assert ranged((287.0, 120.0, 66.0, 525.0 * 1.72 / 8.0)) is None  # a person at 8 m: the laser has nothing there
+    # a box the detector is unsure of needs the laser to agree: cut by the image's edge and 400 px
+    # tall, its person is at most 525 * 1.72 / 400 * 1.35 = 3.0 m away, so legs at 4 m are not theirs
+    ranges[np.abs(angles - math.radians(0.5)) < math.radians(1.2)] = 4.0  # nobody nearer now
+
+    def unsure(box: tuple[float, float, float, float]) -> float | None:
+        m = Measurement(box=np.array(box), score=0.1, sources=["rgbd0"])
+        camera = CameraPose(height_m=1.0)
+        scan = laser_in_image(ranges, -math.pi / 2, step, CameraPose(height_m=0.3), camera, k)
+        return m.distance_m if laser_measure(m, scan, k, camera, 480, strict=True) else None
+
+    assert ranged((287.0, 0.0, 66.0, 400.0)) == pytest.approx(4.0 - TORSO_AHEAD_OF_LEGS_M, abs=0.02)  # sure: nearest
+    assert unsure((287.0, 0.0, 66.0, 400.0)) is None
+    assert unsure((287.0, 0.0, 66.0, 250.0)) == pytest.approx(4.0 - TORSO_AHEAD_OF_LEGS_M, abs=0.02)  # at most 4.9 m
+    assert unsure((287.0, 120.0, 66.0, h)) == pytest.approx(4.0 - TORSO_AHEAD_OF_LEGS_M, abs=0.02)  # whole, at its range
 
 
 def test_flip_tta_fuses_the_two_views_boxes_and_halves_what_only_one_saw() -> None:

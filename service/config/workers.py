@@ -88,6 +88,11 @@ class DetectWorker(ConfigModel):
     input: Literal["rgb", "thermal", "fused"] = "rgb"
     input_size: int = Field(416, ge=64, le=1920)
     score_threshold: float = Field(0.3, ge=0, le=1)
+    laser_confirms: float | None = Field(
+        None, ge=0, le=1, description="with a laser: image boxes scoring this or more (under score_threshold) are kept "
+                                      "when the laser sees something at the range the box's height says, as boxes "
+                                      "at the threshold: they keep tracks going, only sure boxes start them (the "
+                                      "camera-laser rig)")
     nms_iou: float = Field(0.45, gt=0, le=1)
     threads: int | None = Field(None, ge=1, le=16, description="onnxruntime intra-op threads; default: one per CPU "
                                                                "the detect process may use")

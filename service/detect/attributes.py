@@ -242,14 +242,18 @@ def laser_in_image(ranges_m: np.ndarray, angle_min: float, angle_step: float, la
     return LaserInImage(base, k.fx * opt[:, 0] / opt[:, 2] + k.cx)
 
 
-def laser_measure(m: Measurement, scan: LaserInImage, k: Intrinsics, pose: CameraPose, image_h: int | None = None) -> bool:
+def laser_measure(m: Measurement, scan: LaserInImage, k: Intrinsics, pose: CameraPose, image_h: int | None = None,
+                  strict: bool = False) -> bool:
     """Distance and position from the laser points that project into the box, when depth has none
     (camera-laser-fusion-amr-fleet.txt: laser points through the camera model into the image).
 
     The points in the box are split into things by range; the person is the nearest thing, unless
     the box is of a whole person (``image_h`` given and the box not cut by the image's edge),
     whose height says how far they are: then the thing at about that range (the legs of someone
-    nearer, across the box's columns, are not theirs). Returns whether the laser gave a measurement.
+    nearer, across the box's columns, are not theirs). ``strict`` (a box the detector is unsure
+    of): a box cut by the image's edge needs its nearest thing no further than its visible height
+    allows, as a whole box needs one at its height's range. Returns whether the laser gave a
+    measurement.
     """
     base, u = scan.base, scan.u
     x, _, w, _ = m.box
@@ -261,7 +265,7 @@ def laser_measure(m: Measurement, scan: LaserInImage, k: Intrinsics, pose: Camer
         return False
     pts = base[inside]
     ground = np.hypot(pts[:, 0] - pose.x_m, pts[:, 1] - pose.y_m)
-    near = _person_points(ground, m.box, k, image_h)
+    near = _person_points(ground, m.box, k, image_h, strict)
     if near is None:
         return False
     p_base = np.median(pts[near], axis=0)
@@ -285,7 +289,8 @@ def laser_points(ranges_m: np.ndarray, angle_min: float, angle_step: float, lase
     return np.stack([laser.x_m + r * np.cos(a), laser.y_m + r * np.sin(a), np.full_like(r, laser.height_m)], axis=1)
 
 
-def _person_points(ground: np.ndarray, box: np.ndarray, k: Intrinsics, image_h: int | None) -> np.ndarray | None:
+def _person_points(ground: np.ndarray, box: np.ndarray, k: Intrinsics, image_h: int | None,
+                   strict: bool = False) -> np.ndarray | None:
     """Which of the laser points in a box (their ranges on the ground) are the person's: one
     thing (a run of ranges with no gap over LASER_GAP_M), the nearest or the one at the range
     the box's height says; None when no thing fits."""
@@ -305,6 +310,9 @@ def _person_points(ground: np.ndarray, box: np.ndarray, k: Intrinsics, image_h: 
         s, e = things[int(np.argmin(ratio))]
     else:
         s, e = things[0]  # cut by the image's edge (near): the person's legs are the nearest thing
+        # ... and a person seen this tall is at most this far (more of them is out of the image)
+        if strict and h > 0 and float(np.median(r[s:e])) > k.fy * PERSON_HEIGHT_M / h * HEIGHT_RANGE_RATIO:
+            return None
     near = np.zeros(ground.shape[0], bool)
     near[order[s:e]] = True
     return near

@@ -171,8 +171,14 @@ class DetectionPipeline:
                 scan = laser_in_image(laser.ranges_m, laser.angle_min_rad, laser.angle_increment_rad, self.laser_pose,
                                       self.pose, f.intrinsics)
                 for m in unranged:
-                    if laser_measure(m, scan, f.intrinsics, self.pose, f.color.shape[0]):
+                    unsure = m.score < self.cfg.score_threshold
+                    if laser_measure(m, scan, f.intrinsics, self.pose, f.color.shape[0], strict=unsure):
                         m.position_reading = self._laser_reading
+                        if unsure:  # the laser sees something where the box says a person stands: it
+                            # may keep a track going as a box at the threshold does, not start one
+                            m.score = self.cfg.score_threshold
+        if self.cfg.laser_confirms is not None:  # boxes kept for the laser to confirm that it did not
+            ms = [m for m in ms if m.score >= self.cfg.score_threshold]
         if radar is not None and radar.targets:
             txy = np.array([t.base_xyz_m[:2] if t.base_xyz_m else t.xyz_m[:2] for t in radar.targets], float)
             for pi, ti in associate([m.ground_xy for m in ms], txy).items():
