@@ -162,3 +162,26 @@ def test_a_missed_person_is_published_unless_someone_nearer_covers_them() -> Non
     beside = track(3, 4.0, 130, 0.1)  # missed, but half of its box is clear
     gone = track(4, 4.0, 400, 0.5)  # missed too long
     assert [t.id for t in _published([front, behind, beside, gone])] == [1, 3]
+
+
+def test_a_range_and_bearing_reading_is_trusted_across_more_than_along() -> None:
+    """A laser's range to swinging legs (0.35 m) on the box's bearing (0.05 m across): the filter
+    (prior 0.5 m) moves most of the way across the bearing and part of the way along it."""
+    kf = GroundKalman(np.zeros(2), 0.5)
+    kf.update(np.array([1.0, 1.0]), 0.35, axis=np.array([1.0, 0.0]), across_sigma=0.05)
+    assert kf.position[0] == pytest.approx(0.25 / (0.25 + 0.35**2), abs=1e-6)  # along: the usual gain
+    assert kf.position[1] == pytest.approx(0.25 / (0.25 + 0.05**2), abs=1e-6)  # across: nearly all the way
+    plain = GroundKalman(np.zeros(2), 0.5)
+    plain.update(np.array([1.0, 1.0]), 0.35)
+    assert plain.position[0] == pytest.approx(plain.position[1])  # no axis: the same every way
+
+
+def test_a_box_bearing_is_the_ray_through_its_middle_column() -> None:
+    from service.detect.attributes import box_bearing
+
+    k = Intrinsics(fx=500.0, fy=500.0, cx=320.0, cy=240.0)
+    pose = CameraPose(height_m=1.0, pitch_rad=0.1, yaw_rad=0.3)
+    ahead = box_bearing(np.array([300.0, 100.0, 40.0, 200.0]), k, pose)  # centred on cx
+    assert ahead is not None and np.arctan2(ahead[1], ahead[0]) == pytest.approx(0.3, abs=1e-9)
+    left = box_bearing(np.array([0.0, 100.0, 40.0, 200.0]), k, CameraPose(height_m=1.0))
+    assert left is not None and np.arctan2(left[1], left[0]) == pytest.approx(np.arctan(300 / 500), abs=1e-9)

@@ -30,6 +30,10 @@ LASER_GAP_M = 0.3  # laser points further apart in range than this are different
 # from them is known to about this. Camera-laser rig, speed RMS (chosen on seeds 3, 11; held out
 # 20, 21, 30): 0.59 m/s with depth's noise model, 0.49 with 0.15, 0.38 with 0.35, 0.35 with 0.5.
 LASER_SIGMA_M = 0.35
+# ... along the range, that is: the bearing comes from the box's middle column, which the arms move
+# by a few centimetres (seeds 3, 11: speed RMS 0.35 -> 0.34 m/s placed on that bearing, 0.29 with
+# the bearing trusted to 0.08 m; 0.04: the same)
+LASER_ACROSS_SIGMA_M = 0.08
 TEMPERATURE_PERCENTILE = 98.0
 BOX_SAMPLES = 3000  # pixels sampled from a box: their medians place a person to well under a centimetre
 
@@ -47,6 +51,10 @@ class Measurement:
     radar_velocity_mps: float | None = None
     degraded: list[str] = field(default_factory=list)
     position_sigma_m: float | None = None  # None: depth's noise model
+    # when the noise is not the same every way: position_sigma_m along this unit ground vector
+    # (a laser's range to swinging legs), across_sigma_m across it (the bearing of the box)
+    position_axis: np.ndarray | None = None
+    across_sigma_m: float | None = None
     # the number of the reading the position comes from, when readings come slower than frames (a
     # laser scans at a third of the camera's rate): a track's filter takes each reading once
     position_reading: int | None = None
@@ -273,12 +281,26 @@ def laser_measure(m: Measurement, scan: LaserInImage, k: Intrinsics, pose: Camer
     # the range on the ground from the camera to the legs, less how far the torso stands out
     ground = ground[near]
     m.distance_m = float(np.median(ground)) - TORSO_AHEAD_OF_LEGS_M
+    # the place: at the legs' range, on the bearing of the box's middle column (the whole body's,
+    # which the legs' swing does not move)
+    axis = box_bearing(m.box, k, pose)
+    if axis is not None and float(axis @ (p_base[:2] - pose.origin[:2])) > 0:
+        p_base = np.array([*(pose.origin[:2] + axis * float(np.median(ground))), p_base[2]])
+        m.position_axis, m.across_sigma_m = axis, LASER_ACROSS_SIGMA_M
     m.position_m = p_base
     m.position_sigma_m = LASER_SIGMA_M
     m.sources.append("laser")
     if "depth" in m.degraded:
         m.degraded.remove("depth")
     return True
+
+
+def box_bearing(box: np.ndarray, k: Intrinsics, pose: CameraPose) -> np.ndarray | None:
+    """The unit ground vector (base frame) from the camera through the box's middle column."""
+    x, y, w, h = box
+    ray = pose.rotation() @ np.array([(x + w / 2 - k.cx) / k.fx, (y + h / 2 - k.cy) / k.fy, 1.0])
+    n = float(np.hypot(ray[0], ray[1]))
+    return ray[:2] / n if n > 1e-6 else None
 
 
 def laser_points(ranges_m: np.ndarray, angle_min: float, angle_step: float, laser: CameraPose) -> np.ndarray:

@@ -215,11 +215,14 @@ class Tracker:
                 t.kf = GroundKalman(d.ground_xy, sigma, self.accel_sigma, self.jerk_sigma)
             elif d.position_reading is None or d.position_reading != t.last_reading:
                 m2 = t.kf.mahalanobis(d.ground_xy, sigma)
+                across = d.across_sigma_m
                 if m2 > ROBUST_CHI2:
                     # an unlikely jump (half the person hidden, depth from what is behind them):
                     # trusted less, so one bad frame does not throw the velocity off (Huber)
-                    sigma *= float(np.sqrt(m2 / ROBUST_CHI2))
-                t.kf.update(d.ground_xy, sigma)
+                    scale = float(np.sqrt(m2 / ROBUST_CHI2))
+                    sigma *= scale
+                    across = across * scale if across is not None else None
+                t.kf.update(d.ground_xy, sigma, d.position_axis, across)
             if self.radial_sigma is not None and d.radar_velocity_mps is not None:
                 los = t.kf.position - self.radar_xy
                 norm = float(np.hypot(*los))
