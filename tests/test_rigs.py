@@ -141,11 +141,11 @@ def test_the_camera_laser_rig_ranges_people_by_the_laser_and_publishes_them_as_o
 
     with session(endpoint) as z:
         z.declare_subscriber("fusewatch/camlaser/obstacles", on_obstacles)
-        frames = PeopleAndTruth(z, "camlaser").wait(40, 150)
+        frames = PeopleAndTruth(z, "camlaser").wait(150, 150)
     result = score(frames)
     print({"recall": round(result.recall, 3), "distance_median_m": round(float(np.median(result.distance_errors)), 4)})
-    assert result.recall >= 0.6 and len(result.distance_errors) >= 20
-    assert np.median(result.distance_errors) <= 0.12  # from the laser points in each box, no depth (measured 0.095)
+    assert result.recall >= 0.85 and len(result.distance_errors) >= 100  # measured 0.966-0.989 over 150 frames
+    assert np.median(result.distance_errors) <= 0.08  # from the laser points in each box, no depth (measured 0.044-0.046)
     assert not result.temperature_errors  # no thermal camera: no temperature
     with lock:
         placed = [o for ob in obstacles for o in ob.obstacles]

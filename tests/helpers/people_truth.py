@@ -5,11 +5,10 @@ from __future__ import annotations
 import threading
 from dataclasses import dataclass, field
 
-import numpy as np
 import zenoh
 
 from schemas import People, SimTruth, decode
-from service.detect.boxes import iou_matrix
+from service.evaluate.metrics import Score, score_frame
 from tests.conftest import wait_for
 
 
@@ -43,40 +42,27 @@ class PeopleAndTruth:
         return self.frames()
 
 
+def score(frames: list[tuple[People, SimTruth]], max_distance_m: float = 6.0, view: str = "rgbd",
+          min_visible: float = 0.8) -> Scored:
+    """The frames a subscriber received, scored by the service's own scoring (score_frame, as
+    `eval --sim` scores every rig): every person at least ``min_visible`` visible within range in
+    VIEW's image, matched by box."""
+    out = Scored()
+    for p, t in frames:
+        score_frame(out, p, t, 0.0, max_d=max_distance_m, min_visible=min_visible, view=view)  # no track time
+        for d in p.people:
+            out.sources |= set(d.sources)
+    return out
+
+
 @dataclass
-class Score:
-    matched: int = 0
-    total: int = 0
-    distance_errors: list[float] = field(default_factory=list)
-    temperature_errors: list[float] = field(default_factory=list)
-    sources: set[str] = field(default_factory=set)
+class Scored(Score):
+    sources: set[str] = field(default_factory=set)  # of every person published
 
     @property
-    def recall(self) -> float:
-        return self.matched / max(self.total, 1)
+    def distance_errors(self) -> list[float]:
+        return [abs(e) for e in self.distance_err]
 
-
-def score(frames: list[tuple[People, SimTruth]], max_distance_m: float = 6.0, view: str = "rgbd") -> Score:
-    """Every clearly visible person of the truth (80 % unoccluded, in range, in VIEW's image) against
-    the detection that overlaps it most (IoU >= 0.4)."""
-    out = Score()
-    for p, t in frames:
-        gts = [g for g in t.people if g.visible and g.visible_fraction > 0.8 and g.distance_m < max_distance_m
-               and view in g.boxes]
-        out.total += len(gts)
-        if not gts or not p.people:
-            continue
-        ov = iou_matrix(np.array([g.boxes[view] for g in gts]),
-                        np.array([d.bbox if d.bbox is not None else (0.0, 0.0, 0.0, 0.0) for d in p.people]))
-        for i, g in enumerate(gts):
-            j = int(np.argmax(ov[i]))
-            if ov[i, j] < 0.4:
-                continue
-            out.matched += 1
-            d = p.people[j]
-            out.sources |= set(d.sources)
-            if d.distance_m is not None:
-                out.distance_errors.append(abs(d.distance_m - g.distance_m))
-            if d.temperature_c is not None:
-                out.temperature_errors.append(abs(d.temperature_c - g.temperature_c))
-    return out
+    @property
+    def temperature_errors(self) -> list[float]:
+        return [abs(e) for e in self.temperature_err]
