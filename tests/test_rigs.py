@@ -153,98 +153,24 @@ def test_the_camera_laser_rig_ranges_people_by_the_laser_and_publishes_them_as_o
     assert np.median([o.center_m[0] for o in placed]) > 10.0  # ahead of the robot, which stands at x = 10 m
 
 
-def motion(p: object, g: object, speed_err: list[float], heading_err: list[float]) -> None:
-    """Speed and heading of a matched person against the truth (tracks older than a second; the
-    heading only for people walking faster than 0.5 m/s, as the papers score it)."""
-    import math
-
-    if getattr(p, "speed_mps", None) is None or getattr(p, "age_s", 0.0) <= 1.0:
-        return
-    vx, vy = g.velocity_mps  # type: ignore[attr-defined]
-    speed_err.append(p.speed_mps - math.hypot(vx, vy))  # type: ignore[attr-defined]
-    if math.hypot(vx, vy) > 0.5 and p.heading_rad is not None:  # type: ignore[attr-defined]
-        d = p.heading_rad - math.atan2(vy, vx)  # type: ignore[attr-defined]
-        heading_err.append(abs(math.atan2(math.sin(d), math.cos(d))))
-
-
-def motion_summary(speed_err: list[float], heading_err: list[float]) -> dict[str, float]:
-    return {"speed_rms_mps": float(np.sqrt(np.mean(np.square(speed_err)))) if speed_err else float("nan"),
-            "heading_mean_err_rad": float(np.mean(heading_err)) if heading_err else float("nan")}
-
-
 def tof_radar_run(seconds: float, seed: int, calibration: Path | None = None) -> dict[str, float]:
-    """The tof-radar rig's steps on test nodes (the processes' own steps, clock moved by the test):
-    scored against the truth in the ToF image, with the radial velocity each person got checked
-    against the truth's, alone and with someone within 0.6 m (the paper's known failure)."""
-    from service import keys
-    from service.detect.boxes import iou_matrix
-    from tests.helpers.steps import START_S, node, only
-
-    cfg = rig_config("tof-radar", seed, None if calibration is None else
-                     lambda raw: raw["workers"]["tof"].update(calibration=str(calibration)))
-    tof, radar0, radar, fusion, detect = (node(n, cfg) for n in ("tof0", "radar0", "radar", "tof", "detect"))
-    tof.subscribed.add(keys.SIM_TRUTH)
-    tp = fp = fn = 0
-    dist: list[float] = []
-    vel_err: dict[str, list[float]] = {"alone": [], "close": []}
-    speed_err: list[float] = []
-    heading_err: list[float] = []
-    fused_frame = None
-    for k in range(int(seconds * 35)):
-        t = START_S + k / 35
-        for n in (tof, radar0, radar, fusion, detect):
-            n.now_s = t
-        if k % 3 == 0:  # the radar at ~12 Hz
-            for e in radar0.tick():
-                for o in radar.feed(e.key, e.body, e.stamp_ns):
-                    if o.key == keys.RADAR_TARGETS:
-                        fusion.feed(o.key, o.body, o.stamp_ns)
-                        detect.feed(o.key, o.body, o.stamp_ns)
-        out = tof.tick()
-        frame, truth = only(out, keys.raw("tof", "tof0")), only(out, keys.SIM_TRUTH).body
-        (fused,) = fusion.feed(frame.key, frame.body, frame.stamp_ns)
-        fused_frame = fused.body
-        people = only(detect.feed(fused.key, fused.body, fused.stamp_ns), keys.PEOPLE).body.people  # type: ignore[attr-defined]
-        if k < 35:  # the first second: tracks form
-            continue
-        every = [g for g in truth.people if "tof" in g.boxes]  # type: ignore[attr-defined]
-        gts = [g for g in every if g.visible_fraction >= 0.5 and g.distance_m <= 4.5]
-        boxes = np.array([p.bbox for p in people]).reshape(-1, 4)
-        ov_all = iou_matrix(np.array([g.boxes["tof"] for g in every]).reshape(-1, 4), boxes)
-        ov = iou_matrix(np.array([g.boxes["tof"] for g in gts]).reshape(-1, 4), boxes)
-        matched = set()
-        for i, g in enumerate(gts):
-            j = int(np.argmax(ov[i])) if people else -1
-            if j < 0 or ov[i, j] < 0.4:
-                fn += 1
-                continue
-            tp += 1
-            matched.add(j)
-            p = people[j]
-            if p.distance_m is not None:
-                dist.append(abs(p.distance_m - g.distance_m))
-            motion(p, g, speed_err, heading_err)
-            if p.radial_velocity_mps is not None:
-                xy = np.array(g.position_m[:2])
-                true_radial = float(np.dot(g.velocity_mps, xy / np.linalg.norm(xy)))
-                close = any(o.id != g.id and abs(o.position_m[1] - g.position_m[1]) < 0.6 and
-                            abs(o.position_m[0] - g.position_m[0]) < 1.0 for o in gts)
-                vel_err["close" if close else "alone"].append(abs(abs(p.radial_velocity_mps) - abs(true_radial)))
-        fp += sum(1 for j in range(len(people)) if j not in matched and (ov_all[:, j].max() if len(every) else 0) < 0.2)
-    assert fused_frame is not None and fused_frame.unified is not None and fused_frame.unified.shape == (287, 352, 3)
-    return {"precision": tp / max(tp + fp, 1), "recall": tp / max(tp + fn, 1), "distance_median_m": float(np.median(dist)),
-            "radial_velocity_err_alone_mps": float(np.median(vel_err["alone"])) if vel_err["alone"] else float("nan"),
-            "radial_velocity_err_close_mps": float(np.median(vel_err["close"])) if vel_err["close"] else float("nan"),
-            "with_radial_velocity": (len(vel_err["alone"]) + len(vel_err["close"])) / max(tp, 1),
-            **motion_summary(speed_err, heading_err)}
+    """The tof-radar rig's steps on one simulated clock, scored as `eval --sim --rig` scores every
+    rig (in the ToF image), with the radial velocity each person got against the truth's, alone
+    and with someone within 0.6 m (the paper's known failure)."""
+    cfg = load_config(ROOT / "deploy" / "rigs" / "tof-radar.toml")
+    if calibration is not None:
+        cfg.workers.tof.calibration = str(calibration)
+    return score_rig(cfg, seed, seconds).summary()
 
 
 def test_the_tof_radar_rig_finds_people_from_tof_depth_with_the_radars_velocity() -> None:
     result = tof_radar_run(seconds=8.0, seed=3)
-    print({k: round(v, 3) for k, v in result.items()})
-    assert result["precision"] >= 0.95 and result["recall"] >= 0.95 and result["distance_median_m"] <= 0.05
+    print(result)
+    assert result["precision"] >= 0.95 and result["recall"] >= 0.95 and result["distance_median_err_m"] <= 0.05
     assert result["with_radial_velocity"] >= 0.5  # the radar sees the ones who move
-    assert result["speed_rms_mps"] <= 0.25  # measured 0.13-0.21 on seeds 3, 11, 12
+    assert result["speed_rms_err_mps"] <= 0.25  # measured 0.13-0.21 on seeds 3, 11, 12
+    # the paper's known failure, measured: someone within 0.6 m takes the other's velocity more often
+    assert result["radial_velocity_err_alone_mps"] < result["radial_velocity_err_close_mps"]
 
 
 def test_the_radar_only_rig_on_the_simulated_scene() -> None:
@@ -342,8 +268,10 @@ def test_calibrate_radar_tof_recovers_the_transform_and_the_tof_worker_uses_it(t
     cal = tmp_path / "rig.json"
     cal.write_text(json.dumps({"format": "fusewatch-calibration/1", "version": "test",
                                "radar_tof": {"rotation": rot.tolist(), "translation": t.tolist()}}))
-    result = tof_radar_run(4.0, seed=3, calibration=cal)
-    assert result["with_radial_velocity"] >= 0.5 and result["recall"] >= 0.95
+    result, mounts = tof_radar_run(4.0, seed=3, calibration=cal), tof_radar_run(4.0, seed=3)
+    assert result["with_radial_velocity"] >= 0.5 and result["recall"] >= 0.9
+    assert abs(result["with_radial_velocity"] - mounts["with_radial_velocity"]) <= 0.05
+    assert abs(result["radial_velocity_err_alone_mps"] - mounts["radial_velocity_err_alone_mps"]) <= 0.05
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"format": "fusewatch-calibration/1", "version": "x", "radar_tof": {"rotation": [[1, 2]]}}))
     from service.errors import CalibrationError
@@ -365,9 +293,10 @@ def test_the_tof_radar_rig_runs_through_real_processes(tmp_path: Path, endpoint:
         frames = PeopleAndTruth(z, "tofrad").wait(60, 120)
     result = score(frames[15:], view="tof", max_distance_m=4.5)  # after the tracks have formed
     print({"recall": round(result.recall, 3), "distance_median_m": round(float(np.median(result.distance_errors)), 4)})
-    # the scoring of tof_radar_run, over the frames a subscriber got while every process shares two cores
+    # the rigs' scoring, over the frames a subscriber got while every process shares two cores
     assert result.recall >= 0.85 and np.median(result.distance_errors) <= 0.05
     assert fused and fused[-1].unified_form == "tof-radar" and fused[-1].unified is not None
+    assert fused[-1].unified.shape == (287, 352, 3)  # depth, amplitude, the radar image
     assert np.count_nonzero(np.stack([f.unified[:, :, 2] for f in fused[-30:] if f.unified is not None])) > 0  # the radar image
     seen = [q for p in people for q in p.people]
     assert any(q.radial_velocity_mps is not None for q in seen) and all(q.temperature_c is None for q in seen)

@@ -22,6 +22,10 @@ class Score:
     temperature_err: list[float] = field(default_factory=list)
     speed_err: list[float] = field(default_factory=list)
     heading_err: list[float] = field(default_factory=list)
+    # |radial velocity| against the truth's, seen from the base origin (where the rigs' radar sits),
+    # for people alone and for those with someone within CLOSE_M (the ToF paper's known failure)
+    radial_err_alone: list[float] = field(default_factory=list)
+    radial_err_close: list[float] = field(default_factory=list)
     id_switches: int = 0
     track_seconds: float = 0.0
     partial: int = 0  # people in range less than half visible (not scored) ...
@@ -58,6 +62,9 @@ class Score:
             "temperature_median_err_c": round(med(self.temperature_err), 3),
             "speed_rms_err_mps": round(float(np.sqrt(np.mean(np.square(self.speed_err)))) if self.speed_err else float("nan"), 4),
             "heading_mean_err_rad": round(float(np.mean(np.abs(self.heading_err))) if self.heading_err else float("nan"), 4),
+            "radial_velocity_err_alone_mps": round(med(self.radial_err_alone), 4),
+            "radial_velocity_err_close_mps": round(med(self.radial_err_close), 4),
+            "with_radial_velocity": round((len(self.radial_err_alone) + len(self.radial_err_close)) / max(self.tp, 1), 4),
             "id_switches": self.id_switches, "track_seconds": round(self.track_seconds, 1),
             "id_switches_per_100_track_s": round(100 * self.id_switches / max(self.track_seconds, 1e-9), 3),
             "recall_less_than_half_visible": round(self.partial_found / self.partial, 4) if self.partial else float("nan"),
@@ -65,6 +72,7 @@ class Score:
 
 
 GROUND_GATE_M = 0.5  # on the ground, a published person this close to a true one is them
+CLOSE_M = 0.6  # two people this near each other may take each other's radar velocity
 
 
 def evaluated(p_truth: TruthPerson, min_d: float, max_d: float, min_visible: float, view: str | None = "rgbd") -> bool:
@@ -102,6 +110,11 @@ def score_frame(s: Score, people: People, truth: SimTruth, dt: float, min_d: flo
             s.position_err.append(math.dist(g.position_m[:2], d.position_m[:2]))
         if d.temperature_c is not None:
             s.temperature_err.append(d.temperature_c - g.temperature_c)
+        if d.radial_velocity_mps is not None and math.hypot(*g.position_m[:2]) > 0:
+            los = np.asarray(g.position_m[:2]) / math.hypot(*g.position_m[:2])
+            err = abs(abs(d.radial_velocity_mps) - abs(float(np.dot(g.velocity_mps, los))))
+            close = any(o.id != g.id and math.dist(o.position_m[:2], g.position_m[:2]) < CLOSE_M for o in gts)
+            (s.radial_err_close if close else s.radial_err_alone).append(err)
         true_speed = math.hypot(*g.velocity_mps)
         if d.speed_mps is not None and d.age_s > speed_min_age_s:
             s.speed_err.append(d.speed_mps - true_speed)
