@@ -262,6 +262,12 @@ def _rig_rows(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
                        f"| {_f(r['speed_rms_err_mps'], 3)} m/s | {_f(r['heading_mean_err_rad'], 3)} rad "
                        f"| {_f(r['recall_less_than_half_visible'], 3)} | {RIG_TARGETS[name]} |")
         out += ["", "Reference: heading error 0.146 rad (the ToF paper's).", ""]
+        tof = next((r for name, r in rigs if name == "tof-radar" and "radial_velocity_err_close_mps" in r), None)
+        if tof:
+            out += [f"The ToF paper's known failure, measured: a person's radial velocity (from the radar target they are "
+                    f"given) is off by {_f(tof['radial_velocity_err_alone_mps'], 3)} m/s (median) alone and by "
+                    f"{_f(tof['radial_velocity_err_close_mps'], 3)} m/s with someone within 0.6 m; "
+                    f"{_f(100 * tof['with_radial_velocity'], 0)} % of the people found have one.", ""]
     return out
 
 
