@@ -19,12 +19,17 @@ ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-f
         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 
 
+# a row's cells, each on its own: innerText runs them together ("2.20 m33.8 °C") while the
+# table is being redrawn, which made a word-boundary match fail once
+CELLS = "r => Array.from(r.cells, c => c.textContent.trim()).join(' | ')"
+
+
 def _rows(page) -> list[str]:
-    return page.eval_on_selector_all("#people tbody tr.person", "rows => rows.map(r => r.innerText)")
+    return page.eval_on_selector_all("#people tbody tr.person", f"rows => rows.map({CELLS})")
 
 
 def _rows_by_id(page) -> dict[int, str]:
-    pairs = page.eval_on_selector_all("#people tbody tr.person", "rows => rows.map(r => [r.dataset.id, r.innerText])")
+    pairs = page.eval_on_selector_all("#people tbody tr.person", f"rows => rows.map(r => [r.dataset.id, ({CELLS})(r)])")
     return {int(i): text for i, text in pairs}
 
 
@@ -84,7 +89,7 @@ def test_dashboard_shows_live_people_and_recovers_after_a_restart(tmp_path, endp
                 return {i: r for i, r in _rows_by_id(page).items() if i in view.ids}
 
         rows = wait_for(warm_rows, 20, what="a row of someone the thermal camera sees")
-        assert all(re.search(r"\b(2\d|3\d)\.\d °C", r) for r in rows.values()), rows  # skin, in °C
+        assert all(re.search(r"(^|\| )(2\d|3\d)\.\d °C( \||$)", r) for r in rows.values()), rows  # skin, in °C
         wait_for(lambda: _rows(page) and _rows(page) != first, 10, what="people rows to change")
         wait_for(lambda: page.inner_text("#status") == "live", 10, what="the status badge to say live")
         wait_for(lambda: page.eval_on_selector_all("#health tbody tr", "r => r.length") >= 8, 10,
