@@ -78,23 +78,24 @@ class GroundKalman:
         for k, xi, pi in zip(filters, x, p):
             k.x, k.P = xi, pi
 
-    def _innovation(self, pos_sigma: float) -> tuple[float, float, float, float]:
-        """S = H P H^T + R as (a, b, c, det) for [[a, b], [b, c]]."""
-        r = pos_sigma**2
-        a, b, c = self.P[0, 0] + r, self.P[0, 1], self.P[1, 1] + r
+    def _innovation(self, pos_sigma: float, axis: np.ndarray | None = None,
+                    across_sigma: float | None = None) -> tuple[float, float, float, float]:
+        """S = H P H^T + R as (a, b, c, det) for [[a, b], [b, c]]; R is pos_sigma² every way, or
+        along ``axis`` with ``across_sigma`` across it."""
+        if axis is None or across_sigma is None:
+            r = pos_sigma**2
+            a, b, c = self.P[0, 0] + r, self.P[0, 1], self.P[1, 1] + r
+        else:
+            along = np.outer(axis, axis)
+            rm = pos_sigma**2 * along + across_sigma**2 * (np.eye(2) - along)
+            a, b, c = self.P[0, 0] + rm[0, 0], self.P[0, 1] + rm[0, 1], self.P[1, 1] + rm[1, 1]
         return a, b, c, a * c - b * b
 
     def update(self, xy: np.ndarray, pos_sigma: float, axis: np.ndarray | None = None,
                across_sigma: float | None = None) -> None:
         """A position reading; with ``axis`` (a unit vector) and ``across_sigma``, its noise is
         ``pos_sigma`` along the axis and ``across_sigma`` across it (a range and a bearing)."""
-        if axis is None or across_sigma is None:
-            a, b, c, det = self._innovation(pos_sigma)
-        else:
-            along, across = np.outer(axis, axis), np.eye(2) - np.outer(axis, axis)
-            r = pos_sigma**2 * along + across_sigma**2 * across
-            a, b, c = self.P[0, 0] + r[0, 0], self.P[0, 1] + r[0, 1], self.P[1, 1] + r[1, 1]
-            det = a * c - b * b
+        a, b, c, det = self._innovation(pos_sigma, axis, across_sigma)
         s_inv = np.array([[c, -b], [-b, a]]) / det
         y = np.asarray(xy, float) - self.x[:2]
         gain = self.P[:, :2] @ s_inv  # P H^T S^-1

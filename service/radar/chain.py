@@ -123,7 +123,6 @@ class RadarChain:
         self.alpha = 10 ** (self.config.threshold_db / 10)
         self._kernel = np.ones((3, 3), np.uint8)
         self._background: np.ndarray | None = None
-        self._still: np.ndarray | None = None
         self.range_ok = (self.ranges >= self.config.min_range_m) & (self.ranges <= self.config.max_range_m)
         pos = np.asarray(p.positions_lambda or [(0.0, 0.0)] * (p.rx * p.num_tx), float)
         self.row, self.col = _row_and_column(pos)
@@ -135,6 +134,10 @@ class RadarChain:
 
     def spectrum(self, adc: np.ndarray) -> np.ndarray:
         """Complex range-Doppler cube [virtual rx, doppler (FFT order), range] after clutter removal."""
+        return self._spectrum(adc)[0]
+
+    def _spectrum(self, adc: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """The range-Doppler cube, and with frame_average the still part [virtual rx, range]."""
         p = self.params
         x = adc
         if p.num_tx > 1:
@@ -145,13 +148,11 @@ class RadarChain:
         else:
             r = sfft.fft(x * self.range_window, axis=-1)
         mean = r.mean(axis=1, keepdims=True)
-        self._still = None
-        if self.config.clutter == "frame_average":
-            self._still = self._still_part(mean[:, 0, :])
+        still = self._still_part(mean[:, 0, :]) if self.config.clutter == "frame_average" else None
         if self.config.clutter != "none":  # none: static targets stay (corner reflectors, a calibration)
             r -= mean  # static clutter: what does not change over the chirps of a frame
         r *= self.doppler_window
-        return sfft.fft(r, axis=1, overwrite_x=True)
+        return sfft.fft(r, axis=1, overwrite_x=True), still
 
     def _still_part(self, mean: np.ndarray) -> np.ndarray:
         """frame_average: what changed in a frame's static part [virtual rx, range] against a slow
@@ -168,11 +169,10 @@ class RadarChain:
         bg += self.config.clutter_alpha * still
         return still
 
-    def _add_still(self, rd: np.ndarray, power: np.ndarray, moving: np.ndarray) -> None:
+    def _add_still(self, still: np.ndarray, rd: np.ndarray, power: np.ndarray, moving: np.ndarray) -> None:
         """Put the still part in the zero-Doppler row of the map, away (a range bin or more) from
         where something moves: a walker's own static part would be a second target beside them."""
-        assert self._still is not None
-        s = self._still * float(self.doppler_window.sum())  # the Doppler FFT's gain at zero
+        s = still * float(self.doppler_window.sum())  # the Doppler FFT's gain at zero
         free = np.ones(power.shape[1], bool)
         for shift in (-1, 0, 1):
             free[np.clip(moving + shift, 0, free.size - 1)] = False
@@ -238,14 +238,14 @@ class RadarChain:
         return self._row_spacing if steer is self.a_row else self._col_spacing
 
     def process(self, adc: np.ndarray) -> ChainOutput:
-        rd = self.spectrum(adc)
+        rd, still = self._spectrum(adc)
         power = np.einsum("vdr,vdr->dr", rd.real, rd.real) + np.einsum("vdr,vdr->dr", rd.imag, rd.imag)
         power /= rd.shape[0]
         flat = power.ravel()
         noise = float(np.partition(flat, flat.size // 2)[flat.size // 2]) + 1e-20  # median: most cells are noise
         idx = self.detect(power, noise)
-        if self._still is not None:
-            self._add_still(rd, power, idx[:, 1])
+        if still is not None:
+            self._add_still(still, rd, power, idx[:, 1])
             idx = self.detect(power, noise)
         if idx.shape[0] == 0:
             return ChainOutput(_empty(), power, noise)
