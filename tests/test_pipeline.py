@@ -122,6 +122,9 @@ def test_without_calibration_and_with_a_stalled_camera_it_says_so(tmp_path, endp
     port = endpoint.rsplit(":", 1)[1]
     cfg2 = write_config(tmp_path / "c2.toml", endpoint.replace(port, str(int(port) + 1)),
                         robot="stall", extra="[sim]\none_process = false\n"  # a sensor process to stop
+                                             # ... that the supervisor leaves stopped while this looks (its
+                                             # stall detection, tested in test_supervision, would restart it)
+                                             "[supervisor]\nstall_after_s = 60\n"
                                              "[workers.radar]\nenabled = false\n[workers.detect]\ndetector = \"late\"\n"
                                              "laser = \"\"\nradar_targets = false\n"
                                              "[[sensors]]\nname = \"rgbd0\"\nkind = \"sim_rgbd\"\nrate_hz = 10\n"
@@ -135,7 +138,8 @@ def test_without_calibration_and_with_a_stalled_camera_it_says_so(tmp_path, endp
             decode(s.payload.to_bytes(), Health).body.process, decode(s.payload.to_bytes(), Health).body))
         z.declare_subscriber("fusewatch/stall/people", lambda s: people.append(decode(s.payload.to_bytes(), People).body))
         wait_for(lambda: "thermal0" in health and any(p.people for p in people[-5:]), 60, what="people from the stall robot")
-        os.kill(health["thermal0"].pid, signal.SIGSTOP)
+        stopped = health["thermal0"].pid
+        os.kill(stopped, signal.SIGSTOP)
         try:
             wait_for(lambda: "thermal-stale" in health.get("fusion", Health(process="x")).degraded, 10,
                      what="fusion to report the stalled thermal camera")
@@ -145,4 +149,4 @@ def test_without_calibration_and_with_a_stalled_camera_it_says_so(tmp_path, endp
             recent = [p for msg in people[-5:] for p in msg.people]
             assert recent and all("thermal" in p.degraded for p in recent)
         finally:
-            os.kill(health["thermal0"].pid, signal.SIGCONT)
+            os.kill(stopped, signal.SIGCONT)
