@@ -176,6 +176,30 @@ def test_a_range_and_bearing_reading_is_trusted_across_more_than_along() -> None
     assert plain.position[0] == pytest.approx(plain.position[1])  # no axis: the same every way
 
 
+def test_a_laser_reading_seen_again_gives_only_its_new_bearing() -> None:
+    """A 10 Hz scan under a 30 Hz camera: the frames after the scan carry its old range on the
+    box's new bearing. The filter takes that bearing (the person moved across it) but not the
+    old range again."""
+    t = Tracker(min_hits=1, jerk_sigma=6.0)
+
+    def seen(y: float, reading: int, stamp: int, x: float = 3.0) -> None:
+        m = _det(x, y)
+        m.position_sigma_m, m.position_axis, m.across_sigma_m = 0.35, np.array([x, y]) / np.hypot(x, y), 0.08
+        m.position_reading = reading
+        t.update([m], stamp)
+
+    for i in range(30):  # standing at (3, 0), one reading a frame
+        seen(0.0, i, i * FRAME_NS)
+    (track,) = t.tracks
+    before = track.kf.position.copy()
+    seen(0.3, 29, 30 * FRAME_NS, x=3.5)  # the same reading: its range (3.5 m) is old, its bearing new
+    after = track.kf.position
+    # towards the new bearing (0.086 rad off) by as much as a fresh reading across would move it ...
+    assert np.arctan2(after[1], after[0]) > np.arctan2(before[1], before[0]) + 0.015
+    # ... while the old range (0.5 m further) counts for little
+    assert np.hypot(*after) - np.hypot(*before) < 0.05
+
+
 def test_a_box_bearing_is_the_ray_through_its_middle_column() -> None:
     from service.detect.attributes import box_bearing
 

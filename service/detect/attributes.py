@@ -56,7 +56,8 @@ class Measurement:
     position_axis: np.ndarray | None = None
     across_sigma_m: float | None = None
     # the number of the reading the position comes from, when readings come slower than frames (a
-    # laser scans at a third of the camera's rate): a track's filter takes each reading once
+    # laser scans at a third of the camera's rate): a track's filter takes each reading once, and
+    # on the frames after it only the new bearing (position_axis) when there is one
     position_reading: int | None = None
 
     @property

@@ -38,6 +38,11 @@ STILL_MIN_SPAN_S = 1.0  # ... spanning at least this, or the track is too young 
 STILL_MPS = 0.3  # slower than this over the window (or by the filter) when lost: standing
 STILL_AFTER_S = 0.15  # missed this long, a standing person is taken to have left the point cloud
 STILL_REACH_M = 1.0  # a person held where they stood comes back within this of it
+# A slow reading's range seen again on a new camera frame (a 10 Hz laser under a 30 Hz camera) is
+# old news, but the box's bearing is new: the filter takes the bearing, with the range this loose.
+# Camera-laser rig, speed RMS (chosen on seeds 3, 11): 0.289 -> 0.254 m/s (2.0: 0.258); held out
+# (20, 21, 40, 41): 0.316 -> 0.280 m/s, precision and recall the same.
+OLD_RANGE_SIGMA_M = 0.7
 
 
 def position_sigma(distance_m: float | None) -> float:
@@ -223,6 +228,8 @@ class Tracker:
                     sigma *= scale
                     across = across * scale if across is not None else None
                 t.kf.update(d.ground_xy, sigma, d.position_axis, across)
+            elif d.position_axis is not None and d.across_sigma_m is not None:
+                t.kf.update(d.ground_xy, OLD_RANGE_SIGMA_M, d.position_axis, d.across_sigma_m)
             if self.radial_sigma is not None and d.radar_velocity_mps is not None:
                 los = t.kf.position - self.radar_xy
                 norm = float(np.hypot(*los))
