@@ -69,7 +69,7 @@ EVAL_RUNS: list[tuple[str, list[str], list[Path]]] = [
     ("laser", ["eval-laser", "--json"], [DATA / "laser_leg_tracker" / "training_scans_res0.33"]),
     # each rig on scenes no choice was made on (seeds 40, 41)
     *[(f"rig_{name}", ["eval", "--sim", "--rig", str(RIGS / f"{name}.toml"), "--model", str(MODEL), "--seeds", *RIG_SEEDS,
-                       "--seconds", "15", "--json"], [MODEL] if name == "camera-laser" else [])
+                       "--seconds", "15", "--speed-from-age", "0", "--json"], [MODEL] if name == "camera-laser" else [])
       for name in RIG_NAMES],
     ("radar", ["eval-radar", "--json"], [DATA]),
 ]
@@ -253,7 +253,8 @@ def _rig_rows(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
     if rigs:
         out += [f"### Each rig on the simulated scene (`eval --sim --rig`, seeds {', '.join(RIG_SEEDS)}, 15 s each)", "",
                 "Every process's own step on one simulated clock; every person at least half visible within the rig's "
-                "range (6 m with RGB-D, 4.5 m with ToF or radar alone), the same scoring for every rig.", "",
+                "range (6 m with RGB-D, 4.5 m with ToF or radar alone), speed and heading from a track's first frame "
+                "on (its first second included), the same scoring for every rig.", "",
                 "| rig | P | R | distance median | speed RMS | heading | recall < half visible | target |",
                 "| --- | --- | --- | --- | --- | --- | --- | --- |"]
         for name, r in rigs:
