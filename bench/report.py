@@ -52,7 +52,7 @@ LLVIP_TRIED_LABELS = {"flip": "mirror image", "tiles": "tiles", "flip_tiles": "m
                       "box_matching": "box matching IoU, by the folds"}
 RIGS = ROOT / "deploy" / "rigs"
 RIG_NAMES = ("thermal-rgbd", "tof-radar", "camera-laser", "radar-only")
-RIG_SEEDS = ("40", "41")
+RIG_SEEDS = ("60", "61")
 # the issue's targets per rig: P and R, distance median, speed RMS
 RIG_TARGETS = {"thermal-rgbd": "P, R ≥ 0.95; 5 cm; 0.15 m/s", "tof-radar": "P, R ≥ 0.95; 5 cm; 0.2 m/s",
                "camera-laser": "P, R ≥ 0.95; 10 cm; 0.2 m/s", "radar-only": "P, R ≥ 0.9; –; 0.2 m/s"}
@@ -67,7 +67,8 @@ EVAL_RUNS: list[tuple[str, list[str], list[Path]]] = [
     ("terrain_omni", ["eval-terrain", "--sim", "--seeds", *map(str, range(100, 110)), "--roc", "--json"], []),
     ("terrain_camera", ["eval-terrain", "--sim", "--view", "camera", "--seeds", *map(str, range(100, 110)), "--json"], []),
     ("laser", ["eval-laser", "--json"], [DATA / "laser_leg_tracker" / "training_scans_res0.33"]),
-    # each rig on scenes no choice was made on (seeds 40, 41)
+    # each rig on scenes no choice was made on or checked against (seeds 60, 61; 40 and 41 were until
+    # the radar-only merge of held tracks looked at them)
     *[(f"rig_{name}", ["eval", "--sim", "--rig", str(RIGS / f"{name}.toml"), "--model", str(MODEL), "--seeds", *RIG_SEEDS,
                        "--seconds", "15", "--speed-from-age", "0", "--json"], [MODEL] if name == "camera-laser" else [])
       for name in RIG_NAMES],

@@ -180,7 +180,8 @@ def test_the_radar_only_rig_on_the_simulated_scene() -> None:
     target 0.2 is not reached: the 2x2 array's coarse angle; people standing are seen now, and
     their noisy places read as a little speed). Before people standing still were seen by their
     breathing (the still part of frame_average), recall was 0.67: people who stood from the start
-    were never found. Seeds 20, 21, 40, 41, on which nothing was chosen: P 0.86-0.95, R 0.91-0.93."""
+    were never found. Seeds 20, 21, 40, 41 pooled: P 0.936, R 0.916; 50-55: 0.903 / 0.902 (a track
+    born where a person is held merged into the held one: before, 0.914 / 0.920 and 0.873 / 0.904)."""
     cfg = load_config(ROOT / "deploy" / "rigs" / "radar-only.toml")
     results = [score_rig(cfg, seed, 15.0) for seed in (3, 11, 12)]
     for r in results:

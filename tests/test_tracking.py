@@ -200,6 +200,41 @@ def test_a_laser_reading_seen_again_gives_only_its_new_bearing() -> None:
     assert np.hypot(*after) - np.hypot(*before) < 0.05
 
 
+def test_a_track_born_where_a_person_is_held_is_that_person() -> None:
+    """Radar alone: a person standing still is held where they stood; a track born on them as they
+    move again (which the held one would take turns with) is merged into it, the older id kept.
+    One further off is someone else."""
+    from service.detect.tracker import SAME_AS_HELD_M, Track
+
+    def radar(x: float, y: float) -> Measurement:
+        m = _det(x, y)
+        m.position_sigma_m = 0.25
+        return m
+
+    for gap, merged in ((SAME_AS_HELD_M - 0.1, True), (SAME_AS_HELD_M + 0.3, False)):
+        t = Tracker(min_hits=1, timeout_s=3.0, still_timeout_s=10.0, jerk_sigma=12.0)
+        stamp = 0
+        for _ in range(40):  # standing at (3, 0) for 1.3 s
+            t.update([radar(3.0, 0.0)], stamp)
+            stamp += FRAME_NS
+        for _ in range(10):  # out of the point cloud: held
+            t.update([], stamp)
+            stamp += FRAME_NS
+        (held,) = t.tracks
+        assert held.still
+        newer = radar(3.0, gap)
+        t.tracks.append(Track(id=99, kf=GroundKalman(newer.ground_xy, 0.25, jerk_sigma=12.0), box=newer.box,
+                              first_ns=stamp, last_ns=stamp, confirmed=True, last=newer))
+        t.update([radar(3.0, gap)], stamp)  # the newer track sees them this frame
+        ids = sorted(tr.id for tr in t.tracks)
+        if merged:
+            assert ids == [held.id]  # one person, under the older id, where they are seen now
+            assert t.tracks[0].kf.position[1] == pytest.approx(gap, abs=0.05)
+            assert not t.tracks[0].still
+        else:
+            assert ids == [held.id, 99] and held.still
+
+
 def test_a_box_bearing_is_the_ray_through_its_middle_column() -> None:
     from service.detect.attributes import box_bearing
 

@@ -38,6 +38,10 @@ STILL_MIN_SPAN_S = 1.0  # ... spanning at least this, or the track is too young 
 STILL_MPS = 0.3  # slower than this over the window (or by the filter) when lost: standing
 STILL_AFTER_S = 0.15  # missed this long, a standing person is taken to have left the point cloud
 STILL_REACH_M = 1.0  # a person held where they stood comes back within this of it
+# A track this near a person held where they stood is them. Radar-only rig, seeds 3, 11, 12: the
+# same; 20, 21, 40, 41: P 0.914 -> 0.936, R 0.920 -> 0.916; 50-55: P 0.873 -> 0.903, R 0.904 ->
+# 0.902 (any two tracks this near: R 0.873 -> 0.848 on 3, 11, 12, where people cross)
+SAME_AS_HELD_M = 0.3
 # A slow reading's range seen again on a new camera frame (a 10 Hz laser under a 30 Hz camera) is
 # old news, but the box's bearing is new: the filter takes the bearing, with the range this loose.
 # Camera-laser rig, speed RMS (chosen on seeds 3, 11): 0.289 -> 0.254 m/s (2.0: 0.258); held out
@@ -128,8 +132,29 @@ class Tracker:
             for t in self.tracks:
                 if not t.still and t.confirmed and t.time_since_update_s > STILL_AFTER_S and _standing(t):
                     _hold(t)
+            self._merge_held()
         self.tracks = [t for t in self.tracks if t.time_since_update_s <= self._timeout(t)]
         return [t for t in self.tracks if t.confirmed]
+
+    def _merge_held(self) -> None:
+        """A person held where they stood and another confirmed track at that place (a new track
+        born on them as they moved again, which the held one then takes turns with) are one
+        person: the older track stays, with the filter of whichever saw them last."""
+        gone: set[int] = set()
+        live = [t for t in self.tracks if t.confirmed and t.kf is not None]
+        for held in (t for t in live if t.still):
+            for other in live:
+                if other is held or other.id in gone or held.id in gone:
+                    continue
+                if float(np.hypot(*(held.kf.position - other.kf.position))) >= SAME_AS_HELD_M:  # type: ignore[union-attr]
+                    continue
+                old, new = (held, other) if held.first_ns <= other.first_ns else (other, held)
+                if new.time_since_update_s < old.time_since_update_s:
+                    old.kf, old.last, old.last_ns, old.recent = new.kf, new.last, new.last_ns, new.recent
+                    old.time_since_update_s, old.still = new.time_since_update_s, new.still
+                gone.add(new.id)
+        if gone:
+            self.tracks = [t for t in self.tracks if t.id not in gone]
 
     def _timeout(self, t: Track) -> float:
         return self.still_timeout_s if t.still and self.still_timeout_s is not None else self.timeout_s
