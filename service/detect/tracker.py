@@ -8,7 +8,8 @@ where they were last seen (they may have stopped), and never on top of someone s
 ago. A track is confirmed after ``min_hits`` hits and dies after ``timeout_s`` without one.
 
 With ``still_timeout_s`` (a Doppler radar, which does not see people who stand still), a track
-whose person was standing when it lost them is held where they stood, at rest, that long.
+whose person was standing when it lost them is held where they stood, at rest, that long; a
+track that appears on the spot where such a person is held is them, and the two become one.
 """
 
 from __future__ import annotations
@@ -151,6 +152,7 @@ class Tracker:
                 old, new = (held, other) if held.first_ns <= other.first_ns else (other, held)
                 if new.time_since_update_s < old.time_since_update_s:
                     old.kf, old.last, old.last_ns, old.recent = new.kf, new.last, new.last_ns, new.recent
+                    old.last_reading = new.last_reading
                     old.time_since_update_s, old.still = new.time_since_update_s, new.still
                 gone.add(new.id)
         if gone:
