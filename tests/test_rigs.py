@@ -199,7 +199,9 @@ def test_the_radar_only_rig_on_the_simulated_scene() -> None:
 @requires_model()
 def test_the_camera_laser_rig_on_the_simulated_scene() -> None:
     """The rig's own steps on one clock, scored as `eval --sim --rig` scores every rig. Seeds 3, 11
-    (15 s), pooled: precision 0.977, recall 0.925, speed RMS 0.25 m/s; without `laser_confirms`
+    (15 s), pooled: precision 0.972, recall 0.949, speed RMS 0.25 m/s; without `laser_people` (legs
+    the laser sees where no box is: someone so near that the image cuts their legs, whom
+    YOLOX-Nano misses) 0.977 / 0.923; without `laser_confirms`
     (YOLOX-Nano's boxes under 0.3 dropped, though the laser sees someone at the range their height
     says) 0.972 / 0.882: people standing side-on, or near enough to be cut by the image, score
     0.05-0.3; with the place from the legs alone (not on the box's bearing) speed RMS 0.35, and
@@ -210,7 +212,7 @@ def test_the_camera_laser_rig_on_the_simulated_scene() -> None:
     for seed in (3, 11):
         total.add(score_rig(cfg, seed, 15.0))
     print(total.summary())
-    assert total.precision >= 0.95 and total.recall >= 0.91
+    assert total.precision >= 0.95 and total.recall >= 0.935
     assert np.median(np.abs(total.distance_err)) <= 0.1  # the laser's range: within 10 cm (the issue's)
     assert np.sqrt(np.mean(np.square(total.speed_err))) <= 0.28  # the target, 0.2, is not reached
 

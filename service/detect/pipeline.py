@@ -15,12 +15,13 @@ import numpy as np
 from schemas import FusedFrame, LaserScan, People, Person, RadarTargets
 from schemas.messages import box4, vec3
 from service.config import DetectWorker
-from service.detect.attributes import Measurement, laser_in_image, laser_measure, measure
+from service.detect.attributes import LaserInImage, Measurement, laser_in_image, laser_measure, measure
 from service.detect.boxes import covered, region_box
 from service.detect.camera import CameraPose
 from service.detect.depth_detector import DepthDetector
 from service.detect.detections import Detections
 from service.detect.factory import RgbDetector, rgb_detector
+from service.detect.laser_people import unboxed_legs
 from service.detect.late import merge
 from service.detect.panorama import bearing_of_box, detect_panorama
 from service.detect.radar_assoc import associate
@@ -40,6 +41,7 @@ RADAR_SIGMA_PER_M = 0.02
 # and arms and legs move faster than the body. Speed RMS over seeds 3, 11, 12 (chosen on) and 20,
 # 21 (held out): 0.271 m/s without it, 0.224 with it; 0.5 gave 0.230.
 RADIAL_SIGMA_MPS = 0.3
+LASER_PEOPLE_RANGE_M = 6.0  # legs further off than this are too few points to be sure of
 HIDDEN_COVER = 0.8  # ... unless someone nearer, seen this frame, covers this much of its box
 SPLIT_MIN_PIXELS = 200  # a person cut from a shared warm region has at least this many pixels
 TEMPERATURE_READINGS = 7  # a person's temperature is the median of their last readings ...
@@ -120,6 +122,36 @@ class DetectionPipeline:
         return [Candidate(box, score, sources, regions[ia] if ia >= 0 else None, ia >= 0 and exact[ia])
                 for box, score, sources, ia, _ in merge(thermal_det, rgb_det, (self.thermal_name, self.rgb_name))]
 
+    def _laser(self, ms: list[Measurement], dets: list[Candidate], f: FusedFrame, laser: LaserScan) -> list[Measurement]:
+        """Range and place from the laser for the boxes depth did not range; returns the people
+        the laser sees where no box is (``laser_people``), measured the same way."""
+        if laser is not self._laser_used:
+            self._laser_used, self._laser_reading = laser, self._laser_reading + 1
+        unranged = [m for m in ms if m.distance_m is None]
+        want_legs = self.cfg.laser_people is not None and f.depth_m is None
+        if not unranged and not want_legs:
+            return []
+        scan = laser_in_image(laser.ranges_m, laser.angle_min_rad, laser.angle_increment_rad, self.laser_pose,
+                              self.pose, f.intrinsics)
+        found = []
+        if want_legs:
+            boxes = np.array([c.box for c in dets], float).reshape(-1, 4)
+            found = [Measurement(box=box, score=float(self.cfg.laser_people or 0.0), sources=[])
+                     for _, box in unboxed_legs(scan, boxes, f.intrinsics, self.pose,
+                                                (f.color.shape[1], f.color.shape[0]), LASER_PEOPLE_RANGE_M)]
+        ranged = [self._laser_measure(m, scan, f) for m in unranged + found]
+        return [m for m, ok in zip(found, ranged[len(unranged):]) if ok]  # a box of legs the laser no longer sees: no one
+
+    def _laser_measure(self, m: Measurement, scan: LaserInImage, f: FusedFrame) -> bool:
+        unsure = m.score < self.cfg.score_threshold
+        if not laser_measure(m, scan, f.intrinsics, self.pose, f.color.shape[0], strict=unsure):
+            return False
+        m.position_reading = self._laser_reading
+        if unsure:  # the laser sees something where the box says a person stands: it may keep a
+            # track going as a box at the threshold does, not start one
+            m.score = self.cfg.score_threshold
+        return True
+
     def _split_merged(self, det: Detections, regions: list[np.ndarray], f: FusedFrame,
                       stamp_ns: int) -> tuple[Detections, list[np.ndarray], list[bool]]:
         """Warm regions holding two or more tracked people, cut into one per person (split.py)."""
@@ -164,19 +196,7 @@ class DetectionPipeline:
             for m in ms:
                 m.degraded = [d for d in m.degraded if d != "depth"]
         if laser is not None:
-            if laser is not self._laser_used:
-                self._laser_used, self._laser_reading = laser, self._laser_reading + 1
-            unranged = [m for m in ms if m.distance_m is None]
-            if unranged:
-                scan = laser_in_image(laser.ranges_m, laser.angle_min_rad, laser.angle_increment_rad, self.laser_pose,
-                                      self.pose, f.intrinsics)
-                for m in unranged:
-                    unsure = m.score < self.cfg.score_threshold
-                    if laser_measure(m, scan, f.intrinsics, self.pose, f.color.shape[0], strict=unsure):
-                        m.position_reading = self._laser_reading
-                        if unsure:  # the laser sees something where the box says a person stands: it
-                            # may keep a track going as a box at the threshold does, not start one
-                            m.score = self.cfg.score_threshold
+            ms += self._laser(ms, dets, f, laser)
         if self.cfg.laser_confirms is not None:  # boxes kept for the laser to confirm that it did not
             ms = [m for m in ms if m.score >= self.cfg.score_threshold]
         if radar is not None and radar.targets:
