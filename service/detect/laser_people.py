@@ -1,10 +1,10 @@
 """People the laser sees where the camera's detector has no box (the camera-laser rig).
 
-A person near the camera fills the image from above their head to below their knees, and a small
-detector finds no one there; a knee-height laser still sees their legs. A leg-sized thing in
-the scan that stands out from what is behind it on both sides, where no box is, becomes a box of
-a person standing there (PERSON_HEIGHT_M tall): its place is the laser's, its box the one such a
-person would have. Plain functions on numpy arrays.
+Someone so near the camera that the image cuts their legs (nearer still, their head too) is
+often missed by a small detector; a knee-height laser still sees their legs. A leg-sized thing
+in the scan (or two, a person's two legs) that stands out from what is behind it on both sides,
+where no box is, becomes a person standing there: the place is the laser's, the box the one a
+person PERSON_HEIGHT_M tall and PERSON_WIDTH_M wide would have. Plain functions on numpy arrays.
 """
 
 from __future__ import annotations
@@ -30,16 +30,12 @@ def leg_things(base: np.ndarray) -> list[list[np.ndarray]]:
     if base.shape[0] < 3:
         return []
     xy = base[:, :2]
-    rng = np.hypot(xy[:, 0], xy[:, 1])
+    rng = np.hypot(xy[:, 0], xy[:, 1])  # from the base's origin: the laser is within centimetres of it
     cuts = np.flatnonzero(np.hypot(*np.diff(xy, axis=0).T) > THING_GAP_M) + 1
     starts, ends = np.r_[0, cuts], np.r_[cuts, base.shape[0]]
-    def behind(s: int, e: int) -> bool:  # something beside it in the scan is well in front of it
-        near = float(rng[s:e].min())
-        return any(0 <= i < rng.shape[0] and near - float(rng[i]) > STANDS_OUT_M for i in (s - 1, e))
-
     # leg-sized things, not the background seen between someone's legs
     legs = [(s, e) for s, e in zip(starts, ends)
-            if e - s >= 2 and float(np.hypot(*(xy[e - 1] - xy[s]))) <= LEGS_WIDTH_M and not behind(s, e)]
+            if e - s >= 2 and float(np.hypot(*(xy[e - 1] - xy[s]))) <= LEGS_WIDTH_M and not _behind(rng, s, e)]
     people: list[list[tuple[int, int]]] = []
     for leg in legs:  # in scan order: a leg joins the person of the leg before it when near
         if people and float(np.hypot(*(xy[leg[0]] - xy[people[-1][-1][1] - 1]))) < LEGS_APART_M:
@@ -55,6 +51,12 @@ def leg_things(base: np.ndarray) -> list[list[np.ndarray]]:
         if min(rng[s - 1], rng[e]) - near >= STANDS_OUT_M and float(np.hypot(*(xy[e - 1] - xy[s]))) <= 2 * LEGS_APART_M:
             out.append([base[a:b] for a, b in p])
     return out
+
+
+def _behind(rng: np.ndarray, s: int, e: int) -> bool:
+    """Whether something beside points s:e in the scan is well in front of them."""
+    near = float(rng[s:e].min())
+    return any(0 <= i < rng.shape[0] and near - float(rng[i]) > STANDS_OUT_M for i in (s - 1, e))
 
 
 def legs_place(legs: list[np.ndarray]) -> np.ndarray:
