@@ -61,6 +61,11 @@ def test_a_flood_of_malformed_payloads_and_queries_kills_nothing(tmp_path, endpo
         s.declare_subscriber("fusewatch/flood/health/*", on_health)
         s.declare_subscriber("fusewatch/flood/people", lambda smp: people.append(decode(smp.payload.to_bytes(), People).body))
         wait_for(lambda: {"fusion", "detect", "supervisor"} <= set(latest) and people, 60, what="the service up")
+        # memory is compared with the steady state's, not the first frame's: a fresh clone on a busy
+        # machine measured fusion at 61 MB on its first frames and 94 MB after the flood, where an
+        # older venv measures 86 -> 88 MB
+        people.clear()
+        wait_for(lambda: len(people) >= 60, 60, what="sixty frames of people")
         pids = {name: h.pid for name, h in latest.items()}
         before = {name: _pss_mb(pid) for name, pid in pids.items() if name in ("fusion", "detect")}
         pubs = {k: s.declare_publisher(f"fusewatch/flood/{k}") for k in READ_KEYS}

@@ -66,7 +66,7 @@ def test_the_report_carries_the_json_it_was_given(tmp_path: Path) -> None:
     assert "OLD TABLE" not in table and table.endswith("<!-- figures end -->\ntail\n")
     assert "| whole service, YOLOX-Nano: capture → people p50 / p99, PSS | 66.10 / 100.46 ms, 488.6 MB | ≤ 30 / 60 ms" in table
     assert "| tracking MOTA / IDF1 / HOTA | 0.798 / 0.882 / 0.701 | on the same detections: motpy 0.622 / 0.396 / – |" in table
-    assert "| rig `radar-only` (simulated, seeds 40-41): P / R, distance, speed RMS | 0.922 / 0.793, 2.5 cm, 0.216 m/s |" in table
+    assert "| rig `radar-only` (simulated, seeds 60-61): P / R, distance, speed RMS | 0.922 / 0.793, 2.5 cm, 0.216 m/s |" in table
 
 
 def test_a_long_evaluation_shows_progress_on_a_terminal_and_keeps_stdout_for_its_results() -> None:
