@@ -96,7 +96,7 @@ class DetectWorker(ConfigModel):
     laser_people: float | None = Field(
         None, ge=0, le=1, description="with a laser and no depth: a pair of legs the laser sees where no image box is "
                                       "becomes a person with this score (a person so near the camera that the image "
-                                      "cuts their head and feet, whom a small detector misses; the camera-laser rig)")
+                                      "cuts their legs, whom a small detector misses; the camera-laser rig)")
     nms_iou: float = Field(0.45, gt=0, le=1)
     threads: int | None = Field(None, ge=1, le=16, description="onnxruntime intra-op threads; default: one per CPU "
                                                                "the detect process may use")
