@@ -139,8 +139,9 @@ class DetectionPipeline:
             found = [Measurement(box=box, score=float(self.cfg.laser_people or 0.0), sources=[])
                      for _, box in unboxed_legs(scan, boxes, f.intrinsics, self.pose,
                                                 (f.color.shape[1], f.color.shape[0]), LASER_PEOPLE_RANGE_M)]
-        ranged = [self._laser_measure(m, scan, f) for m in unranged + found]
-        return [m for m, ok in zip(found, ranged[len(unranged):]) if ok]  # a box of legs the laser no longer sees: no one
+        for m in unranged:
+            self._laser_measure(m, scan, f)
+        return [m for m in found if self._laser_measure(m, scan, f)]  # legs the laser no longer sees: no one
 
     def _laser_measure(self, m: Measurement, scan: LaserInImage, f: FusedFrame) -> bool:
         unsure = m.score < self.cfg.score_threshold
