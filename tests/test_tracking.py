@@ -235,6 +235,44 @@ def test_a_track_born_where_a_person_is_held_is_that_person() -> None:
             assert ids == [held.id, 99] and held.still
 
 
+def test_speed_from_a_steadier_filter_is_nearer_the_truth_with_coarse_places() -> None:
+    """With ``speed_accel_sigma`` the published velocity comes from a constant-velocity filter on
+    the same readings: from places as coarse as a small radar's (0.2 m) it is steadier than the
+    tracking filter's, and the tracking (the filter the gates use) is the same."""
+    errors, places = {}, {}
+    for speed_sigma in (None, 2.5):
+        rng = np.random.default_rng(4)
+        t = Tracker(min_hits=1, timeout_s=1.0, jerk_sigma=12.0, speed_accel_sigma=speed_sigma)
+        stamp, sq = 0, []
+        for i in range(150):  # walking 1 m/s across for 5 s, each place 0.15 m off
+            m = _det(3.0 + rng.normal(0, 0.15), -2.5 + i / 30 + rng.normal(0, 0.15))
+            m.position_sigma_m = 0.2
+            (track,) = t.update([m], stamp)
+            stamp += FRAME_NS
+            if i >= 30:
+                sq.append(float(np.sum((track.velocity - [0.0, 1.0]) ** 2)))
+        assert (track.speed_kf is not None) == (speed_sigma is not None)
+        errors[speed_sigma] = float(np.sqrt(np.mean(sq)))
+        places[speed_sigma] = track.kf.position.copy()
+    assert errors[2.5] < 0.7 * errors[None], errors
+    assert places[2.5] == pytest.approx(places[None], abs=1e-12)  # the tracking filter is the same
+
+
+def test_a_person_held_where_they_stood_is_published_at_rest() -> None:
+    rng = np.random.default_rng(1)
+    t = Tracker(min_hits=3, timeout_s=1.0, jerk_sigma=12.0, still_timeout_s=10.0, speed_accel_sigma=2.5)
+    stamp = 0
+    for _ in range(60):
+        t.update([_noisy(rng, 3.0, 0.5)], stamp)
+        stamp += FRAME_NS
+    for _ in range(30):
+        t.update([], stamp)
+        stamp += FRAME_NS
+    (track,) = t.tracks
+    assert track.still and np.hypot(*track.velocity) == 0.0
+    assert np.hypot(*(track.speed_kf.position - [3.0, 0.5])) < 0.15  # type: ignore[union-attr]
+
+
 def test_a_box_bearing_is_the_ray_through_its_middle_column() -> None:
     from service.detect.attributes import box_bearing
 

@@ -112,6 +112,10 @@ class DetectWorker(ConfigModel):
                     "Doppler radar does not see people who stand still); none: as track_timeout_s")
     jerk_sigma: float | None = Field(12.0, gt=0, le=100,
         description="tracker: constant-acceleration model with this white jerk (m/s³); none = constant velocity")
+    speed_accel_sigma: float | None = Field(None, gt=0, le=100,
+        description="publish each person's velocity from a second, constant-velocity filter on the same "
+                    "readings with this white acceleration (m/s²), steadier than the tracking one where places "
+                    "are coarse (radar, a laser on legs); none: from the tracking filter")
     history_s: float = Field(120.0, gt=0, le=3600, description="q/people/history buffer length")
     stale_after_s: float = Field(1.0, gt=0, le=30, description="a source older than this is degraded")
     laser: str | None = "laser0"

@@ -92,7 +92,8 @@ class DetectionPipeline:
                                jerk_sigma=self.cfg.jerk_sigma,
                                # radar alone: its Doppler reading steadies the velocity its coarse angles leave noisy
                                radial_sigma=RADIAL_SIGMA_MPS if self.cfg.detector == "radar" else None,
-                               radar_xy=self.radar_xy, still_timeout_s=self.cfg.still_timeout_s)
+                               radar_xy=self.radar_xy, still_timeout_s=self.cfg.still_timeout_s,
+                               speed_accel_sigma=self.cfg.speed_accel_sigma)
         self.times = StepTimes()
         self.last_detections: list[Candidate] = []  # this frame's, before tracking (peers' trackers are scored on them)
         self._temps: dict[int, list[tuple[int, float]]] = {}  # per track: (stamp, reading) of the last few
@@ -239,7 +240,7 @@ class DetectionPipeline:
     def _person(self, t: Track, stamp_ns: int, stale: list[str], boxes: bool = True) -> Person:
         m = t.last
         assert m is not None
-        vel = t.kf.velocity if t.kf is not None else None
+        vel = t.velocity
         temp = None
         hist = self._temps.setdefault(t.id, [])
         if m.temperature_c is not None and t.time_since_update_s == 0.0:

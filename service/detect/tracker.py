@@ -7,6 +7,11 @@ start one. A track that has lost its person matches either where its filter says
 where they were last seen (they may have stopped), and never on top of someone seen a moment
 ago. A track is confirmed after ``min_hits`` hits and dies after ``timeout_s`` without one.
 
+With ``speed_accel_sigma``, each track's published velocity comes from a second filter on the same
+readings, a constant-velocity one with that white acceleration: the tracking filter follows
+people quickly, to keep hold of them; from places as coarse as a 2x2 radar's or swinging legs',
+its velocity is noisier than a steadier filter's.
+
 With ``still_timeout_s`` (a Doppler radar, which does not see people who stand still), a track
 whose person was standing when it lost them is held where they stood, at rest, that long; a
 track that appears on the spot where such a person is held is them, and the two become one.
@@ -75,6 +80,18 @@ class Track:
     recent: deque[tuple[int, np.ndarray]] = field(default_factory=deque)  # (stamp, ground xy) measured
     still: bool = False  # held where its person stood when lost (see Tracker's still_timeout_s)
     last_reading: int | None = None  # the slow reading its filter last took (Measurement.position_reading)
+    speed_kf: GroundKalman | None = None  # the filter its velocity is published from, if not kf's own
+
+    @property
+    def filters(self) -> list[GroundKalman]:
+        """Every filter that takes the track's readings."""
+        return [k for k in (self.kf, self.speed_kf) if k is not None]
+
+    @property
+    def velocity(self) -> np.ndarray | None:
+        """The velocity published for the track's person (m/s, ground)."""
+        k = self.speed_kf or self.kf
+        return k.velocity if k is not None else None
 
     @property
     def box_centre(self) -> np.ndarray:
@@ -91,7 +108,8 @@ def _last_xy(t: Track) -> np.ndarray:
 class Tracker:
     def __init__(self, min_hits: int = 3, timeout_s: float = 1.0, high_score: float = 0.5, low_score: float = 0.2,
                  accel_sigma: float = 2.5, jerk_sigma: float | None = None, radial_sigma: float | None = None,
-                 radar_xy: tuple[float, float] = (0.0, 0.0), still_timeout_s: float | None = None) -> None:
+                 radar_xy: tuple[float, float] = (0.0, 0.0), still_timeout_s: float | None = None,
+                 speed_accel_sigma: float | None = None) -> None:
         if min_hits < 1:
             raise ValueError(f"min_hits must be >= 1, got {min_hits}")
         if timeout_s <= 0:
@@ -100,6 +118,9 @@ class Tracker:
             raise ValueError(f"need 0 <= low_score ({low_score}) <= high_score ({high_score}) <= 1")
         if still_timeout_s is not None and still_timeout_s <= 0:
             raise ValueError(f"still_timeout_s must be > 0, got {still_timeout_s}")
+        if speed_accel_sigma is not None and speed_accel_sigma <= 0:
+            raise ValueError(f"speed_accel_sigma must be > 0, got {speed_accel_sigma}")
+        self.speed_accel_sigma = speed_accel_sigma
         self.min_hits, self.timeout_s, self.still_timeout_s = min_hits, timeout_s, still_timeout_s
         self.high, self.low, self.accel_sigma, self.jerk_sigma = high_score, low_score, accel_sigma, jerk_sigma
         self.radial_sigma, self.radar_xy = radial_sigma, np.asarray(radar_xy, float)
@@ -113,6 +134,7 @@ class Tracker:
         self._last_ns = stamp_ns
         # a person held where they stood does not move until seen again
         GroundKalman.predict_all([t.kf for t in self.tracks if t.kf is not None and not t.still], dt)
+        GroundKalman.predict_all([t.speed_kf for t in self.tracks if t.speed_kf is not None and not t.still], dt)
         for t in self.tracks:
             t.time_since_update_s += dt
         high = [d for d in dets if d.score >= self.high]
@@ -151,7 +173,8 @@ class Tracker:
                     continue
                 old, new = (held, other) if held.first_ns <= other.first_ns else (other, held)
                 if new.time_since_update_s < old.time_since_update_s:
-                    old.kf, old.last, old.last_ns, old.recent = new.kf, new.last, new.last_ns, new.recent
+                    old.kf, old.speed_kf, old.last, old.last_ns = new.kf, new.speed_kf, new.last, new.last_ns
+                    old.recent = new.recent
                     old.last_reading = new.last_reading
                     old.time_since_update_s, old.still = new.time_since_update_s, new.still
                 gone.add(new.id)
@@ -244,7 +267,7 @@ class Tracker:
         if d.ground_xy is not None:
             sigma = measurement_sigma(d)
             if t.kf is None:
-                t.kf = GroundKalman(d.ground_xy, sigma, self.accel_sigma, self.jerk_sigma)
+                t.kf, t.speed_kf = self._filters(d.ground_xy, sigma)
             elif d.position_reading is None or d.position_reading != t.last_reading:
                 m2 = t.kf.mahalanobis(d.ground_xy, sigma)
                 across = d.across_sigma_m
@@ -254,14 +277,17 @@ class Tracker:
                     scale = float(np.sqrt(m2 / ROBUST_CHI2))
                     sigma *= scale
                     across = across * scale if across is not None else None
-                t.kf.update(d.ground_xy, sigma, d.position_axis, across)
+                for k in t.filters:
+                    k.update(d.ground_xy, sigma, d.position_axis, across)
             elif d.position_axis is not None and d.across_sigma_m is not None:
-                t.kf.update(d.ground_xy, OLD_RANGE_SIGMA_M, d.position_axis, d.across_sigma_m)
+                for k in t.filters:
+                    k.update(d.ground_xy, OLD_RANGE_SIGMA_M, d.position_axis, d.across_sigma_m)
             if self.radial_sigma is not None and d.radar_velocity_mps is not None:
                 los = t.kf.position - self.radar_xy
                 norm = float(np.hypot(*los))
                 if norm > 0.3:
-                    t.kf.update_radial(los / norm, d.radar_velocity_mps, self.radial_sigma)
+                    for k in t.filters:
+                        k.update_radial(los / norm, d.radar_velocity_mps, self.radial_sigma)
         frame_dt = max((stamp_ns - t.last_ns) / 1e9, 1e-3)
         v_img = (d.box[:2] + d.box[2:] / 2 - t.box_centre) / frame_dt
         t.image_velocity = 0.7 * t.image_velocity + 0.3 * v_img  # smoothed image-plane motion
@@ -270,9 +296,10 @@ class Tracker:
         t.box, t.last, t.last_ns = d.box.copy(), d, stamp_ns
         t.hits += 1
         t.time_since_update_s = 0.0
-        if t.still and t.kf is not None:
+        if t.still:
             t.still = False
-            t.kf.P[2:, 2:] = np.diag(np.full(t.kf.x.shape[0] - 2, 1.0))  # they may walk off at any pace
+            for k in t.filters:
+                k.P[2:, 2:] = np.diag(np.full(k.x.shape[0] - 2, 1.0))  # they may walk off at any pace
         if d.ground_xy is not None and self.still_timeout_s is not None:
             t.recent.append((stamp_ns, np.asarray(d.ground_xy, float)))
             while stamp_ns - t.recent[0][0] > STILL_WINDOW_S * 1e9:
@@ -293,10 +320,16 @@ class Tracker:
                 return True
         return False
 
+    def _filters(self, xy: np.ndarray, sigma: float) -> tuple[GroundKalman, GroundKalman | None]:
+        """A new track's filters: the tracking one, and the one its velocity is published from."""
+        kf = GroundKalman(xy, sigma, self.accel_sigma, self.jerk_sigma)
+        speed = GroundKalman(xy, sigma, self.speed_accel_sigma) if self.speed_accel_sigma is not None else None
+        return kf, speed
+
     def _birth(self, d: Measurement, stamp_ns: int) -> None:
-        kf = (GroundKalman(d.ground_xy, measurement_sigma(d), self.accel_sigma, self.jerk_sigma)
-              if d.ground_xy is not None else None)
-        t = Track(id=next(self._ids), kf=kf, box=d.box.copy(), first_ns=stamp_ns, last_ns=stamp_ns, last=d)
+        kf, speed_kf = self._filters(d.ground_xy, measurement_sigma(d)) if d.ground_xy is not None else (None, None)
+        t = Track(id=next(self._ids), kf=kf, box=d.box.copy(), first_ns=stamp_ns, last_ns=stamp_ns, last=d,
+                  speed_kf=speed_kf)
         t.confirmed = self.min_hits <= 1
         self.tracks.append(t)
 
@@ -320,14 +353,14 @@ def _standing(t: Track) -> bool:
 def _hold(t: Track) -> None:
     """Hold a lost, standing person where they stood, at rest."""
     t.still = True
-    if t.kf is None:
-        return
-    if t.recent:
-        last = list(t.recent)[len(t.recent) // 2:]  # where they stood, not the filter's last guess
-        t.kf.x[:2] = np.mean([p for _, p in last], axis=0)
-    t.kf.x[2:] = 0.0
-    n = t.kf.x.shape[0]
-    pos = t.kf.P[:2, :2].copy()
-    t.kf.P = np.zeros((n, n))
-    t.kf.P[:2, :2] = pos
-    t.kf.P[2:, 2:] = np.diag(np.full(n - 2, 1e-4))
+    # where they stood, not the filter's last guess
+    stood = np.mean([p for _, p in list(t.recent)[len(t.recent) // 2:]], axis=0) if t.recent else None
+    for k in t.filters:
+        if stood is not None:
+            k.x[:2] = stood
+        k.x[2:] = 0.0
+        n = k.x.shape[0]
+        pos = k.P[:2, :2].copy()
+        k.P = np.zeros((n, n))
+        k.P[:2, :2] = pos
+        k.P[2:, 2:] = np.diag(np.full(n - 2, 1e-4))
