@@ -220,6 +220,8 @@ class RadarTarget(Model):
     base_xyz_m: Vec3 | None = Field(default=None, description="base frame, when the radar is calibrated")
     snr_db: Float
     cells: int = Field(ge=1)
+    still: bool = Field(default=False, description="found only in the still part (clutter = frame_average): "
+                        "changed from frame to frame, not within one, nothing moving beside it: someone standing")
 
 
 class RadarTargets(Message):

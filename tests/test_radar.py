@@ -90,6 +90,29 @@ def test_two_people_one_metre_apart_at_the_same_range_are_two_targets() -> None:
     assert resolved >= 0.9 * frames
 
 
+def test_someone_standing_is_a_still_target_and_a_walker_is_not() -> None:
+    """With frame_average, a target found only in the still part (breathing, nothing moving in its
+    range bins) says so: the tracker takes it as someone not walking."""
+    standing = walker(1, (2.5, 0.6), (2.5, 0.6), 0.0)
+    walking = walker(2, (4.0, -0.6), (1.5, -0.6), 1.0)
+    scene = Scene(cfg=SimScene(scenario="empty"), walkers=[standing, walking])
+    ch, rng = chain(clutter="frame_average"), np.random.default_rng(5)
+    said: dict[int, list[bool]] = {1: [], 2: []}
+    for f in range(120):
+        t = f * 0.02  # the walker is moving all the while (2.5 m takes them 2.5 s and more)
+        tg = ch.process(radar_cube(scene, t, P, rng)).targets
+        if f < 40:  # the slow average over frames learns the room first
+            continue
+        for s in scene.people(t):
+            r, _, az = truth_of(s, t)
+            near = [i for i in range(len(tg)) if abs(tg.range_m[i] - r) < 0.3 and abs(tg.azimuth_rad[i] - az) * r < 0.5]
+            said[s.walker.id] += [bool(tg.still[i]) for i in near]
+    assert len(said[1]) > 40 and np.mean(said[1]) >= 0.9, said[1]  # standing: found in the still part
+    # walking: hardly ever (measured 1 of 86: a piece of the walker's changed echo clear of their motion)
+    assert len(said[2]) > 40 and np.mean(said[2]) <= 0.05, said[2]
+    assert not chain().process(radar_cube(scene, 1.0, P, rng)).targets.still.any()  # no still part: never said
+
+
 def test_no_more_than_one_false_target_per_hundred_empty_frames() -> None:
     scene = build_scene(SimScene(scenario="empty"))
     ch, rng = chain(), np.random.default_rng(3)

@@ -258,6 +258,26 @@ def test_speed_from_a_steadier_filter_is_nearer_the_truth_with_coarse_places() -
     assert places[2.5] == pytest.approx(places[None], abs=1e-12)  # the tracking filter is the same
 
 
+def test_a_radar_target_of_someone_standing_steadies_their_published_speed() -> None:
+    """Radar alone: noisy places of someone standing read as a little speed; a target found only
+    in the still part of the echo (RadarTarget.still) says they are not walking."""
+    speeds, places = {}, {}
+    for still in (False, True):
+        rng = np.random.default_rng(2)
+        t = Tracker(min_hits=1, timeout_s=1.0, jerk_sigma=12.0, radial_sigma=0.3, speed_accel_sigma=2.5)
+        tail = []
+        for i in range(120):
+            m = _det(3.0 + rng.normal(0, 0.12), 0.5 + rng.normal(0, 0.12))
+            m.position_sigma_m, m.radar_velocity_mps, m.radar_still = 0.25, 0.0, still
+            (track,) = t.update([m], i * FRAME_NS)
+            if i >= 60:
+                tail.append(float(np.hypot(*track.velocity)))
+        speeds[still] = float(np.sqrt(np.mean(np.square(tail))))
+        places[still] = track.kf.position.copy()
+    assert speeds[True] < 0.5 * speeds[False], speeds
+    assert places[True] == pytest.approx(places[False], abs=1e-12)  # the tracking filter is the same
+
+
 def test_a_person_held_where_they_stood_is_published_at_rest() -> None:
     rng = np.random.default_rng(1)
     t = Tracker(min_hits=3, timeout_s=1.0, jerk_sigma=12.0, still_timeout_s=10.0, speed_accel_sigma=2.5)

@@ -49,6 +49,7 @@ class Measurement:
     temperature_pixels: int = 0
     pixels: int = 0
     radar_velocity_mps: float | None = None
+    radar_still: bool = False  # a radar target of someone standing (RadarTarget.still)
     degraded: list[str] = field(default_factory=list)
     position_sigma_m: float | None = None  # None: depth's noise model
     # when the noise is not the same every way: position_sigma_m along this unit ground vector

@@ -282,7 +282,7 @@ def radar_measurements(targets: RadarTargets, radar_name: str, min_score: float)
         if score < min(min_score, 0.2):
             continue
         out.append(Measurement(box=np.zeros(4), score=score, sources=[radar_name], distance_m=float(t.range_m),
-                               position_m=xyz, radar_velocity_mps=float(t.radial_velocity_mps),
+                               position_m=xyz, radar_velocity_mps=float(t.radial_velocity_mps), radar_still=t.still,
                                position_sigma_m=RADAR_SIGMA_M + RADAR_SIGMA_PER_M * float(t.range_m)))
     return out
 

@@ -94,6 +94,9 @@ class Targets:
     xyz_m: np.ndarray  # [N, 3] radar frame
     snr_db: np.ndarray
     cells: np.ndarray
+    # made only of the still part (frame_average): what changed from frame to frame but not within
+    # one, with nothing moving in its range bins: someone standing, breathing, not walking
+    still: np.ndarray
 
     def __len__(self) -> int:
         return int(self.range_m.shape[0])
@@ -268,7 +271,9 @@ class RadarChain:
         frac = np.clip(0.5 * (la - lc) / den, -0.5, 0.5)
         xyz *= (1.0 + frac * self.params.range_resolution_m / np.maximum(rng, 1e-9))[:, None]
         labels = dbscan(xyz[:, :2], self.config.eps_m, self.config.min_samples)
-        return ChainOutput(_group(labels, self.velocities[idx[:, 0]], xyz, cell_power, noise), power, noise)
+        still_cell = idx[:, 0] == 0 if still is not None else None  # the still part is the zero-Doppler row
+        targets = _group(labels, self.velocities[idx[:, 0]], xyz, cell_power, noise, still_cell)
+        return ChainOutput(targets, power, noise)
 
 
 def _row_and_column(pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -293,12 +298,13 @@ def _power(x: np.ndarray) -> np.ndarray:
 
 def _empty() -> Targets:
     z = np.zeros(0)
-    return Targets(z, z, z, z, np.zeros((0, 3)), z, np.zeros(0, np.int64))
+    return Targets(z, z, z, z, np.zeros((0, 3)), z, np.zeros(0, np.int64), np.zeros(0, bool))
 
 
-def _group(labels: np.ndarray, vel: np.ndarray, xyz: np.ndarray, power: np.ndarray, noise: float) -> Targets:
+def _group(labels: np.ndarray, vel: np.ndarray, xyz: np.ndarray, power: np.ndarray, noise: float,
+           still_cell: np.ndarray | None = None) -> Targets:
     """One target per cluster, where its strongest cell is (limbs and sidelobes pull a centroid
-    off the body); its cells are counted."""
+    off the body); its cells are counted. ``still_cell``: which cells are the still part's."""
     keep = labels >= 0
     if not keep.any():
         return _empty()
@@ -319,4 +325,5 @@ def _group(labels: np.ndarray, vel: np.ndarray, xyz: np.ndarray, power: np.ndarr
         xyz_m=xyz_c,
         snr_db=10 * np.log10(power[peak] / noise),
         cells=np.bincount(labels, minlength=n),
+        still=(np.bincount(labels, ~still_cell[keep], n) == 0) if still_cell is not None else np.zeros(n, bool),
     )

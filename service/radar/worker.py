@@ -49,7 +49,7 @@ def to_message(t: Targets, mount: RadarMount) -> RadarTargets:
         RadarTarget(range_m=float(t.range_m[i]), radial_velocity_mps=float(t.radial_velocity_mps[i]),
                     azimuth_rad=float(t.azimuth_rad[i]), elevation_rad=float(t.elevation_rad[i]),
                     xyz_m=vec3(t.xyz_m[i]), base_xyz_m=vec3(base[i]),
-                    snr_db=float(t.snr_db[i]), cells=int(t.cells[i]))
+                    snr_db=float(t.snr_db[i]), cells=int(t.cells[i]), still=bool(t.still[i]))
         for i in range(len(t))
     ])
 
@@ -59,7 +59,7 @@ def points_to_targets(msg: RadarPoints, eps_m: float) -> Targets:
     xyz = np.asarray(msg.xyz_m, float).reshape(-1, 3)
     if xyz.shape[0] == 0:
         z = np.zeros(0)
-        return Targets(z, z, z, z, np.zeros((0, 3)), z, np.zeros(0, np.int64))
+        return Targets(z, z, z, z, np.zeros((0, 3)), z, np.zeros(0, np.int64), np.zeros(0, bool))
     labels = dbscan(xyz[:, :2], eps_m, 1)
     n = int(labels.max()) + 1
     snr = np.asarray(msg.snr_db, float)
@@ -69,7 +69,8 @@ def points_to_targets(msg: RadarPoints, eps_m: float) -> Targets:
     r = np.linalg.norm(c, axis=1)
     return Targets(range_m=r, radial_velocity_mps=v, azimuth_rad=np.arctan2(c[:, 0], c[:, 1]),
                    elevation_rad=np.arcsin(np.clip(c[:, 2] / np.maximum(r, 1e-9), -1, 1)), xyz_m=c,
-                   snr_db=np.array([snr[labels == k].max() for k in range(n)]), cells=np.bincount(labels, minlength=n))
+                   snr_db=np.array([snr[labels == k].max() for k in range(n)]), cells=np.bincount(labels, minlength=n),
+                   still=np.zeros(n, bool))  # an on-chip point cloud does not say
 
 
 class RadarStep(Step):
