@@ -1,14 +1,16 @@
-"""People the laser sees where the camera's detector has no box (the camera-laser rig's laser_people)."""
+"""People the laser sees where the camera's detector has no box (the camera-laser rig's laser_people),
+and whether the laser sees someone standing."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from schemas.messages import Intrinsics
+from schemas.messages import Intrinsics, LaserScan
 from service.detect.attributes import laser_in_image
 from service.detect.camera import CameraPose
 from service.detect.laser_people import unboxed_legs
+from service.detect.still_legs import both_legs_still
 
 K = Intrinsics(fx=420.0, fy=420.0, cx=319.5, cy=239.5)
 SIZE = (640, 480)
@@ -74,3 +76,38 @@ def test_someone_behind_a_person_found_so_is_theirs() -> None:
     # legs 1.4 m ahead, and another pair 3 m ahead in the same column (hidden by the first person)
     (near,) = found(scan(legs=[(1.4, 0.25), (1.45, 0.05), (3.0, 0.28), (3.0, 0.1)]))
     assert near[0][0] == pytest.approx(1.37, abs=0.05)
+
+
+def _scan_message(ranges: np.ndarray, angle_min: float = float(ANGLES[0])) -> LaserScan:
+    return LaserScan(angle_min_rad=angle_min, angle_increment_rad=float(ANGLES[1] - ANGLES[0]), range_min_m=0.05,
+                     range_max_m=10.0, ranges_m=ranges.astype(np.float32))
+
+
+def _beams_near(ranges: np.ndarray, legs: list[tuple[float, float]]) -> np.ndarray:
+    """The beams falling on the legs (what laser_measure gives the pipeline as the person's)."""
+    d = np.stack([np.cos(ANGLES), np.sin(ANGLES)], axis=1) * ranges[:, None]
+    near = np.zeros(ranges.shape[0], bool)
+    for x, y in legs:
+        near |= np.hypot(d[:, 0] - x, d[:, 1] - y) < 0.1
+    return np.flatnonzero(near)
+
+
+def test_someone_is_standing_when_both_their_legs_hold_still_between_scans() -> None:
+    rng = np.random.default_rng(0)
+    apart = [(2.5, 0.1), (2.5, -0.1)]  # two legs side by side, 20 cm apart
+    before = _scan_message(scan(apart) + rng.normal(0, 0.01, ANGLES.shape))  # the laser's noise: 1 cm
+    now = _scan_message(scan(apart) + rng.normal(0, 0.01, ANGLES.shape))
+    beams = _beams_near(np.asarray(now.ranges_m, float), apart)
+    assert both_legs_still(beams, now, before)
+    # one leg moved 10 cm (a step; at 10 Hz, a walker's swinging leg moves more): walking
+    stepped = [(2.4, 0.1), (2.5, -0.1)]
+    moved = _scan_message(scan(stepped))
+    assert not both_legs_still(_beams_near(np.asarray(moved.ranges_m, float), stepped), moved, before)
+    # one leg seen (the other hidden behind it): the leg a walker stands on is still too, so unknown
+    behind = [(2.5, 0.0), (2.8, 0.0)]
+    one = _scan_message(scan(behind))
+    one_beams = _beams_near(np.asarray(one.ranges_m, float), behind[:1])
+    assert one_beams.size >= 2 and not both_legs_still(one_beams, one, _scan_message(scan(behind)))
+    # no scan before, or one of other beams: unknown
+    assert not both_legs_still(beams, now, None)
+    assert not both_legs_still(beams, now, _scan_message(np.asarray(before.ranges_m, float), angle_min=-1.0))

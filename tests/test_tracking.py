@@ -268,7 +268,8 @@ def test_a_radar_target_of_someone_standing_steadies_their_published_speed() -> 
         tail = []
         for i in range(120):
             m = _det(3.0 + rng.normal(0, 0.12), 0.5 + rng.normal(0, 0.12))
-            m.position_sigma_m, m.radar_velocity_mps, m.radar_still = 0.25, 0.0, still
+            m.position_sigma_m, m.radar_velocity_mps = 0.25, 0.0
+            m.standing_sigma_mps = 0.5 if still else None
             (track,) = t.update([m], i * FRAME_NS)
             if i >= 60:
                 tail.append(float(np.hypot(*track.velocity)))

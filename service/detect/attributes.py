@@ -49,7 +49,9 @@ class Measurement:
     temperature_pixels: int = 0
     pixels: int = 0
     radar_velocity_mps: float | None = None
-    radar_still: bool = False  # a radar target of someone standing (RadarTarget.still)
+    # the sensors say the person stands (a radar target of the echo's still part; both legs still
+    # from one laser scan to the next): their velocity is zero, to this (m/s)
+    standing_sigma_mps: float | None = None
     degraded: list[str] = field(default_factory=list)
     position_sigma_m: float | None = None  # None: depth's noise model
     # when the noise is not the same every way: position_sigma_m along this unit ground vector
@@ -60,6 +62,7 @@ class Measurement:
     # laser scans at a third of the camera's rate): a track's filter takes each reading once, and
     # on the frames after it only the new bearing (position_axis) when there is one
     position_reading: int | None = None
+    laser_beams: np.ndarray | None = None  # the indices, in the scan, of the laser points on the person
 
     @property
     def ground_xy(self) -> np.ndarray | None:
@@ -239,6 +242,7 @@ class LaserInImage:
 
     base: np.ndarray  # [N, 3]
     u: np.ndarray  # [N]
+    beam: np.ndarray  # [N] each point's index in the scan
 
 
 def laser_in_image(ranges_m: np.ndarray, angle_min: float, angle_step: float, laser: CameraPose, pose: CameraPose,
@@ -246,10 +250,11 @@ def laser_in_image(ranges_m: np.ndarray, angle_min: float, angle_step: float, la
     """The scan through the camera model, once a frame for every box (``laser``: the laser's pose
     on the robot, its height, offsets and yaw; pitch unused)."""
     base = laser_points(ranges_m, angle_min, angle_step, laser)
+    beam = np.flatnonzero(valid_ranges(ranges_m))
     opt = pose.to_optical(base) if base.shape[0] else np.zeros((0, 3))
     front = opt[:, 2] > 0.1
     opt, base = opt[front], base[front]
-    return LaserInImage(base, k.fx * opt[:, 0] / opt[:, 2] + k.cx)
+    return LaserInImage(base, k.fx * opt[:, 0] / opt[:, 2] + k.cx, beam[front])
 
 
 def laser_measure(m: Measurement, scan: LaserInImage, k: Intrinsics, pose: CameraPose, image_h: int | None = None,
@@ -279,6 +284,7 @@ def laser_measure(m: Measurement, scan: LaserInImage, k: Intrinsics, pose: Camer
     if near is None:
         return False
     p_base = np.median(pts[near], axis=0)
+    m.laser_beams = scan.beam[inside][near]
     # the record's distance is to the body's front at the camera's height, not down to the knees:
     # the range on the ground from the camera to the legs, less how far the torso stands out
     ground = ground[near]
@@ -305,10 +311,16 @@ def box_bearing(box: np.ndarray, k: Intrinsics, pose: CameraPose) -> np.ndarray 
     return ray[:2] / n if n > 1e-6 else None
 
 
+def valid_ranges(ranges_m: np.ndarray) -> np.ndarray:
+    """Which of a scan's ranges are readings (not a miss, not the laser's own window)."""
+    result: np.ndarray = np.isfinite(ranges_m) & (ranges_m > 0.05)
+    return result
+
+
 def laser_points(ranges_m: np.ndarray, angle_min: float, angle_step: float, laser: CameraPose) -> np.ndarray:
     """[N, 3] the scan's valid points in the base frame, at the laser's height."""
     ang = angle_min + angle_step * np.arange(ranges_m.shape[0])
-    ok = np.isfinite(ranges_m) & (ranges_m > 0.05)
+    ok = valid_ranges(ranges_m)
     r, a = ranges_m[ok].astype(float), ang[ok] + laser.yaw_rad
     return np.stack([laser.x_m + r * np.cos(a), laser.y_m + r * np.sin(a), np.full_like(r, laser.height_m)], axis=1)
 

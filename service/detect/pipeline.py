@@ -26,6 +26,7 @@ from service.detect.late import merge
 from service.detect.panorama import bearing_of_box, detect_panorama
 from service.detect.radar_assoc import associate
 from service.detect.split import split_by_tracks
+from service.detect.still_legs import both_legs_still
 from service.detect.thermal_detector import ThermalDetector
 from service.detect.tracker import Track, Tracker
 
@@ -41,6 +42,17 @@ RADAR_SIGMA_PER_M = 0.02
 # and arms and legs move faster than the body. Speed RMS over seeds 3, 11, 12 (chosen on) and 20,
 # 21 (held out): 0.271 m/s without it, 0.224 with it; 0.5 gave 0.230.
 RADIAL_SIGMA_MPS = 0.3
+# Readings that say a person stands, and how surely (m/s): the speed filter takes them as a velocity
+# of zero. A radar target found only in the still part of the echo (RadarTarget.still): radar-only
+# rig, chosen on seeds 3, 11, 12, speed RMS 0.289 -> 0.246, people standing 0.31 -> 0.12 (across
+# the line of sight alone: 0.246; 0.3 / 0.7 / 1.0 m/s there: 0.257 / 0.246 / 0.254); held out 20,
+# 21, 40, 41: 0.285 -> 0.230; 50-55: 0.300 -> 0.243.
+STILL_TARGET_SIGMA_MPS = 0.5
+# Both legs still from one laser scan to the next (still_legs.py): camera-laser rig, chosen on
+# seeds 3, 11: 0.240 -> 0.223, people standing 0.26 -> 0.18 (a leg held still under 2 cm: 0.227,
+# and then trusted to 0.3 m/s: 0.228); held out 20, 21, 40, 41: 0.271 -> 0.257. Precision and
+# recall the same (the tracking filter is untouched).
+STILL_LEGS_SIGMA_MPS = 0.1
 LASER_PEOPLE_RANGE_M = 6.0  # legs further off than this are too few points to be sure of
 HIDDEN_COVER = 0.8  # ... unless someone nearer, seen this frame, covers this much of its box
 SPLIT_MIN_PIXELS = 200  # a person cut from a shared warm region has at least this many pixels
@@ -99,6 +111,7 @@ class DetectionPipeline:
         self._temps: dict[int, list[tuple[int, float]]] = {}  # per track: (stamp, reading) of the last few
         self._laser_used: LaserScan | None = None  # the scan the last frame's positions came from ...
         self._laser_reading = 0  # ... and its number
+        self._laser_previous: LaserScan | None = None  # the scan before it (people standing hold still)
 
     def detections(self, f: FusedFrame, stamp_ns: int, warm_c: float | None = None) -> list[Candidate]:
         """This frame's detections, per the configured detector (``warm_c``: the frame's warm threshold)."""
@@ -127,7 +140,8 @@ class DetectionPipeline:
         """Range and place from the laser for the boxes depth did not range; returns the people
         the laser sees where no box is (``laser_people``), measured the same way."""
         if laser is not self._laser_used:
-            self._laser_used, self._laser_reading = laser, self._laser_reading + 1
+            self._laser_previous, self._laser_used = self._laser_used, laser
+            self._laser_reading += 1
         unranged = [m for m in ms if m.distance_m is None]
         want_legs = self.cfg.laser_people is not None and f.depth_m is None
         if not unranged and not want_legs:
@@ -149,6 +163,9 @@ class DetectionPipeline:
         if not laser_measure(m, scan, f.intrinsics, self.pose, f.color.shape[0], strict=unsure):
             return False
         m.position_reading = self._laser_reading
+        if m.laser_beams is not None and self._laser_used is not None \
+                and both_legs_still(m.laser_beams, self._laser_used, self._laser_previous):
+            m.standing_sigma_mps = STILL_LEGS_SIGMA_MPS
         if unsure:  # the laser sees something where the box says a person stands: it may keep a
             # track going as a box at the threshold does, not start one
             m.score = self.cfg.score_threshold
@@ -282,7 +299,8 @@ def radar_measurements(targets: RadarTargets, radar_name: str, min_score: float)
         if score < min(min_score, 0.2):
             continue
         out.append(Measurement(box=np.zeros(4), score=score, sources=[radar_name], distance_m=float(t.range_m),
-                               position_m=xyz, radar_velocity_mps=float(t.radial_velocity_mps), radar_still=t.still,
+                               position_m=xyz, radar_velocity_mps=float(t.radial_velocity_mps),
+                               standing_sigma_mps=STILL_TARGET_SIGMA_MPS if t.still else None,
                                position_sigma_m=RADAR_SIGMA_M + RADAR_SIGMA_PER_M * float(t.range_m)))
     return out
 

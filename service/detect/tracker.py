@@ -10,8 +10,9 @@ ago. A track is confirmed after ``min_hits`` hits and dies after ``timeout_s`` w
 With ``speed_accel_sigma``, each track's published velocity comes from a second filter on the same
 readings, a constant-velocity one with that white acceleration: the tracking filter follows
 people quickly, to keep hold of them; from places as coarse as a 2x2 radar's or swinging legs',
-its velocity is noisier than a steadier filter's. A radar target of someone standing (the still
-part of the echo) also tells that filter they do not move across the line of sight.
+its velocity is noisier than a steadier filter's. A reading that says its person stands (a radar
+target of the echo's still part, both legs still between laser scans) tells that filter they are
+at rest.
 
 With ``still_timeout_s`` (a Doppler radar, which does not see people who stand still), a track
 whose person was standing when it lost them is held where they stood, at rest, that long; a
@@ -54,12 +55,7 @@ SAME_AS_HELD_M = 0.3
 # Camera-laser rig, speed RMS (chosen on seeds 3, 11): 0.289 -> 0.254 m/s (2.0: 0.258); held out
 # (20, 21, 40, 41): 0.316 -> 0.280 m/s, precision and recall the same.
 OLD_RANGE_SIGMA_M = 0.7
-# A radar target of someone standing (RadarTarget.still) says the published velocity across the
-# line of sight is zero too (its Doppler says so along it), to this (m/s). Radar-only rig, speed
-# RMS, chosen on seeds 3, 11, 12: 0.289 -> 0.246, people standing 0.31 -> 0.13 (a first try on
-# the strongest cell alone, 0.3 / 0.7 / 1.0: 0.257 / 0.246 / 0.254); held out 20, 21, 40, 41:
-# 0.285 -> 0.230; 50-55: 0.300 -> 0.244. Precision and recall the same (tracking is untouched).
-STILL_TARGET_SIGMA_MPS = 0.5
+UNIT_AXES = (np.array([1.0, 0.0]), np.array([0.0, 1.0]))
 
 
 def position_sigma(distance_m: float | None) -> float:
@@ -295,8 +291,10 @@ class Tracker:
                 if norm > 0.3:
                     for k in t.filters:
                         k.update_radial(los / norm, d.radar_velocity_mps, self.radial_sigma)
-                    if d.radar_still and t.speed_kf is not None:  # the published velocity only
-                        t.speed_kf.update_radial(np.array([-los[1], los[0]]) / norm, 0.0, STILL_TARGET_SIGMA_MPS)
+            fresh = d.position_reading is None or d.position_reading != t.last_reading
+            if d.standing_sigma_mps is not None and t.speed_kf is not None and fresh:
+                for axis in UNIT_AXES:  # at rest, every way (the published velocity only)
+                    t.speed_kf.update_radial(axis, 0.0, d.standing_sigma_mps)
         frame_dt = max((stamp_ns - t.last_ns) / 1e9, 1e-3)
         v_img = (d.box[:2] + d.box[2:] / 2 - t.box_centre) / frame_dt
         t.image_velocity = 0.7 * t.image_velocity + 0.3 * v_img  # smoothed image-plane motion
