@@ -2,8 +2,9 @@
 
 At a knee-height laser the leg a walker stands on is still too, and it often hides the other
 (11-27 % of walking scans have every beam of the person still), so one still leg says nothing.
-Two legs seen apart, neither of which moved, is someone standing: in the simulated scans, 74 % of
-the scans of people standing say so, and none of people walking faster than 0.5 m/s.
+Two legs seen apart, neither of which moved, is someone standing: in the simulated scans (seed 3),
+83 % of the scans of people standing say so, 13 % of people slower than 0.5 m/s, and none of
+people walking faster.
 """
 
 from __future__ import annotations
