@@ -139,17 +139,23 @@ def test_ten_robots_across_two_meshed_routers_answer_one_query_within_a_second(s
         def alive() -> int:
             return sum(1 for r in z.liveliness().get("fusewatch/*/alive/detect", timeout=1.0) if r.ok)
 
-        wait_for(lambda: alive() == 10, 120, step=0.5, what="ten robots' liveliness tokens through the mesh")
-        times, answered = [], []
-        for _ in range(3):
-            t0 = time.monotonic()
+        def ask() -> set[str]:
             got = set()
             for reply in z.get("fusewatch/*/q/people", timeout=1.0):
                 if reply.ok:
                     got.add(str(reply.ok.key_expr).split("/")[1])
                     if len(got) == len(robots):
                         break
+            return got
+
+        wait_for(lambda: alive() == 10, 120, step=0.5, what="ten robots' liveliness tokens through the mesh")
+        # a process is alive from its session's start; its queryable comes once its step is built
+        # (a busy machine starting ten of them: seconds later)
+        wait_for(lambda: ask() == set(robots), 120, step=0.5, what="ten robots' people queryables through the mesh")
+        times, answered = [], []
+        for _ in range(3):
+            t0 = time.monotonic()
+            answered.append(ask())
             times.append(time.monotonic() - t0)
-            answered.append(got)
     assert all(got == set(robots) for got in answered), answered
     assert max(times) < 1.0, times
