@@ -251,7 +251,7 @@ class RadarChain:
             self._add_still(still, rd, power, idx[:, 1])
             idx = self.detect(power, noise)
         if idx.shape[0] == 0:
-            return ChainOutput(_empty(), power, noise)
+            return ChainOutput(no_targets(), power, noise)
         snaps = rd[:, idx[:, 0], idx[:, 1]].T  # [N, V]
         u = np.sin(self.angles(snaps, self.a_row, self.row))  # sin(az) cos(el)
         el = self.angles(snaps, self.a_col, self.col)
@@ -296,7 +296,8 @@ def _power(x: np.ndarray) -> np.ndarray:
     return result
 
 
-def _empty() -> Targets:
+def no_targets() -> Targets:
+    """A frame with no targets."""
     z = np.zeros(0)
     return Targets(z, z, z, z, np.zeros((0, 3)), z, np.zeros(0, np.int64), np.zeros(0, bool))
 
@@ -307,7 +308,7 @@ def _group(labels: np.ndarray, vel: np.ndarray, xyz: np.ndarray, power: np.ndarr
     off the body); its cells are counted. ``still_cell``: which cells are the still part's."""
     keep = labels >= 0
     if not keep.any():
-        return _empty()
+        return no_targets()
     labels, vel, xyz, power = labels[keep], vel[keep], xyz[keep], power[keep]
     n = int(labels.max()) + 1
     peak = [-1] * n

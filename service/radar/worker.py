@@ -17,7 +17,7 @@ from service import keys
 from service.config import FusewatchConfig
 from service.config.kinds import worker
 from service.config.workers import RadarMount, RadarWorker
-from service.radar.chain import ChainConfig, CubeParams, RadarChain, Targets
+from service.radar.chain import ChainConfig, CubeParams, RadarChain, Targets, no_targets
 from service.radar.cluster import dbscan
 from service.runtime import Context, Emit, Input, Output, Step
 
@@ -58,8 +58,7 @@ def points_to_targets(msg: RadarPoints, eps_m: float) -> Targets:
     """Group an on-chip point cloud into targets (DBSCAN on x, y)."""
     xyz = np.asarray(msg.xyz_m, float).reshape(-1, 3)
     if xyz.shape[0] == 0:
-        z = np.zeros(0)
-        return Targets(z, z, z, z, np.zeros((0, 3)), z, np.zeros(0, np.int64), np.zeros(0, bool))
+        return no_targets()
     labels = dbscan(xyz[:, :2], eps_m, 1)
     n = int(labels.max()) + 1
     snr = np.asarray(msg.snr_db, float)
