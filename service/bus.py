@@ -114,13 +114,20 @@ def supervisor_config(cfg: FusewatchConfig, connect: list[str] | None = None) ->
     )
 
 
+def congestion(lossless: bool) -> zenoh.CongestionControl:
+    """Zenoh's congestion control for a publisher: block (lose nothing) or drop (keep up)."""
+    return zenoh.CongestionControl.BLOCK if lossless else zenoh.CongestionControl.DROP
+
+
 class Publisher(Generic[M]):
     """Publishes one message type on one key, numbering and stamping the headers."""
 
-    def __init__(self, bus: Bus, suffix: str, schema: type[M], express: bool = True) -> None:
+    def __init__(self, bus: Bus, suffix: str, schema: type[M], express: bool = True, lossless: bool = False) -> None:
         self.bus, self.suffix, self.schema = bus, suffix, schema
         self.key = bus.key(suffix)
-        self._pub = bus.session.declare_publisher(self.key, express=express)
+        # a live sensor's frame is dropped when the link is congested (the next one is newer);
+        # ``lossless`` (a replay as fast as it can go) waits for the link instead
+        self._pub = bus.session.declare_publisher(self.key, express=express, congestion_control=congestion(lossless))
         self._seq = itertools.count()
 
     @property
@@ -192,8 +199,8 @@ class Bus:
     def key(self, suffix: str) -> str:
         return keys.key(self.robot, suffix)
 
-    def publisher(self, suffix: str, schema: type[M]) -> Publisher[M]:
-        return Publisher(self, suffix, schema)
+    def publisher(self, suffix: str, schema: type[M], lossless: bool = False) -> Publisher[M]:
+        return Publisher(self, suffix, schema, lossless=lossless)
 
     def subscribe(self, suffix_or_expr: str, schema: type[M] | None = None, depth: int = 2,
                   absolute: bool = False) -> Subscription[M]:

@@ -111,14 +111,21 @@ def test_a_dataset_folder_replays_on_the_keys_the_workers_read(tmp_path: Path, e
 
     got: dict[str, list[object]] = {"rgbd": [], "thermal": []}
     with zenoh.open(zenoh_config("peer", listen=[endpoint])) as z:
-        z.declare_subscriber("fusewatch/ds/raw/rgbd/rgbd0", lambda s: got["rgbd"].append(decode(s.payload.to_bytes()).body))
+        def slow(s: zenoh.Sample) -> None:  # a subscriber slower than the replay: the link backs up
+            got["rgbd"].append(decode(s.payload.to_bytes()).body)
+            time.sleep(0.05)
+
+        z.declare_subscriber("fusewatch/ds/raw/rgbd/rgbd0", slow)
         z.declare_subscriber("fusewatch/ds/raw/thermal/thermal0",
                              lambda s: got["thermal"].append(decode(s.payload.to_bytes()).body))
         rp = spawn("replay", str(LLVIP), "--connect", endpoint, "--robot", "ds", "--fast", name="replay")
         wait_for(lambda: rp.popen.poll() is not None, 60, what="the dataset replay to finish")
-        time.sleep(0.3)
+        pairs = len(list((LLVIP / "visible").iterdir()))
+        deadline = time.monotonic() + 10  # the slow subscriber is still taking what reached it
+        while time.monotonic() < deadline and min(len(got["rgbd"]), len(got["thermal"])) < pairs:
+            time.sleep(0.05)
     assert rp.popen.returncode == 0, rp.output()
-    assert len(got["rgbd"]) >= 20 and len(got["thermal"]) == len(got["rgbd"])
+    assert len(got["rgbd"]) == pairs and len(got["thermal"]) == pairs  # --fast loses nothing
     assert all(isinstance(f, RGBDFrame) and f.depth is None for f in got["rgbd"])
     assert all(isinstance(f, ThermalFrame) for f in got["thermal"])
 

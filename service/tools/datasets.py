@@ -133,7 +133,7 @@ def replay_dataset(node: Process, root: Path, rate: float, fast: bool, loop: boo
                 due += period
             pub = pubs.get(key)
             if pub is None:
-                pub = pubs[key] = node.bus.publisher(key, type(msg))
+                pub = pubs[key] = node.bus.publisher(key, type(msg), lossless=fast)
             pub.put(msg, time.time_ns(), frame_id=frame_id)  # type: ignore[attr-defined]
             sent += 1
         if not loop:

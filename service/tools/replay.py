@@ -10,6 +10,7 @@ from pathlib import Path
 import zenoh
 
 from service.arguments import add_bus_args, tool_process
+from service.bus import congestion
 from service.runtime.process import Process
 
 
@@ -64,7 +65,7 @@ def replay_mcap(node: Process, path: Path, rate: float, fast: bool, loop: bool, 
                     key = "/".join(parts)
             pub = pubs.get(key)
             if pub is None:
-                pub = pubs[key] = node.bus.session.declare_publisher(key)
+                pub = pubs[key] = node.bus.session.declare_publisher(key, congestion_control=congestion(fast))
             pub.put(rec.payload)
             sent += 1
         if not loop or sent == 0:
@@ -78,6 +79,6 @@ def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     p.add_argument("source", metavar="FILE.mcap|DIR")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--rate", type=float, help="playback speed factor (default 1)")
-    g.add_argument("--fast", action="store_true", help="as fast as possible")
+    g.add_argument("--fast", action="store_true", help="as fast as the subscribers take them (nothing is dropped)")
     p.add_argument("--loop", action="store_true")
     p.set_defaults(func=cmd_replay)
