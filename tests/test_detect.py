@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import json
 import math
+import multiprocessing
 import subprocess
 import sys
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 import pytest
@@ -33,12 +35,18 @@ def run_scene(scenario: str, frames: int, seed: int | None = None, score: Score 
     return score_scene(scene, frames, score, **overrides)
 
 
+def _default_scene(seed: int) -> Score:
+    return run_scene("default", 900, seed=seed)
+
+
 @pytest.fixture(scope="module")
 def default_scene() -> Score:
-    """Four seeded scenes of four walkers who cross, pass behind one another and pause, 30 s each."""
+    """Four seeded scenes of four walkers who cross, pass behind one another and pause, 30 s each;
+    two at a time (the scenes are independent, and CI has two cores)."""
     s = Score()
-    for seed in (1, 2, 3, 4):
-        run_scene("default", 900, seed=seed, score=s)
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
+        for part in pool.map(_default_scene, (1, 2, 3, 4)):
+            s.add(part)
     return s
 
 
