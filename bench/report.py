@@ -256,12 +256,14 @@ def _rig_rows(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
                 "Every process's own step on one simulated clock; every person at least half visible within the rig's "
                 "range (6 m with RGB-D, 4.5 m with ToF or radar alone), speed and heading from a track's first frame "
                 "on (its first second included), the same scoring for every rig.", "",
-                "| rig | P | R | distance median | speed RMS | heading | recall < half visible | target |",
+                "| rig | P | R | distance median | speed RMS (of people with a speed) | heading | recall < half visible "
+                "| target |",
                 "| --- | --- | --- | --- | --- | --- | --- | --- |"]
         for name, r in rigs:
             out.append(f"| {name} | {_f(r['precision'], 3)} | {_f(r['recall'], 3)} "
                        f"| {_f(100 * r['distance_median_err_m'], 1)} cm "
-                       f"| {_f(r['speed_rms_err_mps'], 3)} m/s | {_f(r['heading_mean_err_rad'], 3)} rad "
+                       f"| {_f(r['speed_rms_err_mps'], 3)} m/s ({_f(100 * r['with_speed'] if 'with_speed' in r else None, 1)} %) "
+                       f"| {_f(r['heading_mean_err_rad'], 3)} rad "
                        f"| {_f(r['recall_less_than_half_visible'], 3)} | {RIG_TARGETS[name]} |")
         out += ["", "Reference: heading error 0.146 rad (the ToF paper's).", ""]
         tof = next((r for name, r in rigs if name == "tof-radar" and "radial_velocity_err_close_mps" in r), None)

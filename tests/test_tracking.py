@@ -290,8 +290,30 @@ def test_a_person_held_where_they_stood_is_published_at_rest() -> None:
         t.update([], stamp)
         stamp += FRAME_NS
     (track,) = t.tracks
-    assert track.still and np.hypot(*track.velocity) == 0.0
+    assert track.still and np.hypot(*track.velocity_at(stamp)) == 0.0  # type: ignore[arg-type]
     assert np.hypot(*(track.speed_kf.position - [3.0, 0.5])) < 0.15  # type: ignore[union-attr]
+
+
+def test_a_person_seen_but_no_longer_placed_has_no_velocity_after_a_moment() -> None:
+    """A box the laser cannot range (legs hidden behind someone nearer) keeps its track, but the
+    filter's velocity is then of where the person was: it is not published after LOST_AFTER_S."""
+    t = Tracker(min_hits=3, timeout_s=1.0, jerk_sigma=12.0)
+    stamp = 0
+    for i in range(30):  # walking at 1.2 m/s, placed every frame
+        t.update([_det(3.0, -0.6 + 0.04 * i)], stamp)
+        stamp += FRAME_NS
+    (track,) = t.tracks
+    assert np.hypot(*track.velocity_at(stamp - FRAME_NS)) > 0.9  # type: ignore[arg-type]
+    unplaced = Measurement(box=track.box.copy(), score=0.9, sources=["t"])  # the box alone
+    published = []
+    for _ in range(15):
+        t.update([unplaced], stamp)
+        published.append(track.velocity_at(stamp))
+        stamp += FRAME_NS
+    assert track.time_since_update_s == 0.0 and t.tracks == [track]  # still seen, still tracked
+    assert all(v is not None for v in published[:8]) and all(v is None for v in published[10:])
+    t.update([_det(3.0, -0.6 + 0.04 * 45)], stamp)  # placed again, where they walked to: said again
+    assert track.velocity_at(stamp) is not None
 
 
 def test_a_box_bearing_is_the_ray_through_its_middle_column() -> None:

@@ -257,7 +257,7 @@ class DetectionPipeline:
     def _person(self, t: Track, stamp_ns: int, stale: list[str], boxes: bool = True) -> Person:
         m = t.last
         assert m is not None
-        vel = t.velocity
+        vel = t.velocity_at(stamp_ns)
         temp = None
         hist = self._temps.setdefault(t.id, [])
         if m.temperature_c is not None and t.time_since_update_s == 0.0:

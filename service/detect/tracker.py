@@ -83,6 +83,7 @@ class Track:
     recent: deque[tuple[int, np.ndarray]] = field(default_factory=deque)  # (stamp, ground xy) measured
     still: bool = False  # held where its person stood when lost (see Tracker's still_timeout_s)
     last_reading: int | None = None  # the slow reading its filter last took (Measurement.position_reading)
+    placed_ns: int = 0  # when a reading last placed its person on the ground
     speed_kf: GroundKalman | None = None  # the filter its velocity is published from, if not kf's own
 
     @property
@@ -92,9 +93,18 @@ class Track:
 
     @property
     def velocity(self) -> np.ndarray | None:
-        """The velocity published for the track's person (m/s, ground)."""
+        """The velocity of the track's person (m/s, ground), from the filter it is published from."""
         k = self.speed_kf or self.kf
         return k.velocity if k is not None else None
+
+    def velocity_at(self, stamp_ns: int) -> np.ndarray | None:
+        """The velocity to publish at ``stamp_ns``: none once no reading has placed the person on
+        the ground for LOST_AFTER_S (a box the laser cannot range: the filter's velocity is then of
+        where they were, and it went on saying 1.8 m/s of someone who had stopped), unless they are
+        held where they stood, at rest."""
+        if not self.still and stamp_ns - self.placed_ns > LOST_AFTER_S * 1e9:
+            return None
+        return self.velocity
 
     @property
     def box_centre(self) -> np.ndarray:
@@ -178,7 +188,7 @@ class Tracker:
                 if new.time_since_update_s < old.time_since_update_s:
                     old.kf, old.speed_kf, old.last, old.last_ns = new.kf, new.speed_kf, new.last, new.last_ns
                     old.recent = new.recent
-                    old.last_reading = new.last_reading
+                    old.last_reading, old.placed_ns = new.last_reading, new.placed_ns
                     old.time_since_update_s, old.still = new.time_since_update_s, new.still
                 gone.add(new.id)
         if gone:
@@ -300,6 +310,7 @@ class Tracker:
         t.image_velocity = 0.7 * t.image_velocity + 0.3 * v_img  # smoothed image-plane motion
         if d.ground_xy is not None:
             t.last_reading = d.position_reading
+            t.placed_ns = stamp_ns
         t.box, t.last, t.last_ns = d.box.copy(), d, stamp_ns
         t.hits += 1
         t.time_since_update_s = 0.0
@@ -336,7 +347,7 @@ class Tracker:
     def _birth(self, d: Measurement, stamp_ns: int) -> None:
         kf, speed_kf = self._filters(d.ground_xy, measurement_sigma(d)) if d.ground_xy is not None else (None, None)
         t = Track(id=next(self._ids), kf=kf, box=d.box.copy(), first_ns=stamp_ns, last_ns=stamp_ns, last=d,
-                  speed_kf=speed_kf)
+                  speed_kf=speed_kf, placed_ns=stamp_ns if kf is not None else 0)
         t.confirmed = self.min_hits <= 1
         self.tracks.append(t)
 

@@ -65,6 +65,8 @@ class Score:
             "radial_velocity_err_alone_mps": round(med(self.radial_err_alone), 4),
             "radial_velocity_err_close_mps": round(med(self.radial_err_close), 4),
             "with_radial_velocity": round((len(self.radial_err_alone) + len(self.radial_err_close)) / max(self.tp, 1), 4),
+            # the share of people found whose speed is scored: speed RMS is over these alone
+            "with_speed": round(len(self.speed_err) / max(self.tp, 1), 4),
             "id_switches": self.id_switches, "track_seconds": round(self.track_seconds, 1),
             "id_switches_per_100_track_s": round(100 * self.id_switches / max(self.track_seconds, 1e-9), 3),
             "recall_less_than_half_visible": round(self.partial_found / self.partial, 4) if self.partial else float("nan"),
