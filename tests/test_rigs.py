@@ -90,7 +90,8 @@ def test_radar_only_people_agree_with_ti_gtrack_on_its_own_recording() -> None:
     not truth). Measured: the count agrees in 95.3 % of the 400 frames (80 % before a person who
     leaves the point cloud while standing was held where they stood: one did for 3 s, and gtrack
     holds them too; the rest is fusewatch starting the fourth person's track 0.5 s before gtrack
-    does); matched positions differ by 7 cm median. The targets: 90 %, 0.3 m."""
+    does); matched positions differ by 6.6 cm median (7.1 before the published place was the speed
+    filter's). The targets: 90 %, 0.3 m."""
     cfg = load_config(RIGS / "radar-only.toml")
     same, median_m, n = gtrack_agreement(cfg)
     print({"frames": n, "count_agreement": round(same, 3), "position_median_diff_m": round(median_m, 3)})

@@ -5,6 +5,8 @@ Each test builds the situation that once cost an identity or a person on the sim
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -20,6 +22,7 @@ from service.detect.tracker import Tracker
 from service.evaluate.sim_run import SimChain, detect_step
 
 FRAME_NS = 33_333_333
+RIGS = Path(__file__).resolve().parents[1] / "deploy" / "rigs"
 K = Intrinsics(fx=525.0, fy=525.0, cx=320.0, cy=240.0)
 
 
@@ -277,6 +280,30 @@ def test_a_radar_target_of_someone_standing_steadies_their_published_speed() -> 
         places[still] = track.kf.position.copy()
     assert speeds[True] < 0.5 * speeds[False], speeds
     assert places[True] == pytest.approx(places[False], abs=1e-12)  # the tracking filter is the same
+
+
+def test_a_radar_only_person_is_published_where_the_steadier_filter_places_them() -> None:
+    """A 2x2 radar's targets of someone standing scatter by tenths of a metre across the beam; the
+    published place is the speed filter's, which averages that away (the raw target's was
+    published before: people found 0.4-0.8 m off where they stood)."""
+    from schemas import RadarTarget, RadarTargets
+    from service.config import load_config
+    from service.detect.pipeline import DetectionPipeline
+
+    rng = np.random.default_rng(3)
+    pipe = DetectionPipeline(load_config(RIGS / "radar-only.toml").workers.detect)
+    raw, published = [], []
+    for i in range(150):
+        xy = np.array([3.0, 0.5]) + rng.normal(0, 0.15, 2)
+        target = RadarTarget(range_m=float(np.hypot(*xy)), radial_velocity_mps=0.0, azimuth_rad=0.0, elevation_rad=0.0,
+                             xyz_m=(float(-xy[1]), float(xy[0]), 0.0), base_xyz_m=(float(xy[0]), float(xy[1]), 0.0),
+                             snr_db=30.0, cells=6)
+        people = pipe.step_radar(RadarTargets(targets=[target]), i * 50_000_000, "radar0").people
+        if i >= 50:
+            (person,) = people
+            raw.append(np.hypot(*(xy - [3.0, 0.5])))
+            published.append(np.hypot(*(np.array(person.position_m[:2]) - [3.0, 0.5])))  # type: ignore[index]
+    assert np.sqrt(np.mean(np.square(published))) < 0.5 * np.sqrt(np.mean(np.square(raw)))
 
 
 def test_a_person_held_where_they_stood_is_published_at_rest() -> None:

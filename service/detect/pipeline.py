@@ -268,7 +268,11 @@ class DetectionPipeline:
             temp = float(recent[len(recent) // 2])  # a short median: one frame's glint does not move it
         speed = float(np.hypot(*vel)) if vel is not None else None
         position = m.position_m
-        if position is not None and t.kf is not None and (t.time_since_update_s > 0 or m.position_reading is not None):
+        if position is not None and t.speed_kf is not None and m.position_sigma_m is not None:
+            # a coarse place (a radar's angles, a laser on swinging legs): the steadier filter's,
+            # which has averaged the readings' scatter away
+            position = np.array([t.speed_kf.position[0], t.speed_kf.position[1], position[2]])
+        elif position is not None and t.kf is not None and (t.time_since_update_s > 0 or m.position_reading is not None):
             # missed this frame, or placed by a reading slower than the frames: where the filter
             # says the person is now, not where they were
             position = np.array([t.kf.position[0], t.kf.position[1], position[2]])
