@@ -112,6 +112,9 @@ class DetectionPipeline:
         self._laser_used: LaserScan | None = None  # the scan the last frame's positions came from ...
         self._laser_reading = 0  # ... and its number
         self._laser_previous: LaserScan | None = None  # the scan before it (people standing hold still)
+        # whether both legs held still, per person's beams, for the scan in use: a scan serves three
+        # camera frames, and a person's beams are mostly the same on each
+        self._legs_still: dict[bytes, bool] = {}
 
     def detections(self, f: FusedFrame, stamp_ns: int, warm_c: float | None = None) -> list[Candidate]:
         """This frame's detections, per the configured detector (``warm_c``: the frame's warm threshold)."""
@@ -142,6 +145,7 @@ class DetectionPipeline:
         if laser is not self._laser_used:
             self._laser_previous, self._laser_used = self._laser_used, laser
             self._laser_reading += 1
+            self._legs_still.clear()
         unranged = [m for m in ms if m.distance_m is None]
         want_legs = self.cfg.laser_people is not None and f.depth_m is None
         if not unranged and not want_legs:
@@ -163,13 +167,20 @@ class DetectionPipeline:
         if not laser_measure(m, scan, f.intrinsics, self.pose, f.color.shape[0], strict=unsure):
             return False
         m.position_reading = self._laser_reading
-        if m.laser_beams is not None and self._laser_used is not None \
-                and both_legs_still(m.laser_beams, self._laser_used, self._laser_previous):
+        if m.laser_beams is not None and self._legs_held_still(m.laser_beams):
             m.standing_sigma_mps = STILL_LEGS_SIGMA_MPS
         if unsure:  # the laser sees something where the box says a person stands: it may keep a
             # track going as a box at the threshold does, not start one
             m.score = self.cfg.score_threshold
         return True
+
+    def _legs_held_still(self, beams: np.ndarray) -> bool:
+        """both_legs_still for the person on ``beams`` of the scan in use, once per scan."""
+        key = beams.tobytes()
+        if key not in self._legs_still:
+            assert self._laser_used is not None  # _laser took it before measuring
+            self._legs_still[key] = both_legs_still(beams, self._laser_used, self._laser_previous)
+        return self._legs_still[key]
 
     def _split_merged(self, det: Detections, regions: list[np.ndarray], f: FusedFrame,
                       stamp_ns: int) -> tuple[Detections, list[np.ndarray], list[bool]]:
