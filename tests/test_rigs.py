@@ -20,7 +20,7 @@ from service.config import FusewatchConfig, load_config
 from service.config.workers import RadarMount
 from service.detect.pipeline import DetectionPipeline
 from service.evaluate.metrics import Score
-from service.evaluate.rig_run import score_rig
+from service.evaluate.rig_run import RigRun, score_rig, simulated
 from service.radar.worker import points_to_targets, to_message
 from service.tools.datasets import ti_points
 from tests.conftest import MODEL, ROOT, SHARED, requires_model, session, wait_for
@@ -200,7 +200,8 @@ def test_the_radar_only_rig_on_the_simulated_scene() -> None:
 @requires_model()
 def test_the_camera_laser_rig_on_the_simulated_scene() -> None:
     """The rig's own steps on one clock, scored as `eval --sim --rig` scores every rig. Seeds 3, 11
-    (15 s), pooled: precision 0.972, recall 0.949, speed RMS 0.25 m/s; without `laser_people` (legs
+    (15 s), pooled: precision 0.972, recall 0.949, speed RMS 0.162 m/s (from a track's first
+    frame 0.160, and 0.209 without the torso's flow across the image, `flow_sigma_px`); without `laser_people` (legs
     the laser sees where no box is: someone so near that the image cuts their legs, whom
     YOLOX-Nano misses) 0.977 / 0.923; without `laser_confirms`
     (YOLOX-Nano's boxes under 0.3 dropped, though the laser sees someone at the range their height
@@ -215,7 +216,36 @@ def test_the_camera_laser_rig_on_the_simulated_scene() -> None:
     print(total.summary())
     assert total.precision >= 0.95 and total.recall >= 0.935
     assert np.median(np.abs(total.distance_err)) <= 0.1  # the laser's range: within 10 cm (the issue's)
-    assert np.sqrt(np.mean(np.square(total.speed_err))) <= 0.28  # the target, 0.2, is not reached
+    assert np.sqrt(np.mean(np.square(total.speed_err))) <= 0.2  # the issue's target
+
+
+@requires_model()
+def test_the_camera_laser_rig_reads_how_fast_each_person_crosses_the_line_of_sight() -> None:
+    """The torso's flow across the image, as the pipeline turns it into a velocity across the line
+    of sight (bearing rate times the laser's range), against the simulator's truth: it reads
+    nearly every person the laser places, in the right direction and to a few centimetres a second
+    (seed 3, 6 s: median error 0.03 m/s; read backwards, or from a box's bearing rate, it would
+    be tenths)."""
+    cfg = simulated(load_config(ROOT / "deploy" / "rigs" / "camera-laser.toml"), 3)
+    cfg.workers.detect.model = str(MODEL)
+    run = RigRun(cfg)
+    pipeline = run.nodes["detect"].step.pipeline  # type: ignore[attr-defined]
+    errors, placed = [], 0
+    for _, _, truth in run.run(6.0):
+        assert truth is not None
+        walkers = [p for p in truth.people if p.visible]
+        for m in pipeline.last_measurements:
+            if m.ground_xy is None or not walkers or m.score < cfg.workers.detect.score_threshold:
+                continue
+            g = min(walkers, key=lambda p: float(np.hypot(*(np.asarray(p.position_m[:2]) - m.ground_xy))))
+            if float(np.hypot(*(np.asarray(g.position_m[:2]) - m.ground_xy))) > 0.5:
+                continue
+            placed += 1
+            if m.across_velocity is not None:
+                errors.append(m.across_velocity.mps - float(np.asarray(g.velocity_mps[:2]) @ m.across_velocity.axis))
+    print(placed, len(errors), np.median(np.abs(errors)))
+    assert placed > 200 and len(errors) >= 0.8 * placed
+    assert float(np.median(np.abs(errors))) <= 0.06
 
 
 def test_calibrate_laser_recovers_phi_and_delta_on_the_simulators_target(tmp_path: Path) -> None:

@@ -12,7 +12,7 @@ import pytest
 
 from schemas.messages import Intrinsics
 from service.config import SimScene
-from service.detect.attributes import Measurement
+from service.detect.attributes import Measurement, VelocityReading
 from service.detect.boxes import iou_matrix, quantiles
 from service.detect.camera import CameraPose
 from service.detect.kalman import MAX_SPEED_MPS, GroundKalman
@@ -352,3 +352,32 @@ def test_a_box_bearing_is_the_ray_through_its_middle_column() -> None:
     assert ahead is not None and np.arctan2(ahead[1], ahead[0]) == pytest.approx(0.3, abs=1e-9)
     left = box_bearing(np.array([0.0, 100.0, 40.0, 200.0]), k, CameraPose(height_m=1.0))
     assert left is not None and np.arctan2(left[1], left[0]) == pytest.approx(np.arctan(300 / 500), abs=1e-9)
+
+
+def test_a_reading_of_speed_across_the_line_of_sight_steadies_the_published_velocity() -> None:
+    """A camera's torso flow (image_motion.py) says how fast a person crosses the line of sight:
+    with it, the published velocity of someone placed as coarsely as by a laser on swinging legs
+    (trusted to 0.35 m along the range, 0.08 m across) follows the truth far more closely; the tracking filter
+    (gates, association, places) does not take it."""
+    errors, places = {}, {}
+    for with_flow in (False, True):
+        rng, flow_rng = np.random.default_rng(5), np.random.default_rng(6)
+        t = Tracker(min_hits=1, timeout_s=1.0, jerk_sigma=6.0, speed_accel_sigma=4.0)
+        stamp, sq = 0, []
+        for i in range(150):  # walking 1.2 m/s across the line of sight, 4 m off, for 5 s
+            y = -3.0 + 1.2 * i / 30
+            axis = np.array([4.0, y]) / np.hypot(4.0, y)
+            across = np.array([-axis[1], axis[0]])
+            xy = np.array([4.0, y]) + axis * rng.normal(0, 0.15) + across * rng.normal(0, 0.08)
+            m = _det(*xy)
+            m.position_sigma_m, m.position_axis, m.across_sigma_m = 0.35, axis, 0.08
+            if with_flow:
+                m.across_velocity = VelocityReading(across, float(across @ [0.0, 1.2]) + flow_rng.normal(0, 0.05), 0.1)
+            (track,) = t.update([m], stamp)
+            stamp += FRAME_NS
+            if i >= 30:
+                sq.append(float(across @ (track.velocity - [0.0, 1.2])) ** 2)
+        errors[with_flow] = float(np.sqrt(np.mean(sq)))
+        places[with_flow] = track.kf.position.copy()
+    assert errors[True] < 0.5 * errors[False], errors  # across the line of sight
+    assert places[True] == pytest.approx(places[False], abs=1e-12)

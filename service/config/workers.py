@@ -116,6 +116,10 @@ class DetectWorker(ConfigModel):
         description="publish each person's velocity from a second, constant-velocity filter on the same "
                     "readings with this white acceleration (m/s²), steadier than the tracking one where places "
                     "are coarse (radar, a laser on legs); none: from the tracking filter")
+    flow_sigma_px: float | None = Field(None, gt=0, le=10,
+        description="follow each person's torso across the image between frames (optical flow), its shift "
+                    "trusted to this (pixels), for their speed across the line of sight: steadier than a box's "
+                    "bearing (a colour camera with no depth: the camera-laser rig); none: off")
     history_s: float = Field(120.0, gt=0, le=3600, description="q/people/history buffer length")
     stale_after_s: float = Field(1.0, gt=0, le=30, description="a source older than this is degraded")
     laser: str | None = "laser0"

@@ -63,10 +63,20 @@ class Measurement:
     # on the frames after it only the new bearing (position_axis) when there is one
     position_reading: int | None = None
     laser_beams: np.ndarray | None = None  # the indices, in the scan, of the laser points on the person
+    across_velocity: VelocityReading | None = None  # the speed across the line of sight, from the image's flow
 
     @property
     def ground_xy(self) -> np.ndarray | None:
         return None if self.position_m is None else self.position_m[:2]
+
+
+@dataclass(frozen=True)
+class VelocityReading:
+    """One component of a person's ground velocity: along ``axis`` (a unit vector), m/s, to ``sigma_mps``."""
+
+    axis: np.ndarray
+    mps: float
+    sigma_mps: float
 
 
 def _roi(box: np.ndarray, width: int, height: int, pad_x: float, pad_y: float) -> tuple[int, int, int, int]:

@@ -10,17 +10,27 @@ import math
 import time
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from schemas import FusedFrame, LaserScan, People, Person, RadarTargets
 from schemas.messages import box4, vec3
 from service.config import DetectWorker
-from service.detect.attributes import LaserInImage, Measurement, laser_in_image, laser_measure, measure
+from service.detect.attributes import (
+    LaserInImage,
+    Measurement,
+    VelocityReading,
+    box_bearing,
+    laser_in_image,
+    laser_measure,
+    measure,
+)
 from service.detect.boxes import covered, region_box
 from service.detect.camera import CameraPose
 from service.detect.depth_detector import DepthDetector
 from service.detect.detections import Detections
 from service.detect.factory import RgbDetector, rgb_detector
+from service.detect.image_motion import torso_shift
 from service.detect.laser_people import unboxed_legs
 from service.detect.late import merge
 from service.detect.panorama import bearing_of_box, detect_panorama
@@ -53,6 +63,9 @@ STILL_TARGET_SIGMA_MPS = 0.5
 # and then trusted to 0.3 m/s: 0.228); held out 20, 21, 40, 41: 0.271 -> 0.257. Precision and
 # recall the same (the tracking filter is untouched).
 STILL_LEGS_SIGMA_MPS = 0.1
+FLOW_MAX_GAP_S = 0.2  # frames further apart than this: a torso may have moved too far to follow
+FLOW_SPREAD_WEIGHT = 3.0
+FLOW_SIGMA_FLOOR_MPS = 0.05  # a torso sways a few centimetres as its person walks
 LASER_PEOPLE_RANGE_M = 6.0  # legs further off than this are too few points to be sure of
 HIDDEN_COVER = 0.8  # ... unless someone nearer, seen this frame, covers this much of its box
 SPLIT_MIN_PIXELS = 200  # a person cut from a shared warm region has at least this many pixels
@@ -108,6 +121,7 @@ class DetectionPipeline:
                                speed_accel_sigma=self.cfg.speed_accel_sigma)
         self.times = StepTimes()
         self.last_detections: list[Candidate] = []  # this frame's, before tracking (peers' trackers are scored on them)
+        self.last_measurements: list[Measurement] = []  # ... and as the tracker took them
         self._temps: dict[int, list[tuple[int, float]]] = {}  # per track: (stamp, reading) of the last few
         self._laser_used: LaserScan | None = None  # the scan the last frame's positions came from ...
         self._laser_reading = 0  # ... and its number
@@ -115,6 +129,8 @@ class DetectionPipeline:
         # whether both legs held still, per person's beams, for the scan in use: a scan serves three
         # camera frames, and a person's beams are mostly the same on each
         self._legs_still: dict[bytes, bool] = {}
+        self._previous_gray: tuple[int, np.ndarray] | None = None  # (stamp, image): the torsos' flow
+        self._flow_dt_s = 0.0
 
     def detections(self, f: FusedFrame, stamp_ns: int, warm_c: float | None = None) -> list[Candidate]:
         """This frame's detections, per the configured detector (``warm_c``: the frame's warm threshold)."""
@@ -174,6 +190,37 @@ class DetectionPipeline:
             m.score = self.cfg.score_threshold
         return True
 
+    def _torso_shifts(self, f: FusedFrame, stamp_ns: int, ms: list[Measurement]) -> tuple[np.ndarray, np.ndarray] | None:
+        """How far each box's torso moved across the image since the last frame (image_motion.py),
+        with ``flow_sigma_px`` set; None for the first frame, or after a gap."""
+        if self.cfg.flow_sigma_px is None or f.bearing_rad is not None:
+            return None
+        gray = cv2.cvtColor(f.color, cv2.COLOR_BGR2GRAY) if f.color.ndim == 3 else f.color
+        previous, self._previous_gray = self._previous_gray, (stamp_ns, gray)
+        if previous is None or previous[1].shape != gray.shape:
+            return None
+        self._flow_dt_s = (stamp_ns - previous[0]) / 1e9
+        if not 0 < self._flow_dt_s <= FLOW_MAX_GAP_S:
+            return None
+        return torso_shift(previous[1], gray, np.array([m.box for m in ms], float).reshape(-1, 4))
+
+    def _across_velocities(self, ms: list[Measurement], shifts: np.ndarray, spreads: np.ndarray, f: FusedFrame) -> None:
+        """Each placed person's speed across the line of sight, from their torso's shift: the
+        bearing's rate times the range."""
+        assert self.cfg.flow_sigma_px is not None
+        k, dt = f.intrinsics, self._flow_dt_s
+        for m, du, spread in zip(ms, shifts, spreads):
+            if m.position_m is None or not np.isfinite(du):
+                continue
+            now = box_bearing(m.box, k, self.pose)
+            before = box_bearing(m.box - np.array([du, 0.0, 0.0, 0.0]), k, self.pose)
+            if now is None or before is None:
+                continue
+            rate = float(np.arctan2(before[0] * now[1] - before[1] * now[0], before @ now)) / dt
+            r = float(np.hypot(*(m.position_m[:2] - self.pose.origin[:2])))
+            sigma = FLOW_SIGMA_FLOOR_MPS + r * (self.cfg.flow_sigma_px + FLOW_SPREAD_WEIGHT * spread) / k.fx / dt
+            m.across_velocity = VelocityReading(np.array([-now[1], now[0]]), rate * r, sigma)
+
     def _legs_held_still(self, beams: np.ndarray) -> bool:
         """both_legs_still for the person on ``beams`` of the scan in use, once per scan."""
         key = beams.tobytes()
@@ -225,8 +272,11 @@ class DetectionPipeline:
         if f.depth_m is None:  # a camera with no depth: depth is not missing, it was never there
             for m in ms:
                 m.degraded = [d for d in m.degraded if d != "depth"]
+        shifts = self._torso_shifts(f, stamp_ns, ms)
         if laser is not None:
             ms += self._laser(ms, dets, f, laser)
+        if shifts is not None:
+            self._across_velocities(ms[:len(shifts[0])], *shifts, f)
         if self.cfg.laser_confirms is not None:  # boxes kept for the laser to confirm that it did not
             ms = [m for m in ms if m.score >= self.cfg.score_threshold]
         if radar is not None and radar.targets:
@@ -235,6 +285,7 @@ class DetectionPipeline:
                 ms[pi].sources.append("radar")
                 ms[pi].radar_velocity_mps = radar.targets[ti].radial_velocity_mps
         t2 = time.perf_counter()
+        self.last_measurements = ms
         tracks = self.tracker.update(ms, stamp_ns)
         people = [self._person(t, stamp_ns, stale or []) for t in _published(tracks)]
         for p in people:

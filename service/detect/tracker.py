@@ -12,7 +12,8 @@ readings, a constant-velocity one with that white acceleration: the tracking fil
 people quickly, to keep hold of them; from places as coarse as a 2x2 radar's or swinging legs',
 its velocity is noisier than a steadier filter's. A reading that says its person stands (a radar
 target of the echo's still part, both legs still between laser scans) tells that filter they are
-at rest.
+at rest; a camera's reading of how fast they cross the line of sight (their torso's flow across the
+image) gives it that part of the velocity directly.
 
 With ``still_timeout_s`` (a Doppler radar, which does not see people who stand still), a track
 whose person was standing when it lost them is held where they stood, at rest, that long; a
@@ -301,6 +302,11 @@ class Tracker:
                 if norm > 0.3:
                     for k in t.filters:
                         k.update_radial(los / norm, d.radar_velocity_mps, self.radial_sigma)
+            if d.across_velocity is not None and t.speed_kf is not None:
+                # the published velocity only: the tracking filter follows its person by place
+                # (taking it there too: camera-laser P 0.972 -> 0.969, speed 0.159 -> 0.170)
+                v = d.across_velocity
+                t.speed_kf.update_radial(v.axis, v.mps, v.sigma_mps)
             fresh = d.position_reading is None or d.position_reading != t.last_reading
             if d.standing_sigma_mps is not None and t.speed_kf is not None and fresh:
                 for axis in UNIT_AXES:  # at rest, every way (the published velocity only)
