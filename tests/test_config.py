@@ -58,6 +58,7 @@ def test_a_good_file_checks_ok(tmp_path) -> None:
     ('[workers.fusion]\nenabled = false\n', "workers.detect: reads fused/rgbd0, which only workers.fusion publishes"),
     ('[workers.radar]\nenabled = false\n', "workers.detect.radar_targets: reads radar/targets"),
     ('[workers.detect]\nlaser = "radar0"\n', "workers.detect.laser: names 'radar0', a radar sensor, not laser"),
+    ('[workers.detect]\nflow_sigma_px = 0.3\n', "workers.detect.flow_sigma_px: flow_sigma_px needs speed_accel_sigma"),
     ('[supervisor]\nrequired = ["nobody"]\n', "supervisor.required: names ['nobody']"),
     ('[sim\nseed = 1\n', "(syntax)"),
 ])

@@ -121,6 +121,14 @@ class DetectWorker(ConfigModel):
                     "trusted to this (pixels), for their speed across the line of sight: steadier than a box's "
                     "bearing (a colour camera with no depth: the camera-laser rig); none: off")
     history_s: float = Field(120.0, gt=0, le=3600, description="q/people/history buffer length")
+
+    @field_validator("flow_sigma_px")
+    @classmethod
+    def _flow_for_speed(cls, v: float | None, info: ValidationInfo) -> float | None:
+        # the reading is a velocity's part: only the speed filter takes it (the tracking one follows by place)
+        if v is not None and info.data.get("speed_accel_sigma") is None:
+            raise ValueError("flow_sigma_px needs speed_accel_sigma: the speed filter is the one that takes the flow")
+        return v
     stale_after_s: float = Field(1.0, gt=0, le=30, description="a source older than this is degraded")
     laser: str | None = "laser0"
     radar_targets: bool = True

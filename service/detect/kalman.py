@@ -103,7 +103,8 @@ class GroundKalman:
         self.P = self.P - gain @ self.P[:2, :]
 
     def update_radial(self, u: np.ndarray, radial_mps: float, sigma: float) -> None:
-        """A Doppler reading: the velocity along unit vector ``u`` (from the radar to the person)."""
+        """A reading of the velocity along unit vector ``u``: a Doppler one (``u`` from the radar to the
+        person), a bearing's rate (across the line of sight), or none at all (standing)."""
         n = self.x.shape[0]
         h = np.zeros(n)
         h[2:4] = u

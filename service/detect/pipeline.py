@@ -64,6 +64,9 @@ STILL_TARGET_SIGMA_MPS = 0.5
 # recall the same (the tracking filter is untouched).
 STILL_LEGS_SIGMA_MPS = 0.1
 FLOW_MAX_GAP_S = 0.2  # frames further apart than this: a torso may have moved too far to follow
+# a torso's shift is trusted to flow_sigma_px plus this many times how far its points disagree (an
+# arm across it, a box half off its person): camera-laser seeds 3, 11, speed RMS 0.169 m/s with a
+# fixed 1 px, 0.160 with 0.3 px + 3x (+ 2x, 6x: 0.161)
 FLOW_SPREAD_WEIGHT = 3.0
 FLOW_SIGMA_FLOOR_MPS = 0.05  # a torso sways a few centimetres as its person walks
 LASER_PEOPLE_RANGE_M = 6.0  # legs further off than this are too few points to be sure of
@@ -130,7 +133,6 @@ class DetectionPipeline:
         # camera frames, and a person's beams are mostly the same on each
         self._legs_still: dict[bytes, bool] = {}
         self._previous_gray: tuple[int, np.ndarray] | None = None  # (stamp, image): the torsos' flow
-        self._flow_dt_s = 0.0
 
     def detections(self, f: FusedFrame, stamp_ns: int, warm_c: float | None = None) -> list[Candidate]:
         """This frame's detections, per the configured detector (``warm_c``: the frame's warm threshold)."""
@@ -190,25 +192,28 @@ class DetectionPipeline:
             m.score = self.cfg.score_threshold
         return True
 
-    def _torso_shifts(self, f: FusedFrame, stamp_ns: int, ms: list[Measurement]) -> tuple[np.ndarray, np.ndarray] | None:
+    def _torso_shifts(self, f: FusedFrame, stamp_ns: int,
+                      ms: list[Measurement]) -> tuple[np.ndarray, np.ndarray, float] | None:
         """How far each box's torso moved across the image since the last frame (image_motion.py),
-        with ``flow_sigma_px`` set; None for the first frame, or after a gap."""
+        the spread of its points, and the time between the frames, with ``flow_sigma_px`` set;
+        None for the first frame, or after a gap."""
         if self.cfg.flow_sigma_px is None or f.bearing_rad is not None:
             return None
         gray = cv2.cvtColor(f.color, cv2.COLOR_BGR2GRAY) if f.color.ndim == 3 else f.color
         previous, self._previous_gray = self._previous_gray, (stamp_ns, gray)
         if previous is None or previous[1].shape != gray.shape:
             return None
-        self._flow_dt_s = (stamp_ns - previous[0]) / 1e9
-        if not 0 < self._flow_dt_s <= FLOW_MAX_GAP_S:
+        dt = (stamp_ns - previous[0]) / 1e9
+        if not 0 < dt <= FLOW_MAX_GAP_S:
             return None
-        return torso_shift(previous[1], gray, np.array([m.box for m in ms], float).reshape(-1, 4))
+        return *torso_shift(previous[1], gray, np.array([m.box for m in ms], float).reshape(-1, 4)), dt
 
-    def _across_velocities(self, ms: list[Measurement], shifts: np.ndarray, spreads: np.ndarray, f: FusedFrame) -> None:
+    def _across_velocities(self, ms: list[Measurement], shifts: np.ndarray, spreads: np.ndarray, dt: float,
+                           f: FusedFrame) -> None:
         """Each placed person's speed across the line of sight, from their torso's shift: the
         bearing's rate times the range."""
         assert self.cfg.flow_sigma_px is not None
-        k, dt = f.intrinsics, self._flow_dt_s
+        k = f.intrinsics
         for m, du, spread in zip(ms, shifts, spreads):
             if m.position_m is None or not np.isfinite(du):
                 continue
