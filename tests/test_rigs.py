@@ -219,6 +219,23 @@ def test_the_camera_laser_rig_on_the_simulated_scene() -> None:
     assert np.sqrt(np.mean(np.square(total.speed_err))) <= 0.2  # the issue's target
 
 
+def test_the_thermal_rgbd_rig_on_the_simulated_scene() -> None:
+    """The rig's own steps on one clock, scored as `eval --sim --rig` scores every rig, every person
+    at least half visible, a track's first second included. Seeds 1, 2 (15 s), pooled: P / R 0.968
+    / 0.969, speed RMS 0.107 m/s (0.147 without the torso's flow, `flow_sigma_px`), heading 0.090
+    rad."""
+    cfg = load_config(ROOT / "deploy" / "rigs" / "thermal-rgbd.toml")
+    total = Score()
+    for seed in (1, 2):
+        total.add(score_rig(cfg, seed, 15.0, speed_min_age_s=0.0))
+    s = total.summary()
+    print(s)
+    assert total.precision >= 0.95 and total.recall >= 0.95
+    assert s["distance_median_err_m"] <= 0.05
+    assert s["speed_rms_err_mps"] <= 0.13  # the issue's 0.15, and the flow's gain kept
+    assert s["heading_mean_err_rad"] <= 0.146  # the ToF paper's
+
+
 @requires_model()
 def test_the_camera_laser_rig_reads_how_fast_each_person_crosses_the_line_of_sight() -> None:
     """The torso's flow across the image, as the pipeline turns it into a velocity across the line
