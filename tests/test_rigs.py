@@ -201,8 +201,8 @@ def test_the_radar_only_rig_on_the_simulated_scene() -> None:
 def test_the_camera_laser_rig_on_the_simulated_scene() -> None:
     """The rig's own steps on one clock, scored as `eval --sim --rig` scores every rig. Seeds 3, 11
     (15 s), pooled: precision 0.972, recall 0.949, speed RMS 0.162 m/s (from a track's first
-    frame 0.160, and 0.209 without the torso's flow across the image, `flow_sigma_px`); without `laser_people` (legs
-    the laser sees where no box is: someone so near that the image cuts their legs, whom
+    frame 0.160, and 0.209 without the torso's flow across the image, `flow_sigma_px`); without
+    `laser_people` (legs the laser sees where no box is: someone so near that the image cuts their legs, whom
     YOLOX-Nano misses) 0.977 / 0.923; without `laser_confirms`
     (YOLOX-Nano's boxes under 0.3 dropped, though the laser sees someone at the range their height
     says) 0.972 / 0.882: people standing side-on, or near enough to be cut by the image, score
@@ -241,8 +241,7 @@ def test_the_camera_laser_rig_reads_how_fast_each_person_crosses_the_line_of_sig
     """The torso's flow across the image, as the pipeline turns it into a velocity across the line
     of sight (bearing rate times the laser's range), against the simulator's truth: it reads
     nearly every person the laser places, in the right direction and to a few centimetres a second
-    (seed 3, 6 s: median error 0.03 m/s; read backwards, or from a box's bearing rate, it would
-    be tenths)."""
+    (seed 3, 6 s: 525 of 580 readings, median error 0.032 m/s; with the sign flipped it fails)."""
     cfg = simulated(load_config(ROOT / "deploy" / "rigs" / "camera-laser.toml"), 3)
     cfg.workers.detect.model = str(MODEL)
     run = RigRun(cfg)
