@@ -119,8 +119,16 @@ class DetectWorker(ConfigModel):
     flow_sigma_px: float | None = Field(None, gt=0, le=10,
         description="follow each person's torso across the image between frames (optical flow), its shift "
                     "trusted to this (pixels), for their speed across the line of sight: steadier than a box's "
-                    "bearing (a colour camera with no depth: the camera-laser rig); none: off")
+                    "bearing (a colour camera: the camera-laser and thermal-rgbd rigs); needs speed_accel_sigma; "
+                    "none: off")
     history_s: float = Field(120.0, gt=0, le=3600, description="q/people/history buffer length")
+    stale_after_s: float = Field(1.0, gt=0, le=30, description="a source older than this is degraded")
+    laser: str | None = "laser0"
+    radar_targets: bool = True
+    camera: CameraMount = Field(default_factory=CameraMount)
+    laser_mount: RadarMount = Field(default_factory=lambda: RadarMount(z_m=0.3), description="the laser's pose on the robot")
+    safety_radius_m: float = Field(0.5, gt=0, le=5, description="radius of the virtual obstacle a person becomes")
+    map_pose: MapPose | None = Field(None, description="the robot's pose in the fleet's map; obstacles are then in the map frame")
 
     @field_validator("flow_sigma_px")
     @classmethod
@@ -129,13 +137,6 @@ class DetectWorker(ConfigModel):
         if v is not None and info.data.get("speed_accel_sigma") is None:
             raise ValueError("flow_sigma_px needs speed_accel_sigma: the speed filter is the one that takes the flow")
         return v
-    stale_after_s: float = Field(1.0, gt=0, le=30, description="a source older than this is degraded")
-    laser: str | None = "laser0"
-    radar_targets: bool = True
-    camera: CameraMount = Field(default_factory=CameraMount)
-    laser_mount: RadarMount = Field(default_factory=lambda: RadarMount(z_m=0.3), description="the laser's pose on the robot")
-    safety_radius_m: float = Field(0.5, gt=0, le=5, description="radius of the virtual obstacle a person becomes")
-    map_pose: MapPose | None = Field(None, description="the robot's pose in the fleet's map; obstacles are then in the map frame")
 
 
 class TofWorker(ConfigModel):

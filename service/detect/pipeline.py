@@ -280,8 +280,8 @@ class DetectionPipeline:
         shifts = self._torso_shifts(f, stamp_ns, ms)
         if laser is not None:
             ms += self._laser(ms, dets, f, laser)
-        if shifts is not None:
-            self._across_velocities(ms[:len(shifts[0])], *shifts, f)
+        if shifts is not None:  # the detector's boxes, not the people the laser adds after them
+            self._across_velocities(ms[:len(dets)], *shifts, f)
         if self.cfg.laser_confirms is not None:  # boxes kept for the laser to confirm that it did not
             ms = [m for m in ms if m.score >= self.cfg.score_threshold]
         if radar is not None and radar.targets:
