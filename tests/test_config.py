@@ -25,6 +25,16 @@ def test_default_configuration_runs_the_simulated_scene() -> None:
     assert cfg.zenoh.listen == ["tcp/127.0.0.1:7447"] and not cfg.zenoh.multicast_scouting
 
 
+def test_the_speed_filter_and_the_torso_s_flow_are_on_by_default_and_0_switches_them_off(tmp_path) -> None:
+    detect = load_config(None).workers.detect
+    assert (detect.speed_accel_sigma, detect.flow_sigma_px) == (6.0, 0.3)
+    off = tmp_path / "off.toml"
+    off.write_text("[workers.detect]\nspeed_accel_sigma = 0\nflow_sigma_px = 0\n")
+    detect = load_config(off).workers.detect
+    assert detect.speed_accel_sigma is None and detect.flow_sigma_px is None  # TOML has no null
+    assert load_config(ROOT / "deploy" / "rigs" / "tof-radar.toml").workers.detect.flow_sigma_px is None  # measured: a trade
+
+
 def test_wrong_type_unknown_key_and_missing_file_each_get_one_line(tmp_path) -> None:
     wrong = tmp_path / "wrong.toml"
     wrong.write_text('[workers.fusion]\nmax_skew_ms = "soon"\n')
@@ -58,7 +68,7 @@ def test_a_good_file_checks_ok(tmp_path) -> None:
     ('[workers.fusion]\nenabled = false\n', "workers.detect: reads fused/rgbd0, which only workers.fusion publishes"),
     ('[workers.radar]\nenabled = false\n', "workers.detect.radar_targets: reads radar/targets"),
     ('[workers.detect]\nlaser = "radar0"\n', "workers.detect.laser: names 'radar0', a radar sensor, not laser"),
-    ('[workers.detect]\nflow_sigma_px = 0.3\n', "workers.detect.flow_sigma_px: flow_sigma_px needs speed_accel_sigma"),
+    ('[workers.detect]\nspeed_accel_sigma = 0\n', "workers.detect.flow_sigma_px: flow_sigma_px needs speed_accel_sigma"),
     ('[supervisor]\nrequired = ["nobody"]\n', "supervisor.required: names ['nobody']"),
     ('[sim\nseed = 1\n', "(syntax)"),
 ])

@@ -112,15 +112,14 @@ class DetectWorker(ConfigModel):
                     "Doppler radar does not see people who stand still); none: as track_timeout_s")
     jerk_sigma: float | None = Field(12.0, gt=0, le=100,
         description="tracker: constant-acceleration model with this white jerk (m/s³); none = constant velocity")
-    speed_accel_sigma: float | None = Field(None, gt=0, le=100,
+    speed_accel_sigma: float | None = Field(6.0, ge=0, le=100,
         description="publish each person's velocity from a second, constant-velocity filter on the same "
                     "readings with this white acceleration (m/s²), steadier than the tracking one where places "
-                    "are coarse (radar, a laser on legs); none: from the tracking filter")
-    flow_sigma_px: float | None = Field(None, gt=0, le=10,
+                    "are coarse (radar, a laser on legs) or a box's bearing jitters; 0: off, from the tracking filter")
+    flow_sigma_px: float | None = Field(0.3, ge=0, le=10,
         description="follow each person's torso across the image between frames (optical flow), its shift "
                     "trusted to this (pixels), for their speed across the line of sight: steadier than a box's "
-                    "bearing (a colour camera: the camera-laser and thermal-rgbd rigs); needs speed_accel_sigma; "
-                    "none: off")
+                    "bearing (a colour camera); needs speed_accel_sigma; costs about 6 ms a frame; 0: off")
     history_s: float = Field(120.0, gt=0, le=3600, description="q/people/history buffer length")
     stale_after_s: float = Field(1.0, gt=0, le=30, description="a source older than this is degraded")
     laser: str | None = "laser0"
@@ -130,12 +129,18 @@ class DetectWorker(ConfigModel):
     safety_radius_m: float = Field(0.5, gt=0, le=5, description="radius of the virtual obstacle a person becomes")
     map_pose: MapPose | None = Field(None, description="the robot's pose in the fleet's map; obstacles are then in the map frame")
 
+    @field_validator("speed_accel_sigma", "flow_sigma_px")
+    @classmethod
+    def _zero_is_off(cls, v: float | None) -> float | None:
+        return None if v == 0 else v  # TOML has no null: 0 switches either off
+
     @field_validator("flow_sigma_px")
     @classmethod
     def _flow_for_speed(cls, v: float | None, info: ValidationInfo) -> float | None:
         # the reading is a velocity's part: only the speed filter takes it (the tracking one follows by place)
         if v is not None and info.data.get("speed_accel_sigma") is None:
-            raise ValueError("flow_sigma_px needs speed_accel_sigma: the speed filter is the one that takes the flow")
+            raise ValueError("flow_sigma_px needs speed_accel_sigma: the speed filter is the one that takes the flow "
+                             "(flow_sigma_px = 0 switches the flow off)")
         return v
 
 
