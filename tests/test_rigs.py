@@ -245,8 +245,8 @@ def test_the_thermal_rgbd_rig_on_the_simulated_scene() -> None:
 def test_the_camera_laser_rig_reads_how_fast_each_person_crosses_the_line_of_sight() -> None:
     """The torso's flow across the image, as the pipeline turns it into a velocity across the line
     of sight (bearing rate times the laser's range), against the simulator's truth: it reads
-    nearly every person the laser places, in the right direction and to a few centimetres a second
-    (seed 3, 6 s: 525 of 580 readings, median error 0.032 m/s; with the sign flipped it fails)."""
+    most people the laser places, in the right direction and to a few centimetres a second (seed 3,
+    6 s: 466 of 580 readings, median error 0.027 m/s; with the sign flipped it fails)."""
     cfg = simulated(load_config(ROOT / "deploy" / "rigs" / "camera-laser.toml"), 3)
     cfg.workers.detect.model = str(MODEL)
     run = RigRun(cfg)
@@ -265,7 +265,7 @@ def test_the_camera_laser_rig_reads_how_fast_each_person_crosses_the_line_of_sig
             if m.across_velocity is not None:
                 errors.append(m.across_velocity.mps - float(np.asarray(g.velocity_mps[:2]) @ m.across_velocity.axis))
     print(placed, len(errors), np.median(np.abs(errors)))
-    assert placed > 200 and len(errors) >= 0.8 * placed
+    assert placed > 200 and len(errors) >= 0.7 * placed
     assert float(np.median(np.abs(errors))) <= 0.06
 
 

@@ -16,10 +16,13 @@ import numpy as np
 # legs below it, the head bobs above it.
 TORSO_COLUMNS = (0.35, 0.65)
 TORSO_ROWS = (0.22, 0.5)
-GRID = (4, 6)  # points across, points down
+# 3 x 4 points in a 9 px window cost a third of 4 x 6 in 15 px (1.8 against 6.1 ms a frame for
+# seven people, one core) and read speed as well: thermal-rgbd speed RMS 0.107 -> 0.099 m/s on
+# seeds 1, 2 (held out 9-12: 0.126 -> 0.126), camera-laser 0.160 -> 0.159 on 3, 11
+GRID = (3, 4)  # points across, points down
 MIN_POINTS = 6  # fewer followed than this: no reading
 FORWARD_BACKWARD_PX = 0.5  # a point followed back to more than this from where it started is lost
-WINDOW_PX = 15
+WINDOW_PX = 9
 PYRAMID_LEVELS = 2
 CROP_MARGIN_PX = 40  # room about a torso's points for the window on the pyramid's top level, and the motion
 LK_STOP = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.01)  # iterations, or a hundredth of a pixel
