@@ -61,7 +61,8 @@ def test_people_are_found_with_distance_and_temperature(default_scene) -> None:
 def test_speed_and_heading_follow_the_walkers(default_scene) -> None:
     s = default_scene.summary()
     assert s["heading_mean_err_rad"] <= 0.10, s
-    assert s["speed_rms_err_mps"] <= 0.15, s
+    # 0.091 with the torso's flow and its speed filter (the default), about 0.135 without them
+    assert s["speed_rms_err_mps"] <= 0.12, s
 
 
 def test_ids_stay_stable_when_people_cross(default_scene) -> None:
