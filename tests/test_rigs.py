@@ -205,8 +205,8 @@ def test_the_radar_only_rig_on_the_simulated_scene() -> None:
 @requires_model()
 def test_the_camera_laser_rig_on_the_simulated_scene() -> None:
     """The rig's own steps on one clock, scored as `eval --sim --rig` scores every rig. Seeds 3, 11
-    (15 s), pooled: precision 0.972, recall 0.949, speed RMS 0.162 m/s (from a track's first
-    frame 0.160, and 0.209 without the torso's flow across the image, `flow_sigma_px`); without
+    (15 s), pooled: precision 0.972, recall 0.949, speed RMS from a track's first frame 0.159 m/s
+    (0.209 without the torso's flow across the image, `flow_sigma_px`); without
     `laser_people` (legs the laser sees where no box is: someone so near that the image cuts their legs, whom
     YOLOX-Nano misses) 0.977 / 0.923; without `laser_confirms`
     (YOLOX-Nano's boxes under 0.3 dropped, though the laser sees someone at the range their height
@@ -227,7 +227,7 @@ def test_the_camera_laser_rig_on_the_simulated_scene() -> None:
 def test_the_thermal_rgbd_rig_on_the_simulated_scene() -> None:
     """The rig's own steps on one clock, scored as `eval --sim --rig` scores every rig, every person
     at least half visible, a track's first second included. Seeds 1, 2 (15 s), pooled: P / R 0.968
-    / 0.969, speed RMS 0.107 m/s (0.147 without the torso's flow, `flow_sigma_px`), heading 0.090
+    / 0.969, speed RMS 0.099 m/s (0.147 without the torso's flow, `flow_sigma_px`), heading 0.076
     rad."""
     cfg = load_config(ROOT / "deploy" / "rigs" / "thermal-rgbd.toml")
     total = Score()
