@@ -5,8 +5,11 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
-from service.detect.image_motion import torso_shift
+from service.detect.image_motion import _row_medians, torso_shift
 
 BOX = np.array([[260.0, 100.0, 80.0, 240.0]])  # a person's box, xywh
 
@@ -56,3 +59,13 @@ def test_a_box_on_a_blank_wall_or_out_of_the_image_has_no_reading() -> None:
     assert np.isnan(found[0])
     found, _ = torso_shift(before, now, np.zeros((0, 4)))
     assert found.shape == (0,)
+
+
+@settings(max_examples=300, deadline=None)
+@given(arrays(np.float64, st.tuples(st.integers(0, 8), st.integers(1, 12)),
+              elements=st.one_of(st.just(np.nan), st.floats(-50, 50))))
+def test_each_box_s_median_is_numpy_s_median_of_its_points_followed(rows: np.ndarray) -> None:
+    """The medians of all boxes in one sort are each box's own median, over the points not lost."""
+    counted = np.isfinite(rows).sum(axis=1)
+    expected = [np.median(r[np.isfinite(r)]) if np.isfinite(r).any() else np.nan for r in rows]
+    assert np.array_equal(_row_medians(rows, counted), np.array(expected, float).reshape(-1), equal_nan=True)

@@ -47,23 +47,33 @@ def torso_shift(previous: np.ndarray, current: np.ndarray, boxes: np.ndarray) ->
     person, someone passing in front."""
     grid = torso_grid(boxes)
     n_box, per = grid.shape[:2]
-    out, spread = np.full(n_box, np.nan), np.full(n_box, np.nan)
     h, w = current.shape[:2]
     pts = grid.reshape(-1, 2)
     inside = (pts[:, 0] >= 0) & (pts[:, 0] < w) & (pts[:, 1] >= 0) & (pts[:, 1] < h)
     if not inside.any():
-        return out, spread
+        return np.full(n_box, np.nan), np.full(n_box, np.nan)
     # only the part of the images the torsos are in: Lucas-Kanade differentiates all it is given
     x0, y0 = (np.floor(pts[inside].min(axis=0)) - CROP_MARGIN_PX).clip(0).astype(int)
     x1, y1 = np.ceil(pts[inside].max(axis=0) + CROP_MARGIN_PX).astype(int)
     shifts = np.full(pts.shape[0], np.nan)
     shifts[inside] = _shifts(previous[y0:y1, x0:x1], current[y0:y1, x0:x1], pts[inside] - [x0, y0])
-    for i, s in enumerate(shifts.reshape(n_box, per)):
-        s = s[np.isfinite(s)]
-        if s.shape[0] >= MIN_POINTS:
-            out[i] = float(np.median(s))
-            spread[i] = float(np.median(np.abs(s - out[i])))
-    return out, spread
+    per_box = shifts.reshape(n_box, per)
+    counted = np.isfinite(per_box).sum(axis=1)
+    out = _row_medians(per_box, counted)
+    spread = _row_medians(np.abs(per_box - out[:, None]), counted)
+    enough = counted >= MIN_POINTS
+    return np.where(enough, out, np.nan), np.where(enough, spread, np.nan)
+
+
+def _row_medians(rows: np.ndarray, counted: np.ndarray) -> np.ndarray:
+    """Each row's median over its ``counted`` finite values (NaN for none), in one sort: a
+    median per box in a loop cost half the flow's time with seven people."""
+    ordered = np.sort(rows, axis=1)  # NaN sort last
+    lo = np.clip((counted - 1) // 2, 0, rows.shape[1] - 1)
+    hi = np.clip(counted // 2, 0, rows.shape[1] - 1)
+    picked = np.arange(rows.shape[0])
+    result: np.ndarray = np.where(counted > 0, (ordered[picked, lo] + ordered[picked, hi]) / 2, np.nan)
+    return result
 
 
 def _shifts(previous: np.ndarray, current: np.ndarray, pts: np.ndarray) -> np.ndarray:
