@@ -277,13 +277,16 @@ class DetectionPipeline:
         if f.depth_m is None:  # a camera with no depth: depth is not missing, it was never there
             for m in ms:
                 m.degraded = [d for d in m.degraded if d != "depth"]
-        shifts = self._torso_shifts(f, stamp_ns, ms)
-        if laser is not None:
-            ms += self._laser(ms, dets, f, laser)
-        if shifts is not None:  # the detector's boxes, not the people the laser adds after them
-            self._across_velocities(ms[:len(dets)], *shifts, f)
+        added = self._laser(ms, dets, f, laser) if laser is not None else []
         if self.cfg.laser_confirms is not None:  # boxes kept for the laser to confirm that it did not
             ms = [m for m in ms if m.score >= self.cfg.score_threshold]
+            added = [m for m in added if m.score >= self.cfg.score_threshold]
+        # the flow of the boxes kept, not of those the laser did not confirm, nor of the people
+        # it adds after them (a box drawn from legs is not on a torso)
+        shifts = self._torso_shifts(f, stamp_ns, ms)
+        if shifts is not None:
+            self._across_velocities(ms, *shifts, f)
+        ms += added
         if radar is not None and radar.targets:
             txy = np.array([t.base_xyz_m[:2] if t.base_xyz_m else t.xyz_m[:2] for t in radar.targets], float)
             for pi, ti in associate([m.ground_xy for m in ms], txy).items():
