@@ -67,7 +67,7 @@ def torso_shift(previous: np.ndarray, current: np.ndarray, boxes: np.ndarray) ->
 
 def _row_medians(rows: np.ndarray, counted: np.ndarray) -> np.ndarray:
     """Each row's median over its ``counted`` finite values (NaN for none), in one sort: a
-    median per box in a loop cost half the flow's time with seven people."""
+    numpy median per box, in a loop, was a third of the flow's time with seven people."""
     ordered = np.sort(rows, axis=1)  # NaN sort last
     lo = np.clip((counted - 1) // 2, 0, rows.shape[1] - 1)
     hi = np.clip(counted // 2, 0, rows.shape[1] - 1)
