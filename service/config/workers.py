@@ -119,7 +119,7 @@ class DetectWorker(ConfigModel):
     flow_sigma_px: float | None = Field(0.3, ge=0, le=10,
         description="follow each person's torso across the image between frames (optical flow), its shift "
                     "trusted to this (pixels), for their speed across the line of sight: steadier than a box's "
-                    "bearing (a colour camera); needs speed_accel_sigma; about 2 ms a frame for seven people; 0: off")
+                    "bearing (a colour camera); needs speed_accel_sigma; 1.5-2 ms a frame for seven people; 0: off")
     history_s: float = Field(120.0, gt=0, le=3600, description="q/people/history buffer length")
     stale_after_s: float = Field(1.0, gt=0, le=30, description="a source older than this is degraded")
     laser: str | None = "laser0"
