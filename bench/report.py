@@ -52,7 +52,9 @@ LLVIP_TRIED_LABELS = {"flip": "mirror image", "tiles": "tiles", "flip_tiles": "m
                       "box_matching": "box matching IoU, by the folds"}
 RIGS = ROOT / "deploy" / "rigs"
 RIG_NAMES = ("thermal-rgbd", "tof-radar", "camera-laser", "radar-only")
-RIG_SEEDS = ("60", "61")
+# Ten scenes: the figures of two (60, 61) moved by up to 0.02 from one pair of seeds to the next
+# (camera-laser recall 0.933 on 60, 61, 0.983 on 62 alone), more than most targets' margins.
+RIG_SEEDS = tuple(str(s) for s in range(60, 70))
 # the issue's targets per rig: P and R, distance median, speed RMS
 RIG_TARGETS = {"thermal-rgbd": "P, R ≥ 0.95; 5 cm; 0.15 m/s", "tof-radar": "P, R ≥ 0.95; 5 cm; 0.2 m/s",
                "camera-laser": "P, R ≥ 0.95; 10 cm; 0.2 m/s", "radar-only": "P, R ≥ 0.9; –; 0.2 m/s"}
@@ -67,8 +69,8 @@ EVAL_RUNS: list[tuple[str, list[str], list[Path]]] = [
     ("terrain_omni", ["eval-terrain", "--sim", "--seeds", *map(str, range(100, 110)), "--roc", "--json"], []),
     ("terrain_camera", ["eval-terrain", "--sim", "--view", "camera", "--seeds", *map(str, range(100, 110)), "--json"], []),
     ("laser", ["eval-laser", "--json"], [DATA / "laser_leg_tracker" / "training_scans_res0.33"]),
-    # each rig on scenes no choice was made on or checked against (seeds 60, 61; 40 and 41 were until
-    # the radar-only merge of held tracks looked at them)
+    # each rig on scenes no choice was made on (60 and 61 were scored after each change; 62-69 were
+    # first run when the ten replaced those two)
     *[(f"rig_{name}", ["eval", "--sim", "--rig", str(RIGS / f"{name}.toml"), "--model", str(MODEL), "--seeds", *RIG_SEEDS,
                        "--seconds", "15", "--speed-from-age", "0", "--json"], [MODEL] if name == "camera-laser" else [])
       for name in RIG_NAMES],
@@ -252,18 +254,22 @@ def _rig_rows(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
     out: list[str] = []
     rigs = [(name, r) for name in RIG_NAMES for r in rows if r.get("run") == f"rig_{name}" and r.get("seed") == "all"]
     if rigs:
-        out += [f"### Each rig on the simulated scene (`eval --sim --rig`, seeds {', '.join(RIG_SEEDS)}, 15 s each)", "",
+        out += [f"### Each rig on the simulated scene (`eval --sim --rig`, seeds {RIG_SEEDS[0]}-{RIG_SEEDS[-1]}, 15 s each)", "",
                 "Every process's own step on one simulated clock; every person at least half visible within the rig's "
                 "range (6 m with RGB-D, 4.5 m with ToF or radar alone), speed and heading from a track's first frame "
-                "on (its first second included), the same scoring for every rig.", "",
-                "| rig | P | R | distance median | speed RMS (of people with a speed) | heading | recall < half visible "
-                "| target |",
-                "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+                "on (its first second included), the same scoring for every rig. P, R and speed over all the scenes "
+                "together; beside them, the lowest P and R of one scene and the highest speed RMS.", "",
+                "| rig | P | R | lowest P / R of a scene | distance median | speed RMS (of people with a speed) "
+                "| highest of a scene | heading | recall < half visible | target |",
+                "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for name, r in rigs:
-            out.append(f"| {name} | {_f(r['precision'], 3)} | {_f(r['recall'], 3)} "
+            scenes = [s for s in rows if s.get("run") == f"rig_{name}" and s.get("seed") != "all"]
+            low_p, low_r = (_f(min((s[k] for s in scenes), default=None), 3) for k in ("precision", "recall"))
+            high_v = _f(max((s["speed_rms_err_mps"] for s in scenes), default=None), 3)
+            out.append(f"| {name} | {_f(r['precision'], 3)} | {_f(r['recall'], 3)} | {low_p} / {low_r} "
                        f"| {_f(100 * r['distance_median_err_m'], 1)} cm "
                        f"| {_f(r['speed_rms_err_mps'], 3)} m/s ({_f(100 * r['with_speed'] if 'with_speed' in r else None, 1)} %) "
-                       f"| {_f(r['heading_mean_err_rad'], 3)} rad "
+                       f"| {high_v} | {_f(r['heading_mean_err_rad'], 3)} rad "
                        f"| {_f(r['recall_less_than_half_visible'], 3)} | {RIG_TARGETS[name]} |")
         out += ["", "Reference: heading error 0.146 rad (the ToF paper's).", ""]
         tof = next((r for name, r in rigs if name == "tof-radar" and "radial_velocity_err_close_mps" in r), None)
@@ -462,7 +468,7 @@ def _eval_headline(evals: list[dict[str, Any]]) -> list[str]:
     for name in RIG_NAMES:
         r = find(evals, f"rig_{name}", "seed", "all")
         if r:
-            rows.append(f"| rig `{name}` (simulated, seeds {'-'.join(RIG_SEEDS)}): P / R, distance, speed RMS | "
+            rows.append(f"| rig `{name}` (simulated, seeds {RIG_SEEDS[0]}-{RIG_SEEDS[-1]}): P / R, distance, speed RMS | "
                         f"{_f(r['precision'], 3)} / {_f(r['recall'], 3)}, {_f(100 * r['distance_median_err_m'], 1)} cm, "
                         f"{_f(r['speed_rms_err_mps'], 3)} m/s | {RIG_TARGETS[name]} |")
     trk = find(evals, "tracking", "trackers")

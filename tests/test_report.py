@@ -36,6 +36,10 @@ def test_the_report_carries_the_json_it_was_given(tmp_path: Path) -> None:
          "in_sample_f1": 0.787, "picks": ["late@0.3"] * 5},
         {"run": "radar", "recording": "openradar_simple_frame_1", "targets": 4, "range_doppler_db": [[0.0, 3.0], [1.0, 20.0]],
          "range_max_m": 6.2, "velocity_max_mps": 10.3},
+        {"run": "rig_radar-only", "rig": "radar-only", "seed": 60, "precision": 0.95, "recall": 0.7512,
+         "speed_rms_err_mps": 0.2401},
+        {"run": "rig_radar-only", "rig": "radar-only", "seed": 61, "precision": 0.9001, "recall": 0.8349,
+         "speed_rms_err_mps": 0.1903},
         {"run": "rig_radar-only", "rig": "radar-only", "seed": "all", "precision": 0.9224, "recall": 0.7926,
          "distance_median_err_m": 0.0254, "speed_rms_err_mps": 0.2162, "with_speed": 0.9912, "heading_mean_err_rad": 0.3005,
          "recall_less_than_half_visible": float("nan")},
@@ -54,7 +58,9 @@ def test_the_report_carries_the_json_it_was_given(tmp_path: Path) -> None:
     assert "| motpy | 0.622 | 0.396 | – |" in text
     assert "| TRF | 0.873 | 0.009 | 0.026 | 0.037 |" in text
     assert "onnx_options: skipped, not there: /x/yolox_nano.onnx" in text and "llvip: failed: ['boom']" in text
-    assert "| radar-only | 0.922 | 0.793 | 2.5 cm | 0.216 m/s (99.1 %) | 0.300 rad | – | P, R ≥ 0.9; –; 0.2 m/s |" in text
+    # pooled over the scenes, with the worst scene beside it
+    assert ("| radar-only | 0.922 | 0.793 | 0.900 / 0.751 | 2.5 cm | 0.216 m/s (99.1 %) | 0.240 | 0.300 rad | – "
+            "| P, R ≥ 0.9; –; 0.2 m/s |") in text
     assert "| mirror image | 0.782 | late at 0.3, 0.787 | no |" in text  # a variant tried, beside what runs
     assert "recording openradar_simple_frame_1, targets 4, range_max_m 6.2" in text and "[[0.0" not in text
     assert "![range-Doppler map](report/rd_openradar_simple_frame_1.png)" in text
@@ -66,7 +72,7 @@ def test_the_report_carries_the_json_it_was_given(tmp_path: Path) -> None:
     assert "OLD TABLE" not in table and table.endswith("<!-- figures end -->\ntail\n")
     assert "| whole service, YOLOX-Nano: capture → people p50 / p99, PSS | 66.10 / 100.46 ms, 488.6 MB | ≤ 30 / 60 ms" in table
     assert "| tracking MOTA / IDF1 / HOTA | 0.798 / 0.882 / 0.701 | on the same detections: motpy 0.622 / 0.396 / – |" in table
-    assert "| rig `radar-only` (simulated, seeds 60-61): P / R, distance, speed RMS | 0.922 / 0.793, 2.5 cm, 0.216 m/s |" in table
+    assert "| rig `radar-only` (simulated, seeds 60-69): P / R, distance, speed RMS | 0.922 / 0.793, 2.5 cm, 0.216 m/s |" in table
 
 
 def test_a_long_evaluation_shows_progress_on_a_terminal_and_keeps_stdout_for_its_results() -> None:
