@@ -282,6 +282,42 @@ def test_a_radar_target_of_someone_standing_steadies_their_published_speed() -> 
     assert places[True] == pytest.approx(places[False], abs=1e-12)  # the tracking filter is the same
 
 
+def test_a_moving_radar_targets_finer_place_lets_the_speed_follow_someone_crossing_the_beam() -> None:
+    """A moving target's range is good to centimetres and its bearing to a tenth of a metre at
+    3 m (as measured against the simulator's truth): the speed filter that takes its place with
+    that noise (``radar_sigma_m``), not the tracking filter's coarse 0.25 m every way, follows
+    someone who walks across the line of sight, stops and walks back, nearer the truth; the
+    tracking filter is the same."""
+    errors, places = {}, {}
+    for fine in (False, True):
+        rng = np.random.default_rng(5)
+        t = Tracker(min_hits=1, timeout_s=1.0, jerk_sigma=12.0, radial_sigma=0.3, speed_accel_sigma=3.0)
+        sq, y = [], -1.0
+        for i in range(180):  # 3 m out: 2 s at 1 m/s across the beam, 2 s standing, 2 s back
+            v = 1.0 if i < 60 else 0.0 if i < 120 else -1.0
+            y += v / 30
+            xy = np.array([3.0 + rng.normal(0, 0.05), y + rng.normal(0, 0.12)])  # 0.05 m along, 0.12 across
+            m = _det(*xy)
+            m.position_sigma_m, m.radar_velocity_mps = 0.25, float(v * y / np.hypot(3.0, y))  # its Doppler
+            m.radar_sigma_m = (0.08, 0.17) if fine else None
+            (track,) = t.update([m], i * FRAME_NS)
+            if i >= 15:
+                sq.append(float(np.sum((track.velocity - [0.0, v]) ** 2)))
+        errors[fine] = float(np.sqrt(np.mean(sq)))
+        places[fine] = track.kf.position.copy()
+    assert errors[True] < 0.95 * errors[False], errors  # 0.32 -> 0.30 m/s (0.89-0.96 of it with seeds 0-9)
+    assert places[True] == pytest.approx(places[False], abs=1e-12)
+
+
+def test_the_squared_innovation_weighs_each_way_by_its_own_noise() -> None:
+    kf = GroundKalman(np.array([0.5, -0.2]), 0.3)
+    xy, axis = np.array([1.1, 0.4]), np.array([0.6, 0.8])
+    r = 0.1**2 * np.outer(axis, axis) + 0.4**2 * (np.eye(2) - np.outer(axis, axis))
+    y = xy - kf.position
+    assert kf.mahalanobis(xy, 0.1, axis, 0.4) == pytest.approx(float(y @ np.linalg.solve(kf.P[:2, :2] + r, y)))
+    assert kf.mahalanobis(xy, 0.1) == pytest.approx(float(y @ y) / (0.3**2 + 0.1**2))
+
+
 def test_a_radar_only_person_is_published_where_the_steadier_filter_places_them() -> None:
     """A 2x2 radar's targets of someone standing scatter by tenths of a metre across the beam; the
     published place is the speed filter's, which averages that away (the raw target's was

@@ -58,6 +58,9 @@ class Measurement:
     # (a laser's range to swinging legs), across_sigma_m across it (the bearing of the box)
     position_axis: np.ndarray | None = None
     across_sigma_m: float | None = None
+    # a radar target's place as the speed filter takes it: its noise along the line of sight from
+    # the radar and across it (m), finer than the tracking filter's position_sigma_m
+    radar_sigma_m: tuple[float, float] | None = None
     # the number of the reading the position comes from, when readings come slower than frames (a
     # laser scans at a third of the camera's rate): a track's filter takes each reading once, and
     # on the frames after it only the new bearing (position_axis) when there is one

@@ -114,8 +114,10 @@ class GroundKalman:
         self.x = self.x + gain * (radial_mps - float(h @ self.x))
         self.P = self.P - np.outer(gain, ph)
 
-    def mahalanobis(self, xy: np.ndarray, pos_sigma: float) -> float:
-        a, b, c, det = self._innovation(pos_sigma)
+    def mahalanobis(self, xy: np.ndarray, pos_sigma: float, axis: np.ndarray | None = None,
+                    across_sigma: float | None = None) -> float:
+        """The squared innovation of a position reading, its noise as in ``update``."""
+        a, b, c, det = self._innovation(pos_sigma, axis, across_sigma)
         if det <= 0:
             return float("inf")
         dx, dy = float(xy[0]) - self.x[0], float(xy[1]) - self.x[1]

@@ -48,6 +48,16 @@ RADAR_STRONG_DB = 20.0
 # few tenths of a metre across the beam, far less well than depth's.
 RADAR_SIGMA_M = 0.2
 RADAR_SIGMA_PER_M = 0.02
+# That is for following people, whose targets now and then come from an arm or from someone
+# beside them. A moving target's place, measured against the simulator's truth (seeds 1-10, RMS),
+# is good to 0.06-0.09 m along the line of sight and 0.04-0.17 m across it (0.5-4.5 m away); a
+# target of the still part only to 0.2-0.28 m either way. The speed filter takes a moving target
+# so (radar-only seeds 1-30: speed RMS 0.236 -> 0.227 m/s; held out 100-129: 0.233 -> 0.225;
+# precision and recall the same; taken by the tracking filter too, precision 0.931 -> 0.920 held
+# out).
+RADAR_ALONG_SIGMA_M = 0.08
+RADAR_ACROSS_SIGMA_M = 0.02
+RADAR_ACROSS_SIGMA_PER_M = 0.05
 # The Doppler velocity of a radar-only person, trusted to this (m/s): its bins are 0.26 m/s wide,
 # and arms and legs move faster than the body. Speed RMS over seeds 3, 11, 12 (chosen on) and 20,
 # 21 (held out): 0.271 m/s without it, 0.224 with it; 0.5 gave 0.230.
@@ -375,7 +385,9 @@ def radar_measurements(targets: RadarTargets, radar_name: str, min_score: float)
         out.append(Measurement(box=np.zeros(4), score=score, sources=[radar_name], distance_m=float(t.range_m),
                                position_m=xyz, radar_velocity_mps=float(t.radial_velocity_mps),
                                standing_sigma_mps=STILL_TARGET_SIGMA_MPS if t.still else None,
-                               position_sigma_m=RADAR_SIGMA_M + RADAR_SIGMA_PER_M * float(t.range_m)))
+                               position_sigma_m=RADAR_SIGMA_M + RADAR_SIGMA_PER_M * float(t.range_m),
+                               radar_sigma_m=None if t.still else (
+                                   RADAR_ALONG_SIGMA_M, RADAR_ACROSS_SIGMA_M + RADAR_ACROSS_SIGMA_PER_M * float(t.range_m))))
     return out
 
 

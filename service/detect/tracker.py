@@ -292,7 +292,10 @@ class Tracker:
                     sigma *= scale
                     across = across * scale if across is not None else None
                 for k in t.filters:
-                    k.update(d.ground_xy, sigma, d.position_axis, across)
+                    if k is t.speed_kf and d.radar_sigma_m is not None:
+                        self._radar_place(k, d.ground_xy, d.radar_sigma_m)
+                    else:
+                        k.update(d.ground_xy, sigma, d.position_axis, across)
             elif d.position_axis is not None and d.across_sigma_m is not None:
                 for k in t.filters:
                     k.update(d.ground_xy, OLD_RANGE_SIGMA_M, d.position_axis, d.across_sigma_m)
@@ -343,6 +346,18 @@ class Tracker:
             elif float(iou_matrix(t.box[None], d.box[None])[0, 0]) > 0.3:
                 return True
         return False
+
+    def _radar_place(self, k: GroundKalman, xy: np.ndarray, sigma_m: tuple[float, float]) -> None:
+        """A radar target's place, as the speed filter takes it: with its own noise along the line
+        of sight and across it, and trusted less the more unlikely it is (Huber, as above: the
+        finer noise makes a stray target the likelier, so the test is the filter's own)."""
+        los = np.asarray(xy, float) - self.radar_xy
+        norm = float(np.hypot(*los))
+        along, across = sigma_m
+        axis = los / norm if norm > 1e-6 else None
+        m2 = k.mahalanobis(xy, along, axis, across)
+        scale = float(np.sqrt(m2 / ROBUST_CHI2)) if m2 > ROBUST_CHI2 else 1.0
+        k.update(xy, along * scale, axis, across * scale)
 
     def _filters(self, xy: np.ndarray, sigma: float) -> tuple[GroundKalman, GroundKalman | None]:
         """A new track's filters: the tracking one, and the one its velocity is published from."""
