@@ -52,9 +52,9 @@ RADAR_SIGMA_PER_M = 0.02
 # beside them. A moving target's place, measured against the simulator's truth (seeds 1-10, RMS),
 # is good to 0.06-0.09 m along the line of sight and 0.04-0.17 m across it (0.5-4.5 m away); a
 # target of the still part only to 0.2-0.28 m either way. The speed filter takes a moving target
-# so (radar-only seeds 1-30: speed RMS 0.236 -> 0.227 m/s; held out 100-129: 0.233 -> 0.225;
-# precision and recall the same; taken by the tracking filter too, precision 0.931 -> 0.920 held
-# out).
+# so (radar-only seeds 1-30: speed RMS 0.236 -> 0.229 m/s at the same 4 m/s², 0.225 at 3; held
+# out 100-129: 0.233 -> 0.223; precision and recall the same; taken by the tracking filter too,
+# precision 0.931 -> 0.920 held out).
 RADAR_ALONG_SIGMA_M = 0.08
 RADAR_ACROSS_SIGMA_M = 0.02
 RADAR_ACROSS_SIGMA_PER_M = 0.05
