@@ -283,14 +283,11 @@ class Tracker:
             if t.kf is None:
                 t.kf, t.speed_kf = self._filters(d.ground_xy, sigma)
             elif d.position_reading is None or d.position_reading != t.last_reading:
-                m2 = t.kf.mahalanobis(d.ground_xy, sigma)
-                across = d.across_sigma_m
-                if m2 > ROBUST_CHI2:
-                    # an unlikely jump (half the person hidden, depth from what is behind them):
-                    # trusted less, so one bad frame does not throw the velocity off (Huber)
-                    scale = float(np.sqrt(m2 / ROBUST_CHI2))
-                    sigma *= scale
-                    across = across * scale if across is not None else None
+                # an unlikely jump (half the person hidden, depth from what is behind them):
+                # trusted less, so one bad frame does not throw the velocity off
+                scale = huber_scale(t.kf.mahalanobis(d.ground_xy, sigma))
+                sigma *= scale
+                across = d.across_sigma_m * scale if d.across_sigma_m is not None else None
                 for k in t.filters:
                     if k is t.speed_kf and d.radar_sigma_m is not None:
                         self._radar_place(k, d.ground_xy, d.radar_sigma_m)
@@ -355,8 +352,7 @@ class Tracker:
         norm = float(np.hypot(*los))
         along, across = sigma_m
         axis = los / norm if norm > 1e-6 else None
-        m2 = k.mahalanobis(xy, along, axis, across)
-        scale = float(np.sqrt(m2 / ROBUST_CHI2)) if m2 > ROBUST_CHI2 else 1.0
+        scale = huber_scale(k.mahalanobis(xy, along, axis, across))
         k.update(xy, along * scale, axis, across * scale)
 
     def _filters(self, xy: np.ndarray, sigma: float) -> tuple[GroundKalman, GroundKalman | None]:
@@ -371,6 +367,12 @@ class Tracker:
                   speed_kf=speed_kf, placed_ns=stamp_ns if kf is not None else 0)
         t.confirmed = self.min_hits <= 1
         self.tracks.append(t)
+
+
+def huber_scale(m2: float) -> float:
+    """How much a reading's noise grows with its squared innovation ``m2`` (Huber): 1 up to
+    ROBUST_CHI2, then so that it counts as a reading at ROBUST_CHI2 would."""
+    return float(np.sqrt(m2 / ROBUST_CHI2)) if m2 > ROBUST_CHI2 else 1.0
 
 
 def _standing(t: Track) -> bool:
