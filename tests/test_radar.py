@@ -135,6 +135,31 @@ def test_a_point_target_is_where_it_was_put() -> None:
         assert tg.xyz_m[0] == pytest.approx(pos[0], abs=0.2)
 
 
+def test_a_faint_targets_azimuth_is_read_from_both_rows_of_the_array() -> None:
+    """On the 2x2 array each row of two gives the azimuth's phase; both together, the noise's share
+    halves. A faint point (about 21 dB) at 20°: one row alone reads it 1.8° RMS off, both 1.3°."""
+    ch, rng = chain(), np.random.default_rng(5)
+    a = math.radians(20)
+    pos = np.array([[3.0 * math.sin(a), 3.0 * math.cos(a), 0.0]])
+    err = []
+    for _ in range(200):
+        tg = ch.process(synthesize(pos, np.array([0.7]), np.array([0.15]), P, rng)).targets
+        assert len(tg) >= 1
+        err.append(tg.azimuth_rad[int(np.argmax(tg.snr_db))] - a)
+    assert math.degrees(float(np.sqrt(np.mean(np.square(err))))) < 1.5
+
+
+def test_a_targets_radial_velocity_is_read_between_doppler_bins() -> None:
+    """A bin is 0.26 m/s wide: a velocity half-way between two is read within a fifth of a bin, not
+    at either bin's centre."""
+    ch, rng = chain(), np.random.default_rng(6)
+    res = ch.params.velocity_resolution_mps
+    for v in (1.5 * res, -2.5 * res, 4.3 * res):
+        tg = ch.process(synthesize(np.array([[0.5, 2.5, 0.0]]), np.array([v]), np.array([1.0]), P, rng)).targets
+        assert len(tg) == 1
+        assert tg.radial_velocity_mps[0] == pytest.approx(v, abs=0.2 * res)
+
+
 @pytest.mark.parametrize("cfar", ["ca1d", "ca2d", "os2d", "peaks"])
 def test_every_cfar_finds_a_lone_walker(cfar) -> None:
     scene = Scene(cfg=SimScene(scenario="empty"), walkers=[walker(1, (4.0, 0.3), (1.0, 0.3), 1.2)])

@@ -318,6 +318,28 @@ def test_the_squared_innovation_weighs_each_way_by_its_own_noise() -> None:
     assert kf.mahalanobis(xy, 0.1) == pytest.approx(float(y @ y) / (0.3**2 + 0.1**2))
 
 
+def test_a_doppler_reading_far_off_the_velocity_counts_as_one_at_the_robust_limit() -> None:
+    """An arm's or a leg's echo reads a velocity far from the body's: with ``robust_chi2`` its noise
+    grows with its squared innovation beyond that limit (as the places' Huber test does), so it pulls
+    the filter the right way, but less than a reading at the limit would; a reading within the
+    limit is taken as it is."""
+    u = np.array([0.6, 0.8])
+
+    def shifted(reading: float, robust: float | None) -> float:
+        kf = GroundKalman(np.array([3.0, 1.0]), 0.2)
+        kf.x[2:] = [0.6, 0.8]  # 1 m/s along u
+        kf.P[2:, 2:] = np.eye(2) * 0.05
+        kf.update_radial(u, reading, 0.15, robust_chi2=robust)
+        return float(kf.velocity @ u) - 1.0
+
+    s = 0.05 + 0.15**2  # the innovation's variance
+    limit = float(np.sqrt(4.0 * s))
+    assert shifted(1.0 + 0.5 * limit, 4.0) == pytest.approx(shifted(1.0 + 0.5 * limit, None))
+    far = shifted(1.0 + 5 * limit, 4.0)
+    assert 0 < far < shifted(1.0 + limit, None)
+    assert far < 0.2 * shifted(1.0 + 5 * limit, None)
+
+
 def test_a_radar_only_person_is_published_where_the_steadier_filter_places_them() -> None:
     """A 2x2 radar's targets of someone standing scatter by tenths of a metre across the beam; the
     published place is the speed filter's, which averages that away (the raw target's was

@@ -102,16 +102,23 @@ class GroundKalman:
         self.x = self.x + gain @ y
         self.P = self.P - gain @ self.P[:2, :]
 
-    def update_radial(self, u: np.ndarray, radial_mps: float, sigma: float) -> None:
+    def update_radial(self, u: np.ndarray, radial_mps: float, sigma: float, robust_chi2: float | None = None) -> None:
         """A reading of the velocity along unit vector ``u``: a Doppler one (``u`` from the radar to the
-        person), a bearing's rate (across the line of sight), or none at all (standing)."""
+        person), a bearing's rate (across the line of sight), or none at all (standing). With
+        ``robust_chi2``, a reading whose squared innovation is beyond it counts as one there would
+        (Huber: its noise grown to match)."""
         n = self.x.shape[0]
         h = np.zeros(n)
         h[2:4] = u
         ph = self.P @ h
-        s = float(h @ ph) + sigma * sigma
+        hph = float(h @ ph)
+        y = radial_mps - float(h @ self.x)
+        r = sigma * sigma
+        if robust_chi2 is not None and y * y / (hph + r) > robust_chi2:
+            r *= y * y / (hph + r) / robust_chi2
+        s = hph + r
         gain = ph / s
-        self.x = self.x + gain * (radial_mps - float(h @ self.x))
+        self.x = self.x + gain * y
         self.P = self.P - np.outer(gain, ph)
 
     def mahalanobis(self, xy: np.ndarray, pos_sigma: float, axis: np.ndarray | None = None,

@@ -62,6 +62,11 @@ RADAR_ACROSS_SIGMA_PER_M = 0.05
 # and arms and legs move faster than the body. Speed RMS over seeds 3, 11, 12 (chosen on) and 20,
 # 21 (held out): 0.271 m/s without it, 0.224 with it; 0.5 gave 0.230.
 RADIAL_SIGMA_MPS = 0.3
+# ... and by the speed filter, now that the radar chain reads velocities between Doppler bins, a
+# reading far off its velocity (an arm's or a leg's echo) trusted less (Huber, DOPPLER_ROBUST_CHI2):
+# radar-only seeds 1-30, speed RMS 0.220 -> 0.216 m/s (0.1: 0.217; the Huber test at 2: 0.216;
+# 0.2 in the tracking filter as well: 0.222, precision 0.925 -> 0.923)
+SPEED_RADIAL_SIGMA_MPS = 0.15
 # Readings that say a person stands, and how surely (m/s): the speed filter takes them as a velocity
 # of zero. A radar target found only in the still part of the echo (RadarTarget.still): radar-only
 # rig, chosen on seeds 3, 11, 12, speed RMS 0.289 -> 0.246, people standing 0.31 -> 0.12 (across
@@ -131,7 +136,8 @@ class DetectionPipeline:
                                # radar alone: its Doppler reading steadies the velocity its coarse angles leave noisy
                                radial_sigma=RADIAL_SIGMA_MPS if self.cfg.detector == "radar" else None,
                                radar_xy=self.radar_xy, still_timeout_s=self.cfg.still_timeout_s,
-                               speed_accel_sigma=self.cfg.speed_accel_sigma)
+                               speed_accel_sigma=self.cfg.speed_accel_sigma,
+                               speed_radial_sigma=SPEED_RADIAL_SIGMA_MPS if self.cfg.detector == "radar" else None)
         self.times = StepTimes()
         self.last_detections: list[Candidate] = []  # this frame's, before tracking (peers' trackers are scored on them)
         self.last_measurements: list[Measurement] = []  # ... and as the tracker took them

@@ -41,6 +41,7 @@ BIRTH_CLEARANCE_M = 0.6  # no track is born this close to a live one
 LOST_AFTER_S = 0.3  # a track missed this long has lost its person (for now)
 SEEN_WITHIN_S = 0.1  # a track updated this recently knows where its person is
 ROBUST_CHI2 = 6.0  # beyond this squared innovation a measurement counts for less (95 % for 2 dof)
+DOPPLER_ROBUST_CHI2 = 4.0  # ... and a Doppler reading, for the speed filter (95 % for 1 dof): a limb's echo
 HIDDEN_DRIFT_MPS = 1.0  # how fast a hidden person's place becomes uncertain, if they stopped or turned
 STILL_WINDOW_S = 2.0  # a track's measured positions kept this long, to tell standing from walking
 STILL_MIN_SPAN_S = 1.0  # ... spanning at least this, or the track is too young to tell
@@ -123,7 +124,7 @@ class Tracker:
     def __init__(self, min_hits: int = 3, timeout_s: float = 1.0, high_score: float = 0.5, low_score: float = 0.2,
                  accel_sigma: float = 2.5, jerk_sigma: float | None = None, radial_sigma: float | None = None,
                  radar_xy: tuple[float, float] = (0.0, 0.0), still_timeout_s: float | None = None,
-                 speed_accel_sigma: float | None = None) -> None:
+                 speed_accel_sigma: float | None = None, speed_radial_sigma: float | None = None) -> None:
         if min_hits < 1:
             raise ValueError(f"min_hits must be >= 1, got {min_hits}")
         if timeout_s <= 0:
@@ -138,6 +139,8 @@ class Tracker:
         self.min_hits, self.timeout_s, self.still_timeout_s = min_hits, timeout_s, still_timeout_s
         self.high, self.low, self.accel_sigma, self.jerk_sigma = high_score, low_score, accel_sigma, jerk_sigma
         self.radial_sigma, self.radar_xy = radial_sigma, np.asarray(radar_xy, float)
+        # the speed filter's trust in a Doppler reading, with a Huber test (the tracking filter's if not given)
+        self.speed_radial_sigma = speed_radial_sigma if speed_radial_sigma is not None else radial_sigma
         self.tracks: list[Track] = []
         self._ids = itertools.count(1)
         self._last_ns: int | None = None
@@ -300,8 +303,10 @@ class Tracker:
                 los = t.kf.position - self.radar_xy
                 norm = float(np.hypot(*los))
                 if norm > 0.3:
-                    for k in t.filters:
-                        k.update_radial(los / norm, d.radar_velocity_mps, self.radial_sigma)
+                    t.kf.update_radial(los / norm, d.radar_velocity_mps, self.radial_sigma)
+                    if t.speed_kf is not None and self.speed_radial_sigma is not None:
+                        t.speed_kf.update_radial(los / norm, d.radar_velocity_mps, self.speed_radial_sigma,
+                                                 DOPPLER_ROBUST_CHI2)
             if d.across_velocity is not None and t.speed_kf is not None:
                 # the published velocity only: the tracking filter follows its person by place
                 # (taking it there too: camera-laser P 0.972 -> 0.969, speed 0.159 -> 0.170)

@@ -134,6 +134,9 @@ class RadarChain:
         self.a_col = np.exp(2j * np.pi * pos[self.col, 1][None, :] * np.sin(ANGLE_GRID)[:, None])
         self._row_spacing = float(np.ptp(pos[self.row, 0])) if self.row.size > 1 else 0.5
         self._col_spacing = float(np.ptp(pos[self.col, 1])) if self.col.size > 1 else 0.5
+        # A 2x2 array has two rows of two (and two columns): each pair sees the same phase step
+        self.row_pairs = _pairs_like(pos, self.row)
+        self.col_pairs = _pairs_like(pos, self.col)
 
     def spectrum(self, adc: np.ndarray) -> np.ndarray:
         """Complex range-Doppler cube [virtual rx, doppler (FFT order), range] after clutter removal."""
@@ -220,9 +223,13 @@ class RadarChain:
         x = snaps[:, elems]  # [N, E]
         if elems.size == 2:
             # Two elements, one snapshot per cell: Capon and Bartlett both peak where the
-            # steering phase equals the phase between the elements; solve for it directly.
+            # steering phase equals the phase between the elements; solve for it directly, from
+            # every pair of elements that far apart (their cross-products summed: on the 2x2
+            # array the second row halves the noise's share of the phase; radar-only seeds 1-6,
+            # moving targets' azimuth error 0.058 -> 0.053 rad RMS)
             dpos = self._spacing(steer)
-            phase = np.angle(x[:, 1] * np.conj(x[:, 0]))
+            pairs = self.row_pairs if steer is self.a_row else self.col_pairs
+            phase = np.angle(sum(snaps[:, j] * np.conj(snaps[:, i]) for i, j in pairs))
             result: np.ndarray = np.arcsin(np.clip(phase / (2 * np.pi * dpos), -1, 1))
             return result
         if self.config.angle_method == "bartlett":
@@ -236,6 +243,18 @@ class RadarChain:
             spec = 1.0 / np.maximum(denom, 1e-20)
         angles: np.ndarray = ANGLE_GRID[np.argmax(spec, axis=1)]
         return angles
+
+    def _sub_bin_velocities(self, logp: np.ndarray, d: np.ndarray, rb: np.ndarray) -> np.ndarray:
+        """Each cell's radial velocity between Doppler bins (0.26 m/s wide on the 60 GHz radar): a
+        parabola through the cell and its Doppler neighbours (in dB; the axis wraps). A zero-Doppler
+        cell (the still part, or what clutter removal left) stays at 0. Radar-only seeds 1-6, moving
+        targets: the Doppler error's median 0.083 -> 0.037 m/s, RMS 0.269 -> 0.247."""
+        nd = logp.shape[0]
+        la, lb, lc = logp[(d - 1) % nd, rb], logp[d, rb], logp[(d + 1) % nd, rb]
+        den = np.minimum(la - 2 * lb + lc, -1e-9)
+        frac = np.where(d != 0, np.clip(0.5 * (la - lc) / den, -0.5, 0.5), 0.0)
+        result: np.ndarray = self.velocities[d] + frac * self.params.velocity_resolution_mps
+        return result
 
     def _spacing(self, steer: np.ndarray) -> float:
         return self._row_spacing if steer is self.a_row else self._col_spacing
@@ -272,7 +291,7 @@ class RadarChain:
         xyz *= (1.0 + frac * self.params.range_resolution_m / np.maximum(rng, 1e-9))[:, None]
         labels = dbscan(xyz[:, :2], self.config.eps_m, self.config.min_samples)
         still_cell = idx[:, 0] == 0 if still is not None else None  # the still part is the zero-Doppler row
-        targets = _group(labels, self.velocities[idx[:, 0]], xyz, cell_power, noise, still_cell)
+        targets = _group(labels, self._sub_bin_velocities(logp, d, rb), xyz, cell_power, noise, still_cell)
         return ChainOutput(targets, power, noise)
 
 
@@ -288,6 +307,15 @@ def _row_and_column(pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     # the row must not repeat a horizontal position (TDM arrays can overlap): keep the first of each
     row = list({round(float(pos[i, 0]), 3): i for i in reversed(row)}.values())[::-1]
     return np.asarray(sorted(row, key=lambda i: pos[i, 0])), np.asarray(sorted(col, key=lambda i: pos[i, 1]))
+
+
+def _pairs_like(pos: np.ndarray, elems: np.ndarray) -> list[tuple[int, int]]:
+    """Every pair of elements (i, j) whose offset pos[j] - pos[i] is the offset between the two
+    elements of ``elems`` (a row or a column of two): each sees the same phase difference."""
+    if elems.size != 2:
+        return []
+    step = pos[elems[1]] - pos[elems[0]]
+    return [(i, j) for i in range(len(pos)) for j in range(len(pos)) if np.allclose(pos[j] - pos[i], step, atol=1e-3)]
 
 
 def _power(x: np.ndarray) -> np.ndarray:
