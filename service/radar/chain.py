@@ -228,8 +228,8 @@ class RadarChain:
             # array the second row halves the noise's share of the phase; radar-only seeds 1-6,
             # moving targets' azimuth error 0.058 -> 0.053 rad RMS)
             dpos = self._spacing(steer)
-            pairs = self.row_pairs if steer is self.a_row else self.col_pairs
-            phase = np.angle(sum(snaps[:, j] * np.conj(snaps[:, i]) for i, j in pairs))
+            first, second = self.row_pairs if steer is self.a_row else self.col_pairs
+            phase = np.angle(np.einsum("np,np->n", snaps[:, second], snaps[:, first].conj()))
             result: np.ndarray = np.arcsin(np.clip(phase / (2 * np.pi * dpos), -1, 1))
             return result
         if self.config.angle_method == "bartlett":
@@ -309,13 +309,14 @@ def _row_and_column(pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(sorted(row, key=lambda i: pos[i, 0])), np.asarray(sorted(col, key=lambda i: pos[i, 1]))
 
 
-def _pairs_like(pos: np.ndarray, elems: np.ndarray) -> list[tuple[int, int]]:
-    """Every pair of elements (i, j) whose offset pos[j] - pos[i] is the offset between the two
-    elements of ``elems`` (a row or a column of two): each sees the same phase difference."""
+def _pairs_like(pos: np.ndarray, elems: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair of elements (first[k], second[k]) whose offset is the one between the two elements
+    of ``elems`` (a row or a column of two): each pair sees the same phase difference."""
     if elems.size != 2:
-        return []
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
     step = pos[elems[1]] - pos[elems[0]]
-    return [(i, j) for i in range(len(pos)) for j in range(len(pos)) if np.allclose(pos[j] - pos[i], step, atol=1e-3)]
+    pairs = [(i, j) for i in range(len(pos)) for j in range(len(pos)) if np.allclose(pos[j] - pos[i], step, atol=1e-3)]
+    return np.array([i for i, _ in pairs]), np.array([j for _, j in pairs])
 
 
 def _power(x: np.ndarray) -> np.ndarray:
