@@ -318,7 +318,7 @@ def test_the_squared_innovation_weighs_each_way_by_its_own_noise() -> None:
     assert kf.mahalanobis(xy, 0.1) == pytest.approx(float(y @ y) / (0.3**2 + 0.1**2))
 
 
-def test_a_doppler_reading_far_off_the_velocity_counts_as_one_at_the_robust_limit() -> None:
+def test_a_doppler_reading_far_off_the_velocity_pulls_less_than_one_at_the_robust_limit() -> None:
     """An arm's or a leg's echo reads a velocity far from the body's: with ``robust_chi2`` its noise
     grows with its squared innovation beyond that limit (as the places' Huber test does), so it pulls
     the filter the right way, but less than a reading at the limit would; a reading within the

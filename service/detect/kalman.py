@@ -105,8 +105,9 @@ class GroundKalman:
     def update_radial(self, u: np.ndarray, radial_mps: float, sigma: float, robust_chi2: float | None = None) -> None:
         """A reading of the velocity along unit vector ``u``: a Doppler one (``u`` from the radar to the
         person), a bearing's rate (across the line of sight), or none at all (standing). With
-        ``robust_chi2``, a reading whose squared innovation is beyond it counts as one there would
-        (Huber: its noise grown to match)."""
+        ``robust_chi2``, a reading whose squared innovation is beyond it has its noise's variance
+        grown by the ratio of the two, as the places' Huber test does (tracker.huber_scale): it pulls
+        the filter less than a reading at that limit would."""
         n = self.x.shape[0]
         h = np.zeros(n)
         h[2:4] = u
