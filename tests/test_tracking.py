@@ -364,6 +364,26 @@ def test_a_radar_only_person_is_published_where_the_steadier_filter_places_them(
     assert np.sqrt(np.mean(np.square(published))) < 0.5 * np.sqrt(np.mean(np.square(raw)))
 
 
+def test_a_faint_radar_targets_place_is_trusted_less_across_the_beam() -> None:
+    """The azimuth's noise is set by the echo's strength (about twice as much each 10 dB fainter);
+    the range's is not: a target at 20 dB is taken as coarser across the line of sight than one at
+    40 dB at the same range, and alike along it, and a still-part target keeps the coarse noise."""
+    from schemas import RadarTarget, RadarTargets
+    from service.detect.pipeline import radar_measurements
+
+    def target(snr: float, still: bool = False) -> RadarTarget:
+        return RadarTarget(range_m=3.0, radial_velocity_mps=0.8, azimuth_rad=0.0, elevation_rad=0.0, xyz_m=(0.0, 3.0, 0.0),
+                           base_xyz_m=(3.0, 0.0, 0.0), snr_db=snr, cells=6, still=still)
+
+    targets = RadarTargets(targets=[target(20.0), target(40.0), target(40.0, True)])
+    faint, strong, still = radar_measurements(targets, "radar0", 0.5)
+    assert faint.radar_sigma_m is not None and strong.radar_sigma_m is not None
+    assert faint.radar_sigma_m[0] == strong.radar_sigma_m[0]
+    assert faint.radar_sigma_m[1] > 3 * strong.radar_sigma_m[1]
+    assert 0.05 < strong.radar_sigma_m[1] < 0.1 < 0.2 < faint.radar_sigma_m[1] < 0.5  # m, at 3 m
+    assert still.radar_sigma_m is None
+
+
 def test_a_person_held_where_they_stood_is_published_at_rest() -> None:
     rng = np.random.default_rng(1)
     t = Tracker(min_hits=3, timeout_s=1.0, jerk_sigma=12.0, still_timeout_s=10.0, speed_accel_sigma=2.5)
