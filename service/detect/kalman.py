@@ -10,6 +10,13 @@ from functools import lru_cache
 
 import numpy as np
 
+
+def huber_scale(m2: float, limit: float) -> float:
+    """How much a reading's noise (its sigma) grows with its squared innovation ``m2`` (Huber): 1 up
+    to ``limit``, then so that it counts as a reading at the limit would."""
+    return float(np.sqrt(m2 / limit)) if m2 > limit else 1.0
+
+
 ACCEL_TAU_S = 1.0  # people keep speeding up or slowing down for about a second, not for ever
 MAX_SPEED_MPS = 3.0  # faster than a person runs indoors: a filter that says so has lost its person
 
@@ -106,18 +113,17 @@ class GroundKalman:
         """A reading of the velocity along unit vector ``u``: a Doppler one (``u`` from the radar to the
         person), a bearing's rate (across the line of sight), or none at all (standing). With
         ``robust_chi2``, a reading whose squared innovation is beyond it has its noise's variance
-        grown by the ratio of the two, as the places' Huber test does (tracker.huber_scale): it pulls
-        the filter less than a reading at that limit would."""
+        grown by the ratio of the two, as the places' Huber test does (huber_scale): it pulls the
+        filter less than a reading at that limit would."""
         n = self.x.shape[0]
         h = np.zeros(n)
         h[2:4] = u
         ph = self.P @ h
         hph = float(h @ ph)
         y = radial_mps - float(h @ self.x)
-        r = sigma * sigma
-        if robust_chi2 is not None and y * y / (hph + r) > robust_chi2:
-            r *= y * y / (hph + r) / robust_chi2
-        s = hph + r
+        if robust_chi2 is not None:
+            sigma *= huber_scale(y * y / (hph + sigma * sigma), robust_chi2)
+        s = hph + sigma * sigma
         gain = ph / s
         self.x = self.x + gain * y
         self.P = self.P - np.outer(gain, ph)

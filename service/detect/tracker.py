@@ -31,7 +31,7 @@ from scipy.optimize import linear_sum_assignment
 
 from service.detect.attributes import Measurement
 from service.detect.boxes import iou_matrix
-from service.detect.kalman import GroundKalman
+from service.detect.kalman import GroundKalman, huber_scale
 
 GATE_CHI2 = 13.8  # 99.9 % for 2 degrees of freedom
 WALK_GATE_MPS = 2.5  # a person cannot be further from where last seen than this speed allows
@@ -288,7 +288,7 @@ class Tracker:
             elif d.position_reading is None or d.position_reading != t.last_reading:
                 # an unlikely jump (half the person hidden, depth from what is behind them):
                 # trusted less, so one bad frame does not throw the velocity off
-                scale = huber_scale(t.kf.mahalanobis(d.ground_xy, sigma))
+                scale = huber_scale(t.kf.mahalanobis(d.ground_xy, sigma), ROBUST_CHI2)
                 sigma *= scale
                 across = d.across_sigma_m * scale if d.across_sigma_m is not None else None
                 for k in t.filters:
@@ -357,7 +357,7 @@ class Tracker:
         norm = float(np.hypot(*los))
         along, across = sigma_m
         axis = los / norm if norm > 1e-6 else None
-        scale = huber_scale(k.mahalanobis(xy, along, axis, across))
+        scale = huber_scale(k.mahalanobis(xy, along, axis, across), ROBUST_CHI2)
         k.update(xy, along * scale, axis, across * scale)
 
     def _filters(self, xy: np.ndarray, sigma: float) -> tuple[GroundKalman, GroundKalman | None]:
@@ -372,12 +372,6 @@ class Tracker:
                   speed_kf=speed_kf, placed_ns=stamp_ns if kf is not None else 0)
         t.confirmed = self.min_hits <= 1
         self.tracks.append(t)
-
-
-def huber_scale(m2: float) -> float:
-    """How much a reading's noise grows with its squared innovation ``m2`` (Huber): 1 up to
-    ROBUST_CHI2, then so that it counts as a reading at ROBUST_CHI2 would."""
-    return float(np.sqrt(m2 / ROBUST_CHI2)) if m2 > ROBUST_CHI2 else 1.0
 
 
 def _standing(t: Track) -> bool:

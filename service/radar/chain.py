@@ -250,9 +250,7 @@ class RadarChain:
         cell (the still part, or what clutter removal left) stays at 0. Radar-only seeds 1-6, moving
         targets: the Doppler error's median 0.083 -> 0.037 m/s, RMS 0.269 -> 0.247."""
         nd = logp.shape[0]
-        la, lb, lc = logp[(d - 1) % nd, rb], logp[d, rb], logp[(d + 1) % nd, rb]
-        den = np.minimum(la - 2 * lb + lc, -1e-9)
-        frac = np.where(d != 0, np.clip(0.5 * (la - lc) / den, -0.5, 0.5), 0.0)
+        frac = np.where(d != 0, _peak_offset(logp[(d - 1) % nd, rb], logp[d, rb], logp[(d + 1) % nd, rb]), 0.0)
         result: np.ndarray = self.velocities[d] + frac * self.params.velocity_resolution_mps
         return result
 
@@ -285,9 +283,7 @@ class RadarChain:
         # Sub-bin range: a parabola through the peak and its range neighbours (in dB).
         logp = np.log(power + 1e-20)
         d, rb, last = idx[:, 0], idx[:, 1], power.shape[1] - 1
-        la, lb, lc = logp[d, np.maximum(rb - 1, 0)], logp[d, rb], logp[d, np.minimum(rb + 1, last)]
-        den = np.minimum(la - 2 * lb + lc, -1e-9)  # a peak curves down; flat gives no shift
-        frac = np.clip(0.5 * (la - lc) / den, -0.5, 0.5)
+        frac = _peak_offset(logp[d, np.maximum(rb - 1, 0)], logp[d, rb], logp[d, np.minimum(rb + 1, last)])
         xyz *= (1.0 + frac * self.params.range_resolution_m / np.maximum(rng, 1e-9))[:, None]
         labels = dbscan(xyz[:, :2], self.config.eps_m, self.config.min_samples)
         still_cell = idx[:, 0] == 0 if still is not None else None  # the still part is the zero-Doppler row
@@ -307,6 +303,14 @@ def _row_and_column(pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     # the row must not repeat a horizontal position (TDM arrays can overlap): keep the first of each
     row = list({round(float(pos[i, 0]), 3): i for i in reversed(row)}.values())[::-1]
     return np.asarray(sorted(row, key=lambda i: pos[i, 0])), np.asarray(sorted(col, key=lambda i: pos[i, 1]))
+
+
+def _peak_offset(left: np.ndarray, peak: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """Where, in bins (-0.5..0.5), the vertex of a parabola through a peak and its two neighbours
+    lies from the peak (values in dB)."""
+    den = np.minimum(left - 2 * peak + right, -1e-9)  # a peak curves down; flat gives no shift
+    result: np.ndarray = np.clip(0.5 * (left - right) / den, -0.5, 0.5)
+    return result
 
 
 def _pairs_like(pos: np.ndarray, elems: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
