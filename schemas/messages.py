@@ -222,6 +222,8 @@ class RadarTarget(Model):
     cells: int = Field(ge=1)
     still: bool = Field(default=False, description="found only in the still part (clutter = frame_average): "
                         "changed from frame to frame, not within one, nothing moving beside it: someone standing")
+    azimuth_sigma_rad: Float | None = Field(default=None, ge=0, description="how far off the azimuth is (1 sigma) "
+                                            "at this SNR, by the radar's noise model (radar.azimuth_noise)")
 
 
 class RadarTargets(Message):

@@ -70,6 +70,7 @@ def test_a_good_file_checks_ok(tmp_path) -> None:
     ('[workers.detect]\nlaser = "radar0"\n', "workers.detect.laser: names 'radar0', a radar sensor, not laser"),
     ('[workers.detect]\nspeed_accel_sigma = 0\n', "workers.detect.flow_sigma_px: flow_sigma_px needs speed_accel_sigma"),
     ('[supervisor]\nrequired = ["nobody"]\n', "supervisor.required: names ['nobody']"),
+    ('[workers.radar.azimuth_noise]\nmin_rad = 0.2\n', "workers.radar.azimuth_noise: "),
     ('[sim\nseed = 1\n', "(syntax)"),
 ])
 def test_cross_field_and_syntax_problems_name_the_field(tmp_path, toml, where) -> None:

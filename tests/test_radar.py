@@ -173,6 +173,35 @@ def test_every_cfar_finds_a_lone_walker(cfar) -> None:
     assert hits >= 9
 
 
+def test_each_target_carries_its_azimuths_noise_from_the_radars_noise_model() -> None:
+    """The radar worker publishes every target with how far off its azimuth is at its SNR, by
+    the configured model: a fainter target's is larger, and a radar said to be twice as sharp
+    publishes half (within the model's limits)."""
+    from service import keys
+    from service.config.workers import AzimuthNoise, RadarWorker
+    from service.radar.worker import RadarStep
+    from service.runtime.testnode import TestNode
+
+    scene = build_scene(SimScene(people=5))
+    rng = np.random.default_rng(4)
+    cubes = [cube_message(radar_cube(scene, 0.37 * f, P, rng), P) for f in range(12)]
+    sigmas = {}
+    for name, noise in (("default", AzimuthNoise()), ("sharp", AzimuthNoise(sigma_rad=0.023, min_rad=0.001))):
+        node, got = TestNode(RadarStep(RadarWorker(azimuth_noise=noise))), []
+        for cube in cubes:
+            node.advance(0.05)
+            (targets, *_) = node.feed(keys.raw("radar", "radar0"), cube)  # through the wire codec, both ways
+            got += [(t.snr_db, t.azimuth_sigma_rad) for t in targets.body.targets]
+        sigmas[name] = np.array(got, float)
+    default, sharp = sigmas["default"], sigmas["sharp"]
+    assert len(default) >= 6 and np.array_equal(default[:, 0], sharp[:, 0])  # the same targets
+    order = np.argsort(default[:, 0])
+    assert np.all(np.diff(default[order, 1]) <= 1e-12)  # fainter: larger (never smaller)
+    inside = (default[:, 1] > 0.01) & (default[:, 1] < 0.15)
+    assert inside.any()
+    assert np.allclose(sharp[inside, 1], default[inside, 1] / 2)
+
+
 def test_dbscan_matches_the_definition() -> None:
     pts = np.array([[0, 0], [0.2, 0], [0.4, 0], [3, 3], [3.1, 3], [10, 10]], float)
     assert dbscan(pts, 0.25, 1).tolist() == [0, 0, 0, 1, 1, 2]

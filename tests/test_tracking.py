@@ -382,6 +382,10 @@ def test_a_faint_radar_targets_place_is_trusted_less_across_the_beam() -> None:
     assert faint.radar_sigma_m[1] > 3 * strong.radar_sigma_m[1]
     assert 0.05 < strong.radar_sigma_m[1] < 0.1 < 0.2 < faint.radar_sigma_m[1] < 0.5  # m, at 3 m
     assert still.radar_sigma_m is None
+    # a sharper radar's noise model, carried by its targets, is the one taken
+    sharp = target(20.0).model_copy(update={"azimuth_sigma_rad": 0.01})
+    (m,) = radar_measurements(RadarTargets(targets=[sharp]), "radar0", 0.5)
+    assert m.radar_sigma_m is not None and m.radar_sigma_m[1] == pytest.approx(0.02 + 3.0 * 0.01)
 
 
 def test_a_person_held_where_they_stood_is_published_at_rest() -> None:

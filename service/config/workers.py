@@ -1,6 +1,7 @@
 from typing import Literal
 
-from pydantic import Field, ValidationInfo, field_validator
+import numpy as np
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from service.config.base import ConfigModel
 
@@ -38,6 +39,33 @@ class RadarMount(ConfigModel):
     yaw_rad: float = 0.0
 
 
+class AzimuthNoise(ConfigModel):
+    """How far off a radar's azimuth is (1 sigma) at a target's SNR: ``sigma_rad`` at ``at_db``,
+    twice that each ``doubles_db`` fainter, kept within ``min_rad``-``max_rad``. The defaults are
+    the simulated 2x2 array's (both rows), measured against the simulator's truth: moving targets
+    of seeds 1-6, 0.046 rad RMS at 30-35 dB, 0.097 under 20 dB, 0.024 over 40. The tracker weighs
+    a target's place across the line of sight by it; an array with more elements (TI's 12 virtual
+    antennas) is sharper and may say so here."""
+
+    sigma_rad: float = Field(0.046, gt=0, le=1.0)
+    at_db: float = Field(30.0, ge=-20, le=80)
+    doubles_db: float = Field(10.0, gt=0, le=60)
+    min_rad: float = Field(0.01, gt=0, le=1.0)
+    max_rad: float = Field(0.15, gt=0, le=1.6)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> "AzimuthNoise":
+        if self.min_rad > self.max_rad:
+            raise ValueError(f"min_rad ({self.min_rad}) must not be above max_rad ({self.max_rad})")
+        return self
+
+    def at(self, snr_db: np.ndarray) -> np.ndarray:
+        """The azimuth's sigma (rad) at each SNR (dB)."""
+        sigma = self.sigma_rad * 2.0 ** ((self.at_db - np.asarray(snr_db, float)) / self.doubles_db)
+        result: np.ndarray = np.clip(sigma, self.min_rad, self.max_rad)
+        return result
+
+
 class RadarWorker(ConfigModel):
     enabled: bool = True
     radar: str = Field("radar0", description="radar sensor name")
@@ -54,6 +82,7 @@ class RadarWorker(ConfigModel):
                                   "still, by their breathing) at zero Doppler; none keeps static targets (corner "
                                   "reflectors)")
     mount: RadarMount = Field(default_factory=RadarMount)
+    azimuth_noise: AzimuthNoise = Field(default_factory=AzimuthNoise)
     angle_method: Literal["capon", "bartlett"] = "capon"
     max_range_m: float = Field(4.5, gt=0, le=100)
     rdmap_every: int = Field(10, ge=0, description="publish the range-Doppler map every Nth frame; 0 = never")

@@ -16,6 +16,7 @@ import numpy as np
 from schemas import FusedFrame, LaserScan, People, Person, RadarTarget, RadarTargets
 from schemas.messages import box4, vec3
 from service.config import DetectWorker
+from service.config.workers import AzimuthNoise
 from service.detect.attributes import (
     LaserInImage,
     Measurement,
@@ -57,15 +58,12 @@ RADAR_SIGMA_PER_M = 0.02
 # precision 0.931 -> 0.920 held out).
 RADAR_ALONG_SIGMA_M = 0.08
 RADAR_ACROSS_SIGMA_M = 0.02
-# Across the line of sight the noise is the azimuth's, which the echo's strength sets (moving
-# targets of seeds 1-6, both rows of the array: 0.046 rad RMS at 30-35 dB, about twice that each
-# 10 dB fainter: 0.097 under 20 dB, 0.024 over 40), in place of 5 % of the range for every target:
-# seeds 1-30 speed RMS 0.216 -> 0.212 m/s (15 dB a doubling: 0.213; 0.035 / 0.06 rad at 30 dB:
-# 0.214 / 0.213); held out 100-129: 0.215 -> 0.212; precision and recall the same.
-RADAR_AZIMUTH_SIGMA_RAD = 0.046
-RADAR_AZIMUTH_AT_DB = 30.0
-RADAR_AZIMUTH_DOUBLES_DB = 10.0
-RADAR_AZIMUTH_SIGMA_RANGE_RAD = (0.01, 0.15)
+# Across the line of sight the noise is the range times the azimuth's, which the echo's strength
+# sets (the radar's noise model, RadarTarget.azimuth_sigma_rad; AzimuthNoise's defaults where a
+# recording's targets carry none), in place of 5 % of the range for every target: seeds 1-30 speed
+# RMS 0.216 -> 0.212 m/s (15 dB a doubling: 0.213; 0.035 / 0.06 rad at 30 dB: 0.214 / 0.213);
+# held out 100-129: 0.215 -> 0.212; precision and recall the same.
+DEFAULT_AZIMUTH_NOISE = AzimuthNoise()
 # The Doppler velocity of a radar-only person, trusted to this (m/s): its bins are 0.26 m/s wide,
 # and arms and legs move faster than the body. Speed RMS over seeds 3, 11, 12 (chosen on) and 20,
 # 21 (held out): 0.271 m/s without it, 0.224 with it; 0.5 gave 0.230.
@@ -407,8 +405,9 @@ def radar_measurements(targets: RadarTargets, radar_name: str, min_score: float)
 def _radar_sigma(t: RadarTarget) -> tuple[float, float]:
     """A moving target's place noise (m) along the line of sight and across it, as the speed
     filter takes it: across, the range times its azimuth's noise at its SNR."""
-    azimuth = RADAR_AZIMUTH_SIGMA_RAD * 2.0 ** ((RADAR_AZIMUTH_AT_DB - float(t.snr_db)) / RADAR_AZIMUTH_DOUBLES_DB)
-    azimuth = min(max(azimuth, RADAR_AZIMUTH_SIGMA_RANGE_RAD[0]), RADAR_AZIMUTH_SIGMA_RANGE_RAD[1])
+    azimuth = t.azimuth_sigma_rad
+    if azimuth is None:
+        azimuth = float(DEFAULT_AZIMUTH_NOISE.at(np.array([t.snr_db]))[0])
     return RADAR_ALONG_SIGMA_M, RADAR_ACROSS_SIGMA_M + azimuth * float(t.range_m)
 
 

@@ -16,7 +16,7 @@ from schemas.messages import vec3
 from service import keys
 from service.config import FusewatchConfig
 from service.config.kinds import worker
-from service.config.workers import RadarMount, RadarWorker
+from service.config.workers import AzimuthNoise, RadarMount, RadarWorker
 from service.radar.chain import ChainConfig, CubeParams, RadarChain, Targets, no_targets
 from service.radar.cluster import dbscan
 from service.runtime import Context, Emit, Input, Output, Step
@@ -43,13 +43,16 @@ def radar_to_base(xyz: np.ndarray, mount: RadarMount) -> np.ndarray:
     return np.stack([mount.x_m + c * fwd - s * left, mount.y_m + s * fwd + c * left, mount.z_m + up], axis=1)
 
 
-def to_message(t: Targets, mount: RadarMount) -> RadarTargets:
+def to_message(t: Targets, mount: RadarMount, noise: AzimuthNoise | None = None) -> RadarTargets:
+    """Targets in the radar frame and the base frame, each with its azimuth's noise at its SNR."""
     base = radar_to_base(t.xyz_m, mount) if len(t) else np.zeros((0, 3))
+    sigma = (noise or AzimuthNoise()).at(t.snr_db)
     return RadarTargets(targets=[
         RadarTarget(range_m=float(t.range_m[i]), radial_velocity_mps=float(t.radial_velocity_mps[i]),
                     azimuth_rad=float(t.azimuth_rad[i]), elevation_rad=float(t.elevation_rad[i]),
                     xyz_m=vec3(t.xyz_m[i]), base_xyz_m=vec3(base[i]),
-                    snr_db=float(t.snr_db[i]), cells=int(t.cells[i]), still=bool(t.still[i]))
+                    snr_db=float(t.snr_db[i]), cells=int(t.cells[i]), still=bool(t.still[i]),
+                    azimuth_sigma_rad=float(sigma[i]))
         for i in range(len(t))
     ])
 
@@ -107,7 +110,8 @@ class RadarStep(Step):
             assert isinstance(body, RadarPoints)
             targets = points_to_targets(body, self.rc.eps_m)
         ctx.observe("chain", time.perf_counter() - t0)
-        out.insert(0, Emit(keys.RADAR_TARGETS, to_message(targets, self.rc.mount), header.stamp_ns, header.frame_id,
+        out.insert(0, Emit(keys.RADAR_TARGETS, to_message(targets, self.rc.mount, self.rc.azimuth_noise),
+                           header.stamp_ns, header.frame_id,
                            header.stages))
         return out
 
