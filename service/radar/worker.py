@@ -110,9 +110,8 @@ class RadarStep(Step):
             assert isinstance(body, RadarPoints)
             targets = points_to_targets(body, self.rc.eps_m)
         ctx.observe("chain", time.perf_counter() - t0)
-        out.insert(0, Emit(keys.RADAR_TARGETS, to_message(targets, self.rc.mount, self.rc.azimuth_noise),
-                           header.stamp_ns, header.frame_id,
-                           header.stages))
+        message = to_message(targets, self.rc.mount, self.rc.azimuth_noise)
+        out.insert(0, Emit(keys.RADAR_TARGETS, message, header.stamp_ns, header.frame_id, header.stages))
         return out
 
 
