@@ -70,7 +70,8 @@ def gtrack_agreement(cfg: FusewatchConfig) -> tuple[float, float, int]:
     pipe = DetectionPipeline(cfg.workers.detect)
     same, dist = 0, []
     for i, (_, points, _) in enumerate(ti_points(GTRACK_MAT)):
-        targets = to_message(points_to_targets(points, cfg.workers.radar.eps_m), RadarMount())  # type: ignore[arg-type]
+        targets = to_message(points_to_targets(points, cfg.workers.radar.eps_m), RadarMount(),  # type: ignore[arg-type]
+                             cfg.workers.radar.azimuth_noise)
         people = pipe.step_radar(targets, int(i * TI_FRAME_S * 1e9), "radar0").people
         fr = frames[i]
         same += len(people) == int(fr.numTargets)

@@ -220,7 +220,6 @@ class RadarChain:
         """Angle per snapshot [N, V] from the elements ``elems``, by Capon or Bartlett."""
         if elems.size < 2:
             return np.zeros(snaps.shape[0])
-        x = snaps[:, elems]  # [N, E]
         if elems.size == 2:
             # Two elements, one snapshot per cell: Capon and Bartlett both peak where the
             # steering phase equals the phase between the elements; solve for it directly, from
@@ -232,6 +231,7 @@ class RadarChain:
             phase = np.angle(np.einsum("np,np->n", snaps[:, second], snaps[:, first].conj()))
             result: np.ndarray = np.arcsin(np.clip(phase / (2 * np.pi * dpos), -1, 1))
             return result
+        x = snaps[:, elems]  # [N, E]
         if self.config.angle_method == "bartlett":
             spec = np.abs(np.einsum("ae,ne->na", steer.conj(), x)) ** 2
         else:

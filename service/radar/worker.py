@@ -43,10 +43,10 @@ def radar_to_base(xyz: np.ndarray, mount: RadarMount) -> np.ndarray:
     return np.stack([mount.x_m + c * fwd - s * left, mount.y_m + s * fwd + c * left, mount.z_m + up], axis=1)
 
 
-def to_message(t: Targets, mount: RadarMount, noise: AzimuthNoise | None = None) -> RadarTargets:
+def to_message(t: Targets, mount: RadarMount, noise: AzimuthNoise) -> RadarTargets:
     """Targets in the radar frame and the base frame, each with its azimuth's noise at its SNR."""
     base = radar_to_base(t.xyz_m, mount) if len(t) else np.zeros((0, 3))
-    sigma = (noise or AzimuthNoise()).at(t.snr_db)
+    sigma = noise.at(t.snr_db)
     return RadarTargets(targets=[
         RadarTarget(range_m=float(t.range_m[i]), radial_velocity_mps=float(t.radial_velocity_mps[i]),
                     azimuth_rad=float(t.azimuth_rad[i]), elevation_rad=float(t.elevation_rad[i]),
