@@ -90,6 +90,22 @@ def test_two_people_one_metre_apart_at_the_same_range_are_two_targets() -> None:
     assert resolved >= 0.9 * frames
 
 
+def test_two_people_two_range_bins_apart_at_the_same_speed_are_two_targets() -> None:
+    """Two people crossing, 30 cm (two 15 cm range bins) apart, on either side of the radar's axis,
+    walking at the same speed: one range-Doppler cell each, side by side. The range window's main
+    lobe decides whether the fainter is a peak of its own (a Hann window's: 16 % of frames)."""
+    ch, rng = chain(), np.random.default_rng(7)
+    a = math.radians(15)
+    told_apart = frames = 0
+    for _ in range(100):
+        r = 3.0 + rng.uniform(0.0, 0.15)  # anywhere within a range bin
+        pos = np.array([[-r * math.sin(a), r * math.cos(a), 0.0], [(r + 0.3) * math.sin(a), (r + 0.3) * math.cos(a), 0.0]])
+        tg = ch.process(synthesize(pos, np.array([0.8, 0.8]), np.array([1.0, 0.7]), P, rng)).targets
+        frames += 1
+        told_apart += len(tg) == 2 and {int(np.sign(x)) for x in tg.xyz_m[:, 0]} == {-1, 1}
+    assert told_apart >= 0.5 * frames
+
+
 def test_someone_standing_is_a_still_target_and_a_walker_is_not() -> None:
     """With frame_average, a target found only in the still part (breathing, nothing moving in its
     range bins) says so: the tracker takes it as someone not walking."""

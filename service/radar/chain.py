@@ -1,6 +1,6 @@
 """The radar chain as plain functions on numpy arrays: cube -> targets.
 
-Range FFT (Hann) -> static clutter removal -> Doppler FFT (Hann) -> non-coherent integration over
+Range FFT (Dolph-Chebyshev) -> static clutter removal -> Doppler FFT (Hann) -> non-coherent integration over
 receivers -> CFAR (1D on the mean-over-Doppler range profile, or 2D) -> per-cell angles (Capon or
 Bartlett, from the array's horizontal row and vertical column) -> Cartesian -> DBSCAN -> targets.
 With ``clutter = "frame_average"`` the static part each frame removes is also compared with a slow
@@ -18,12 +18,17 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 import scipy.fft as sfft
+from scipy.signal.windows import chebwin
 
 from service.radar.cfar import ca_cfar_1d, ca_cfar_2d, os_cfar_2d
 from service.radar.cluster import dbscan
 
 C = 299_792_458.0
 ANGLE_GRID = np.deg2rad(np.arange(-75.0, 75.01, 0.5))
+# The range FFT's window: Dolph-Chebyshev, every sidelobe 45 dB down (Hann's first: 31), its main
+# lobe narrower than Hann's (0.91 against 0.98 bins to -6 dB): two people a range bin or two apart
+# (crossing, 15 cm bins) are told apart more often. 45 dB: the least SciPy deems fit for spectra.
+RANGE_SIDELOBE_DB = 45.0
 
 
 @dataclass(frozen=True)
@@ -118,7 +123,7 @@ class RadarChain:
 
     def __post_init__(self) -> None:
         p = self.params
-        self.range_window = np.hanning(p.samples + 2)[1:-1].astype(np.float32)
+        self.range_window = chebwin(p.samples, RANGE_SIDELOBE_DB).astype(np.float32)
         self.doppler_window = np.hanning(p.doppler_bins + 2)[1:-1].astype(np.float32)[:, None]
         self.ranges = np.arange(p.range_bins) * p.range_resolution_m
         # Doppler bins stay in FFT order (no fftshift on the hot path): bin k is fftfreq's k.
