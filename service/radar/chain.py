@@ -70,6 +70,7 @@ class CubeParams:
         return self.wavelength_m / (2 * self.doppler_bins * self.chirp_period_s * self.num_tx)
 
 
+MASK_SHIFTS = np.array([-1, 0, 1])  # the still part is kept a range bin or more from anything moving
 GONE_RATIO = 0.5  # frame_average: a range bin holding under half the background's power has lost what stood there
 
 
@@ -185,8 +186,7 @@ class RadarChain:
         where something moves: a walker's own static part would be a second target beside them."""
         s = still * float(self.doppler_window.sum())  # the Doppler FFT's gain at zero
         free = np.ones(power.shape[1], bool)
-        for shift in (-1, 0, 1):
-            free[np.clip(moving + shift, 0, free.size - 1)] = False
+        free[_clamp((moving[:, None] + MASK_SHIFTS).ravel(), 0, free.size - 1)] = False
         rd[:, 0, free] = s[:, free]
         power[0, free] = _power(s)[free] / s.shape[0]
 
@@ -234,7 +234,7 @@ class RadarChain:
             dpos = self._spacing(steer)
             first, second = self.row_pairs if steer is self.a_row else self.col_pairs
             phase = np.angle(np.einsum("np,np->n", snaps[:, second], snaps[:, first].conj()))
-            result: np.ndarray = np.arcsin(np.clip(phase / (2 * np.pi * dpos), -1, 1))
+            result: np.ndarray = np.arcsin(_clamp(phase / (2 * np.pi * dpos), -1, 1))
             return result
         x = snaps[:, elems]  # [N, E]
         if self.config.angle_method == "bartlett":
@@ -310,11 +310,17 @@ def _row_and_column(pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(sorted(row, key=lambda i: pos[i, 0])), np.asarray(sorted(col, key=lambda i: pos[i, 1]))
 
 
+def _clamp(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """np.clip without its overhead (a few microseconds a call, ten calls a frame)."""
+    result: np.ndarray = np.minimum(np.maximum(x, lo), hi)
+    return result
+
+
 def _peak_offset(left: np.ndarray, peak: np.ndarray, right: np.ndarray) -> np.ndarray:
     """Where, in bins (-0.5..0.5), the vertex of a parabola through a peak and its two neighbours
     lies from the peak (values in dB)."""
     den = np.minimum(left - 2 * peak + right, -1e-9)  # a peak curves down; flat gives no shift
-    result: np.ndarray = np.clip(0.5 * (left - right) / den, -0.5, 0.5)
+    result: np.ndarray = _clamp(0.5 * (left - right) / den, -0.5, 0.5)
     return result
 
 
@@ -360,7 +366,7 @@ def _group(labels: np.ndarray, vel: np.ndarray, xyz: np.ndarray, power: np.ndarr
         range_m=r_c,
         radial_velocity_mps=vel[peak],
         azimuth_rad=np.arctan2(xyz_c[:, 0], xyz_c[:, 1]),
-        elevation_rad=np.arcsin(np.clip(xyz_c[:, 2] / np.maximum(r_c, 1e-9), -1, 1)),
+        elevation_rad=np.arcsin(_clamp(xyz_c[:, 2] / np.maximum(r_c, 1e-9), -1, 1)),
         xyz_m=xyz_c,
         snr_db=10 * np.log10(power[peak] / noise),
         cells=np.bincount(labels, minlength=n),
