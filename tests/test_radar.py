@@ -96,12 +96,11 @@ def test_two_people_two_range_bins_apart_at_the_same_speed_are_two_targets() -> 
     lobe decides whether the fainter is a peak of its own (a Hann window's: 16 % of frames)."""
     ch, rng = chain(), np.random.default_rng(7)
     a = math.radians(15)
-    told_apart = frames = 0
-    for _ in range(100):
+    frames, told_apart = 100, 0
+    for _ in range(frames):
         r = 3.0 + rng.uniform(0.0, 0.15)  # anywhere within a range bin
         pos = np.array([[-r * math.sin(a), r * math.cos(a), 0.0], [(r + 0.3) * math.sin(a), (r + 0.3) * math.cos(a), 0.0]])
         tg = ch.process(synthesize(pos, np.array([0.8, 0.8]), np.array([1.0, 0.7]), P, rng)).targets
-        frames += 1
         told_apart += len(tg) == 2 and {int(np.sign(x)) for x in tg.xyz_m[:, 0]} == {-1, 1}
     assert told_apart >= 0.5 * frames
 

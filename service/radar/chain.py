@@ -1,8 +1,9 @@
 """The radar chain as plain functions on numpy arrays: cube -> targets.
 
-Range FFT (Dolph-Chebyshev) -> static clutter removal -> Doppler FFT (Hann) -> non-coherent integration over
-receivers -> CFAR (1D on the mean-over-Doppler range profile, or 2D) -> per-cell angles (Capon or
-Bartlett, from the array's horizontal row and vertical column) -> Cartesian -> DBSCAN -> targets.
+Range FFT (Dolph-Chebyshev) -> static clutter removal -> Doppler FFT (Hann) -> non-coherent
+integration over receivers -> CFAR (1D on the mean-over-Doppler range profile, or 2D) -> per-cell
+angles (Capon or Bartlett, from the array's horizontal row and vertical column) -> Cartesian ->
+DBSCAN -> targets.
 With ``clutter = "frame_average"`` the static part each frame removes is also compared with a slow
 average over frames, and what changed (people standing still, breathing) is detected again in the
 zero-Doppler row, where nothing moves.
