@@ -18,7 +18,7 @@ from drivers.sim.radar_cube import ChirpParams, base_to_radar, radar_cube, synth
 from drivers.sim.scene import Scene, Walker, build_scene, walker_state
 from schemas import RadarPoints, decode
 from service.config import SimScene
-from service.radar.chain import ChainConfig, RadarChain
+from service.radar.chain import RANGE_SIDELOBE_DB, ChainConfig, RadarChain, chebyshev_window
 from service.radar.cluster import dbscan
 from service.radar.worker import cube_params
 from tests.conftest import ROOT, wait_for
@@ -88,6 +88,13 @@ def test_two_people_one_metre_apart_at_the_same_range_are_two_targets() -> None:
         resolved += sides == {-1, 1}
     assert frames >= 5
     assert resolved >= 0.9 * frames
+
+
+@pytest.mark.parametrize("n", [2, 7, 24, 64, 128])
+def test_the_range_window_is_scipys_dolph_chebyshev(n) -> None:
+    from scipy.signal.windows import chebwin
+
+    assert np.allclose(chebyshev_window(n, RANGE_SIDELOBE_DB), chebwin(n, RANGE_SIDELOBE_DB), atol=1e-9)
 
 
 def test_two_people_two_range_bins_apart_at_the_same_speed_are_two_targets() -> None:

@@ -19,7 +19,6 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 import scipy.fft as sfft
-from scipy.signal.windows import chebwin
 
 from service.radar.cfar import ca_cfar_1d, ca_cfar_2d, os_cfar_2d
 from service.radar.cluster import dbscan
@@ -30,6 +29,31 @@ ANGLE_GRID = np.deg2rad(np.arange(-75.0, 75.01, 0.5))
 # lobe narrower than Hann's (0.91 against 0.98 bins to -6 dB): two people a range bin or two apart
 # (crossing, 15 cm bins) are told apart more often. 45 dB: the least SciPy deems fit for spectra.
 RANGE_SIDELOBE_DB = 45.0
+
+
+def chebyshev_window(n: int, sidelobe_db: float) -> np.ndarray:
+    """The Dolph-Chebyshev window of ``n`` points, every sidelobe ``sidelobe_db`` down (as
+    scipy.signal.windows.chebwin, which tests/test_radar.py checks it against). Written here
+    because importing scipy.signal costs every process of the pipeline 0.7 s and, all told, about
+    40 MB (the supervisor imports every worker's module before it forks them)."""
+    if n < 2:
+        return np.ones(n)
+    order = n - 1
+    beta = np.cosh(np.arccosh(10 ** (sidelobe_db / 20)) / order)
+    x = beta * np.cos(np.pi * np.arange(n) / n)
+    # the Chebyshev polynomial of that order at x, sampled around the unit circle
+    inside = np.abs(x) <= 1
+    p = np.where(inside, np.cos(order * np.arccos(np.where(inside, x, 0.0))),
+                 np.cosh(order * np.arccosh(np.maximum(np.abs(x), 1.0))))
+    p = np.where(x < -1, (2 * (n % 2) - 1) * p, p)
+    if n % 2:
+        w = np.real(np.fft.fft(p))[: (n + 1) // 2]
+        w = np.concatenate((w[:0:-1], w))
+    else:
+        w = np.real(np.fft.fft(p * np.exp(1j * np.pi / n * np.arange(n))))[: n // 2 + 1]
+        w = np.concatenate((w[:0:-1], w[1:]))
+    result: np.ndarray = w / w.max()
+    return result
 
 
 @dataclass(frozen=True)
@@ -125,7 +149,7 @@ class RadarChain:
 
     def __post_init__(self) -> None:
         p = self.params
-        self.range_window = chebwin(p.samples, RANGE_SIDELOBE_DB).astype(np.float32)
+        self.range_window = chebyshev_window(p.samples, RANGE_SIDELOBE_DB).astype(np.float32)
         self.doppler_window = np.hanning(p.doppler_bins + 2)[1:-1].astype(np.float32)[:, None]
         self.ranges = np.arange(p.range_bins) * p.range_resolution_m
         # Doppler bins stay in FFT order (no fftshift on the hot path): bin k is fftfreq's k.
