@@ -403,6 +403,38 @@ def test_a_person_held_where_they_stood_is_published_at_rest() -> None:
     assert np.hypot(*(track.speed_kf.position - [3.0, 0.5])) < 0.15  # type: ignore[union-attr]
 
 
+def test_someone_held_where_they_stood_who_walked_off_unseen_is_given_their_walking_speed() -> None:
+    """Radar alone: someone who sets off across the beam has no Doppler, so they are lost and held
+    where they stood; when a moving target finds them again 0.6 s and 0.6 m on, that distance is
+    walked over those 0.6 s, not over one frame (which said 2-3 m/s of a 1 m/s walker)."""
+    rng = np.random.default_rng(3)
+    t = Tracker(min_hits=3, timeout_s=3.0, jerk_sigma=12.0, radial_sigma=0.3, still_timeout_s=10.0,
+                speed_accel_sigma=3.0, speed_radial_sigma=0.15)
+    stamp = 0
+    for _ in range(60):  # 2 s standing 3 m out, seen in the still part of the echo
+        m = _noisy(rng, 3.0, 0.0)
+        m.position_sigma_m, m.radar_velocity_mps, m.standing_sigma_mps = 0.25, 0.0, 0.5
+        t.update([m], stamp)
+        stamp += FRAME_NS
+    (track,) = t.tracks
+    speeds = []
+    for i in range(1, 46):  # walks off across the beam at 1 m/s: unseen for 0.6 s, then seen moving
+        y = i / 30
+        if i > 18:
+            m = _det(3.0 + rng.normal(0, 0.05), y + rng.normal(0, 0.12))
+            m.position_sigma_m, m.radar_sigma_m = 0.25, (0.08, 0.12)
+            m.radar_velocity_mps = float(y / np.hypot(3.0, y))  # its Doppler
+            t.update([m], stamp)
+            speeds.append(float(np.hypot(*track.velocity)))  # type: ignore[arg-type]
+        else:
+            t.update([], stamp)
+            assert i < 6 or track.still  # held where they stood
+        stamp += FRAME_NS
+    assert t.tracks == [track] and not track.still
+    assert max(speeds) < 1.5, speeds  # 1.26 (2.8 before)
+    assert float(np.sqrt(np.mean(np.square(np.subtract(speeds, 1.0))))) < 0.3, speeds
+
+
 def test_a_person_seen_but_no_longer_placed_has_no_velocity_after_a_moment() -> None:
     """A box the laser cannot range (legs hidden behind someone nearer) keeps its track, but the
     filter's velocity is then of where the person was: it is not published after LOST_AFTER_S."""
