@@ -17,7 +17,8 @@ image) gives it that part of the velocity directly.
 
 With ``still_timeout_s`` (a Doppler radar, which does not see people who stand still), a track
 whose person was standing when it lost them is held where they stood, at rest, that long; a
-track that appears on the spot where such a person is held is them, and the two become one.
+track that appears on the spot where such a person is held is them, and the two become one. Found
+again by a moving reading, they walked off over the time since they stood, not in one frame.
 """
 
 from __future__ import annotations
