@@ -19,6 +19,7 @@ def huber_scale(m2: float, limit: float) -> float:
 
 ACCEL_TAU_S = 1.0  # people keep speeding up or slowing down for about a second, not for ever
 MAX_SPEED_MPS = 3.0  # faster than a person runs indoors: a filter that says so has lost its person
+UNKNOWN_VELOCITY_VAR = 1.0  # (m/s)²: a velocity not yet measured is walking pace either way
 
 
 @lru_cache(maxsize=64)
@@ -62,9 +63,13 @@ class GroundKalman:
         n = 6 if jerk_sigma else 4
         self.x = np.zeros(n)
         self.x[:2] = xy
-        # unknown velocity at birth: walking pace either way
-        self.P = np.diag([pos_sigma**2, pos_sigma**2, 1.0, 1.0] + ([1.0, 1.0] if n == 6 else []))
+        self.P = np.diag([pos_sigma**2, pos_sigma**2] + [UNKNOWN_VELOCITY_VAR] * (n - 2))
         self.accel_sigma, self.jerk_sigma = accel_sigma, jerk_sigma
+
+    def forget_velocity(self) -> None:
+        """The velocity (and acceleration) unknown again, as at birth: someone who may walk off at
+        any pace."""
+        self.P[2:, 2:] = np.eye(self.x.shape[0] - 2) * UNKNOWN_VELOCITY_VAR
 
     def predict(self, dt: float) -> None:
         GroundKalman.predict_all([self], dt)

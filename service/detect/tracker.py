@@ -292,7 +292,7 @@ class Tracker:
             # walker). Radar-only, speed RMS: seeds 1-30 0.206 -> 0.202, held out 100-129 0.210 ->
             # 0.206, make eval's 60-69 0.214 -> 0.207; precision and recall the same.
             walked_off = True
-            t.speed_kf.P[2:, 2:] = np.eye(t.speed_kf.x.shape[0] - 2)
+            t.speed_kf.forget_velocity()
             t.speed_kf.predict(max(t.time_since_update_s, (stamp_ns - t.stood_ns) / 1e9))
         if d.ground_xy is not None:
             sigma = measurement_sigma(d)
@@ -342,7 +342,7 @@ class Tracker:
             t.still = False
             for k in t.filters:
                 if not (walked_off and k is t.speed_kf):  # (that filter has already been told so)
-                    k.P[2:, 2:] = np.diag(np.full(k.x.shape[0] - 2, 1.0))  # they may walk off at any pace
+                    k.forget_velocity()
         if d.ground_xy is not None and self.still_timeout_s is not None:
             t.recent.append((stamp_ns, np.asarray(d.ground_xy, float)))
             while stamp_ns - t.recent[0][0] > STILL_WINDOW_S * 1e9:
