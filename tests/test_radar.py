@@ -196,17 +196,18 @@ def test_every_cfar_finds_a_lone_walker(cfar) -> None:
 
 
 def test_each_target_carries_its_azimuths_noise_from_the_radars_noise_model() -> None:
-    """The radar worker publishes every target with how far off its azimuth is at its SNR, by
-    the configured model: a fainter target's is larger, and a radar said to be twice as sharp
-    publishes half (within the model's limits)."""
+    """An array with no 2x2 square of elements (an L of three, as the BGT60's) publishes every
+    target with how far off its azimuth is at its SNR, by the configured model: a fainter target's
+    is larger, and a radar said to be twice as sharp publishes half (within the model's limits)."""
     from service import keys
     from service.config.workers import AzimuthNoise, RadarWorker
     from service.radar.worker import RadarStep
     from service.runtime.testnode import TestNode
 
+    ell = ChirpParams(rx_positions_lambda=((0.0, 0.0), (0.5, 0.0), (0.0, 0.5)))
     scene = build_scene(SimScene(people=5))
     rng = np.random.default_rng(4)
-    cubes = [cube_message(radar_cube(scene, 0.37 * f, P, rng), P) for f in range(12)]
+    cubes = [cube_message(radar_cube(scene, 0.37 * f, ell, rng), ell) for f in range(12)]
     sigmas = {}
     for name, noise in (("default", AzimuthNoise()), ("sharp", AzimuthNoise(sigma_rad=0.023, min_rad=0.001))):
         node, got = TestNode(RadarStep(RadarWorker(azimuth_noise=noise))), []
@@ -222,6 +223,35 @@ def test_each_target_carries_its_azimuths_noise_from_the_radars_noise_model() ->
     inside = (default[:, 1] > 0.01) & (default[:, 1] < 0.15)
     assert inside.any()
     assert np.allclose(sharp[inside, 1], default[inside, 1] / 2)
+
+
+def test_an_echo_of_one_wave_has_no_residual_and_two_in_one_cell_have_one() -> None:
+    """On the 2x2 array a lone point's echo is one plane wave (residual under 0.02); two points of
+    equal strength at one range and speed, 30° apart in azimuth and 20° in elevation (a head and a
+    leg beside a torso), are not (over 0.2), and the worker publishes the second's azimuth as the
+    less sure. (Two at one height are not told so: both rows of the square see the same.)"""
+    from service import keys
+    from service.config.workers import RadarWorker
+    from service.radar.worker import RadarStep
+    from service.runtime.testnode import TestNode
+
+    ch, rng = chain(), np.random.default_rng(7)
+    one = np.array([[3.0 * math.sin(0.1), 3.0 * math.cos(0.1), 0.0]])
+    two = np.array([[3.0 * math.cos(e) * math.sin(a), 3.0 * math.cos(e) * math.cos(a), 3.0 * math.sin(e)]
+                    for a, e in ((math.radians(-15), math.radians(-10)), (math.radians(15), math.radians(10)))])
+    lone = synthesize(one, np.array([0.8]), np.array([1.0]), P, rng)
+    pair = synthesize(two, np.array([0.8, 0.8]), np.array([1.0, 1.0]), P, rng)
+    t1, t2 = ch.process(lone).targets, ch.process(pair).targets
+    assert t1.wave_residual is not None and t2.wave_residual is not None
+    assert len(t1) == 1 and float(t1.wave_residual[0]) < 0.02
+    assert float(t2.wave_residual[int(np.argmax(t2.snr_db))]) > 0.2
+    sigma = []
+    for cube in (lone, pair):
+        node = TestNode(RadarStep(RadarWorker()))
+        node.advance(0.05)
+        (targets, *_) = node.feed(keys.raw("radar", "radar0"), cube_message(cube, P))
+        sigma.append(max(targets.body.targets, key=lambda t: t.snr_db).azimuth_sigma_rad)
+    assert sigma[1] > 3 * sigma[0]
 
 
 def test_dbscan_matches_the_definition() -> None:

@@ -45,13 +45,23 @@ class AzimuthNoise(ConfigModel):
     the simulated 2x2 array's (both rows), measured against the simulator's truth: moving targets
     of seeds 1-6, 0.046 rad RMS at 30-35 dB, 0.097 under 20 dB, 0.024 over 40. The tracker weighs
     a target's place across the line of sight by it; an array with more elements (TI's 12 virtual
-    antennas) is sharper and may say so here."""
+    antennas) is sharper and may say so here.
+
+    Where the array has a 2x2 square of elements (the simulated one does; the BGT60's L of three
+    and TI's on-chip points do not), a cube's target says more than its SNR: how far its echo is
+    from one plane wave (the chain's wave_residual, r). The sigma is then ``floor_rad`` +
+    ``spread_rad`` (1 - exp(-r / ``residual_scale``)), measured the same way (seeds 1-4, moving
+    targets, by tenths of r: 0.012 rad RMS at r 0.006, 0.035 at 0.026, 0.054 at 0.045, 0.079 at
+    0.095, 0.101 at 0.185)."""
 
     sigma_rad: float = Field(0.046, gt=0, le=1.0)
     at_db: float = Field(30.0, ge=-20, le=80)
     doubles_db: float = Field(10.0, gt=0, le=60)
     min_rad: float = Field(0.01, gt=0, le=1.0)
     max_rad: float = Field(0.15, gt=0, le=1.6)
+    floor_rad: float = Field(0.006, gt=0, le=1.0)
+    spread_rad: float = Field(0.11, ge=0, le=1.6)
+    residual_scale: float = Field(0.09, gt=0, le=1.0)
 
     @model_validator(mode="after")
     def _ordered(self) -> "AzimuthNoise":
@@ -63,6 +73,11 @@ class AzimuthNoise(ConfigModel):
         """The azimuth's sigma (rad) at each SNR (dB)."""
         sigma = self.sigma_rad * 2.0 ** ((self.at_db - np.asarray(snr_db, float)) / self.doubles_db)
         result: np.ndarray = np.clip(sigma, self.min_rad, self.max_rad)
+        return result
+
+    def from_residual(self, residual: np.ndarray) -> np.ndarray:
+        """The azimuth's sigma (rad) of each echo that far (0..1) from one plane wave."""
+        result: np.ndarray = self.floor_rad + self.spread_rad * (1.0 - np.exp(-np.asarray(residual, float) / self.residual_scale))
         return result
 
 

@@ -62,7 +62,10 @@ RADAR_ACROSS_SIGMA_M = 0.02
 # sets (the radar's noise model, RadarTarget.azimuth_sigma_rad; AzimuthNoise's defaults where a
 # recording's targets carry none), in place of 5 % of the range for every target: seeds 1-30 speed
 # RMS 0.216 -> 0.212 m/s (15 dB a doubling: 0.213; 0.035 / 0.06 rad at 30 dB: 0.214 / 0.213);
-# held out 100-129: 0.215 -> 0.212; precision and recall the same.
+# held out 100-129: 0.215 -> 0.212; precision and recall the same. Where the array has a 2x2 square,
+# the radar's model is by how far each echo is from one plane wave instead (AzimuthNoise's
+# from_residual): seeds 1-30 0.2021 -> 0.1947, held out 100-129 0.2061 -> 0.1975, make eval's
+# 60-69 0.2066 -> 0.2005; P / R, heading and place the same or better.
 DEFAULT_AZIMUTH_NOISE = AzimuthNoise()
 # The Doppler velocity of a radar-only person, trusted to this (m/s): its bins are 0.26 m/s wide,
 # and arms and legs move faster than the body. Speed RMS over seeds 3, 11, 12 (chosen on) and 20,

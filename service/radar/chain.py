@@ -128,6 +128,9 @@ class Targets:
     # made only of the still part (frame_average): what changed from frame to frame but not within
     # one, with nothing moving in its range bins: someone standing, breathing, not walking
     still: np.ndarray
+    # how far the strongest cell's echo is from one plane wave, 0..1 (wave_residual); None where
+    # the array has no 2x2 square of elements to tell it by
+    wave_residual: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.range_m.shape[0])
@@ -168,6 +171,7 @@ class RadarChain:
         # A 2x2 array has two rows of two (and two columns): each pair sees the same phase step
         self.row_pairs = _pairs_like(pos, self.row)
         self.col_pairs = _pairs_like(pos, self.col)
+        self.square = _square(self.row_pairs, self.col_pairs)
 
     def spectrum(self, adc: np.ndarray) -> np.ndarray:
         """Complex range-Doppler cube [virtual rx, doppler (FFT order), range] after clutter removal."""
@@ -317,7 +321,8 @@ class RadarChain:
         xyz *= (1.0 + frac * self.params.range_resolution_m / np.maximum(rng, 1e-9))[:, None]
         labels = dbscan(xyz[:, :2], self.config.eps_m, self.config.min_samples)
         still_cell = idx[:, 0] == 0 if still is not None else None  # the still part is the zero-Doppler row
-        targets = _group(labels, self._sub_bin_velocities(logp, d, rb), xyz, cell_power, noise, still_cell)
+        residual = wave_residual(snaps[:, self.square]) if self.square is not None else None
+        targets = _group(labels, self._sub_bin_velocities(logp, d, rb), xyz, cell_power, noise, still_cell, residual)
         return ChainOutput(targets, power, noise)
 
 
@@ -371,8 +376,31 @@ def no_targets() -> Targets:
     return Targets(z, z, z, z, np.zeros((0, 3)), z, np.zeros(0, np.int64), np.zeros(0, bool))
 
 
+def _square(row_pairs: tuple[np.ndarray, np.ndarray], col_pairs: tuple[np.ndarray, np.ndarray]) -> np.ndarray | None:
+    """Four elements on a square, [a, a + the row's step, a + the column's, a + both], or None."""
+    right = dict(zip(row_pairs[0].tolist(), row_pairs[1].tolist()))
+    up = dict(zip(col_pairs[0].tolist(), col_pairs[1].tolist()))
+    for a, b in right.items():
+        if a in up and b in up:
+            return np.array([a, b, up[a], up[b]])
+    return None
+
+
+def wave_residual(x: np.ndarray) -> np.ndarray:
+    """[N] how far each snapshot of a 2x2 square of elements [N, 4] (ordered as _square) is from
+    one plane wave, 0..1: one wave's phases add across the square's diagonals alike (x0 x3 = x1 x2),
+    so the residual is what else the echo holds from another direction in both azimuth and
+    elevation (a person's head and legs beside and above and below the torso; sources at one
+    height look alike to both rows, so they leave none). It says how far off the azimuth is better than the SNR does
+    (simulated, moving targets: 0.012 rad RMS under 0.008, 0.10 over 0.12; within each SNR band
+    the upper half is 2.5-3.5 times the lower half's)."""
+    a, b = x[:, 0] * x[:, 3], x[:, 1] * x[:, 2]
+    result: np.ndarray = np.abs(a - b) / np.maximum(np.abs(a) + np.abs(b), 1e-30)
+    return result
+
+
 def _group(labels: np.ndarray, vel: np.ndarray, xyz: np.ndarray, power: np.ndarray, noise: float,
-           still_cell: np.ndarray | None = None) -> Targets:
+           still_cell: np.ndarray | None = None, residual: np.ndarray | None = None) -> Targets:
     """One target per cluster, where its strongest cell is (limbs and sidelobes pull a centroid
     off the body); its cells are counted. ``still_cell``: which cells are the still part's."""
     keep = labels >= 0
@@ -396,4 +424,5 @@ def _group(labels: np.ndarray, vel: np.ndarray, xyz: np.ndarray, power: np.ndarr
         snr_db=10 * np.log10(power[peak] / noise),
         cells=np.bincount(labels, minlength=n),
         still=(np.bincount(labels, ~still_cell[keep], n) == 0) if still_cell is not None else np.zeros(n, bool),
+        wave_residual=residual[keep][peak] if residual is not None else None,
     )

@@ -44,9 +44,10 @@ def radar_to_base(xyz: np.ndarray, mount: RadarMount) -> np.ndarray:
 
 
 def to_message(t: Targets, mount: RadarMount, noise: AzimuthNoise) -> RadarTargets:
-    """Targets in the radar frame and the base frame, each with its azimuth's noise at its SNR."""
+    """Targets in the radar frame and the base frame, each with its azimuth's noise: by how far its
+    echo is from one plane wave where the array can tell, else at its SNR."""
     base = radar_to_base(t.xyz_m, mount) if len(t) else np.zeros((0, 3))
-    sigma = noise.at(t.snr_db)
+    sigma = noise.from_residual(t.wave_residual) if t.wave_residual is not None else noise.at(t.snr_db)
     return RadarTargets(targets=[
         RadarTarget(range_m=float(t.range_m[i]), radial_velocity_mps=float(t.radial_velocity_mps[i]),
                     azimuth_rad=float(t.azimuth_rad[i]), elevation_rad=float(t.elevation_rad[i]),
