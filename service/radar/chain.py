@@ -388,12 +388,12 @@ def _square(row_pairs: tuple[np.ndarray, np.ndarray], col_pairs: tuple[np.ndarra
 
 def wave_residual(x: np.ndarray) -> np.ndarray:
     """[N] how far each snapshot of a 2x2 square of elements [N, 4] (ordered as _square) is from
-    one plane wave, 0..1: one wave's phases add across the square's diagonals alike (x0 x3 = x1 x2),
-    so the residual is what else the echo holds from another direction in both azimuth and
-    elevation (a person's head and legs beside and above and below the torso; sources at one
-    height look alike to both rows, so they leave none). It says how far off the azimuth is better than the SNR does
-    (simulated, moving targets: 0.012 rad RMS under 0.008, 0.10 over 0.12; within each SNR band
-    the upper half is 2.5-3.5 times the lower half's)."""
+    one plane wave, 0..1. One wave's phases add alike across the square's two diagonals
+    (x0 x3 = x1 x2), so the residual is what else the echo holds from another direction in both
+    azimuth and elevation: a person's head and legs beside, above and below the torso. (Sources at
+    one height look alike to both rows, so they leave none.) It says how far off the azimuth is
+    better than the SNR does: simulated moving targets, 0.012 rad RMS under 0.008, 0.10 over 0.12;
+    within each SNR band the upper half is 2.5-3.5 times as far off as the lower half."""
     a, b = x[:, 0] * x[:, 3], x[:, 1] * x[:, 2]
     result: np.ndarray = np.abs(a - b) / np.maximum(np.abs(a) + np.abs(b), 1e-30)
     return result
