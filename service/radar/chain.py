@@ -392,8 +392,7 @@ def wave_residual(x: np.ndarray) -> np.ndarray:
     (x0 x3 = x1 x2), so the residual is what else the echo holds from another direction in both
     azimuth and elevation: a person's head and legs beside, above and below the torso. (Sources at
     one height look alike to both rows, so they leave none.) It says how far off the azimuth is
-    better than the SNR does: simulated moving targets, 0.012 rad RMS under 0.008, 0.10 over 0.12;
-    within each SNR band the upper half is 2.5-3.5 times as far off as the lower half."""
+    better than the SNR does (AzimuthNoise.from_residual, with what was measured)."""
     a, b = x[:, 0] * x[:, 3], x[:, 1] * x[:, 2]
     result: np.ndarray = np.abs(a - b) / np.maximum(np.abs(a) + np.abs(b), 1e-30)
     return result
