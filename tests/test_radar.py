@@ -340,6 +340,7 @@ def test_ti_driver_reads_frames_through_real_pseudo_terminals(tmp_path, endpoint
                    '[workers.detect]\nenabled = false\n')
     got: list[RadarPoints] = []
     commands: list[str] = []
+    health: dict = {}
     stop = threading.Event()
     rng = np.random.default_rng(7)
     frames = [build_frame(i, np.column_stack([rng.random((3, 3)), np.full(3, 0.5)]), snr_db=np.full(3, 20.0)) for i in range(30)]
@@ -358,6 +359,9 @@ def test_ti_driver_reads_frames_through_real_pseudo_terminals(tmp_path, endpoint
 
     def data_emulator() -> None:
         wait_for(lambda: "sensorStart" in commands, 30, what="the driver to start the sensor")
+        # A frame sent before the node's session has reached ours would be lost on the way, not by the
+        # driver: its first health message says the route is there.
+        wait_for(lambda: "h" in health, 30, what="the node's first health message")
         time.sleep(0.5)
         for i, f in enumerate(frames):
             os.write(data_m, rng.bytes(int(rng.integers(1, 40))))
@@ -374,12 +378,12 @@ def test_ti_driver_reads_frames_through_real_pseudo_terminals(tmp_path, endpoint
     with zenoh.open(zenoh_config("peer", listen=[endpoint])) as s:
         s.declare_subscriber("fusewatch/ti/raw/radar/ti0",
                              lambda smp: got.append(decode(smp.payload.to_bytes(), RadarPoints).body))
-        health: dict = {}
         s.declare_subscriber("fusewatch/ti/health/ti0", lambda smp: health.update(h=decode(smp.payload.to_bytes()).body))
         node = spawn("node", "ti0", "--config", str(cfg), "--connect", endpoint, name="ti")
         for t in threads:
             t.start()
-        wait_for(lambda: len(got) >= 30, 40, what=f"30 frames (got {len(got)}; {node.output()[-500:]})")
+        wait_for(lambda: len(got) >= 30, 40,
+                 what=f"30 frames (got {len(got)}; commands {commands}; health {'h' in health}; {node.output()[-500:]})")
         assert [p.frame_number for p in got] == list(range(30))
         assert np.allclose(got[7].xyz_m, np.frombuffer(frames[7][48:48 + 48], "<f4").reshape(3, 4)[:, :3])
         assert got[7].snr_db.tolist() == [20.0, 20.0, 20.0]
