@@ -111,8 +111,9 @@ def test_the_radar_only_rig_runs_on_a_recording_in_place_of_its_radar(tmp_path: 
     seen = [q for p in people for q in p.people]
     assert all(q.bbox is None and q.temperature_c is None and q.sources == ["radar0"] for q in seen)  # nothing made up
     moving = [q for q in seen if q.age_s > 1.0]
-    assert moving and all(q.position_m is not None and q.speed_mps is not None and q.heading_rad is not None
-                          for q in moving)
+    assert moving and all(q.position_m is not None and (q.speed_mps is None) == (q.heading_rad is None) for q in moving)
+    # a person held where they stood and unseen for 0.3 s has no speed (they may have walked off)
+    assert sum(q.speed_mps is not None for q in moving) >= 0.95 * len(moving)
     assert any(q.radial_velocity_mps not in (None, 0.0) for q in seen)
 
 

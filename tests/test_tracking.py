@@ -18,7 +18,7 @@ from service.detect.camera import CameraPose
 from service.detect.kalman import MAX_SPEED_MPS, GroundKalman
 from service.detect.split import split_by_tracks
 from service.detect.thermal_detector import ThermalDetector
-from service.detect.tracker import Tracker
+from service.detect.tracker import LOST_AFTER_S, Tracker
 from service.evaluate.sim_run import SimChain, detect_step
 
 FRAME_NS = 33_333_333
@@ -388,19 +388,29 @@ def test_a_faint_radar_targets_place_is_trusted_less_across_the_beam() -> None:
     assert m.radar_sigma_m is not None and m.radar_sigma_m[1] == pytest.approx(0.02 + 3.0 * 0.01)
 
 
-def test_a_person_held_where_they_stood_is_published_at_rest() -> None:
+def test_a_person_held_where_they_stood_is_published_at_rest_then_with_no_speed() -> None:
+    """Held where they stood, at rest; unseen past LOST_AFTER_S, they may have walked off across
+    the beam (no Doppler), so their speed is not known, though their place is kept."""
     rng = np.random.default_rng(1)
     t = Tracker(min_hits=3, timeout_s=1.0, jerk_sigma=12.0, still_timeout_s=10.0, speed_accel_sigma=2.5)
     stamp = 0
     for _ in range(60):
         t.update([_noisy(rng, 3.0, 0.5)], stamp)
         stamp += FRAME_NS
+    last_seen = stamp - FRAME_NS
+    (track,) = t.tracks
+    published = []
     for _ in range(30):
         t.update([], stamp)
+        published.append((stamp - last_seen, track.still, track.velocity_at(stamp)))
         stamp += FRAME_NS
-    (track,) = t.tracks
-    assert track.still and np.hypot(*track.velocity_at(stamp)) == 0.0  # type: ignore[arg-type]
-    assert np.hypot(*(track.speed_kf.position - [3.0, 0.5])) < 0.15  # type: ignore[union-attr]
+    assert t.tracks == [track]
+    held = [v for dt, still, v in published if still and dt <= LOST_AFTER_S * 1e9]
+    assert held and all(np.hypot(*v) == 0.0 for v in held)  # type: ignore[arg-type]
+    assert all(v is None for dt, _, v in published if dt > LOST_AFTER_S * 1e9)
+    assert track.still and np.hypot(*(track.speed_kf.position - [3.0, 0.5])) < 0.15  # type: ignore[union-attr]
+    t.update([_noisy(rng, 3.0, 0.5)], stamp)  # seen again where they stood: a velocity again
+    assert t.tracks == [track] and track.velocity_at(stamp) is not None
 
 
 def test_someone_held_where_they_stood_who_walked_off_unseen_is_given_their_walking_speed() -> None:

@@ -104,9 +104,12 @@ class Track:
     def velocity_at(self, stamp_ns: int) -> np.ndarray | None:
         """The velocity to publish at ``stamp_ns``: none once no reading has placed the person on
         the ground for LOST_AFTER_S (a box the laser cannot range: the filter's velocity is then of
-        where they were, and it went on saying 1.8 m/s of someone who had stopped), unless they are
-        held where they stood, at rest."""
-        if not self.still and stamp_ns - self.placed_ns > LOST_AFTER_S * 1e9:
+        where they were, and it went on saying 1.8 m/s of someone who had stopped). A person held
+        where they stood is no exception: unseen that long, a Doppler radar cannot tell one who
+        stands from one who set off across the beam (radar-only, seeds 1-30, 60-69 and 100-129: of
+        220 such frames, 147 standing, 57 walking at 0.5 m/s or more), so their place is published
+        and their speed is not known."""
+        if stamp_ns - self.placed_ns > LOST_AFTER_S * 1e9:
             return None
         return self.velocity
 
