@@ -118,20 +118,23 @@ def test_the_radar_only_rig_runs_on_a_recording_in_place_of_its_radar(tmp_path: 
 
 
 def test_the_thermal_rgbd_rig_finds_people_with_kinect_raw_depth(tmp_path: Path, endpoint: str, spawn) -> None:
-    """The rig through real processes, as a subscriber of `people` receives it (240 frames, people
-    at least 80 % visible, tracks a second old): recall 0.99, distance 0.9 cm, speed RMS 0.121 m/s
-    (0.189 without the torso's flow and its speed filter)."""
+    """The rig through real processes, as a subscriber of `people` receives it (360 frames, from
+    a track's first frame): people at least 80 % visible, recall 0.98-0.99, distance 1 cm; speed
+    RMS over every person at least half visible (the issue's count) 0.099 m/s over 360 frames,
+    0.105 over 900, 0.114-0.135 over 240 (0.189 at 80 % without the torso's flow and its speed
+    filter)."""
     cfg = rig("thermal-rgbd", endpoint, tmp_path, "trgbd")
     spawn("run", "--config", str(cfg), name="run")
     with session(endpoint) as z:
-        frames = PeopleAndTruth(z, "trgbd").wait(240, 180)
-    result = score(frames)
+        frames = PeopleAndTruth(z, "trgbd").wait(360, 240)
+    result, half = score(frames), score(frames, min_visible=0.5)
+    speed_rms = float(np.sqrt(np.mean(np.square(half.speed_err))))
     print({"recall": round(result.recall, 3), "distance_median_m": round(float(np.median(result.distance_errors)), 4),
            "temperature_median_c": round(float(np.median(result.temperature_errors)), 3),
-           "speed_rms": round(float(np.sqrt(np.mean(np.square(result.speed_err)))), 3), "n_speed": len(result.speed_err)})
+           "speed_rms_half_visible": round(speed_rms, 3), "n_speed": len(half.speed_err), "of": half.tp})
     assert result.recall >= 0.8 and np.median(result.distance_errors) <= 0.05
     assert np.median(result.temperature_errors) <= 0.5
-    assert np.sqrt(np.mean(np.square(result.speed_err))) <= 0.15  # the issue's target for this rig
+    assert len(half.speed_err) >= 0.95 * half.tp and speed_rms <= 0.15  # the issue's target for this rig
 
 
 @requires_model()
