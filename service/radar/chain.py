@@ -321,8 +321,8 @@ class RadarChain:
         xyz *= (1.0 + frac * self.params.range_resolution_m / np.maximum(rng, 1e-9))[:, None]
         labels = dbscan(xyz[:, :2], self.config.eps_m, self.config.min_samples)
         still_cell = idx[:, 0] == 0 if still is not None else None  # the still part is the zero-Doppler row
-        residual = wave_residual(snaps[:, self.square]) if self.square is not None else None
-        targets = _group(labels, self._sub_bin_velocities(logp, d, rb), xyz, cell_power, noise, still_cell, residual)
+        square = snaps[:, self.square] if self.square is not None else None
+        targets = _group(labels, self._sub_bin_velocities(logp, d, rb), xyz, cell_power, noise, still_cell, square)
         return ChainOutput(targets, power, noise)
 
 
@@ -399,9 +399,10 @@ def wave_residual(x: np.ndarray) -> np.ndarray:
 
 
 def _group(labels: np.ndarray, vel: np.ndarray, xyz: np.ndarray, power: np.ndarray, noise: float,
-           still_cell: np.ndarray | None = None, residual: np.ndarray | None = None) -> Targets:
+           still_cell: np.ndarray | None = None, square: np.ndarray | None = None) -> Targets:
     """One target per cluster, where its strongest cell is (limbs and sidelobes pull a centroid
-    off the body); its cells are counted. ``still_cell``: which cells are the still part's."""
+    off the body); its cells are counted. ``still_cell``: which cells are the still part's;
+    ``square``: each cell's snapshot on the array's 2x2 square, for its peak's wave_residual."""
     keep = labels >= 0
     if not keep.any():
         return no_targets()
@@ -423,5 +424,5 @@ def _group(labels: np.ndarray, vel: np.ndarray, xyz: np.ndarray, power: np.ndarr
         snr_db=10 * np.log10(power[peak] / noise),
         cells=np.bincount(labels, minlength=n),
         still=(np.bincount(labels, ~still_cell[keep], n) == 0) if still_cell is not None else np.zeros(n, bool),
-        wave_residual=residual[keep][peak] if residual is not None else None,
+        wave_residual=wave_residual(square[keep][peak]) if square is not None else None,
     )
