@@ -120,14 +120,14 @@ def test_the_radar_only_rig_runs_on_a_recording_in_place_of_its_radar(tmp_path: 
 def test_the_thermal_rgbd_rig_finds_people_with_kinect_raw_depth(tmp_path: Path, endpoint: str, spawn) -> None:
     """The rig through real processes, as a subscriber of `people` receives it (360 frames, from
     a track's first frame): people at least 80 % visible, recall 0.98-0.99, distance 1 cm; speed
-    RMS over every person at least half visible (the issue's count) 0.099 m/s over 360 frames,
-    0.105 over 900, 0.114-0.135 over 240 (0.189 at 80 % without the torso's flow and its speed
-    filter)."""
+    RMS over every person at least half visible, a track's first second included (the issue's
+    count), 0.097-0.098 m/s over 360 frames, 0.108 over 900 (0.189 at 80 % and tracks a second old,
+    without the torso's flow and its speed filter)."""
     cfg = rig("thermal-rgbd", endpoint, tmp_path, "trgbd")
     spawn("run", "--config", str(cfg), name="run")
     with session(endpoint) as z:
         frames = PeopleAndTruth(z, "trgbd").wait(360, 240)
-    result, half = score(frames), score(frames, min_visible=0.5)
+    result, half = score(frames), score(frames, min_visible=0.5, speed_min_age_s=0.0)
     speed_rms = float(np.sqrt(np.mean(np.square(half.speed_err))))
     print({"recall": round(result.recall, 3), "distance_median_m": round(float(np.median(result.distance_errors)), 4),
            "temperature_median_c": round(float(np.median(result.temperature_errors)), 3),

@@ -42,14 +42,15 @@ class PeopleAndTruth:
         return self.frames()
 
 
-def score(frames: list[tuple[People, SimTruth]], max_distance_m: float = 6.0, view: str = "rgbd",
-          min_visible: float = 0.8) -> Scored:
+def score(frames: list[tuple[People, SimTruth]], max_distance_m: float = 6.0, view: str | None = "rgbd",
+          min_visible: float = 0.8, speed_min_age_s: float = 1.0) -> Scored:
     """The frames a subscriber received, scored by the service's own scoring (score_frame, as
     `eval --sim` scores every rig): every person at least ``min_visible`` visible within range in
-    VIEW's image, matched by box."""
+    VIEW's image, matched by box (None: on the ground); speed of tracks ``speed_min_age_s`` old."""
     out = Scored()
     for p, t in frames:
-        score_frame(out, p, t, 0.0, max_d=max_distance_m, min_visible=min_visible, view=view)  # no track time
+        score_frame(out, p, t, 0.0, max_d=max_distance_m, min_visible=min_visible, view=view,  # no track time
+                    speed_min_age_s=speed_min_age_s)
         for d in p.people:
             out.sources |= set(d.sources)
     return out
