@@ -363,6 +363,27 @@ def test_the_tof_radar_rig_runs_through_real_processes(tmp_path: Path, endpoint:
     assert any(q.radial_velocity_mps is not None for q in seen) and all(q.temperature_c is None for q in seen)
 
 
+def test_the_radar_only_rig_runs_through_real_processes_on_its_simulated_radar(tmp_path: Path, endpoint: str,
+                                                                              spawn) -> None:
+    """The rig as a subscriber of `people` receives it, scored on the ground against the simulated
+    radar's truth (every person in view within 4.5 m, speed from a track's first frame). Eight runs
+    of 300 frames: P 0.901-1.0, R 0.933-0.954, speed RMS 0.156-0.213 m/s, 0-6 % of the records
+    with no speed (people held where they stood, unseen for 0.3 s)."""
+    cfg = rig("radar-only", endpoint, tmp_path, "radsim", {'kind = "sim_radar"': 'kind = "sim_radar"\npublish_truth = true'})
+    spawn("run", "--config", str(cfg), name="run")
+    with session(endpoint) as z:
+        frames = PeopleAndTruth(z, "radsim").wait(300, 120)
+    result = score(frames, max_distance_m=4.5, view=None, min_visible=0.5, speed_min_age_s=0.0)
+    speed_rms = float(np.sqrt(np.mean(np.square(result.speed_err))))
+    print({"precision": round(result.precision, 3), "recall": round(result.recall, 3), "speed_rms": round(speed_rms, 3)})
+    # the rigs' scoring, over the frames a subscriber got while every process shares two cores
+    assert result.precision >= 0.85 and result.recall >= 0.85 and speed_rms <= 0.3
+    seen = [q for p, _ in frames for q in p.people]
+    assert all(q.bbox is None and q.temperature_c is None and q.sources == ["radar0"] for q in seen)  # nothing made up
+    assert all((q.speed_mps is None) == (q.heading_rad is None) == (q.velocity_mps is None) for q in seen)
+    assert sum(q.speed_mps is not None for q in seen) >= 0.9 * len(seen)
+
+
 def test_a_rig_without_an_image_is_scored_on_the_ground() -> None:
     from schemas import People, Person, SimTruth, TruthPerson
     from service.evaluate.metrics import Score, score_frame
