@@ -10,7 +10,7 @@ import numpy as np
 
 from schemas import FusedFrame, Health, People, SimTruth, decode
 from service.detect.boxes import iou_matrix
-from tests.conftest import MODEL, requires_model, session, wait_for, write_config
+from tests.conftest import MODEL, free_port, requires_model, session, wait_for, write_config
 
 
 def test_people_match_the_truth_of_the_same_frame(tmp_path, endpoint, spawn) -> None:
@@ -105,7 +105,7 @@ def test_without_calibration_and_with_a_stalled_camera_it_says_so(tmp_path, endp
                              "[workers.detect]\ndetector = \"hog\"\nlaser = \"\"\nradar_targets = false\n"
                              "[[sensors]]\nname = \"rgbd0\"\nkind = \"sim_rgbd\"\nrate_hz = 10\n"
                              "[[sensors]]\nname = \"thermal0\"\nkind = \"sim_thermal\"\n")
-    spawn("run", "--config", str(cfg), name="run")
+    first = spawn("run", "--config", str(cfg), name="run")
     health: dict[str, Health] = {}
     fused: list[FusedFrame] = []
     with session(endpoint) as z:
@@ -117,10 +117,11 @@ def test_without_calibration_and_with_a_stalled_camera_it_says_so(tmp_path, endp
         wait_for(lambda: len(fused) >= 3, 20, what="fused frames")
         assert all(f.thermal_c is None and f.calibration_version == "" for f in fused[-3:])
         assert health["fusion"].status == "degraded"
+    first.stop()  # its load would only slow the second robot on a small machine
 
-    # a camera that stalls (alive but silent) is reported, not waited for
-    port = endpoint.rsplit(":", 1)[1]
-    cfg2 = write_config(tmp_path / "c2.toml", endpoint.replace(port, str(int(port) + 1)),
+    # a camera that stalls (alive but silent) is reported, not waited for; on a port of its own
+    # (the first robot's port + 1 may be one its processes or the OS handed out since)
+    cfg2 = write_config(tmp_path / "c2.toml", f"tcp/127.0.0.1:{free_port()}",
                         robot="stall", extra="[sim]\none_process = false\n"  # a sensor process to stop
                                              # ... that the supervisor leaves stopped while this looks (its
                                              # stall detection, tested in test_supervision, would restart it)
@@ -130,14 +131,19 @@ def test_without_calibration_and_with_a_stalled_camera_it_says_so(tmp_path, endp
                                              "[[sensors]]\nname = \"rgbd0\"\nkind = \"sim_rgbd\"\nrate_hz = 10\n"
                                              "[[sensors]]\nname = \"thermal0\"\nkind = \"sim_thermal\"\n")
     ep2 = cfg2.read_text().split('"')[3]
-    spawn("run", "--config", str(cfg2), name="run2")
+    second = spawn("run", "--config", str(cfg2), name="run2")
     health.clear()
     people: list[People] = []
     with session(ep2) as z:
         z.declare_subscriber("fusewatch/stall/health/*", lambda s: health.__setitem__(
             decode(s.payload.to_bytes(), Health).body.process, decode(s.payload.to_bytes(), Health).body))
         z.declare_subscriber("fusewatch/stall/people", lambda s: people.append(decode(s.payload.to_bytes(), People).body))
-        wait_for(lambda: "thermal0" in health and any(p.people for p in people[-5:]), 60, what="people from the stall robot")
+        try:
+            wait_for(lambda: "thermal0" in health and any(p.people for p in people[-5:]), 60,
+                     what="people from the stall robot")
+        except AssertionError as e:
+            raise AssertionError(f"{e}: health from {sorted(health)}, {len(people)} people messages; "
+                                 f"run's log ends {second.output()[-1500:]}") from None
         stopped = health["thermal0"].pid
         os.kill(stopped, signal.SIGSTOP)
         try:
