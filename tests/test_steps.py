@@ -170,6 +170,18 @@ def test_a_simulated_sensor_renders_only_for_subscribers_and_counts_missed_ticks
     assert (second.stamp_ns - first.stamp_ns) / 1e9 == pytest.approx(0.3, abs=0.004)  # tick 3, less jitter
 
 
+def test_a_test_node_ticks_on_its_own_clock_for_as_long_as_it_is_run() -> None:
+    """Every tick is due when the clock is set to it: `eval --sim` ran for 20 s and then hung at
+    the 10 Hz laser's tick 241, whose time read back through floats one nanosecond early."""
+    laser = node("laser0", config())  # 10 Hz
+    ticker = laser.core.ticker
+    assert ticker is not None
+    for tick in range(300):
+        due = ticker.next_ns
+        assert only(laser.tick(), keys.raw("laser", "laser0")), tick
+        assert ticker.next_ns == due + ticker.period_ns and ticker.skipped == 0
+
+
 def test_the_default_configuration_names_a_step_for_every_process() -> None:
     cfg = load_config(None)
     assert cfg.processes() == ["rgbd0", "thermal0", "radar0", "laser0", "fusion", "radar", "detect"]

@@ -24,11 +24,16 @@ class TestNode:
 
     def __init__(self, step: Step, name: str = "step", robot: str = "test", now_s: float = START_S) -> None:
         self.step, self.robot, self.now_s = step, robot, now_s
-        self.core = StepCore(name, step, monotonic=lambda: self.now_s, wall_ns=lambda: int(self.now_s * 1e9))
+        self.core = StepCore(name, step, monotonic=lambda: self.now_s, wall_ns=self.now_ns)
         self.subscribed: set[str] = {o.key for o in step.outputs}
         self.core.wanted = lambda key: key in self.subscribed
         self.published: list[Emit] = []
         self._seq = 0
+
+    def now_ns(self) -> int:
+        """The clock in nanoseconds, rounded: a clock set to a tick's time (``next_ns / 1e9``)
+        reads that tick's nanosecond, where truncating could read one before and leave it not due."""
+        return round(self.now_s * 1e9)
 
     def advance(self, seconds: float) -> None:
         self.now_s += seconds
@@ -39,7 +44,7 @@ class TestNode:
             raise KeyError(f"{key!r} is not an input of this step; inputs: {sorted(self.core.inputs)}")
         self._seq += 1
         header = Header(robot=self.robot, source="test", frame_id=frame_id, seq=self._seq,
-                        stamp_ns=stamp_ns if stamp_ns is not None else int(self.now_s * 1e9))
+                        stamp_ns=stamp_ns if stamp_ns is not None else self.now_ns())
         env = decode(encode(body, header))
         return self._out(self.core.message(key, env.header, env.body))
 
