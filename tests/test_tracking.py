@@ -100,6 +100,37 @@ def test_a_person_lost_while_walking_is_not_held() -> None:
     assert t.tracks == []  # gone after timeout_s, as without still_timeout_s
 
 
+@pytest.mark.parametrize("says_standing", [True, False])
+def test_someone_seen_setting_off_is_not_held_where_they_stood(says_standing: bool) -> None:
+    """Seen standing in the still part of the echo, then by a few moving targets as they set off,
+    then lost: they walked off (the simulated scene's held people no one stood at), so they are
+    not held, though the window still calls them standing. From a radar that never says who
+    stands (TI's on-chip points), the same readings cannot tell, and they are held as before."""
+    rng = np.random.default_rng(4)
+    t = Tracker(min_hits=3, timeout_s=1.0, jerk_sigma=12.0, radial_sigma=0.3, still_timeout_s=10.0,
+                speed_accel_sigma=3.0, speed_radial_sigma=0.15)
+    stamp = 0
+    for _ in range(60):  # 2 s standing 3 m out
+        m = _noisy(rng, 3.0, 0.0)
+        m.position_sigma_m, m.radar_velocity_mps = 0.25, 0.0
+        m.standing_sigma_mps = 0.5 if says_standing else None
+        t.update([m], stamp)
+        stamp += FRAME_NS
+    (track,) = t.tracks
+    for i in range(1, 5):  # sets off across the beam: moving targets, then none
+        m = _det(3.0, i * 0.03)
+        m.position_sigma_m, m.radar_sigma_m, m.radar_velocity_mps = 0.25, (0.08, 0.12), 0.01 * i
+        t.update([m], stamp)
+        stamp += FRAME_NS
+    for _ in range(45):  # 1.5 s unseen: longer than timeout_s
+        t.update([], stamp)
+        stamp += FRAME_NS
+    if says_standing:
+        assert t.tracks == [] and not track.still
+    else:
+        assert t.tracks == [track] and track.still
+
+
 def test_coasting_acceleration_fades() -> None:
     kf = GroundKalman(np.zeros(2), 0.05, jerk_sigma=12.0)
     kf.x[4:6] = [1.5, 0.0]  # speeding up when last seen

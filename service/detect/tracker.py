@@ -18,7 +18,9 @@ image) gives it that part of the velocity directly.
 With ``still_timeout_s`` (a Doppler radar, which does not see people who stand still), a track
 whose person was standing when it lost them is held where they stood, at rest, that long; a
 track that appears on the spot where such a person is held is them, and the two become one. Found
-again by a moving reading, they walked off over the time since they stood, not in one frame.
+again by a moving reading, they walked off over the time since they stood, not in one frame. Where
+the sensor tells standing from moving (a radar target of the still part), a track whose last reading
+was of someone moving is not held: its person had set off.
 """
 
 from __future__ import annotations
@@ -89,6 +91,7 @@ class Track:
     placed_ns: int = 0  # when a reading last placed its person on the ground
     stood_ns: int = 0  # held: when its person stood where it holds them (see _hold)
     speed_kf: GroundKalman | None = None  # the filter its velocity is published from, if not kf's own
+    said_standing: bool = False  # a reading has said its person stands: its sensor tells standing from moving
 
     @property
     def filters(self) -> list[GroundKalman]:
@@ -175,7 +178,8 @@ class Tracker:
                 self._birth(high[di], stamp_ns)
         if self.still_timeout_s is not None:
             for t in self.tracks:
-                if not t.still and t.confirmed and t.time_since_update_s > STILL_AFTER_S and _standing(t):
+                if not t.still and t.confirmed and t.time_since_update_s > STILL_AFTER_S and _standing(t) \
+                        and not _set_off(t):
                     _hold(t)
             self._merge_held()
         self.tracks = [t for t in self.tracks if t.time_since_update_s <= self._timeout(t)]
@@ -199,6 +203,7 @@ class Tracker:
                     old.recent = new.recent
                     old.last_reading, old.placed_ns, old.stood_ns = new.last_reading, new.placed_ns, new.stood_ns
                     old.time_since_update_s, old.still = new.time_since_update_s, new.still
+                old.said_standing = old.said_standing or new.said_standing
                 gone.add(new.id)
         if gone:
             self.tracks = [t for t in self.tracks if t.id not in gone]
@@ -340,6 +345,7 @@ class Tracker:
             t.placed_ns = stamp_ns
         t.box, t.last, t.last_ns = d.box.copy(), d, stamp_ns
         t.hits += 1
+        t.said_standing = t.said_standing or d.standing_sigma_mps is not None
         t.time_since_update_s = 0.0
         if t.still:
             t.still = False
@@ -405,6 +411,17 @@ def _standing(t: Track) -> bool:
     dt = float(stamps[half:].mean() - stamps[:half].mean())
     moved = float(np.hypot(*(xy[half:].mean(axis=0) - xy[:half].mean(axis=0))))
     return moved / dt < STILL_MPS
+
+
+def _set_off(t: Track) -> bool:
+    """Whether the track's last reading was of its person moving, from a sensor that says when
+    they stand (it has said so of them before): the window can still call them standing, as they
+    stood for most of it, but they had set off. Radar-only rig, seeds 1-30 (chosen on): precision
+    0.960 -> 0.964, speed RMS 0.1927 -> 0.1919 m/s; make eval's 60-69: 0.950 -> 0.961, 0.1958 ->
+    0.1938; held out 100-129: 0.943 -> 0.954, 0.1963 -> 0.1968 (heading 0.166 -> 0.171 rad there,
+    the same elsewhere); recall the same. TI's on-chip point cloud never says, so its people are
+    held as before (gtrack agreement the same)."""
+    return t.said_standing and t.last is not None and t.last.standing_sigma_mps is None
 
 
 def _hold(t: Track) -> None:
