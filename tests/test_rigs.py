@@ -370,7 +370,7 @@ def test_the_radar_only_rig_runs_through_real_processes_on_its_simulated_radar(t
     of 300 frames, six with a busy loop beside them: P 0.956-1.0, R 0.918-0.960, speed RMS
     0.164-0.234 m/s, 0-1 % of the records with no speed (people held where they stood, unseen for
     0.3 s). Before people seen setting off were no longer held (tracker.py _set_off), the held
-    ones no one stood at took P to 0.85-0.86 in two of eleven runs, and 12 % had no speed."""
+    ones no one stood at took P to 0.85-0.86 in two of twelve runs, and 12 % had no speed."""
     cfg = rig("radar-only", endpoint, tmp_path, "radsim", {'kind = "sim_radar"': 'kind = "sim_radar"\npublish_truth = true'})
     spawn("run", "--config", str(cfg), name="run")
     with session(endpoint) as z:
