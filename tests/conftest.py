@@ -25,9 +25,14 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def local_endpoint() -> str:
+    """A Zenoh endpoint on a free loopback port."""
+    return f"tcp/127.0.0.1:{free_port()}"
+
+
 @pytest.fixture
 def endpoint() -> str:
-    return f"tcp/127.0.0.1:{free_port()}"
+    return local_endpoint()
 
 
 def write_config(path: Path, endpoint: str, robot: str = "t1", extra: str = "") -> Path:

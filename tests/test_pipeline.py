@@ -10,7 +10,7 @@ import numpy as np
 
 from schemas import FusedFrame, Health, People, SimTruth, decode
 from service.detect.boxes import iou_matrix
-from tests.conftest import MODEL, free_port, requires_model, session, wait_for, write_config
+from tests.conftest import MODEL, local_endpoint, requires_model, session, wait_for, write_config
 
 
 def test_people_match_the_truth_of_the_same_frame(tmp_path, endpoint, spawn) -> None:
@@ -121,7 +121,8 @@ def test_without_calibration_and_with_a_stalled_camera_it_says_so(tmp_path, endp
 
     # a camera that stalls (alive but silent) is reported, not waited for; on a port of its own
     # (the first robot's port + 1 may be one its processes or the OS handed out since)
-    cfg2 = write_config(tmp_path / "c2.toml", f"tcp/127.0.0.1:{free_port()}",
+    ep2 = local_endpoint()
+    cfg2 = write_config(tmp_path / "c2.toml", ep2,
                         robot="stall", extra="[sim]\none_process = false\n"  # a sensor process to stop
                                              # ... that the supervisor leaves stopped while this looks (its
                                              # stall detection, tested in test_supervision, would restart it)
@@ -130,7 +131,6 @@ def test_without_calibration_and_with_a_stalled_camera_it_says_so(tmp_path, endp
                                              "laser = \"\"\nradar_targets = false\n"
                                              "[[sensors]]\nname = \"rgbd0\"\nkind = \"sim_rgbd\"\nrate_hz = 10\n"
                                              "[[sensors]]\nname = \"thermal0\"\nkind = \"sim_thermal\"\n")
-    ep2 = cfg2.read_text().split('"')[3]
     second = spawn("run", "--config", str(cfg2), name="run2")
     health.clear()
     people: list[People] = []
