@@ -51,6 +51,7 @@ LLVIP_TRIED: dict[str, tuple[tuple[str, ...], list[str]]] = {
 LLVIP_TRIED_LABELS = {"flip": "mirror image", "tiles": "tiles", "flip_tiles": "mirror image + tiles",
                       "box_matching": "box matching IoU, by the folds"}
 RIGS = ROOT / "deploy" / "rigs"
+GTRACK = DATA / "radar_ti_gtrack_people_counting"
 RIG_NAMES = ("thermal-rgbd", "tof-radar", "camera-laser", "radar-only")
 # Ten scenes: the figures of two (60, 61) moved by up to 0.02 from one pair of seeds to the next
 # (camera-laser recall 0.933 on 60, 61, 0.983 on 62 alone), more than most targets' margins.
@@ -74,6 +75,12 @@ EVAL_RUNS: list[tuple[str, list[str], list[Path]]] = [
     *[(f"rig_{name}", ["eval", "--sim", "--rig", str(RIGS / f"{name}.toml"), "--model", str(MODEL), "--seeds", *RIG_SEEDS,
                        "--seconds", "15", "--speed-from-age", "0", "--json"], [MODEL] if name == "camera-laser" else [])
       for name in RIG_NAMES],
+    # the same scenes through real processes (`fusewatch run`), scored as a subscriber of `people` receives them
+    *[(f"rig_live_{name}", ["eval", "--sim", "--rig", str(RIGS / f"{name}.toml"), "--live", "--model", str(MODEL),
+                            "--seeds", *RIG_SEEDS, "--seconds", "15", "--speed-from-age", "0", "--json"],
+       [MODEL] if name == "camera-laser" else []) for name in RIG_NAMES],
+    ("gtrack", ["eval-gtrack", "--json"], [GTRACK]),
+    ("gtrack_in_process", ["eval-gtrack", "--in-process", "--json"], [GTRACK]),
     ("radar", ["eval-radar", "--json"], [DATA]),
 ]
 
@@ -249,8 +256,30 @@ def _radar_laser_rows(rows: list[dict[str, Any]], plots: list[str]) -> list[str]
     return out
 
 
+def _rig_table(rows: list[dict[str, Any]], prefix: str) -> list[str]:
+    """A row per rig of run PREFIX+name: P, R and speed over all the scenes together; beside them,
+    the lowest P and R of one scene and the highest speed RMS."""
+    out = ["| rig | P | R | lowest P / R of a scene | distance median | speed RMS (of people with a speed) "
+           "| highest of a scene | heading | recall < half visible | target |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for name in RIG_NAMES:
+        r = find(rows, f"{prefix}{name}", "seed", "all")
+        if r is None:
+            continue
+        scenes = [s for s in rows if s.get("run") == f"{prefix}{name}" and s.get("seed") != "all"]
+        low_p, low_r = (_f(min((s[k] for s in scenes), default=None), 3) for k in ("precision", "recall"))
+        high_v = _f(max((s["speed_rms_err_mps"] for s in scenes), default=None), 3)
+        out.append(f"| {name} | {_f(r['precision'], 3)} | {_f(r['recall'], 3)} | {low_p} / {low_r} "
+                   f"| {_f(100 * r['distance_median_err_m'], 1)} cm "
+                   f"| {_f(r['speed_rms_err_mps'], 3)} m/s ({_f(100 * r['with_speed'] if 'with_speed' in r else None, 1)} %) "
+                   f"| {high_v} | {_f(r['heading_mean_err_rad'], 3)} rad "
+                   f"| {_f(r['recall_less_than_half_visible'], 3)} | {RIG_TARGETS[name]} |")
+    return out
+
+
 def _rig_rows(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
-    """Every rig on the simulated scene."""
+    """Every rig on the simulated scene, on one clock and through real processes; radar-only on
+    TI's recording beside gtrack."""
     out: list[str] = []
     rigs = [(name, r) for name in RIG_NAMES for r in rows if r.get("run") == f"rig_{name}" and r.get("seed") == "all"]
     if rigs:
@@ -259,18 +288,20 @@ def _rig_rows(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
                 "range (6 m with RGB-D, 4.5 m with ToF or radar alone), speed and heading from a track's first frame "
                 "on (its first second included), the same scoring for every rig. P, R and speed over all the scenes "
                 "together; beside them, the lowest P and R of one scene and the highest speed RMS.", "",
-                "| rig | P | R | lowest P / R of a scene | distance median | speed RMS (of people with a speed) "
-                "| highest of a scene | heading | recall < half visible | target |",
-                "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
-        for name, r in rigs:
-            scenes = [s for s in rows if s.get("run") == f"rig_{name}" and s.get("seed") != "all"]
-            low_p, low_r = (_f(min((s[k] for s in scenes), default=None), 3) for k in ("precision", "recall"))
-            high_v = _f(max((s["speed_rms_err_mps"] for s in scenes), default=None), 3)
-            out.append(f"| {name} | {_f(r['precision'], 3)} | {_f(r['recall'], 3)} | {low_p} / {low_r} "
-                       f"| {_f(100 * r['distance_median_err_m'], 1)} cm "
-                       f"| {_f(r['speed_rms_err_mps'], 3)} m/s ({_f(100 * r['with_speed'] if 'with_speed' in r else None, 1)} %) "
-                       f"| {high_v} | {_f(r['heading_mean_err_rad'], 3)} rad "
-                       f"| {_f(r['recall_less_than_half_visible'], 3)} | {RIG_TARGETS[name]} |")
+                *_rig_table(rows, "rig_")]
+        if any(r.get("run", "").startswith("rig_live_") for r in rows):
+            out += ["", "Through real processes (`eval --sim --rig --live`: `fusewatch run` on the rig's simulated "
+                    "sensors, every process its own, on this machine's cores), the same seeds, 15 s each from the "
+                    "first people message, scored by the same scoring as a subscriber of `people` receives them "
+                    "(frames the workers skipped are not scored: their people are the ones before):", "",
+                    *_rig_table(rows, "rig_live_")]
+            shares = []
+            for name in RIG_NAMES:
+                r = find(rows, f"rig_live_{name}", "seed", "all")
+                if r and r.get("truth_frames"):
+                    shares.append(f"{name} {_f(100 * r['people_frames'] / r['truth_frames'], 1)} %")
+            if shares:
+                out += ["", "Captures a people message came for: " + ", ".join(shares) + "."]
         out += ["", "Reference: heading error 0.146 rad (the ToF paper's).", ""]
         tof = next((r for name, r in rigs if name == "tof-radar" and "radial_velocity_err_close_mps" in r), None)
         if tof:
@@ -278,6 +309,15 @@ def _rig_rows(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
                     f"given) is off by {_f(tof['radial_velocity_err_alone_mps'], 3)} m/s (median) alone and by "
                     f"{_f(tof['radial_velocity_err_close_mps'], 3)} m/s with someone within 0.6 m; "
                     f"{_f(100 * tof['with_radial_velocity'], 0)} % of the people found have one.", ""]
+    for run, how in (("gtrack", "its point clouds replayed as RadarPoints in place of the rig's radar, through real "
+                                "processes, the people as a subscriber receives them"),
+                     ("gtrack_in_process", "the same steps fed frame by frame in one process")):
+        g = find(rows, run, "count_agreement")
+        if g:
+            out.append(f"- radar-only on TI's people-counting recording beside gtrack's tracks (`eval-gtrack`), {how}: "
+                       f"{g['frames']} of {g['of']} frames, the person count agrees in "
+                       f"{_f(100 * g['count_agreement'], 1)} %, matched positions {_f(100 * g['position_median_diff_m'], 1)} "
+                       f"cm apart (median); targets 90 %, 30 cm.")
     return out
 
 
@@ -466,11 +506,18 @@ def _eval_headline(evals: list[dict[str, Any]]) -> list[str]:
         rows.append(f"| LLVIP late fusion F1 (in-sample / 5-fold CV) | {late['f1']} / "
                     f"{cv['cross_validated_f1'] if cv else '–'} | paper pretrained 0.7985 |")
     for name in RIG_NAMES:
-        r = find(evals, f"rig_{name}", "seed", "all")
-        if r:
-            rows.append(f"| rig `{name}` (simulated, seeds {RIG_SEEDS[0]}-{RIG_SEEDS[-1]}): P / R, distance, speed RMS | "
-                        f"{_f(r['precision'], 3)} / {_f(r['recall'], 3)}, {_f(100 * r['distance_median_err_m'], 1)} cm, "
-                        f"{_f(r['speed_rms_err_mps'], 3)} m/s | {RIG_TARGETS[name]} |")
+        for run, how in ((f"rig_{name}", "one clock"), (f"rig_live_{name}", "real processes")):
+            r = find(evals, run, "seed", "all")
+            if r:
+                rows.append(f"| rig `{name}` (simulated, seeds {RIG_SEEDS[0]}-{RIG_SEEDS[-1]}, {how}): P / R, distance, "
+                            f"speed RMS | {_f(r['precision'], 3)} / {_f(r['recall'], 3)}, "
+                            f"{_f(100 * r['distance_median_err_m'], 1)} cm, {_f(r['speed_rms_err_mps'], 3)} m/s "
+                            f"| {RIG_TARGETS[name]} |")
+    g = find(evals, "gtrack", "count_agreement")
+    if g:
+        rows.append(f"| radar-only on TI's recording through a replay (`eval-gtrack`): count agreement with gtrack, "
+                    f"position difference | {_f(100 * g['count_agreement'], 1)} % of {g['frames']} frames, "
+                    f"{_f(100 * g['position_median_diff_m'], 1)} cm | ≥ 90 %, ≤ 30 cm |")
     trk = find(evals, "tracking", "trackers")
     if trk:
         def mi(m: dict[str, float]) -> str:

@@ -43,6 +43,14 @@ def test_the_report_carries_the_json_it_was_given(tmp_path: Path) -> None:
         {"run": "rig_radar-only", "rig": "radar-only", "seed": "all", "precision": 0.9224, "recall": 0.7926,
          "distance_median_err_m": 0.0254, "speed_rms_err_mps": 0.2162, "with_speed": 0.9912, "heading_mean_err_rad": 0.3005,
          "recall_less_than_half_visible": float("nan")},
+        {"run": "rig_live_radar-only", "rig": "radar-only", "live": True, "seed": 60, "precision": 0.97, "recall": 0.95,
+         "speed_rms_err_mps": 0.2},
+        {"run": "rig_live_radar-only", "rig": "radar-only", "live": True, "seed": "all", "precision": 0.9452,
+         "recall": 0.9438, "distance_median_err_m": 0.0249, "speed_rms_err_mps": 0.177, "with_speed": 0.99,
+         "heading_mean_err_rad": 0.16, "recall_less_than_half_visible": float("nan"), "truth_frames": 1000,
+         "people_frames": 990},
+        {"run": "gtrack", "live": True, "frames": 400, "of": 400, "count_agreement": 0.9525, "position_median_diff_m": 0.0647,
+         "matched": 1212},
     ]
     (out / "bench.jsonl").write_text("".join(json.dumps(r) + "\n" for r in bench))
     (out / "eval.jsonl").write_text("".join(json.dumps(r) + "\n" for r in evals))
@@ -72,7 +80,16 @@ def test_the_report_carries_the_json_it_was_given(tmp_path: Path) -> None:
     assert "OLD TABLE" not in table and table.endswith("<!-- figures end -->\ntail\n")
     assert "| whole service, YOLOX-Nano: capture → people p50 / p99, PSS | 66.10 / 100.46 ms, 488.6 MB | ≤ 30 / 60 ms" in table
     assert "| tracking MOTA / IDF1 / HOTA | 0.798 / 0.882 / 0.701 | on the same detections: motpy 0.622 / 0.396 / – |" in table
-    assert "| rig `radar-only` (simulated, seeds 60-69): P / R, distance, speed RMS | 0.922 / 0.793, 2.5 cm, 0.216 m/s |" in table
+    assert ("| rig `radar-only` (simulated, seeds 60-69, one clock): P / R, distance, speed RMS | 0.922 / 0.793, 2.5 cm, "
+            "0.216 m/s |") in table
+    # the same rig through real processes, and on TI's recording through a replay
+    assert ("| rig `radar-only` (simulated, seeds 60-69, real processes): P / R, distance, speed RMS | 0.945 / 0.944, "
+            "2.5 cm, 0.177 m/s |") in table
+    assert "| radar-only | 0.945 | 0.944 | 0.970 / 0.950 | 2.5 cm | 0.177 m/s (99.0 %) | 0.200 |" in text
+    assert "Captures a people message came for: radar-only 99.0 %." in text
+    assert "| radar-only on TI's recording through a replay (`eval-gtrack`): count agreement with gtrack, position " \
+           "difference | 95.2 % of 400 frames, 6.5 cm | ≥ 90 %, ≤ 30 cm |" in table
+    assert "400 of 400 frames, the person count agrees in 95.2 %, matched positions 6.5 cm apart" in text
 
 
 def test_a_long_evaluation_shows_progress_on_a_terminal_and_keeps_stdout_for_its_results() -> None:

@@ -11,7 +11,7 @@ the image the rig's people are found in, or on the ground for a rig without one 
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -109,19 +109,26 @@ class RigRun:
                     queue.extend((e.key, e.body, e.stamp_ns) for e in n.feed(key, body, stamp))
 
 
-def score_rig(cfg: FusewatchConfig, seed: int, seconds: float, warmup_s: float = 1.0, min_visible: float = 0.5,
-              speed_min_age_s: float = 1.0) -> Score:
-    """One scene of a rig scored against its truth: every person at least ``min_visible`` visible
-    within the rig's range, from ``warmup_s`` on (tracks form)."""
-    rig = simulated(cfg, seed)
-    _, tv = truth_view(rig)
+def score_frames(frames: Iterable[tuple[int, People, SimTruth | None]], tv: TruthView, start_ns: int,
+                 warmup_s: float = 1.0, min_visible: float = 0.5, speed_min_age_s: float = 1.0) -> Score:
+    """The scoring of every rig, in one process or through real ones: each people message with
+    its capture's truth, every person at least ``min_visible`` visible within the rig's range,
+    from ``warmup_s`` after the scene's start (``start_ns``) on, while tracks form."""
     s = Score()
     last: int | None = None
-    for stamp, people, truth in RigRun(rig).run(seconds):
-        if truth is None or stamp < (START_S + warmup_s) * 1e9:
+    for stamp, people, truth in frames:
+        if truth is None or stamp < start_ns + warmup_s * 1e9:
             continue
         dt = (stamp - last) / 1e9 if last is not None else 0.0
         last = stamp
         score_frame(s, people, truth, dt, max_d=tv.max_distance_m, min_visible=min_visible,
                     speed_min_age_s=speed_min_age_s, view=tv.view)
     return s
+
+
+def score_rig(cfg: FusewatchConfig, seed: int, seconds: float, warmup_s: float = 1.0, min_visible: float = 0.5,
+              speed_min_age_s: float = 1.0) -> Score:
+    """One scene of a rig, every process's step on one clock, scored against its truth."""
+    rig = simulated(cfg, seed)
+    _, tv = truth_view(rig)
+    return score_frames(RigRun(rig).run(seconds), tv, int(START_S * 1e9), warmup_s, min_visible, speed_min_age_s)

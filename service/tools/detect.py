@@ -89,11 +89,21 @@ def cmd_eval_rig(args: argparse.Namespace) -> int:
     name = Path(args.rig).stem
     total = Score()
     min_visible = 0.5 if args.min_visible is None else args.min_visible
+    frames = {"truth_frames": 0, "people_frames": 0}
     for seed in progress(args.seeds, "scenes"):
-        s = score_rig(cfg, seed, args.seconds, min_visible=min_visible, speed_min_age_s=args.speed_from_age)
+        if args.live:
+            from service.evaluate.live import score_live
+
+            run = score_live(cfg, seed, args.seconds, min_visible=min_visible, speed_min_age_s=args.speed_from_age)
+            s, extra = run.score, {"truth_frames": run.truth_frames, "people_frames": run.people_frames}
+            frames = {k: frames[k] + extra[k] for k in frames}
+        else:
+            s, extra = score_rig(cfg, seed, args.seconds, min_visible=min_visible,
+                                 speed_min_age_s=args.speed_from_age), {}
         total.add(s)
-        _print_row({"rig": name, "seed": seed, **s.summary()}, args.json)
-    _print_row({"rig": name, "seed": "all", **total.summary()}, args.json)
+        _print_row({"rig": name, "live": args.live, "seed": seed, **s.summary(), **extra}, args.json)
+    _print_row({"rig": name, "live": args.live, "seed": "all", **total.summary(), **(frames if args.live else {})},
+               args.json)
     return 0
 
 
@@ -171,6 +181,9 @@ def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     e.add_argument("--seconds", type=float, default=30.0, help="with --sim: scene length per seed")
     e.add_argument("--rig", metavar="FILE", help="with --sim: score this rig's configuration (deploy/rigs/NAME.toml), "
                                                  "every process's step on one simulated clock")
+    e.add_argument("--live", action="store_true",
+                   help="with --rig: run it through real processes (`fusewatch run` on its simulated sensors) and "
+                        "score what a subscriber of `people` receives, SECONDS from its first people message")
     e.add_argument("--min-visible", type=float,
                    help="with --sim: people at least this visible are scored (default 0.8; with --rig 0.5, "
                         "every person half visible within the rig's range)")

@@ -2,39 +2,16 @@
 
 from __future__ import annotations
 
-import threading
 from dataclasses import dataclass, field
 
-import zenoh
-
-from schemas import People, SimTruth, decode
+from schemas import People, SimTruth
+from service.evaluate.live import PeopleWithTruth
 from service.evaluate.metrics import Score, score_frame
 from tests.conftest import wait_for
 
 
-class PeopleAndTruth:
-    """Subscribes ``people`` and ``sim/truth`` of ROBOT on a session; pairs them by capture stamp."""
-
-    def __init__(self, z: zenoh.Session, robot: str) -> None:
-        self.people: dict[int, People] = {}
-        self.truths: dict[int, SimTruth] = {}
-        self.lock = threading.Lock()
-        self.subs = [z.declare_subscriber(f"fusewatch/{robot}/people", self._on_people),
-                     z.declare_subscriber(f"fusewatch/{robot}/sim/truth", self._on_truth)]
-
-    def _on_people(self, s: zenoh.Sample) -> None:
-        env = decode(s.payload.to_bytes(), People)
-        with self.lock:
-            self.people[env.header.stamp_ns] = env.body
-
-    def _on_truth(self, s: zenoh.Sample) -> None:
-        env = decode(s.payload.to_bytes(), SimTruth)
-        with self.lock:
-            self.truths[env.header.stamp_ns] = env.body
-
-    def frames(self) -> list[tuple[People, SimTruth]]:
-        with self.lock:
-            return [(self.people[k], self.truths[k]) for k in sorted(self.people) if k in self.truths]
+class PeopleAndTruth(PeopleWithTruth):
+    """``people`` and ``sim/truth`` of a robot on a session, paired by capture stamp."""
 
     def wait(self, frames: int, timeout: float) -> list[tuple[People, SimTruth]]:
         wait_for(lambda: sum(1 for p, _ in self.frames() if p.people) >= frames, timeout,

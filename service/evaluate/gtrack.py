@@ -1,0 +1,168 @@
+"""fusewatch's radar people against TI's group tracker on TI's own people-counting recording
+(../shared/data/radar_ti_gtrack_people_counting: point clouds and gtrack's tracks, frame by
+frame): in how many frames the person count is the same, and how far apart the matched
+positions are. gtrack is TI's tracker, not the truth.
+
+Live (``live_agreement``) the recording's point clouds go out as RadarPoints through a replay in
+place of the rig's radar, every process its own, and the people are scored as a subscriber
+receives them; in one process (``agreement_in_process``) the same steps are fed frame by frame.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import zenoh
+from scipy.optimize import linear_sum_assignment
+
+from schemas import People, Person, RadarPoints, decode
+from service import keys
+from service.config import FusewatchConfig
+from service.errors import FusewatchError
+
+TI_FRAME_S = 0.05  # the people-counting demo's frame period (the replay's rate for a TI .mat)
+START_AFTER_S = 5.0  # the replay starts this long after the run: every process up to take frame 0
+
+
+def recording(root: Path) -> Path:
+    """The fHist .mat of a gtrack recording folder."""
+    mats = sorted(root.glob("fHist*.mat"))
+    if not mats:
+        raise FusewatchError(f"{root}: no fHist*.mat (TI people-counting recording with gtrack's tracks)")
+    return mats[0]
+
+
+def gtrack_tracks(mat: Path) -> list[np.ndarray]:
+    """gtrack's people in each frame, [N, 2] on the ground in the base frame (x forward, y left)."""
+    from scipy.io import loadmat
+
+    out = []
+    for fr in np.atleast_1d(loadmat(str(mat), squeeze_me=True, struct_as_record=False)["fHist"]):
+        s = np.atleast_2d(np.asarray(fr.targetList3d.S, float).T) if np.size(fr.targetList3d.S) else np.zeros((0, 9))
+        if int(fr.numTargets) == 0:
+            s = np.zeros((0, 9))
+        out.append(np.stack([s[:, 1], -s[:, 0]], axis=1))  # radar frame (x right, y forward) -> base
+    return out
+
+
+@dataclass
+class Agreement:
+    frames: int  # frames compared (those fusewatch published people for)
+    of: int  # frames in the recording
+    same_count: int
+    distances_m: list[float] = field(default_factory=list)  # matched positions, every frame
+
+    @property
+    def count_agreement(self) -> float:
+        return self.same_count / max(self.frames, 1)
+
+    @property
+    def position_median_diff_m(self) -> float:
+        return float(np.median(self.distances_m)) if self.distances_m else float("nan")
+
+    def summary(self) -> dict[str, Any]:
+        return {"frames": self.frames, "of": self.of, "count_agreement": round(self.count_agreement, 4),
+                "position_median_diff_m": round(self.position_median_diff_m, 4), "matched": len(self.distances_m)}
+
+
+def agreement(ours: dict[int, list[Person]], theirs: list[np.ndarray]) -> Agreement:
+    """OURS (people per frame index) against gtrack's tracks of the same frames."""
+    a = Agreement(frames=len(ours), of=len(theirs), same_count=0)
+    for i, people in ours.items():
+        t = theirs[i]
+        a.same_count += len(people) == len(t)
+        placed = np.array([p.position_m[:2] for p in people if p.position_m is not None]).reshape(-1, 2)
+        if len(t) and len(placed):
+            d = np.linalg.norm(t[:, None] - placed[None], axis=2)
+            r, c = linear_sum_assignment(d)
+            a.distances_m += d[r, c].tolist()
+    return a
+
+
+def agreement_in_process(cfg: FusewatchConfig, mat: Path) -> Agreement:
+    """The rig's radar and detection steps fed the recording's point clouds frame by frame."""
+    from service.config.workers import RadarMount
+    from service.detect.pipeline import DetectionPipeline
+    from service.radar.worker import points_to_targets, to_message
+    from service.tools.datasets import ti_points
+
+    pipe = DetectionPipeline(cfg.workers.detect)
+    ours = {}
+    for i, (_, points, _) in enumerate(ti_points(mat)):
+        assert isinstance(points, RadarPoints)
+        targets = to_message(points_to_targets(points, cfg.workers.radar.eps_m), RadarMount(),
+                             cfg.workers.radar.azimuth_noise)
+        ours[i] = pipe.step_radar(targets, int(i * TI_FRAME_S * 1e9), cfg.workers.radar.radar).people
+    return agreement(ours, gtrack_tracks(mat))
+
+
+def replayed(cfg: FusewatchConfig, root: Path, robot: str) -> FusewatchConfig:
+    """CFG with its radar replaced by a replay of the recording folder ROOT, as ROBOT."""
+    name = cfg.workers.radar.radar
+    raw: dict[str, Any] = cfg.model_dump()
+    if not any(s["name"] == name for s in raw["sensors"]):
+        raise FusewatchError(f"workers.radar.radar: no sensor {name!r} in the configuration to replay the recording as")
+    raw["robot"] = robot
+    raw["sensors"] = [{"name": name, "kind": "replay", "sensor": "radar", "path": str(root),
+                       "start_after_s": START_AFTER_S} if s["name"] == name else s for s in raw["sensors"]]
+    return FusewatchConfig.model_validate(raw)
+
+
+@dataclass
+class LiveAgreement:
+    agreement: Agreement
+    people: list[Person]  # every person record received
+
+
+def live_agreement(cfg: FusewatchConfig, root: Path, robot: str = "gtrack") -> LiveAgreement:
+    """The rig through real processes with the recording replayed as its radar; its people, as a
+    subscriber receives them, against gtrack's. Frames are told apart by the RadarPoints' capture
+    stamps, which each people message keeps."""
+    from service.evaluate.live import Service
+    from service.tools.datasets import ti_points
+
+    mat = recording(root)
+    theirs = gtrack_tracks(mat)
+    index = {int(p.frame_number): i for i, (_, p, _) in enumerate(ti_points(mat)) if isinstance(p, RadarPoints)}
+    rig = replayed(cfg, root, robot)
+    frame_of: dict[int, int] = {}  # capture stamp -> frame index
+    people: dict[int, list[Person]] = {}  # capture stamp -> people
+    lock = threading.Lock()
+
+    def on_points(s: zenoh.Sample) -> None:
+        env = decode(s.payload.to_bytes(), RadarPoints)
+        with lock:
+            frame_of[env.header.stamp_ns] = index.get(env.body.frame_number, -1)
+
+    def on_people(s: zenoh.Sample) -> None:
+        env = decode(s.payload.to_bytes(), People)
+        with lock:
+            people[env.header.stamp_ns] = env.body.people
+
+    last = len(theirs) - 1
+    with tempfile.TemporaryDirectory(prefix="fusewatch-gtrack-") as tmp, Service(rig, Path(tmp)) as svc, \
+            svc.session() as z:
+        z.declare_subscriber(keys.key(robot, keys.raw("radar", cfg.workers.radar.radar)), on_points)
+        z.declare_subscriber(keys.key(robot, keys.PEOPLE), on_people)
+        deadline = time.monotonic() + START_AFTER_S + len(theirs) * TI_FRAME_S + 60
+        while True:
+            with lock:
+                done = any(i == last and t in people for t, i in frame_of.items())
+            if done:
+                break
+            if time.monotonic() > deadline or svc.popen.poll() is not None:
+                with lock:
+                    got = len(people)
+                raise FusewatchError(f"the replay did not reach its last frame ({got} people messages); "
+                                     f"the run's log ends:\n{svc.log_tail()}")
+            time.sleep(0.1)
+    with lock:
+        ours = {frame_of[t]: p for t, p in people.items() if frame_of.get(t, -1) >= 0}
+        seen = [q for p in people.values() for q in p]
+    return LiveAgreement(agreement(ours, theirs), seen)
