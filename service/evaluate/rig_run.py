@@ -88,6 +88,17 @@ class RigRun:
     def run(self, seconds: float) -> Iterator[tuple[int, People, SimTruth | None]]:
         """(capture stamp, people, that capture's truth) for every people message over ``seconds``."""
         truths: dict[int, SimTruth] = {}
+        for key, body, stamp in self.messages(seconds):
+            if isinstance(body, SimTruth):
+                truths[stamp] = body
+                while len(truths) > 64:  # people come within a few frames of their capture
+                    del truths[min(truths)]
+            elif isinstance(body, People) and key == keys.PEOPLE:
+                yield stamp, body, truths.get(stamp)
+
+    def messages(self, seconds: float) -> Iterator[tuple[str, Message, int]]:
+        """(key, message, capture stamp) of every message any step publishes over ``seconds``, in
+        the order the bus would carry them."""
         end_ns = int((START_S + seconds) * 1e9)
         while self.sensors:
             sensor = min(self.sensors, key=lambda n: n.core.ticker.next_ns)  # type: ignore[union-attr]
@@ -99,12 +110,7 @@ class RigRun:
             queue: deque[tuple[str, Message, int]] = deque((e.key, e.body, e.stamp_ns) for e in sensor.tick())
             while queue:
                 key, body, stamp = queue.popleft()
-                if isinstance(body, SimTruth):
-                    truths[stamp] = body
-                    while len(truths) > 64:  # people come within a few frames of their capture
-                        del truths[min(truths)]
-                elif isinstance(body, People) and key == keys.PEOPLE:
-                    yield stamp, body, truths.get(stamp)
+                yield key, body, stamp
                 for n in self.routes.get(key, []):
                     queue.extend((e.key, e.body, e.stamp_ns) for e in n.feed(key, body, stamp))
 

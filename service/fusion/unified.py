@@ -36,6 +36,10 @@ class Form:
     weight: float = 0.0
     grayscale: bool = False  # the grayscale variant of a stack or of the thermal image
 
+    @property
+    def uses_thermal(self) -> bool:
+        return self.kind not in ("rgb", "depth", "none")
+
     def __str__(self) -> str:
         if self.kind in ("gray", "color"):
             return f"{self.kind}:{self.weight:g}"

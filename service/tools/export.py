@@ -4,6 +4,11 @@ recording with truth: images in any unified form, person boxes in COCO JSON or V
 split into train/validation/test by time (contiguous stretches, so that near-identical
 neighbouring frames do not land on both sides).
 
+The forms: the 26 thermal/RGB-D ones (``--form gray:0.3`` and kin, from the default simulated
+scene or any rig's fused frames), and the ToF paper's 3-channel image (``--form tof-radar``:
+depth, amplitude, the radar image) from the tof-radar rig's early fusion, its boxes those of the
+ToF image.
+
 The VOC layout is the one ``fusewatch eval`` reads: <split>/Annotations/NAME.xml and
 <split>/visible/NAME.jpg (the unified image).
 """
@@ -24,8 +29,10 @@ from schemas import FusedFrame, SimTruth
 from service.arguments import add_source_args
 from service.errors import FusewatchError
 from service.fusion.unified import parse_form, unify
+from service.tof.worker import FORM as TOF_FORM
 
 SPLITS = ("train", "val", "test")
+TOF_RIG = Path(__file__).resolve().parents[2] / "deploy" / "rigs" / "tof-radar.toml"
 MIN_VISIBLE = 0.3  # less of a person than this in view is not labelled; below 0.5 they are "difficult"
 
 
@@ -37,6 +44,28 @@ def sim_frames(seed: int, scenario: str, seconds: float, every: int, form: str) 
     for k in range(0, int(seconds * 30), every):
         step = chain.frame(k)
         yield f"sim{seed}_{k:06d}", step.fused, step.truth
+
+
+def rig_frames(rig: Path, seed: int, seconds: float, every: int) -> Iterator[tuple[str, FusedFrame, SimTruth]]:
+    """Every EVERYth fused frame of a rig's steps on one simulated clock, with its truth."""
+    from service.config import load_config
+    from service.evaluate.rig_run import RigRun, simulated
+
+    truths: dict[int, SimTruth] = {}
+    kept: list[tuple[int, FusedFrame]] = []
+    seen = 0
+    for _, body, stamp in RigRun(simulated(load_config(rig), seed)).messages(seconds):
+        if isinstance(body, SimTruth):
+            truths[stamp] = body
+        elif isinstance(body, FusedFrame):
+            if seen % every == 0:
+                kept.append((stamp, body))
+            seen += 1
+    if not kept:
+        raise FusewatchError(f"{rig}: its steps publish no fused frames to export")
+    for i, (stamp, frame) in enumerate(kept):
+        if stamp in truths:
+            yield f"{rig.stem}{seed}_{i:06d}", frame, truths[stamp]
 
 
 def recorded_frames(path: Path, every: int) -> Iterator[tuple[str, FusedFrame, SimTruth]]:
@@ -59,6 +88,11 @@ def recorded_frames(path: Path, every: int) -> Iterator[tuple[str, FusedFrame, S
             yield f"{path.stem}_{i:06d}", decode(payload, FusedFrame).body, truths[stamp]
 
 
+def view_of(frame: FusedFrame) -> str:
+    """The image of the truth's boxes a fused frame is: the ToF camera's, else the RGB-D's."""
+    return "tof" if frame.unified_form == TOF_FORM else "rgbd"
+
+
 def labels(truth: SimTruth, view: str = "rgbd") -> list[tuple[tuple[float, float, float, float], bool]]:
     """(box xywh, difficult) of every person seen enough in VIEW."""
     return [(g.boxes[view], g.visible_fraction < 0.5) for g in truth.people
@@ -68,7 +102,15 @@ def labels(truth: SimTruth, view: str = "rgbd") -> list[tuple[tuple[float, float
 def image_of(frame: FusedFrame, form: str) -> np.ndarray:
     img: np.ndarray | None = frame.unified
     if form != frame.unified_form or img is None:
-        img = unify(parse_form(form), frame.color, frame.thermal_c, frame.depth_m)
+        if form == TOF_FORM:
+            raise FusewatchError(f"form {form!r}: the frames are {frame.unified_form or 'thermal/RGB-D'} ones, not the "
+                                 "tof-radar rig's early fusion")
+        f = parse_form(form)
+        if f.uses_thermal and frame.thermal_c is None:  # blended with a blank thermal image, it would say nothing true
+            others = "rgb, depth" + (f" or {TOF_FORM}" if frame.unified_form == TOF_FORM else "")
+            raise FusewatchError(f"form {form!r} blends in thermal, and the frames have no thermal image "
+                                 f"({frame.unified_form or 'uncalibrated'}): use {others}")
+        img = unify(f, frame.color, frame.thermal_c, frame.depth_m)
     if img is None:
         raise FusewatchError(f"form {form!r} gives no image for this frame (no thermal?)")
     return img if img.ndim == 3 else cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
@@ -104,7 +146,7 @@ def export(frames: list[tuple[str, FusedFrame, SimTruth]], out: Path, form: str,
         split = split_of(i, len(frames), fractions)
         img = image_of(frame, form)
         h, w = img.shape[:2]
-        boxes = labels(truth)
+        boxes = labels(truth, view_of(frame))
         counts[split] += 1
         if fmt == "voc":
             d = out / split
@@ -134,9 +176,13 @@ def cmd_export(args: argparse.Namespace) -> int:
     fractions = tuple(float(v) for v in args.split.split(","))
     if len(fractions) != 3 or abs(sum(fractions) - 1.0) > 1e-6 or min(fractions) < 0:
         raise FusewatchError(f"--split {args.split!r}: three fractions that add up to 1, e.g. 0.8,0.1,0.1")
-    parse_form(args.form)  # a bad form is one line before any work
+    if args.form != TOF_FORM:
+        parse_form(args.form)  # a bad form is one line before any work
+    rig = args.rig or (str(TOF_RIG) if args.form == TOF_FORM else None)
     if args.recording:
         frames = list(recorded_frames(Path(args.recording), args.every))
+    elif rig is not None:
+        frames = list(rig_frames(Path(rig), args.seed, args.seconds, args.every))
     else:
         frames = list(sim_frames(args.seed, args.scenario, args.seconds, args.every, args.form))
     counts = export(frames, Path(args.out), args.form, args.format, (fractions[0], fractions[1], fractions[2]))
@@ -150,7 +196,10 @@ def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     add_source_args(p, "the simulated scene (the default)", "fused/** and sim/truth of a recording")
     p.add_argument("--out", "-o", required=True)
     p.add_argument("--format", choices=("coco", "voc"), default="coco")
-    p.add_argument("--form", default="gray:0.3", help="unified form (gray:0.3, color:0.5, rgbdt, ...)")
+    p.add_argument("--form", default="gray:0.3", help="unified form (gray:0.3, color:0.5, rgbdt, ...; tof-radar: the "
+                                                       "ToF paper's depth, amplitude and radar image)")
+    p.add_argument("--rig", metavar="FILE", help="with --sim: the fused frames of this rig's steps on one simulated clock "
+                                                 f"(default with --form {TOF_FORM}: deploy/rigs/tof-radar.toml)")
     p.add_argument("--seconds", type=float, default=60.0, help="simulated seconds")
     p.add_argument("--every", type=int, default=3, help="every Nth frame (neighbours are near duplicates)")
     p.add_argument("--seed", type=int, default=7)
