@@ -62,6 +62,8 @@ def cmd_eval_sim(args: argparse.Namespace) -> int:
 
     if args.rig:
         return cmd_eval_rig(args)
+    if args.live:
+        raise FusewatchError("--live runs a rig through real processes: give --rig deploy/rigs/NAME.toml")
     total = Score()
     frames = int(args.seconds * 30)
     min_visible = 0.8 if args.min_visible is None else args.min_visible
@@ -117,6 +119,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     if args.sim:
         return cmd_eval_sim(args)
+    if args.live or args.rig:
+        raise FusewatchError("--rig and --live score a rig on the simulated scene: give --sim")
     if args.dataset is None:
         raise FusewatchError("give a dataset folder, or --sim for the simulated scene")
     data = samples(Path(args.dataset))
