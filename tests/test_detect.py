@@ -115,7 +115,7 @@ def test_radar_targets_are_attached_to_people() -> None:
             total += 1
             if p.radial_velocity_mps is not None:
                 with_radar += 1
-                assert "radar" in p.sources
+                assert "radar0" in p.sources
     assert total > 50 and with_radar / total > 0.3
 
 
@@ -198,7 +198,7 @@ def test_without_depth_the_laser_gives_distance_and_position() -> None:
     from schemas import LaserScan
 
     chain = SimChain(SimScene())
-    pipe = detect_step(min_hits=1).pipeline
+    pipe = detect_step(min_hits=1, laser="laser0").pipeline
     errs = []
     for k in range(30, 60, 3):
         step = chain.frame(k)
@@ -211,7 +211,7 @@ def test_without_depth_the_laser_gives_distance_and_position() -> None:
             if not gts:
                 continue
             ov = iou_matrix(np.array([p.bbox]), np.array([g.boxes["rgbd"] for g in gts]))[0]
-            if ov.max() >= 0.3 and "laser" in p.sources:
+            if ov.max() >= 0.3 and "laser0" in p.sources:
                 g = gts[int(np.argmax(ov))]
                 errs.append(abs(p.distance_m - g.distance_m))
                 assert "depth" not in p.degraded

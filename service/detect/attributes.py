@@ -310,7 +310,6 @@ def laser_measure(m: Measurement, scan: LaserInImage, k: Intrinsics, pose: Camer
         m.position_axis, m.across_sigma_m = axis, LASER_ACROSS_SIGMA_M
     m.position_m = p_base
     m.position_sigma_m = LASER_SIGMA_M
-    m.sources.append("laser")
     if "depth" in m.degraded:
         m.degraded.remove("depth")
     return True

@@ -134,6 +134,9 @@ class DetectionPipeline:
     thermal_name: str = "thermal"
     laser_pose: CameraPose = field(default_factory=lambda: CameraPose(height_m=0.3))
     radar_xy: tuple[float, float] = (0.0, 0.0)  # where the radar is on the ground (base frame)
+    # the sensors a person's record names in `sources` when they range or move them
+    radar_name: str = "radar"
+    laser_name: str = "laser"
 
     def __post_init__(self) -> None:
         self.thermal = ThermalDetector()
@@ -209,6 +212,7 @@ class DetectionPipeline:
         unsure = m.score < self.cfg.score_threshold
         if not laser_measure(m, scan, f.intrinsics, self.pose, f.color.shape[0], strict=unsure):
             return False
+        m.sources.append(self.laser_name)
         m.position_reading = self._laser_reading
         if m.laser_beams is not None and self._legs_held_still(m.laser_beams):
             m.standing_sigma_mps = STILL_LEGS_SIGMA_MPS
@@ -315,7 +319,7 @@ class DetectionPipeline:
         if radar is not None and radar.targets:
             txy = np.array([t.base_xyz_m[:2] if t.base_xyz_m else t.xyz_m[:2] for t in radar.targets], float)
             for pi, ti in associate([m.ground_xy for m in ms], txy).items():
-                ms[pi].sources.append("radar")
+                ms[pi].sources.append(self.radar_name)
                 ms[pi].radar_velocity_mps = radar.targets[ti].radial_velocity_mps
         t2 = time.perf_counter()
         self.last_measurements = ms

@@ -35,7 +35,7 @@ class DetectStep(Step):
         lm = dc.laser_mount
         self.pipeline = DetectionPipeline(dc, CameraPose(**dc.camera.model_dump()), rgb_name=rgbd, thermal_name=thermal,
                                           laser_pose=CameraPose(x_m=lm.x_m, y_m=lm.y_m, height_m=lm.z_m, yaw_rad=lm.yaw_rad),
-                                          radar_xy=radar_xy)
+                                          radar_xy=radar_xy, radar_name=radar, laser_name=dc.laser or "laser")
         limit = dc.stale_after_s
         self.radar_name = radar
         self.outputs = (Output(keys.PEOPLE, People), Output(keys.OBSTACLES, Obstacles))

@@ -21,7 +21,7 @@ import numpy as np
 import zenoh
 from scipy.optimize import linear_sum_assignment
 
-from schemas import People, Person, RadarPoints, decode
+from schemas import People, Person, RadarPoints, SchemaError, decode
 from service import keys
 from service.config import FusewatchConfig
 from service.errors import FusewatchError
@@ -136,12 +136,18 @@ def live_agreement(cfg: FusewatchConfig, root: Path, robot: str = "gtrack") -> L
     lock = threading.Lock()
 
     def on_points(s: zenoh.Sample) -> None:
-        env = decode(s.payload.to_bytes(), RadarPoints)
+        try:
+            env = decode(s.payload.to_bytes(), RadarPoints)
+        except SchemaError:
+            return  # not a frame that can be told: its people are not compared
         with lock:
             frame_of[env.header.stamp_ns] = index.get(env.body.frame_number, -1)
 
     def on_people(s: zenoh.Sample) -> None:
-        env = decode(s.payload.to_bytes(), People)
+        try:
+            env = decode(s.payload.to_bytes(), People)
+        except SchemaError:
+            return  # a frame without people: not compared (Agreement.frames says how many were)
         with lock:
             people[env.header.stamp_ns] = env.body.people
 
@@ -151,10 +157,14 @@ def live_agreement(cfg: FusewatchConfig, root: Path, robot: str = "gtrack") -> L
         z.declare_subscriber(keys.key(robot, keys.raw("radar", cfg.workers.radar.radar)), on_points)
         z.declare_subscriber(keys.key(robot, keys.PEOPLE), on_people)
         deadline = time.monotonic() + START_AFTER_S + len(theirs) * TI_FRAME_S + 60
+        last_seen: float | None = None  # when the last frame's points went out
         while True:
             with lock:
-                done = any(i == last and t in people for t, i in frame_of.items())
-            if done:
+                stamp = next((t for t, i in frame_of.items() if i == last), None)
+                done = stamp is not None and stamp in people
+            if stamp is not None and last_seen is None:
+                last_seen = time.monotonic()
+            if done or (last_seen is not None and time.monotonic() - last_seen > 3.0):
                 break
             if time.monotonic() > deadline or svc.popen.poll() is not None:
                 with lock:

@@ -23,7 +23,7 @@ import tomli_w
 import zenoh
 from pydantic import BaseModel
 
-from schemas import People, SimTruth, decode
+from schemas import People, SchemaError, SimTruth, decode
 from service.config import FusewatchConfig, load_config
 from service.errors import FusewatchError
 from service.evaluate.metrics import Score
@@ -114,19 +114,33 @@ class PeopleWithTruth:
     def __init__(self, z: zenoh.Session, robot: str) -> None:
         self.people: dict[int, People] = {}
         self.truths: dict[int, SimTruth] = {}
+        self.malformed = 0  # messages that did not decode: counted, dropped
         self.lock = threading.Lock()
         self.subs = [z.declare_subscriber(f"fusewatch/{robot}/people", self._on_people),
                      z.declare_subscriber(f"fusewatch/{robot}/sim/truth", self._on_truth)]
 
     def _on_people(self, s: zenoh.Sample) -> None:
-        env = decode(s.payload.to_bytes(), People)
+        try:
+            env = decode(s.payload.to_bytes(), People)
+        except SchemaError:
+            self.malformed += 1
+            return
         with self.lock:
             self.people[env.header.stamp_ns] = env.body
 
     def _on_truth(self, s: zenoh.Sample) -> None:
-        env = decode(s.payload.to_bytes(), SimTruth)
+        try:
+            env = decode(s.payload.to_bytes(), SimTruth)
+        except SchemaError:
+            self.malformed += 1
+            return
         with self.lock:
             self.truths[env.header.stamp_ns] = env.body
+
+    def span(self) -> tuple[int, int] | None:
+        """The first and last capture stamp of the people received (None: none yet)."""
+        with self.lock:
+            return (min(self.people), max(self.people)) if self.people else None
 
     def frames(self) -> list[tuple[People, SimTruth]]:
         with self.lock:
@@ -142,16 +156,18 @@ class PeopleWithTruth:
             return sorted(self.truths)
 
 
-def live_config(cfg: FusewatchConfig, seed: int, robot: str) -> FusewatchConfig:
-    """The rig on scene SEED as ROBOT, on the wall clock, with the truth published by the sensor
-    it is scored on."""
+def live_config(cfg: FusewatchConfig, seed: int, robot: str, epoch_ns: int = 0,
+                simulated_only: bool = True) -> FusewatchConfig:
+    """The rig on scene SEED as ROBOT, on the wall clock from ``epoch_ns`` (0: the supervisor's
+    start), with the truth published by the sensor it is scored on. ``simulated_only=False``
+    lets a driver stand in for a simulated sensor (an emulated device showing the same scene)."""
     real = [s.name for s in cfg.sensors if s.enabled and not s.simulated]
-    if real:
+    if real and simulated_only:
         raise FusewatchError(f"{', '.join(real)}: not a simulated sensor; a rig is scored on the simulated scene")
     truth_from, _ = truth_view(cfg)
     raw: dict[str, Any] = cfg.model_dump()
     raw["robot"] = robot
-    raw["sim"].update(seed=seed, epoch_ns=0)  # scene time zero: the supervisor's start
+    raw["sim"].update(seed=seed, epoch_ns=epoch_ns)
     for s in raw["sensors"]:
         if s["name"] == truth_from:
             s["publish_truth"] = True
@@ -176,9 +192,10 @@ class LiveRig:
     """A rig on scene SEED through real processes, with a session beside it (to which more
     subscribers may be added) taking in its people and truth."""
 
-    def __init__(self, cfg: FusewatchConfig, seed: int, robot: str | None = None) -> None:
+    def __init__(self, cfg: FusewatchConfig, seed: int, robot: str | None = None, epoch_ns: int = 0,
+                 simulated_only: bool = True) -> None:
         self.robot = robot or f"eval{seed}"
-        self.cfg = live_config(cfg, seed, self.robot)
+        self.cfg = live_config(cfg, seed, self.robot, epoch_ns, simulated_only)
         self.truth_view = truth_view(self.cfg)[1]
         self._tmp = tempfile.TemporaryDirectory(prefix="fusewatch-live-")
         self.service = Service(self.cfg, Path(self._tmp.name))
@@ -210,10 +227,10 @@ class LiveRig:
               speed_min_age_s: float = 1.0) -> LiveScore:
         """``seconds`` of people from the first people message on, scored from ``warmup_s`` after
         it (as score_rig scores from a scene's start) on every frame the subscriber received."""
-        self._wait(lambda: bool(self.got.people), START_TIMEOUT_S, "no people message")
-        start = min(self.got.people)
+        self._wait(lambda: self.got.span() is not None, START_TIMEOUT_S, "no people message")
+        start = (self.got.span() or (0, 0))[0]
         end = start + int(seconds * 1e9)
-        self._wait(lambda: max(self.got.people) >= end, seconds * 3 + 30, "people stopped coming")
+        self._wait(lambda: (self.got.span() or (0, 0))[1] >= end, seconds * 3 + 30, "people stopped coming")
         time.sleep(0.5)  # the truth of the last frames
         frames = [f for f in self.got.stamped() if f[0] <= end]
         first = start + warmup_s * 1e9
