@@ -17,7 +17,7 @@ import time
 import tty
 from pathlib import Path
 
-BAUD_CONSTANTS = {getattr(termios, f"B{b}"): b for b in (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000)
+BAUD_CONSTANTS = {getattr(termios, f"B{b}"): b for b in (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 921600)
                   if hasattr(termios, f"B{b}")}
 
 

@@ -78,6 +78,54 @@ def test_radar_only_people_agree_with_ti_gtrack_on_its_own_recording_through_a_r
     assert one.frames == one.of and abs(one.count_agreement - a.count_agreement) <= 0.02
 
 
+@pytest.mark.skipif(not GTRACK_MAT.is_file(), reason="the gtrack recording is not in ../shared")
+def test_the_radar_only_rig_with_a_ti_mmwave_sensor_on_its_uarts(tmp_path: Path) -> None:
+    """The rig as on the hardware, its radar `kind = "ti_mmwave"` on its CLI and data UARTs: here
+    a sensor emulated on two pseudo-terminals that takes the chirp configuration and sends TI's
+    recorded point clouds as its UART frames (TLVs), 20 a second. The people a subscriber
+    receives, against gtrack's tracks of the same frames. Measured: 400 of 400 frames, the count
+    agrees in 95 %, positions 6.5 cm apart: as through the replay."""
+
+    from drivers.radar.ti_emulator import TiMmwaveEmulator
+    from drivers.radar.ti_protocol import build_frame
+    from schemas import RadarPoints
+    from service.evaluate.gtrack import gtrack_tracks, watch_agreement
+    from service.tools.datasets import ti_points
+
+    frames = []
+    for i, (_, p, _) in enumerate(ti_points(GTRACK_MAT)):
+        assert isinstance(p, RadarPoints)
+        frames.append(build_frame(i, np.column_stack([p.xyz_m, p.radial_velocity_mps]), snr_db=p.snr_db))
+    chirp = tmp_path / "people_counting.cfg"
+    chirp.write_text("% the demo's chirp configuration (its lines are answered, not read)\nsensorStop\nflushCfg\n"
+                     "dfeDataOutputMode 1\nchannelCfg 15 7 0\nsensorStart\n")
+    emu = TiMmwaveEmulator(tmp_path / "cli", tmp_path / "data", iter(frames), 0.05, hold=True)
+    raw = load_config(RIGS / "radar-only.toml").model_dump()
+    raw["robot"] = "tiradar"
+    raw["sensors"] = [{"name": "radar0", "kind": "ti_mmwave", "cli_port": str(tmp_path / "cli"),
+                       "data_port": str(tmp_path / "data"), "cfg_file": str(chirp)}]
+    up: set[str] = set()
+
+    def ready(z: zenoh.Session) -> None:  # the frames flow once the workers are there to take them
+        z.declare_subscriber("fusewatch/tiradar/health/*", lambda s: up.add(str(s.key_expr).rsplit("/", 1)[1]))
+        deadline = time.monotonic() + 120
+        while not {"radar", "detect"} <= up and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(0.5)
+        emu.release()
+
+    try:
+        live = watch_agreement(FusewatchConfig.model_validate(raw), gtrack_tracks(GTRACK_MAT), {i: i for i in range(len(frames))},
+                               ready)
+    finally:
+        emu.close()
+    a = live.agreement
+    print(a.summary(), emu.cli.commands)
+    assert emu.cli.commands[:2] == ["sensorStop", "flushCfg"] and emu.cli.commands[-1] == "sensorStart"
+    assert a.frames >= 0.95 * a.of and a.count_agreement >= 0.9 and a.position_median_diff_m <= 0.3  # the issue's
+    assert live.people and all(q.sources == ["radar0"] and q.bbox is None for q in live.people)
+
+
 def live(name: str, seed: int, seconds: float, edit: Callable[[FusewatchConfig], None] | None = None,
          also: Callable[[LiveRig], object] | None = None) -> dict[str, Any]:
     """The rig as shipped, through real processes on its simulated sensors (`eval --sim --rig

@@ -13,6 +13,7 @@ from __future__ import annotations
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -120,17 +121,30 @@ class LiveAgreement:
     people: list[Person]  # every person record received
 
 
-def live_agreement(cfg: FusewatchConfig, root: Path, robot: str = "gtrack") -> LiveAgreement:
-    """The rig through real processes with the recording replayed as its radar; its people, as a
-    subscriber receives them, against gtrack's. Frames are told apart by the RadarPoints' capture
-    stamps, which each people message keeps."""
-    from service.evaluate.live import Service
+def frame_numbers(mat: Path) -> dict[int, int]:
+    """The recording's frame numbers (as its RadarPoints carry them) -> frame index."""
     from service.tools.datasets import ti_points
 
+    return {int(p.frame_number): i for i, (_, p, _) in enumerate(ti_points(mat)) if isinstance(p, RadarPoints)}
+
+
+def live_agreement(cfg: FusewatchConfig, root: Path, robot: str = "gtrack") -> LiveAgreement:
+    """The rig through real processes with the recording replayed as its radar; its people, as a
+    subscriber receives them, against gtrack's."""
     mat = recording(root)
-    theirs = gtrack_tracks(mat)
-    index = {int(p.frame_number): i for i, (_, p, _) in enumerate(ti_points(mat)) if isinstance(p, RadarPoints)}
-    rig = replayed(cfg, root, robot)
+    return watch_agreement(replayed(cfg, root, robot), gtrack_tracks(mat), frame_numbers(mat))
+
+
+def watch_agreement(rig: FusewatchConfig, theirs: list[np.ndarray], index: dict[int, int],
+                    ready: Callable[[zenoh.Session], object] | None = None) -> LiveAgreement:
+    """RIG through real processes, its radar sending the recording's point clouds (a replay, or a
+    sensor emulated behind its driver); the people a subscriber receives against gtrack's tracks
+    THEIRS. Frames are told apart by the RadarPoints' frame numbers (INDEX: number -> frame) and
+    capture stamps, which each people message keeps. ``ready(session)`` is called once the
+    subscribers are declared."""
+    from service.evaluate.live import Service
+
+    robot = rig.robot
     frame_of: dict[int, int] = {}  # capture stamp -> frame index
     people: dict[int, list[Person]] = {}  # capture stamp -> people
     lock = threading.Lock()
@@ -154,8 +168,10 @@ def live_agreement(cfg: FusewatchConfig, root: Path, robot: str = "gtrack") -> L
     last = len(theirs) - 1
     with tempfile.TemporaryDirectory(prefix="fusewatch-gtrack-") as tmp, Service(rig, Path(tmp)) as svc, \
             svc.session() as z:
-        z.declare_subscriber(keys.key(robot, keys.raw("radar", cfg.workers.radar.radar)), on_points)
+        z.declare_subscriber(keys.key(robot, keys.raw("radar", rig.workers.radar.radar)), on_points)
         z.declare_subscriber(keys.key(robot, keys.PEOPLE), on_people)
+        if ready is not None:
+            ready(z)
         deadline = time.monotonic() + START_AFTER_S + len(theirs) * TI_FRAME_S + 60
         last_seen: float | None = None  # when the last frame's points went out
         while True:
