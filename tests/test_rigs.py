@@ -519,6 +519,52 @@ def test_calibrate_radar_tof_recovers_the_transform_from_a_recording(tmp_path: P
     assert got["positions"] == 400 and err_deg <= 0.5 and err_m <= 0.01  # the issue's
 
 
+def test_the_tof_radar_rig_with_a_recording_in_place_of_its_tof_camera_and_radar(tmp_path: Path) -> None:
+    """The rig's hardware path while no public SDK drives the pmd camera: its ToF camera (and here
+    its radar too) a `kind = "replay"` of a recording (an MCAP as `fusewatch record` writes,
+    raw/tof/tof0 and the radar's cubes on raw/radar/radar0). The two replays keep their recorded
+    timing between them, so the early fusion pairs them as it did live; the people a subscriber
+    receives are scored against the truth recorded beside them. Measured (seed 5, 8 s): P / R
+    0.99 / 0.99, distance 1.0 cm, a radial velocity for 68 % of them (as live)."""
+    from schemas import Header, RadarCube, SimTruth, ToFFrame, encode
+    from service.evaluate.live import Service
+    from service.evaluate.rig_run import RigRun, TruthView, score_frames, simulated
+    from service.tools.recording import Recorder
+
+    rec_path = tmp_path / "tof-radar.mcap"
+    rec = Recorder(rec_path, compress=True)
+    truths: dict[int, SimTruth] = {}
+    for key, body, stamp in RigRun(simulated(load_config(RIGS / "tof-radar.toml"), 5)).messages(8.0):
+        if isinstance(body, (ToFFrame, RadarCube)):
+            rec.add(f"fusewatch/robot1/{key}", body.SCHEMA, encode(body, Header(stamp_ns=stamp)), stamp, stamp)
+        elif isinstance(body, SimTruth):
+            truths[stamp] = body
+    rec.close()
+    first = min(truths)  # the recording's first message: its sensors tick at the scene's start
+    epoch, lead_s = time.time_ns() + int(5e9), 5.0
+    raw = load_config(RIGS / "tof-radar.toml").model_dump()
+    raw["robot"] = "tofrec"
+    raw["sim"]["epoch_ns"] = epoch  # the run's time zero, known: replayed = epoch + lead + (recorded - first)
+    raw["sensors"] = [{"name": s["name"], "kind": "replay", "sensor": "tof" if s["name"] == "tof0" else "radar",
+                       "path": str(rec_path), "start_after_s": lead_s} for s in raw["sensors"]]
+    people: dict[int, People] = {}
+    with Service(FusewatchConfig.model_validate(raw), tmp_path) as svc, svc.session() as z:
+        z.declare_subscriber("fusewatch/tofrec/people",
+                             lambda s: people.__setitem__(decode(s.payload.to_bytes(), People).header.stamp_ns,
+                                                          decode(s.payload.to_bytes(), People).body))
+        deadline = time.monotonic() + 120
+        while time.time_ns() < epoch + int((lead_s + 8.5) * 1e9) and time.monotonic() < deadline:
+            svc.check()
+            time.sleep(0.2)
+    shift = epoch + int(lead_s * 1e9) - first
+    frames = [(t - shift, p, truths.get(t - shift)) for t, p in sorted(people.items())]
+    assert sum(1 for _, _, t in frames if t is not None) >= 0.8 * 8 * 35  # a ToF frame's people, with its truth
+    s = score_frames(frames, TruthView("sim_tof", "tof", 4.5), first, 1.0, speed_min_age_s=0.0).summary()
+    print({k: s[k] for k in ("precision", "recall", "distance_median_err_m", "with_radial_velocity")})
+    assert s["precision"] >= 0.92 and s["recall"] >= 0.9 and s["distance_median_err_m"] <= 0.05
+    assert s["with_radial_velocity"] >= 0.5  # the replayed radar's targets, paired with the replayed ToF
+
+
 def test_the_tof_radar_rig_runs_through_real_processes() -> None:
     """Measured (seed 7, 8 s): P / R 0.98 / 0.935-0.98, distance 0.9 cm, speed RMS 0.141 m/s.
     Ten scenes of 15 s: 0.985 / 0.975, 1.1 cm, 0.139 m/s; the lowest scene 0.968 / 0.953."""
