@@ -632,3 +632,19 @@ def test_eval_sim_scores_a_rig_with_every_process_step_on_one_clock() -> None:
     # measured: precision 0.92, recall 0.79 (people who stood still from the start are never seen)
     assert total["tp"] + total["fn"] > 100 and total["precision"] >= 0.85 and total["recall"] >= 0.65
     assert total["temperature_median_err_c"] != total["temperature_median_err_c"]  # NaN: no thermal camera, none made up
+
+
+def test_eval_sim_live_scores_a_rig_through_real_processes_from_the_command_line() -> None:
+    import json
+
+    r = subprocess.run([sys.executable, "-m", "service.cli", "eval", "--sim", "--rig", str(RIGS / "radar-only.toml"),
+                        "--live", "--seeds", "3", "--seconds", "6", "--speed-from-age", "0", "--json"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr
+    rows = [json.loads(line) for line in r.stdout.splitlines()]
+    assert [row["seed"] for row in rows] == [3, "all"] and all(row["live"] for row in rows)
+    total = rows[-1]
+    print(total)
+    # 5 s scored (the first second after the first people message is the tracks' start) at 20 Hz
+    assert 90 <= total["truth_frames"] <= 110 and total["people_frames"] >= 0.9 * total["truth_frames"]
+    assert total["tp"] > 100 and total["precision"] >= 0.8 and total["recall"] >= 0.8
