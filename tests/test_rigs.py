@@ -156,7 +156,8 @@ def live(name: str, seed: int, seconds: float, edit: Callable[[FusewatchConfig],
 def test_the_thermal_rgbd_rig_through_real_processes_with_kinect_raw_depth() -> None:
     """Measured (seed 7, 12 s): P / R 0.986 / 0.967, distance 1.0 cm, temperature 0.014 °C, speed
     RMS over every person at least half visible, a track's first second included (the issue's
-    count), 0.114 m/s. Ten scenes of 15 s: P / R 0.976 / 0.970, the lowest scene 0.939 / 0.939."""
+    count), 0.114 m/s. Ten scenes of 15 s (two runs of `make eval`'s): P / R 0.976 / 0.969-0.970,
+    speed RMS 0.104-0.108; the lowest scene 0.933-0.939 / 0.939-0.940."""
     s = live("thermal-rgbd", 7, 12.0)
     assert s["precision"] >= 0.92 and s["recall"] >= 0.92
     assert s["distance_median_err_m"] <= 0.05 and s["temperature_median_err_c"] <= 0.5
@@ -168,8 +169,9 @@ def test_the_thermal_rgbd_rig_through_real_processes_with_kinect_raw_depth() -> 
 @requires_model()
 def test_the_camera_laser_rig_ranges_people_by_the_laser_and_publishes_them_as_obstacles() -> None:
     """Measured (seed 7, 10 s): P / R 0.989 / 0.959, distance 4.3 cm from the laser points in
-    each box (no depth), speed RMS 0.213 m/s. Ten scenes of 15 s: 0.963 / 0.964, 5.1 cm, 0.197
-    m/s; the lowest scene 0.951 / 0.943, the highest speed RMS 0.267."""
+    each box (no depth), speed RMS 0.213 m/s. Ten scenes of 15 s (two runs): 0.963-0.965 /
+    0.964-0.965, 5.1 cm, 0.197-0.201 m/s; the lowest scene 0.938 / 0.943, the highest speed RMS
+    0.264-0.267."""
     obstacles: list[Obstacles] = []
     lock = threading.Lock()
 
@@ -567,7 +569,8 @@ def test_the_tof_radar_rig_with_a_recording_in_place_of_its_tof_camera_and_radar
 
 def test_the_tof_radar_rig_runs_through_real_processes() -> None:
     """Measured (seed 7, 8 s): P / R 0.98 / 0.935-0.98, distance 0.9 cm, speed RMS 0.141 m/s.
-    Ten scenes of 15 s: 0.985 / 0.975, 1.1 cm, 0.139 m/s; the lowest scene 0.968 / 0.953."""
+    Ten scenes of 15 s (two runs): 0.985 / 0.975-0.977, 1.1 cm, 0.135-0.139 m/s; the lowest scene
+    0.968 / 0.953."""
     from schemas import FusedFrame
 
     fused: list[FusedFrame] = []
@@ -590,8 +593,9 @@ def test_the_tof_radar_rig_runs_through_real_processes() -> None:
 
 def test_the_radar_only_rig_runs_through_real_processes_on_its_simulated_radar() -> None:
     """Scored on the ground against the simulated radar's truth (every person in view within
-    4.5 m). Measured (seed 7, 15 s): P / R 0.976-1.0 / 0.914-0.938, speed RMS 0.18 m/s. Ten
-    scenes of 15 s: 0.945 / 0.944, 0.177 m/s; the lowest scene 0.816 / 0.909. Before people seen setting off were no longer held
+    4.5 m). Measured (seed 7, 15 s): P / R 0.976-1.0 / 0.914-0.956, speed RMS 0.18 m/s. Ten
+    scenes of 15 s (two runs): 0.945-0.967 / 0.935-0.944, 0.177-0.183 m/s; the lowest scene
+    0.816-0.920 / 0.890-0.909. Before people seen setting off were no longer held
     (tracker.py _set_off), the held ones no one stood at took P to 0.85-0.86 in two of twelve
     runs, and 12 % had no speed."""
     s = live("radar-only", 7, 15.0)
