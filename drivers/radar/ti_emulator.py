@@ -7,7 +7,6 @@ given (drivers/radar/ti_protocol.build_frame), one each frame period, at the sen
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -70,12 +69,6 @@ class TiMmwaveEmulator:
     def release(self) -> None:
         """Let the frames flow (with ``hold``, they wait for this as well as for sensorStart)."""
         self.data.go.set()
-
-    def wait_done(self, timeout_s: float) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while not self.data.done and time.monotonic() < deadline:
-            time.sleep(0.05)
-        return self.data.done
 
     def close(self) -> None:
         self.data.close()
