@@ -29,6 +29,17 @@ GTRACK = SHARED / "data" / "radar_ti_gtrack_people_counting"
 GTRACK_MAT = GTRACK / "fHistScene4_0001.mat"
 
 
+def rig(name: str, endpoint: str, tmp_path: Path, robot: str, replace: dict[str, str] | None = None) -> Path:
+    """The rig file as shipped, on a test's endpoint (and with some lines replaced)."""
+    text = (RIGS / f"{name}.toml").read_text().replace('robot = "robot1"', f'robot = "{robot}"\n[zenoh]\nlisten = ["{endpoint}"]')
+    for old, new in (replace or {}).items():
+        assert old in text, old
+        text = text.replace(old, new)
+    out = tmp_path / f"{name}.toml"
+    out.write_text(text)
+    return out
+
+
 def test_every_rig_file_is_a_valid_configuration() -> None:
     names = sorted(p.stem for p in RIGS.glob("*.toml"))
     assert {"thermal-rgbd", "radar-only", "camera-laser"} <= set(names)
