@@ -95,8 +95,7 @@ def test_the_radar_only_rig_with_a_ti_mmwave_sensor_on_its_uarts(tmp_path: Path)
     a sensor emulated on two pseudo-terminals that takes the chirp configuration and sends TI's
     recorded point clouds as its UART frames (TLVs), 20 a second. The people a subscriber
     receives, against gtrack's tracks of the same frames. Measured: 400 of 400 frames, the count
-    agrees in 95 %, positions 6.5 cm apart: as through the replay."""
-
+    agrees in 95.0 %, positions 6.6 cm apart (through the replay: 95.2 %, 6.5 cm)."""
     from drivers.radar.ti_emulator import TiMmwaveEmulator
     from drivers.radar.ti_protocol import build_frame
     from schemas import RadarPoints
