@@ -17,18 +17,19 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import tomli_w
 import zenoh
 from pydantic import BaseModel
 
-from schemas import People, SchemaError, SimTruth, decode
+from schemas import Message, People, SchemaError, SimTruth, decode
 from service.config import FusewatchConfig, load_config
 from service.errors import FusewatchError
 from service.evaluate.metrics import Score
 from service.evaluate.rig_run import score_frames, truth_view
 
+M = TypeVar("M", bound=Message)
 ROOT = Path(__file__).resolve().parents[2]
 START_TIMEOUT_S = 120.0  # imports, the model, the first frames, on a busy two-core machine
 
@@ -116,26 +117,20 @@ class PeopleWithTruth:
         self.truths: dict[int, SimTruth] = {}
         self.malformed = 0  # messages that did not decode: counted, dropped
         self.lock = threading.Lock()
-        self.subs = [z.declare_subscriber(f"fusewatch/{robot}/people", self._on_people),
-                     z.declare_subscriber(f"fusewatch/{robot}/sim/truth", self._on_truth)]
+        self.subs = [z.declare_subscriber(f"fusewatch/{robot}/people", self._keeper(self.people, People)),
+                     z.declare_subscriber(f"fusewatch/{robot}/sim/truth", self._keeper(self.truths, SimTruth))]
 
-    def _on_people(self, s: zenoh.Sample) -> None:
-        try:
-            env = decode(s.payload.to_bytes(), People)
-        except SchemaError:
-            self.malformed += 1
-            return
-        with self.lock:
-            self.people[env.header.stamp_ns] = env.body
-
-    def _on_truth(self, s: zenoh.Sample) -> None:
-        try:
-            env = decode(s.payload.to_bytes(), SimTruth)
-        except SchemaError:
-            self.malformed += 1
-            return
-        with self.lock:
-            self.truths[env.header.stamp_ns] = env.body
+    def _keeper(self, into: dict[int, M], schema: type[M]) -> Callable[[zenoh.Sample], None]:
+        """A callback keeping each SCHEMA message's body INTO, by capture stamp."""
+        def keep(s: zenoh.Sample) -> None:
+            try:
+                env = decode(s.payload.to_bytes(), schema)
+            except SchemaError:
+                self.malformed += 1
+                return
+            with self.lock:
+                into[env.header.stamp_ns] = env.body
+        return keep
 
     def span(self) -> tuple[int, int] | None:
         """The first and last capture stamp of the people received (None: none yet)."""

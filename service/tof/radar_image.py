@@ -15,6 +15,7 @@ import numpy as np
 from schemas.messages import Intrinsics
 from service.detect.camera import CameraPose
 
+FORM = "tof-radar"  # the unified_form of the three-channel image (what `export --form` names it)
 DIAGRAM_SIZE = 200  # the paper's 200x200 diagram
 VELOCITY_SPAN_MPS = 2.0  # ±this maps onto 1..255; 0 is "no foreground"
 DEPTH_SPAN_M = 6.0

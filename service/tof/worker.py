@@ -18,9 +18,7 @@ from service.detect.depth_detector import cluster_mask, clusters
 from service.errors import CalibrationError
 from service.fusion.calibration import load_calibration
 from service.runtime import Context, Emit, Input, Output, Step
-from service.tof.radar_image import amplitude_bgr, radar_image, range_to_z, target_columns, three_channel, voronoi_x
-
-FORM = "tof-radar"
+from service.tof.radar_image import FORM, amplitude_bgr, radar_image, range_to_z, target_columns, three_channel, voronoi_x
 
 
 class TofStep(Step):

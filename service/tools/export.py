@@ -29,7 +29,7 @@ from schemas import FusedFrame, SimTruth
 from service.arguments import add_source_args
 from service.errors import FusewatchError
 from service.fusion.unified import parse_form, unify
-from service.tof.worker import FORM as TOF_FORM
+from service.tof.radar_image import FORM as TOF_FORM
 
 SPLITS = ("train", "val", "test")
 TOF_RIG = Path(__file__).resolve().parents[2] / "deploy" / "rigs" / "tof-radar.toml"
