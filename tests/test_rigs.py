@@ -17,7 +17,7 @@ import zenoh
 
 from schemas import Obstacles, People, decode
 from service import keys
-from service.config import FusewatchConfig, load_config
+from service.config import FusewatchConfig, load_config, replace_sensors
 from service.evaluate.gtrack import agreement_in_process, live_agreement
 from service.evaluate.live import LiveRig
 from service.evaluate.metrics import Score
@@ -110,10 +110,9 @@ def test_the_radar_only_rig_with_a_ti_mmwave_sensor_on_its_uarts(tmp_path: Path)
     chirp.write_text("% the demo's chirp configuration (its lines are answered, not read)\nsensorStop\nflushCfg\n"
                      "dfeDataOutputMode 1\nchannelCfg 15 7 0\nsensorStart\n")
     emu = TiMmwaveEmulator(tmp_path / "cli", tmp_path / "data", iter(frames), 0.05, hold=True)
-    raw = load_config(RIGS / "radar-only.toml").model_dump()
-    raw["robot"] = "tiradar"
-    raw["sensors"] = [{"name": "radar0", "kind": "ti_mmwave", "cli_port": str(tmp_path / "cli"),
-                       "data_port": str(tmp_path / "data"), "cfg_file": str(chirp)}]
+    cfg = replace_sensors(shipped("radar-only"), {"radar0": {"kind": "ti_mmwave", "cli_port": str(tmp_path / "cli"),
+                                                              "data_port": str(tmp_path / "data"), "cfg_file": str(chirp)}})
+    cfg.robot = "tiradar"
     up: set[str] = set()
 
     def ready(z: zenoh.Session) -> None:  # the frames flow once the workers are there to take them
@@ -125,8 +124,7 @@ def test_the_radar_only_rig_with_a_ti_mmwave_sensor_on_its_uarts(tmp_path: Path)
         emu.release()
 
     try:
-        live = watch_agreement(FusewatchConfig.model_validate(raw), gtrack_tracks(GTRACK_MAT), {i: i for i in range(len(frames))},
-                               ready)
+        live = watch_agreement(cfg, gtrack_tracks(GTRACK_MAT), {i: i for i in range(len(frames))}, ready)
     finally:
         emu.close()
     a = live.agreement
@@ -136,22 +134,24 @@ def test_the_radar_only_rig_with_a_ti_mmwave_sensor_on_its_uarts(tmp_path: Path)
     assert live.people and all(q.sources == ["radar0"] and q.bbox is None for q in live.people)
 
 
-def live(name: str, seed: int, seconds: float, edit: Callable[[FusewatchConfig], None] | None = None,
-         also: Callable[[LiveRig], object] | None = None) -> dict[str, Any]:
-    """The rig as shipped, through real processes on its simulated sensors (`eval --sim --rig
-    --live`), scored as a subscriber of `people` receives it by the scoring every rig has: every
-    person at least half visible within the rig's range, from a track's first frame."""
-    cfg = load_config(RIGS / f"{name}.toml")
-    if edit is not None:
-        edit(cfg)
-    with LiveRig(cfg, seed) as rig:
+def shipped(name: str) -> FusewatchConfig:
+    return load_config(RIGS / f"{name}.toml")
+
+
+def live(cfg: FusewatchConfig, seed: int, seconds: float, also: Callable[[LiveRig], object] | None = None,
+         **rig_args: Any) -> dict[str, Any]:
+    """The rig through real processes (`eval --sim --rig --live`; ``rig_args`` as LiveRig takes
+    them), scored as a subscriber of `people` receives it by the scoring every rig has: every
+    person at least half visible within the rig's range, from a track's first frame. ``also``
+    adds subscribers to the session beside it."""
+    with LiveRig(cfg, seed, **rig_args) as rig:
         if also is not None:
             also(rig)
         run = rig.score(seconds, speed_min_age_s=0.0)
     s = run.summary()
     shown = ("precision", "recall", "distance_median_err_m", "position_median_err_m", "temperature_median_err_c",
              "speed_rms_err_mps", "with_speed", "heading_mean_err_rad", "people_frames", "truth_frames")
-    print(name, {k: s[k] for k in shown})
+    print({k: s[k] for k in shown})
     # people kept coming: on a busy machine a worker skips frames (the latest wins), the
     # camera-laser rig's detector most (193 of 253 frames while other tests ran beside it)
     assert run.people_frames >= 0.6 * run.truth_frames
@@ -168,7 +168,7 @@ def test_the_thermal_rgbd_rig_through_real_processes_with_kinect_raw_depth() -> 
     RMS over every person at least half visible, a track's first second included (the issue's
     count), 0.114 m/s. Ten scenes of 15 s (two runs of `make eval`'s): P / R 0.976 / 0.969-0.970,
     speed RMS 0.104-0.108; the lowest scene 0.933-0.939 / 0.939-0.940."""
-    s = live("thermal-rgbd", 7, 12.0)
+    s = live(shipped("thermal-rgbd"), 7, 12.0)
     assert s["precision"] >= 0.92 and s["recall"] >= 0.92
     assert s["distance_median_err_m"] <= 0.05 and s["temperature_median_err_c"] <= 0.5
     assert s["with_speed"] >= 0.95 and s["speed_rms_err_mps"] <= 0.15  # the issue's target for this rig
@@ -189,13 +189,11 @@ def test_the_camera_laser_rig_ranges_people_by_the_laser_and_publishes_them_as_o
         with lock:
             obstacles.append(decode(s.payload.to_bytes(), Obstacles).body)
 
-    def edit(cfg: FusewatchConfig) -> None:
-        cfg.workers.detect.model = str(MODEL)
-        assert cfg.workers.detect.map_pose is not None
-        cfg.workers.detect.map_pose.x_m, cfg.workers.detect.map_pose.y_m = 10.0, -2.0
-
-    s = live("camera-laser", 7, 10.0, edit,
-             lambda rig: rig.session.declare_subscriber(keys.key(rig.robot, keys.OBSTACLES), on_obstacles))
+    cfg = shipped("camera-laser")
+    cfg.workers.detect.model = str(MODEL)
+    assert cfg.workers.detect.map_pose is not None
+    cfg.workers.detect.map_pose.x_m, cfg.workers.detect.map_pose.y_m = 10.0, -2.0
+    s = live(cfg, 7, 10.0, lambda rig: rig.session.declare_subscriber(keys.key(rig.robot, keys.OBSTACLES), on_obstacles))
     assert s["precision"] >= 0.92 and s["recall"] >= 0.92
     assert s["distance_median_err_m"] <= 0.1  # the laser's range: within 10 cm (the issue's)
     assert s["speed_rms_err_mps"] <= 0.3
@@ -216,17 +214,12 @@ def test_the_thermal_rgbd_rig_with_a_seek_compact_pro_on_usb(tmp_path: Path) -> 
     from tests.test_seek import calibrate
 
     cal = calibrate(tmp_path, unit=7)
-    cfg = load_config(RIGS / "thermal-rgbd.toml")
-    raw = cfg.model_dump()
-    raw["sensors"] = [s if s["name"] != "thermal0" else {"name": "thermal0", "kind": "seek", "emulate": True,
-                                                         "emulate_unit": 7, "calibration": str(cal)} for s in raw["sensors"]]
-    with LiveRig(FusewatchConfig.model_validate(raw), 7, simulated_only=False) as rig:
-        run = rig.score(10.0, speed_min_age_s=0.0)
-    s = run.summary()
-    print({k: s[k] for k in ("precision", "recall", "distance_median_err_m", "temperature_median_err_c")})
+    cfg = replace_sensors(shipped("thermal-rgbd"), {"thermal0": {"kind": "seek", "emulate": True, "emulate_unit": 7,
+                                                                 "calibration": str(cal)}})
+    s = live(cfg, 7, 10.0, simulated_only=False)
     assert s["precision"] >= 0.92 and s["recall"] >= 0.92 and s["distance_median_err_m"] <= 0.05
     assert s["temperature_median_err_c"] <= 1.0  # the unit's own response, calibrated
-    seen = [q for _, p, _ in run.frames for q in p.people]
+    seen = [q for _, p, _ in s["frames"] for q in p.people]
     assert any(q.temperature_c is not None and "thermal0" in q.sources for q in seen)
 
 
@@ -241,25 +234,18 @@ def test_the_camera_laser_rig_with_a_sick_lms_on_its_serial_port(tmp_path: Path)
     from drivers.sim.scene import build_scene
 
     port, epoch = tmp_path / "lms", time.time_ns()
-    cfg = load_config(RIGS / "camera-laser.toml")
+    cfg = replace_sensors(shipped("camera-laser"), {"laser0": {"kind": "sick_lms", "port": str(port), "baud": 500000}})
     cfg.workers.detect.model = str(MODEL)
-    raw = cfg.model_dump()
-    raw["sensors"] = [s if s["name"] != "laser0" else {"name": "laser0", "kind": "sick_lms", "port": str(port), "baud": 500000}
-                      for s in raw["sensors"]]
-    cfg = FusewatchConfig.model_validate(raw)
     scene = build_scene(cfg.sim.model_copy(update={"seed": 7}))
     rng = np.random.default_rng(0)
     angles = np.radians(np.arange(-90, 90.01, 0.5))
     emu = SickEmulator(port, lambda: laser_scan(scene, (time.time_ns() - epoch) / 1e9, rng, angles=angles))
     try:
-        with LiveRig(cfg, 7, epoch_ns=epoch, simulated_only=False) as rig:
-            run = rig.score(10.0, speed_min_age_s=0.0)
+        s = live(cfg, 7, 10.0, epoch_ns=epoch, simulated_only=False)
     finally:
         emu.close()
-    s = run.summary()
-    print({k: s[k] for k in ("precision", "recall", "distance_median_err_m", "speed_rms_err_mps")})
     assert s["precision"] >= 0.92 and s["recall"] >= 0.92 and s["distance_median_err_m"] <= 0.1
-    seen = [q for _, p, _ in run.frames for q in p.people]
+    seen = [q for _, p, _ in s["frames"] for q in p.people]
     assert any(q.distance_m is not None and "laser0" in q.sources for q in seen)
 
 
@@ -554,13 +540,13 @@ def test_the_tof_radar_rig_with_a_recording_in_place_of_its_tof_camera_and_radar
     rec.close()
     first = min(truths)  # the recording's first message: its sensors tick at the scene's start
     epoch, lead_s = time.time_ns() + int(5e9), 5.0
-    raw = load_config(RIGS / "tof-radar.toml").model_dump()
-    raw["robot"] = "tofrec"
-    raw["sim"]["epoch_ns"] = epoch  # the run's time zero, known: replayed = epoch + lead + (recorded - first)
-    raw["sensors"] = [{"name": s["name"], "kind": "replay", "sensor": "tof" if s["name"] == "tof0" else "radar",
-                       "path": str(rec_path), "start_after_s": lead_s} for s in raw["sensors"]]
+    cfg = replace_sensors(shipped("tof-radar"), {name: {"kind": "replay", "sensor": cls, "path": str(rec_path),
+                                                        "start_after_s": lead_s} for name, cls in (("tof0", "tof"),
+                                                                                                   ("radar0", "radar"))})
+    cfg.robot = "tofrec"
+    cfg.sim.epoch_ns = epoch  # the run's time zero, known: replayed = epoch + lead + (recorded - first)
     people: dict[int, People] = {}
-    with Service(FusewatchConfig.model_validate(raw), tmp_path) as svc, svc.session() as z:
+    with Service(cfg, tmp_path) as svc, svc.session() as z:
         z.declare_subscriber("fusewatch/tofrec/people",
                              lambda s: people.__setitem__(decode(s.payload.to_bytes(), People).header.stamp_ns,
                                                           decode(s.payload.to_bytes(), People).body))
@@ -589,7 +575,7 @@ def test_the_tof_radar_rig_runs_through_real_processes() -> None:
         rig.session.declare_subscriber(keys.key(rig.robot, keys.fused("tof0")),
                                        lambda s: fused.append(decode(s.payload.to_bytes(), FusedFrame).body))
 
-    s = live("tof-radar", 7, 8.0, also=subscribe)
+    s = live(shipped("tof-radar"), 7, 8.0, also=subscribe)
     assert s["precision"] >= 0.92 and s["recall"] >= 0.9 and s["distance_median_err_m"] <= 0.05
     assert s["speed_rms_err_mps"] <= 0.25 and s["with_radial_velocity"] >= 0.5  # the radar sees the ones who move
     assert fused and fused[-1].unified_form == "tof-radar" and fused[-1].unified is not None
@@ -608,7 +594,7 @@ def test_the_radar_only_rig_runs_through_real_processes_on_its_simulated_radar()
     0.816-0.920 / 0.890-0.909. Before people seen setting off were no longer held
     (tracker.py _set_off), the held ones no one stood at took P to 0.85-0.86 in two of twelve
     runs, and 12 % had no speed."""
-    s = live("radar-only", 7, 15.0)
+    s = live(shipped("radar-only"), 7, 15.0)
     assert s["precision"] >= 0.85 and s["recall"] >= 0.88
     assert s["speed_rms_err_mps"] <= 0.25 and s["with_speed"] >= 0.9
     seen = [q for _, p, _ in s["frames"] for q in p.people]

@@ -1,6 +1,6 @@
 """Configuration: one TOML file validated by pydantic; the default runs the simulated scene."""
 
-from service.config.load import load_config, problems_of
+from service.config.load import load_config, problems_of, replace_sensors
 from service.config.models import (
     DetectWorker,
     FusewatchConfig,
@@ -21,4 +21,5 @@ __all__ = [
     "ZenohSettings",
     "load_config",
     "problems_of",
+    "replace_sensors",
 ]

@@ -77,3 +77,14 @@ def load_config(path: str | Path | None, overrides: dict[str, Any] | None = None
         return FusewatchConfig.model_validate(data)
     except ValidationError as exc:
         raise ConfigError(problems_of(where, exc)) from None
+
+
+def replace_sensors(cfg: FusewatchConfig, specs: dict[str, dict[str, Any]]) -> FusewatchConfig:
+    """CFG with each sensor named in SPECS replaced by that spec (a driver in place of a simulated
+    sensor, a replay in place of a driver), validated as a file's would be."""
+    raw: dict[str, Any] = cfg.model_dump()
+    missing = set(specs) - {s["name"] for s in raw["sensors"]}
+    if missing:
+        raise ConfigError([f"(sensors): no sensor {name!r} to replace" for name in sorted(missing)])
+    raw["sensors"] = [{"name": s["name"], **specs[s["name"]]} if s["name"] in specs else s for s in raw["sensors"]]
+    return FusewatchConfig.model_validate(raw)

@@ -24,7 +24,7 @@ from scipy.optimize import linear_sum_assignment
 
 from schemas import People, Person, RadarPoints, SchemaError, decode
 from service import keys
-from service.config import FusewatchConfig
+from service.config import FusewatchConfig, replace_sensors
 from service.errors import FusewatchError
 
 TI_FRAME_S = 0.05  # the people-counting demo's frame period (the replay's rate for a TI .mat)
@@ -106,13 +106,12 @@ def agreement_in_process(cfg: FusewatchConfig, mat: Path) -> Agreement:
 def replayed(cfg: FusewatchConfig, root: Path, robot: str) -> FusewatchConfig:
     """CFG with its radar replaced by a replay of the recording folder ROOT, as ROBOT."""
     name = cfg.workers.radar.radar
-    raw: dict[str, Any] = cfg.model_dump()
-    if not any(s["name"] == name for s in raw["sensors"]):
+    if not any(s.name == name for s in cfg.sensors):
         raise FusewatchError(f"workers.radar.radar: no sensor {name!r} in the configuration to replay the recording as")
-    raw["robot"] = robot
-    raw["sensors"] = [{"name": name, "kind": "replay", "sensor": "radar", "path": str(root),
-                       "start_after_s": START_AFTER_S} if s["name"] == name else s for s in raw["sensors"]]
-    return FusewatchConfig.model_validate(raw)
+    out = replace_sensors(cfg, {name: {"kind": "replay", "sensor": "radar", "path": str(root),
+                                       "start_after_s": START_AFTER_S}})
+    out.robot = robot
+    return out
 
 
 @dataclass
