@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -44,10 +43,9 @@ def _memory_mb(pids: list[int], field: str) -> float:
 
 def _start_service() -> tuple[subprocess.Popen[bytes], str]:
     """``fusewatch run`` on the default simulated scene, on a free loopback port."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    ep = f"tcp/127.0.0.1:{port}"
+    from service.bus import free_endpoint
+
+    ep = free_endpoint()
     cfg = Path(tempfile.mkdtemp()) / "bench.toml"
     cfg.write_text(f'robot = "bench"\n[zenoh]\nlisten = ["{ep}"]\n' + EXTRA_CONFIG)
     model = os.environ.get("FUSEWATCH_BENCH_MODEL")  # `fusewatch bench pipeline --model M.onnx`

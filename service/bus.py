@@ -10,6 +10,7 @@ from __future__ import annotations
 import itertools
 import json
 import logging
+import socket
 import threading
 import time
 from collections import deque
@@ -81,6 +82,19 @@ def local_endpoint(endpoint: str) -> str:
     """Where a process on this host reaches ``endpoint``: a wildcard listen address becomes loopback."""
     proto, host, port = split_endpoint(endpoint)
     return f"{proto}/{'127.0.0.1' if host in ('0.0.0.0', '[::]', '', '*') else host}:{port}"
+
+
+def free_port() -> int:
+    """A loopback TCP port free now (for a run a tool or a test starts beside it)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+def free_endpoint() -> str:
+    """A Zenoh endpoint on a free loopback port."""
+    return f"tcp/127.0.0.1:{free_port()}"
 
 
 def _next_port(endpoint: str) -> str:

@@ -14,20 +14,16 @@ from pathlib import Path
 import pytest
 import zenoh
 
+from service.bus import free_endpoint, free_port  # noqa: F401  (free_port: the tests' import)
+
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"
 MODEL = SHARED / "models" / "yolox_nano.onnx"
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def local_endpoint() -> str:
     """A Zenoh endpoint on a free loopback port."""
-    return f"tcp/127.0.0.1:{free_port()}"
+    return free_endpoint()
 
 
 @pytest.fixture

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -32,13 +31,6 @@ from service.evaluate.rig_run import score_frames, truth_view
 M = TypeVar("M", bound=Message)
 ROOT = Path(__file__).resolve().parents[2]
 START_TIMEOUT_S = 120.0  # imports, the model, the first frames, on a busy two-core machine
-
-
-def free_endpoint() -> str:
-    """A Zenoh endpoint on a free loopback port."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
 def _toml_ready(value: Any) -> Any:
@@ -73,6 +65,8 @@ class Service:
     """``fusewatch run`` on CFG in its own process group, stopped on exit (and its log kept)."""
 
     def __init__(self, cfg: FusewatchConfig, workdir: Path) -> None:
+        from service.bus import free_endpoint
+
         self.endpoint = free_endpoint()
         cfg = cfg.model_copy(deep=True)
         cfg.zenoh.listen = [self.endpoint]
