@@ -61,13 +61,15 @@ def test_a_good_file_checks_ok(tmp_path) -> None:
 
 @pytest.mark.parametrize("toml, where", [
     ('[[sensors]]\nname = "a"\nkind = "sim_rgbd"\n[[sensors]]\nname = "a"\nkind = "sim_thermal"\n', "used twice"),
-    ('[workers.fusion]\nrgbd = "nothere"\n', "workers.fusion.rgbd: names sensor 'nothere'"),
+    ('[workers.fusion]\nrgbd = "nothere"\n', "workers.fusion.rgbd: reads raw/rgbd/nothere, which no enabled process publishes"),
     ('[workers.fusion]\nunified = "gray:2"\n', "weight must be 0.1 to 0.9"),
     ('[[sensors]]\nname = "x"\nkind = "lidar9000"\n', "sensors[0]"),
     ('robot = "has space"\n', "robot"),
     ('[workers.fusion]\nenabled = false\n', "workers.detect: reads fused/rgbd0, which only workers.fusion publishes"),
-    ('[workers.radar]\nenabled = false\n', "workers.detect.radar_targets: reads radar/targets"),
-    ('[workers.detect]\nlaser = "radar0"\n', "workers.detect.laser: names 'radar0', a radar sensor, not laser"),
+    ('[workers.radar]\nenabled = false\n',
+     "workers.detect.radar_targets: reads radar/targets, which only workers.radar publishes, and it is disabled"),
+    ('[workers.detect]\nlaser = "radar0"\n',
+     "workers.detect.laser: reads raw/laser/radar0, but radar0 is a radar sensor (it publishes raw/radar/radar0)"),
     ('[workers.detect]\nspeed_accel_sigma = 0\n', "workers.detect.flow_sigma_px: flow_sigma_px needs speed_accel_sigma"),
     ('[supervisor]\nrequired = ["nobody"]\n', "supervisor.required: names ['nobody']"),
     ('[workers.radar.azimuth_noise]\nmin_rad = 0.2\n', "workers.radar.azimuth_noise: "),

@@ -15,9 +15,8 @@ from pydantic import Field
 from drivers.device import DeviceFault, DeviceLink
 from schemas import RGBDFrame
 from schemas.messages import Intrinsics
-from service import keys
 from service.config.kinds import SensorSpec, absent_device, driver, missing_file
-from service.runtime import Context, Emit, Output, Step
+from service.runtime import Context, Emit, Step
 
 if TYPE_CHECKING:
     from service.config.models import FusewatchConfig
@@ -103,8 +102,8 @@ class CameraStep(Step):
     def __init__(self, spec: ColorCamera) -> None:
         super().__init__()
         self.spec = spec
-        self.key = keys.raw("rgbd", spec.name)
-        self.outputs = (Output(self.key, RGBDFrame),)
+        self.key = spec.key
+        self.outputs = spec.outputs()
         self.file = spec.kind_of_source == "file"
         self.link: DeviceLink[cv2.VideoCapture] = DeviceLink(self, spec.name, "camera", self._open, lambda c: c.release())
         self.period_s = 0.0

@@ -11,11 +11,9 @@ from pydantic import Field
 from drivers.device import DeviceFault, DeviceLink
 from drivers.kinect.convert import kinect_frame
 from drivers.optional import load, missing
-from schemas import RGBDFrame
 from schemas.messages import KinectDepthModel
-from service import keys
 from service.config.kinds import SensorSpec, UsbIds, driver
-from service.runtime import Context, Emit, Output, Step
+from service.runtime import Context, Emit, Step
 
 if TYPE_CHECKING:
     from service.config.models import FusewatchConfig
@@ -51,8 +49,8 @@ class KinectStep(Step):
         super().__init__()
         self.spec = spec
         self.freenect: Any = load("freenect", spec.kind, INSTALL)
-        self.key = keys.raw("rgbd", spec.name)
-        self.outputs = (Output(self.key, RGBDFrame),)
+        self.key = spec.key
+        self.outputs = spec.outputs()
         self.link: DeviceLink[int] = DeviceLink(self, spec.name, "camera", lambda: spec.index, self._stop)
 
     def _stop(self, _index: int) -> None:

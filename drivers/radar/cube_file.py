@@ -15,10 +15,9 @@ import numpy as np
 from pydantic import Field
 
 from schemas import RadarCube
-from service import keys
 from service.config.kinds import SensorSpec, driver, missing_file
 from service.errors import DriverError
-from service.runtime import Context, Emit, Output, Step
+from service.runtime import Context, Emit, Step
 
 if TYPE_CHECKING:
     from service.config.models import FusewatchConfig
@@ -69,8 +68,8 @@ class CubeFileStep(Step):
     def __init__(self, spec: RadarCubeFile) -> None:
         super().__init__()
         self.spec, self.rate_hz = spec, spec.rate_hz
-        self.key = keys.raw("radar", spec.name)
-        self.outputs = (Output(self.key, RadarCube),)
+        self.key = spec.key
+        self.outputs = spec.outputs()
         self.cubes, self.meta = load(Path(spec.path))
         n = self.meta["rx"] * self.meta.get("num_tx", 1)
         self.positions = self.meta.get("rx_positions_lambda") or [(0.5 * i, 0.0) for i in range(n)]

@@ -14,11 +14,10 @@ from pydantic import Field
 from drivers.device import DeviceFault, DeviceLink
 from drivers.radar.ti_protocol import FrameParser
 from drivers.serial_port import close_port, open_port, read_port
-from schemas import RadarPoints
-from service import keys
+from schemas import Message, RadarPoints
 from service.config.kinds import SensorSpec, UsbIds, absent_device, device_problem, driver, missing_file
 from service.errors import DriverError
-from service.runtime import Context, Emit, Output, Step
+from service.runtime import Context, Emit, Step
 
 if TYPE_CHECKING:
     from service.config.models import FusewatchConfig
@@ -33,6 +32,7 @@ class TIMmWave(SensorSpec):
     """A TI mmWave sensor (IWR1443, IWR6843 ...) over its two serial ports."""
 
     serial_ids: ClassVar[UsbIds] = {(0x0451, 0xBEF3): {}, (0x10C4, 0xEA70): {}}  # XDS110 and CP2105 bridges
+    message: ClassVar[type[Message] | None] = RadarPoints  # the chip's own chain: points, not ADC cubes
 
     kind: Literal["ti_mmwave"] = "ti_mmwave"
     cli_port: str = Field(description="CLI UART, e.g. /dev/ttyACM0")
@@ -101,8 +101,8 @@ class TIMmWaveStep(Step):
     def __init__(self, spec: TIMmWave) -> None:
         super().__init__()
         self.spec = spec
-        self.key = keys.raw("radar", spec.name)
-        self.outputs = (Output(self.key, RadarPoints),)
+        self.key = spec.key
+        self.outputs = spec.outputs()
         self.parser = FrameParser()
         self.link: DeviceLink[TIPorts] = DeviceLink(self, spec.name, "radar", self._open, TIPorts.close,
                                                     silent_after_s=NO_FRAMES_AFTER_S)

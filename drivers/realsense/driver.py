@@ -12,11 +12,9 @@ from pydantic import Field
 from drivers.device import DeviceFault, DeviceLink
 from drivers.optional import load, missing
 from drivers.realsense.convert import realsense_frame
-from schemas import RGBDFrame
 from schemas.messages import Intrinsics
-from service import keys
 from service.config.kinds import SensorSpec, UsbIds, driver
-from service.runtime import Context, Emit, Output, Step
+from service.runtime import Context, Emit, Step
 
 if TYPE_CHECKING:
     from service.config.models import FusewatchConfig
@@ -91,8 +89,8 @@ class RealSenseStep(Step):
         super().__init__()
         self.spec = spec
         rs = load("pyrealsense2", spec.kind, INSTALL)
-        self.key = keys.raw("rgbd", spec.name)
-        self.outputs = (Output(self.key, RGBDFrame),)
+        self.key = spec.key
+        self.outputs = spec.outputs()
         self.link: DeviceLink[RealSenseCamera] = DeviceLink(self, spec.name, "camera", lambda: RealSenseCamera(rs, spec),
                                                             RealSenseCamera.close)
 

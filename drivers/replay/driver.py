@@ -23,8 +23,7 @@ from typing import TYPE_CHECKING, Literal
 from pydantic import Field
 
 from schemas import MESSAGES, Message, SchemaError, decode
-from service import keys
-from service.config.kinds import SENSOR_CLASSES, SensorSpec, driver, missing_file
+from service.config.kinds import SENSOR_CLASSES, SENSOR_MESSAGES, SensorSpec, driver, missing_file
 from service.errors import DriverError
 from service.runtime import Context, Emit, Output, Step
 
@@ -57,6 +56,10 @@ class Replay(SensorSpec):
     @property
     def shows_sim_rig(self) -> bool:
         return self.sim_rig
+
+    def outputs(self) -> tuple[Output, ...]:
+        """Any message its sensor class carries: which one, the recording says (the step reads it)."""
+        return tuple(Output(self.key, m) for m in SENSOR_MESSAGES[self.sensor])
 
     def step(self, cfg: FusewatchConfig) -> Step:
         return ReplayStep(self, cfg)
@@ -157,7 +160,7 @@ class ReplayStep(Step):
         self.spec = spec
         if spec.sensor not in SENSOR_CLASSES:
             raise DriverError(f"sensors.{spec.name}: sensor: {spec.sensor!r} is not one of {SENSOR_CLASSES}")
-        self.key = keys.raw(spec.sensor, spec.name)
+        self.key = spec.key
         path = Path(spec.path)
         self.source = DatasetSource(path, spec.sensor) if path.is_dir() else McapSource(path, spec.sensor, spec.name, spec.source)
         self.items = self.source.items()

@@ -33,9 +33,8 @@ from drivers.rplidar.protocol import (
 from drivers.serial_port import FAILURES as SERIAL_FAILURES
 from drivers.serial_port import close_port, open_port, read_port
 from schemas import LaserScan
-from service import keys
 from service.config.kinds import SensorSpec, UsbIds, absent_device, device_problem, driver
-from service.runtime import Context, Emit, Output, Step
+from service.runtime import Context, Emit, Step
 
 if TYPE_CHECKING:
     from service.config.models import FusewatchConfig
@@ -177,8 +176,8 @@ class RplidarStep(Step):
     def __init__(self, spec: Rplidar) -> None:
         super().__init__()
         self.spec = spec
-        self.key = keys.raw("laser", spec.name)
-        self.outputs = (Output(self.key, LaserScan),)
+        self.key = spec.key
+        self.outputs = spec.outputs()
         self.link: DeviceLink[RplidarLink] = DeviceLink(self, spec.name, "lidar", self._open, RplidarLink.close)
         self.revolution = Revolution(spec.resolution_deg)
         self.started = False  # the first (partial) revolution after a start is not published

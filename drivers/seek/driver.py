@@ -23,10 +23,9 @@ from drivers.device import DeviceLink
 from drivers.seek.camera import FrameCorrector, SeekCamera, frame_counter, frame_type
 from drivers.seek.protocol import FLAT_FIELD_OFFSET, MODELS, VENDOR_ID, FrameType, Model
 from schemas import ThermalFrame
-from service import keys
 from service.config.kinds import SensorSpec, UsbIds, driver, missing_file
 from service.errors import DriverError
-from service.runtime import Context, Emit, Output, Step
+from service.runtime import Context, Emit, Step
 
 if TYPE_CHECKING:
     from service.config.models import FusewatchConfig
@@ -122,8 +121,8 @@ class SeekStep(Step):
     def __init__(self, spec: SeekThermal, cfg: FusewatchConfig, backend: Any = None) -> None:
         super().__init__()
         self.spec, self.model = spec, MODELS[spec.model]
-        self.key = keys.raw("thermal", spec.name)
-        self.outputs = (Output(self.key, ThermalFrame),)
+        self.key = spec.key
+        self.outputs = spec.outputs()
         if backend is None and spec.emulate:
             from drivers.seek.emulator import SeekEmulator
 

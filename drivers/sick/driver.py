@@ -28,9 +28,8 @@ from drivers.sick.protocol import (
     telegram,
 )
 from schemas import LaserScan
-from service import keys
 from service.config.kinds import SensorSpec, UsbIds, absent_device, device_problem, driver
-from service.runtime import Context, Emit, Output, Step
+from service.runtime import Context, Emit, Step
 
 if TYPE_CHECKING:
     from service.config.models import FusewatchConfig
@@ -139,8 +138,8 @@ class SickStep(Step):
     def __init__(self, spec: SickLMS) -> None:
         super().__init__()
         self.spec = spec
-        self.key = keys.raw("laser", spec.name)
-        self.outputs = (Output(self.key, LaserScan),)
+        self.key = spec.key
+        self.outputs = spec.outputs()
         self.link: DeviceLink[SickLink] = DeviceLink(self, spec.name, "scanner", lambda: SickLink(spec, self.reader),
                                                        SickLink.close)
         self.reader = TelegramReader()  # one for the life of the step: its counts add up over reconnects

@@ -29,7 +29,7 @@ class SimLaser(SimSensor):
 
 class SimLaserStep(SimSensorStep):
     def __init__(self, spec: SimLaser, cfg: FusewatchConfig) -> None:
-        super().__init__(spec, cfg, "laser", LaserScan, seed=4)
+        super().__init__(spec, cfg, seed=4)
         self.rng = np.random.default_rng(cfg.sim.seed + 5)  # range noise
 
     def capture(self, tick: int, stamp: int, t: float, ctx: Context) -> list[Emit]:

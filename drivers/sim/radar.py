@@ -17,7 +17,7 @@ from schemas import RadarCube, SimTruth, TruthPerson
 from schemas.messages import vec3
 from service import keys
 from service.config.kinds import driver
-from service.runtime import Context, Emit, Output, Step
+from service.runtime import Context, Emit, Step
 
 if TYPE_CHECKING:
     from service.config.models import FusewatchConfig
@@ -44,13 +44,11 @@ def cube_message(adc: np.ndarray, p: ChirpParams) -> RadarCube:
 
 class SimRadarStep(SimSensorStep):
     def __init__(self, spec: SimRadar, cfg: FusewatchConfig) -> None:
-        super().__init__(spec, cfg, "radar", RadarCube, seed=7)
+        super().__init__(spec, cfg, seed=7)
         self.params = ChirpParams()
         self.rng = np.random.default_rng(cfg.sim.seed + 6)  # receiver noise
         self.noise = NOISE_AMPLITUDE * 10 ** (spec.noise_db / 20)
         self.spec: SimRadar = spec
-        if spec.publish_truth:
-            self.outputs += (Output(keys.SIM_TRUTH, SimTruth),)
 
     def capture(self, tick: int, stamp: int, t: float, ctx: Context) -> list[Emit]:
         cube = radar_cube(self.scene, t, self.params, self.rng, self.noise)

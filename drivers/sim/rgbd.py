@@ -15,7 +15,7 @@ from drivers.sim.sensor import SimSensor, SimSensorStep
 from schemas import RGBDFrame, SimTruth
 from service import keys
 from service.config.kinds import driver
-from service.runtime import Context, Emit, Output, Step
+from service.runtime import Context, Emit, Step
 
 if TYPE_CHECKING:
     from service.config.models import FusewatchConfig
@@ -36,10 +36,8 @@ class SimRGBD(SimSensor):
 
 class SimRGBDStep(SimSensorStep):
     def __init__(self, spec: SimRGBD, cfg: FusewatchConfig) -> None:
-        super().__init__(spec, cfg, "rgbd", RGBDFrame, seed=1)
+        super().__init__(spec, cfg, seed=1)
         self.spec: SimRGBD = spec
-        if spec.publish_truth:
-            self.outputs += (Output(keys.SIM_TRUTH, SimTruth),)
         self.cache = make_cache(rgb_view(), self.scene, color=True, temp=False)
         self.views = {"thermal": thermal_view(), "tof": tof_view()}
         self.info["scenario"] = self.scene.cfg.scenario

@@ -10,7 +10,7 @@ import numpy as np
 from pydantic import Field
 
 from drivers.sim.scene import build_scene, scene_epoch_ns
-from schemas import Message
+from schemas import SimTruth
 from service import keys
 from service.config.kinds import SensorSpec
 from service.runtime import Context, Emit, Output, Step
@@ -47,6 +47,11 @@ class SimSensor(SensorSpec):
     def shows_sim_rig(self) -> bool:
         return True
 
+    def outputs(self) -> tuple[Output, ...]:
+        # the kinds that can publish the scene's truth have a publish_truth field
+        truth = (Output(keys.SIM_TRUTH, SimTruth),) if getattr(self, "publish_truth", False) else ()
+        return super().outputs() + truth
+
 
 class SimSensorStep(Step):
     """A simulated sensor's step: ticks at its rate over the scene of the configuration.
@@ -58,11 +63,11 @@ class SimSensorStep(Step):
     modelled). The first frame, and one after a skipped tick, are rendered when due.
     """
 
-    def __init__(self, spec: SimSensor, cfg: FusewatchConfig, sensor: str, message: type[Message], seed: int) -> None:
+    def __init__(self, spec: SimSensor, cfg: FusewatchConfig, seed: int) -> None:
         super().__init__()
         self.spec, self.rate_hz = spec, spec.rate_hz
-        self.key = keys.raw(sensor, spec.name)
-        self.outputs: tuple[Output, ...] = (Output(self.key, message),)
+        self.key = spec.key
+        self.outputs = spec.outputs()
         self.scene = build_scene(cfg.sim)
         self.clock = CaptureClock(spec.jitter_ms, cfg.sim.seed + seed, scene_epoch_ns(cfg.sim))
         self._ready: tuple[int, list[Emit]] | None = None  # (tick, its messages), rendered ahead

@@ -15,11 +15,11 @@ from pydantic import Field
 from drivers.sim.frames import CENTIKELVIN, KELVIN_OFFSET_C, thermal_message
 from drivers.sim.sensor import SimSensor, SimSensorStep
 from drivers.sim.terrain_scene import TerrainWorld, build_world, frame, mirror_maps, person_boxes, through_mirror, window
-from schemas import RGBDFrame, SimTruth, ThermalFrame, TruthPerson
+from schemas import RGBDFrame, SimTruth, TruthPerson
 from schemas.messages import Intrinsics
 from service import keys
 from service.config.kinds import driver
-from service.runtime import Context, Emit, Output, Step
+from service.runtime import Context, Emit, Step
 from service.terrain.omni import ParabolicMirror
 
 if TYPE_CHECKING:
@@ -49,9 +49,8 @@ class SimTerrainCamera(SimSensor):
 
 
 class SimTerrainStep(SimSensorStep):
-    def __init__(self, spec: SimTerrainCamera, cfg: FusewatchConfig, sensor: str, message: type[RGBDFrame | ThermalFrame],
-                 seed: int) -> None:
-        super().__init__(spec, cfg, sensor, message, seed)
+    def __init__(self, spec: SimTerrainCamera, cfg: FusewatchConfig, seed: int) -> None:
+        super().__init__(spec, cfg, seed)
         self.spec: SimTerrainCamera = spec
         self.world = world(cfg.sim.seed, cfg.sim.people)
         self.size = (spec.width, spec.height)
@@ -75,10 +74,8 @@ class SimTerrainColor(SimTerrainCamera):
 
 class SimTerrainColorStep(SimTerrainStep):
     def __init__(self, spec: SimTerrainColor, cfg: FusewatchConfig) -> None:
-        super().__init__(spec, cfg, "rgbd", RGBDFrame, seed=11)
+        super().__init__(spec, cfg, seed=11)
         self.truth = spec.publish_truth
-        if self.truth:
-            self.outputs += (Output(keys.SIM_TRUTH, SimTruth),)
         w, h = self.size
         # what an ordinary camera of this field of view has; a mirror image has no pinhole, and the
         # terrain worker unwraps it with the mirror of its configuration instead
@@ -121,7 +118,7 @@ class SimTerrainThermal(SimTerrainCamera):
 
 class SimTerrainThermalStep(SimTerrainStep):
     def __init__(self, spec: SimTerrainThermal, cfg: FusewatchConfig) -> None:
-        super().__init__(spec, cfg, "thermal", ThermalFrame, seed=12)
+        super().__init__(spec, cfg, seed=12)
         self.last_celsius: np.ndarray | None = None  # what the last frame's counts say, for scoring
 
     def capture(self, tick: int, stamp: int, t: float, ctx: Context) -> list[Emit]:

@@ -10,7 +10,6 @@ from pydantic import Field
 from drivers.sim.frames import make_cache, thermal_frame, thermal_message
 from drivers.sim.render import thermal_view
 from drivers.sim.sensor import SimSensor, SimSensorStep
-from schemas import ThermalFrame
 from service.config.kinds import driver
 from service.runtime import Context, Emit, Step
 
@@ -30,7 +29,7 @@ class SimThermal(SimSensor):
 
 class SimThermalStep(SimSensorStep):
     def __init__(self, spec: SimThermal, cfg: FusewatchConfig) -> None:
-        super().__init__(spec, cfg, "thermal", ThermalFrame, seed=2)
+        super().__init__(spec, cfg, seed=2)
         self.cache = make_cache(thermal_view(), self.scene, color=False, temp=True)
 
     def capture(self, tick: int, stamp: int, t: float, ctx: Context) -> list[Emit]:

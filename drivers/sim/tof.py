@@ -10,10 +10,10 @@ from drivers.sim import rig
 from drivers.sim.frames import make_cache, person_ids, tof_frame, truth, unoccluded_pixels
 from drivers.sim.render import rgb_view, tof_view
 from drivers.sim.sensor import SimSensor, SimSensorStep
-from schemas import SimTruth, ToFFrame
+from schemas import ToFFrame
 from service import keys
 from service.config.kinds import driver
-from service.runtime import Context, Emit, Output, Step
+from service.runtime import Context, Emit, Step
 
 if TYPE_CHECKING:
     from service.config.models import FusewatchConfig
@@ -33,11 +33,10 @@ class SimToF(SimSensor):
 
 class SimToFStep(SimSensorStep):
     def __init__(self, spec: SimToF, cfg: FusewatchConfig) -> None:
-        super().__init__(spec, cfg, "tof", ToFFrame, seed=3)
+        super().__init__(spec, cfg, seed=3)
         self.spec: SimToF = spec
         self.cache = make_cache(tof_view(), self.scene, color=False, temp=False)
         if spec.publish_truth:
-            self.outputs += (Output(keys.SIM_TRUTH, SimTruth),)
             self.rgb_cache = make_cache(rgb_view(), self.scene, color=False, temp=False)
         self.info["idle_frames"] = 0
 

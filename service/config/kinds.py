@@ -23,14 +23,21 @@ from typing import TYPE_CHECKING, ClassVar, TypeVar
 
 from pydantic import Field
 
+from schemas import LaserScan, Message, RadarCube, RadarPoints, RGBDFrame, ThermalFrame, ToFFrame
+from service import keys
 from service.config.base import ConfigModel
+from service.runtime.step import Output
 
 if TYPE_CHECKING:
     from service.config.models import FusewatchConfig
     from service.runtime.step import Step
 
-# What a driver publishes as: the <sensor> element of raw/<sensor>/<id> (DESIGN.md).
-SENSOR_CLASSES = ("thermal", "rgbd", "tof", "radar", "laser")
+# What a driver publishes as: the <sensor> element of raw/<sensor>/<id> (docs/WIRE.md), and the
+# messages that key carries (a radar sends ADC cubes, or the point clouds of an on-chip chain).
+SENSOR_MESSAGES: dict[str, tuple[type[Message], ...]] = {
+    "thermal": (ThermalFrame,), "rgbd": (RGBDFrame,), "tof": (ToFFrame,), "radar": (RadarCube, RadarPoints),
+    "laser": (LaserScan,)}
+SENSOR_CLASSES = tuple(SENSOR_MESSAGES)
 
 
 UsbIds = dict[tuple[int, int], dict[str, str]]  # (vendor, product) -> fields the device implies
@@ -47,6 +54,7 @@ class SensorSpec(ConfigModel):
     usb_ids: ClassVar[UsbIds] = {}
     serial_ids: ClassVar[UsbIds] = {}
     simulated: ClassVar[bool] = False  # renders the simulated scene: may share the one 'sim' process
+    message: ClassVar[type[Message] | None] = None  # what its key carries; None: its sensor class's first message
 
     name: str = Field(pattern=r"^[A-Za-z0-9_\-]+$", description="sensor id: the last key element and process name")
     enabled: bool = True
@@ -59,6 +67,15 @@ class SensorSpec(ConfigModel):
         if found is None:
             raise NotImplementedError(f"driver kind {self.kind!r} must say its sensor class")
         return found
+
+    @property
+    def key(self) -> str:
+        """The key its driver publishes on: raw/<sensor class>/<name>."""
+        return keys.raw(self.sensor_class, self.name)
+
+    def outputs(self) -> tuple[Output, ...]:
+        """What its driver publishes: the step's ``outputs`` and this sensor's node of the graph."""
+        return (Output(self.key, self.message or SENSOR_MESSAGES[self.sensor_class][0]),)
 
     @property
     def shows_sim_rig(self) -> bool:

@@ -55,8 +55,7 @@ class FusewatchConfig(ConfigModel):
     @model_validator(mode="after")
     def _checks(self) -> "FusewatchConfig":
         check_sensor_names_unique(self)
-        check_workers_name_sensors(self)
-        check_inputs_produced(self)
+        check_graph(self)
         check_required_processes(self)
         return self
 
@@ -89,58 +88,14 @@ def check_sensor_names_unique(cfg: FusewatchConfig) -> None:
         seen.add(s.name)
 
 
-def check_workers_name_sensors(cfg: FusewatchConfig) -> None:
-    def need(worker: str, field: str, name: str, cls: str) -> None:
-        s = cfg.sensor(name)
-        if s is None:
-            raise ValueError(f"workers.{worker}.{field}: names sensor {name!r}, which is not configured and enabled")
-        if s.sensor_class != cls:
-            raise ValueError(f"workers.{worker}.{field}: names {name!r}, a {s.sensor_class} sensor, not {cls}")
+def check_graph(cfg: FusewatchConfig) -> None:
+    """Every input has a producer of a type it takes, and no key has two: from the graph of the
+    processes' own declarations (a worker waiting for a key nobody publishes would wait for ever)."""
+    from service.graph import build_graph  # the graph is built of configuration: imported once this module is
 
-    if cfg.workers.fusion.enabled:
-        need("fusion", "rgbd", cfg.workers.fusion.rgbd, "rgbd")
-        if cfg.sensor(cfg.workers.fusion.thermal) is not None:
-            need("fusion", "thermal", cfg.workers.fusion.thermal, "thermal")
-    if cfg.workers.tof.enabled:
-        need("tof", "tof", cfg.workers.tof.tof, "tof")
-    if cfg.workers.radar.enabled:
-        need("radar", "radar", cfg.workers.radar.radar, "radar")
-    t = cfg.workers.terrain
-    if t.enabled and t.source == "raw":
-        need("terrain", "color", t.color, "rgbd")
-        need("terrain", "thermal", t.thermal, "thermal")
-    if cfg.workers.detect.enabled and cfg.workers.detect.laser:
-        need("detect", "laser", cfg.workers.detect.laser, "laser")
-
-
-def check_inputs_produced(cfg: FusewatchConfig) -> None:
-    """A worker whose inputs no enabled process publishes would wait for ever: say so at start."""
-    t = cfg.workers.terrain
-    if t.enabled and t.source == "fused" and not (cfg.workers.fusion.enabled and cfg.workers.fusion.rgbd == t.fused):
-        raise ValueError(f"workers.terrain.fused: reads fused/{t.fused}, which workers.fusion does not publish "
-                         "(enable it with rgbd = the same name, or use source = \"raw\")")
-    d = cfg.workers.detect
-    if not d.enabled:
-        return
-    if d.detector == "radar":
-        if not cfg.workers.radar.enabled:
-            raise ValueError("workers.detect.detector = \"radar\": reads radar/targets, which only workers.radar publishes, "
-                             "and it is disabled")
-        return
-    if d.frames is not None and d.frames == cfg.workers.tof.tof:
-        if not cfg.workers.tof.enabled:
-            raise ValueError(f"workers.detect.frames: reads fused/{d.frames}, which only workers.tof publishes, "
-                             "and it is disabled")
-    elif d.frames is not None and d.frames == t.color and t.source == "raw":
-        if not (t.enabled and t.publish_panorama and t.color_omni is not None):
-            raise ValueError(f"workers.detect.frames: reads fused/{d.frames}, the panorama workers.terrain publishes "
-                             "only when enabled with color_omni set and publish_panorama = true")
-    elif not cfg.workers.fusion.enabled:
-        raise ValueError(f"workers.detect: reads fused/{cfg.workers.fusion.rgbd}, which only workers.fusion publishes, "
-                         "and it is disabled (enable it, or disable workers.detect)")
-    if d.radar_targets and not cfg.workers.radar.enabled:
-        raise ValueError("workers.detect.radar_targets: reads radar/targets, which only workers.radar publishes, "
-                         "and it is disabled (set radar_targets = false, or enable workers.radar)")
+    problems = build_graph(cfg).problems()
+    if problems:
+        raise ValueError(problems[0])
 
 
 def check_required_processes(cfg: FusewatchConfig) -> None:

@@ -1,13 +1,49 @@
-from typing import Literal
+"""Each worker's section of ``[workers]``: its parameters, and what it reads and writes (``ports``).
+
+A section's ``ports(cfg)`` is the one declaration of the worker's wiring: its step takes its
+``inputs`` and ``outputs`` from it, and the dataflow graph (service/graph.py) is built from it
+without building the step (no model loaded, no device opened).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
+from schemas import (
+    FusedFrame,
+    LaserScan,
+    Obstacles,
+    People,
+    RadarCube,
+    RadarPoints,
+    RadarTargets,
+    RangeDopplerMap,
+    RGBDFrame,
+    Terrain,
+    ThermalFrame,
+    ToFFrame,
+)
+from service import keys
 from service.config.base import ConfigModel
+from service.runtime.step import Input, Output, Ports
+
+if TYPE_CHECKING:
+    from service.config.models import FusewatchConfig
 
 
-class FusionWorker(ConfigModel):
+class WorkerSection(ConfigModel):
+    """What every worker's section has: whether it runs, and what it reads and writes."""
+
     enabled: bool = True
+
+    def ports(self, cfg: FusewatchConfig) -> Ports:
+        raise NotImplementedError
+
+
+class FusionWorker(WorkerSection):
     rgbd: str = Field("rgbd0", description="RGB-D sensor name")
     thermal: str = Field("thermal0", description="thermal sensor name")
     calibration: str | None = Field(None, description="calibration file written by `fusewatch calibrate thermal`")
@@ -20,6 +56,25 @@ class FusionWorker(ConfigModel):
                                description="largest RGB-D/thermal capture skew to pair (at least one thermal period)")
     unified: str = Field("gray:0.3", description="unified image form, e.g. gray:0.3, color:0.5, rgbdt, rgbt, none")
     stale_after_s: float = Field(1.0, gt=0, le=30, description="an input quiet for this long is degraded")
+
+    def calibrated(self, cfg: FusewatchConfig) -> bool:
+        """Whether thermal can be registered: a calibration file, or the simulator's true rig."""
+        return bool(self.calibration) or self.uses_sim_rig(cfg)
+
+    def uses_sim_rig(self, cfg: FusewatchConfig) -> bool:
+        thermal = cfg.sensor(self.thermal)
+        return not self.calibration and thermal is not None and thermal.shows_sim_rig and self.sim_truth_calibration
+
+    def wiring(self, calibrated: bool) -> Ports:
+        rgbd = Input(keys.raw("rgbd", self.rgbd), (RGBDFrame,), depth=2, source="rgbd", stale_after_s=self.stale_after_s,
+                     field="rgbd")
+        # thermal is read (and watched) only when it can be registered; RGB-D alone is fused without it
+        thermal = Input(keys.raw("thermal", self.thermal), (ThermalFrame,), depth=4, source="thermal",
+                        stale_after_s=self.stale_after_s, optional=True, field="thermal")
+        return Ports((rgbd, thermal) if calibrated else (rgbd,), (Output(keys.fused(self.rgbd), FusedFrame),))
+
+    def ports(self, cfg: FusewatchConfig) -> Ports:
+        return self.wiring(self.calibrated(cfg))
 
     @field_validator("unified")
     @classmethod
@@ -64,7 +119,7 @@ class AzimuthNoise(ConfigModel):
     residual_scale: float = Field(0.09, gt=0, le=1.0)
 
     @model_validator(mode="after")
-    def _ordered(self) -> "AzimuthNoise":
+    def _ordered(self) -> AzimuthNoise:
         if self.min_rad > self.max_rad:
             raise ValueError(f"min_rad ({self.min_rad}) must not be above max_rad ({self.max_rad})")
         return self
@@ -81,8 +136,7 @@ class AzimuthNoise(ConfigModel):
         return result
 
 
-class RadarWorker(ConfigModel):
-    enabled: bool = True
+class RadarWorker(WorkerSection):
     radar: str = Field("radar0", description="radar sensor name")
     cfar: Literal["peaks", "ca1d", "ca2d", "os2d"] = Field(
         "peaks", description="peaks: local maxima over the noise floor; ca1d: the paper's CA-CFAR on the range profile")
@@ -103,6 +157,14 @@ class RadarWorker(ConfigModel):
     rdmap_every: int = Field(10, ge=0, description="publish the range-Doppler map every Nth frame; 0 = never")
     stale_after_s: float = Field(1.0, gt=0, le=30, description="the radar quiet for this long is degraded")
 
+    def ports(self, cfg: FusewatchConfig) -> Ports:
+        return self.wiring()
+
+    def wiring(self) -> Ports:
+        return Ports((Input(keys.raw("radar", self.radar), (RadarCube, RadarPoints), depth=2, source="radar",
+                            stale_after_s=self.stale_after_s, field="radar"),),
+                     (Output(keys.RADAR_TARGETS, RadarTargets), Output(keys.RADAR_RDMAP, RangeDopplerMap)))
+
 
 class CameraMount(ConfigModel):
     """Where the RGB-D camera sits on the robot (base frame); from the rig calibration."""
@@ -120,8 +182,7 @@ class MapPose(ConfigModel):
     yaw_rad: float = 0.0
 
 
-class DetectWorker(ConfigModel):
-    enabled: bool = True
+class DetectWorker(WorkerSection):
     detector: Literal["thermal", "onnx", "hog", "late", "depth", "radar"] = Field(
         "thermal", description="thermal, onnx, hog or late (on the fused frame); depth: upright person-sized clusters "
                                "in front of the background (no weights; the tof-radar rig); or radar: people from "
@@ -173,6 +234,30 @@ class DetectWorker(ConfigModel):
     safety_radius_m: float = Field(0.5, gt=0, le=5, description="radius of the virtual obstacle a person becomes")
     map_pose: MapPose | None = Field(None, description="the robot's pose in the fleet's map; obstacles are then in the map frame")
 
+    def frames_of(self, cfg: FusewatchConfig) -> str:
+        """The fused/<id> it reads: its own ``frames``, else what the fusion worker fuses."""
+        return self.frames or cfg.workers.fusion.rgbd
+
+    def wiring(self, frames: str) -> Ports:
+        """The radar-only rig (``detector = "radar"``) reads radar/targets alone; the others read
+        fused frames, and radar targets and laser scans beside them when configured."""
+        limit = self.stale_after_s
+        outputs = (Output(keys.PEOPLE, People), Output(keys.OBSTACLES, Obstacles))
+        if self.detector == "radar":
+            return Ports((Input(keys.RADAR_TARGETS, (RadarTargets,), depth=2, source="radar", stale_after_s=limit),),
+                         outputs)
+        inputs = [Input(keys.fused(frames), (FusedFrame,), depth=1, source="fused", stale_after_s=limit)]
+        if self.radar_targets:
+            inputs.append(Input(keys.RADAR_TARGETS, (RadarTargets,), depth=4, source="radar", stale_after_s=limit,
+                                field="radar_targets"))
+        if self.laser:
+            inputs.append(Input(keys.raw("laser", self.laser), (LaserScan,), depth=2, source="laser", stale_after_s=limit,
+                                field="laser"))
+        return Ports(tuple(inputs), outputs)
+
+    def ports(self, cfg: FusewatchConfig) -> Ports:
+        return self.wiring(self.frames_of(cfg))
+
     @field_validator("speed_accel_sigma", "flow_sigma_px")
     @classmethod
     def _zero_is_off(cls, v: float | None) -> float | None:
@@ -188,7 +273,7 @@ class DetectWorker(ConfigModel):
         return v
 
 
-class TofWorker(ConfigModel):
+class TofWorker(WorkerSection):
     """ToF + radar early fusion (the tof-radar rig): the radar image and the 3-channel frame."""
 
     enabled: bool = False
@@ -197,6 +282,17 @@ class TofWorker(ConfigModel):
     calibration: str | None = Field(None, description="calibration file with radar_tof (`fusewatch calibrate radar-tof`); "
                                                       "without one, the radar and camera mounts place the targets")
     stale_after_s: float = Field(1.0, gt=0, le=30, description="an input quiet for this long is degraded")
+
+    def ports(self, cfg: FusewatchConfig) -> Ports:
+        return self.wiring()
+
+    def wiring(self) -> Ports:
+        limit = self.stale_after_s
+        inputs = [Input(keys.raw("tof", self.tof), (ToFFrame,), depth=1, source="tof", stale_after_s=limit, field="tof")]
+        if self.radar_targets:
+            inputs.append(Input(keys.RADAR_TARGETS, (RadarTargets,), depth=4, source="radar", stale_after_s=limit,
+                                field="radar_targets"))
+        return Ports(tuple(inputs), (Output(keys.fused(self.tof), FusedFrame),))
 
 
 class OmniCamera(ConfigModel):
@@ -225,7 +321,7 @@ class OmniCamera(ConfigModel):
         return v
 
 
-class TerrainWorker(ConfigModel):
+class TerrainWorker(WorkerSection):
     """Vegetation from colour + far-IR (omni-ir-visual-vegetation-segmentation.txt): MNDVI, thermal
     regions, their thresholded region fusion (TRF), published on `terrain` at ``rate_hz``."""
 
@@ -259,6 +355,27 @@ class TerrainWorker(ConfigModel):
     max_skew_ms: float = Field(200.0, gt=0, le=2000, description="colour and thermal frames further apart are not paired")
     seed: int = Field(0, ge=0, description="seed of the genetic search")
     stale_after_s: float = Field(2.0, gt=0, le=30, description="an input quiet for this long is degraded")
+
+    @property
+    def publishes_panorama(self) -> bool:
+        """Each unwrapped colour + thermal pair as fused/<color>: only what it unwraps itself."""
+        return self.color_omni is not None and self.publish_panorama and self.source == "raw"
+
+    def ports(self, cfg: FusewatchConfig) -> Ports:
+        return self.wiring()
+
+    def wiring(self) -> Ports:
+        limit = self.stale_after_s
+        if self.source == "fused":
+            inputs: tuple[Input, ...] = (Input(keys.fused(self.fused), (FusedFrame,), depth=1, source="fused",
+                                               stale_after_s=limit, field="fused"),)
+        else:
+            inputs = (Input(keys.raw("rgbd", self.color), (RGBDFrame,), depth=1, source="color", stale_after_s=limit,
+                            field="color"),
+                      Input(keys.raw("thermal", self.thermal), (ThermalFrame,), depth=2, source="thermal",
+                            stale_after_s=limit, field="thermal"))
+        panorama = (Output(keys.fused(self.color), FusedFrame),) if self.publishes_panorama else ()
+        return Ports(inputs, (Output(keys.TERRAIN, Terrain),) + panorama)
 
     @field_validator("ir_high_c")
     @classmethod

@@ -21,7 +21,7 @@ from service.detect.camera import CameraPose
 from service.detect.history import PeopleHistory, parse_window
 from service.detect.onnx_detector import OnnxDetector
 from service.detect.pipeline import DetectionPipeline
-from service.runtime import Answer, Context, Emit, Input, Output, Step
+from service.runtime import Answer, Context, Emit, Step
 
 logger = logging.getLogger(__name__)
 OPTIONAL_SOURCES = ("radar", "laser")  # used when they are fresh; the frame's thermal is checked per frame
@@ -36,19 +36,12 @@ class DetectStep(Step):
         self.pipeline = DetectionPipeline(dc, CameraPose(**dc.camera.model_dump()), rgb_name=rgbd, thermal_name=thermal,
                                           laser_pose=CameraPose(x_m=lm.x_m, y_m=lm.y_m, height_m=lm.z_m, yaw_rad=lm.yaw_rad),
                                           radar_xy=radar_xy, radar_name=radar, laser_name=dc.laser or "laser")
-        limit = dc.stale_after_s
         self.radar_name = radar
-        self.outputs = (Output(keys.PEOPLE, People), Output(keys.OBSTACLES, Obstacles))
+        ports = dc.wiring(frames=rgbd)
+        self.inputs, self.outputs = ports.inputs, ports.outputs
         self.history = PeopleHistory(dc.history_s)
         if dc.detector == "radar":  # the radar-only rig: people from radar/targets, nothing else
-            self.inputs = (Input(keys.RADAR_TARGETS, (RadarTargets,), depth=2, source="radar", stale_after_s=limit),)
             return
-        inputs = [Input(keys.fused(rgbd), (FusedFrame,), depth=1, source="fused", stale_after_s=limit)]
-        if dc.radar_targets:
-            inputs.append(Input(keys.RADAR_TARGETS, (RadarTargets,), depth=4, source="radar", stale_after_s=limit))
-        if dc.laser:
-            inputs.append(Input(keys.raw("laser", dc.laser), (LaserScan,), depth=2, source="laser", stale_after_s=limit))
-        self.inputs = tuple(inputs)
         rgb = self.pipeline.rgb
         if rgb is not None and isinstance(rgb.impl, OnnxDetector):  # which execution provider runs, and why
             self.info["provider"] = rgb.impl.provider
@@ -118,5 +111,5 @@ def obstacles(people: People, dc: DetectWorker) -> Obstacles:
 def build(cfg: FusewatchConfig) -> Step:
     dc = cfg.workers.detect
     mount = cfg.workers.radar.mount
-    return DetectStep(dc, dc.frames or cfg.workers.fusion.rgbd, cfg.workers.fusion.thermal, cfg.workers.radar.radar,
+    return DetectStep(dc, dc.frames_of(cfg), cfg.workers.fusion.thermal, cfg.workers.radar.radar,
                       (mount.x_m, mount.y_m))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping
 
-from schemas import Calibration, FusedFrame, Header, Message, RGBDFrame, ThermalFrame
+from schemas import Calibration, Header, Message, RGBDFrame, ThermalFrame
 from service import keys
 from service.config import FusewatchConfig, FusionWorker
 from service.config.kinds import worker
@@ -13,7 +13,7 @@ from service.fusion.calibration import CalibrationFile, load_calibration
 from service.fusion.fuse import Fuser
 from service.fusion.model import SIM_RIG
 from service.fusion.unified import parse_form
-from service.runtime import Answer, Context, Emit, Input, Output, Step
+from service.runtime import Answer, Context, Emit, Step
 
 
 def resolve_calibration(cfg: FusewatchConfig) -> CalibrationFile | None:
@@ -24,8 +24,7 @@ def resolve_calibration(cfg: FusewatchConfig) -> CalibrationFile | None:
     fc = cfg.workers.fusion
     if fc.calibration:
         return load_calibration(fc.calibration)
-    thermal = cfg.sensor(fc.thermal)
-    if thermal is not None and thermal.shows_sim_rig and fc.sim_truth_calibration:
+    if fc.uses_sim_rig(cfg):
         return CalibrationFile(version="sim-truth", thermal=SIM_RIG, doc={"thermal": SIM_RIG.to_dict()})
     return None
 
@@ -37,13 +36,9 @@ class FusionStep(Step):
         self.fuser = Fuser(calib, parse_form(fc.unified), fc.max_skew_ms)
         self.rgbd_key, self.thermal_key = keys.raw("rgbd", fc.rgbd), keys.raw("thermal", fc.thermal)
         self.fused_key = keys.fused(fc.rgbd)
-        calibrated = self.fuser.model is not None
-        rgbd = Input(self.rgbd_key, (RGBDFrame,), depth=2, source="rgbd", stale_after_s=fc.stale_after_s)
-        # thermal is read (and watched) only when it can be registered
-        thermal = Input(self.thermal_key, (ThermalFrame,), depth=4, source="thermal", stale_after_s=fc.stale_after_s)
-        self.inputs = (rgbd, thermal) if calibrated else (rgbd,)
-        self.outputs = (Output(self.fused_key, FusedFrame),)
-        self.flag("thermal-uncalibrated", not calibrated)
+        ports = fc.wiring(calibrated=calib is not None)
+        self.inputs, self.outputs = ports.inputs, ports.outputs
+        self.flag("thermal-uncalibrated", self.fuser.model is None)
 
     def on_message(self, key: str, header: Header, body: Message, ctx: Context) -> list[Emit]:
         if isinstance(body, ThermalFrame):

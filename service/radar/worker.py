@@ -19,7 +19,7 @@ from service.config.kinds import worker
 from service.config.workers import AzimuthNoise, RadarMount, RadarWorker
 from service.radar.chain import ChainConfig, CubeParams, RadarChain, Targets, no_targets
 from service.radar.cluster import dbscan
-from service.runtime import Context, Emit, Input, Output, Step
+from service.runtime import Context, Emit, Step
 
 
 def chain_config(rc: RadarWorker) -> ChainConfig:
@@ -86,9 +86,8 @@ class RadarStep(Step):
         self.chain_cfg = chain_config(rc)
         self.chains: dict[CubeParams, RadarChain] = {}
         self.frames = 0
-        self.inputs = (Input(keys.raw("radar", rc.radar), (RadarCube, RadarPoints), depth=2, source="radar",
-                             stale_after_s=rc.stale_after_s),)
-        self.outputs = (Output(keys.RADAR_TARGETS, RadarTargets), Output(keys.RADAR_RDMAP, RangeDopplerMap))
+        ports = rc.wiring()
+        self.inputs, self.outputs = ports.inputs, ports.outputs
 
     def on_message(self, key: str, header: Header, body: Message, ctx: Context) -> list[Emit]:
         t0 = time.perf_counter()

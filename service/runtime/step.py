@@ -36,6 +36,8 @@ class Input:
     depth: int = 2
     source: str | None = None
     stale_after_s: float = DEFAULT_STALE_AFTER_S
+    optional: bool = False  # the step works without it: a configuration where nothing publishes it is no error
+    field: str = ""  # the field of the step's configuration section that asks for it (named in errors)
 
 
 @dataclass(frozen=True)
@@ -44,6 +46,16 @@ class Output:
 
     key: str
     schema: type[Message]
+
+
+@dataclass(frozen=True)
+class Ports:
+    """What a step reads and writes, declared by its configuration before the step is built: the
+    step takes these as its ``inputs`` and ``outputs``, and the dataflow graph (service/graph.py)
+    is made of them, so the wiring is written once."""
+
+    inputs: tuple[Input, ...] = ()
+    outputs: tuple[Output, ...] = ()
 
 
 @dataclass

@@ -8,14 +8,14 @@ import time
 
 import numpy as np
 
-from schemas import FusedFrame, Header, Message, RGBDFrame, Terrain, ThermalFrame
+from schemas import FusedFrame, Header, Message, RGBDFrame, ThermalFrame
 from schemas.messages import Intrinsics
 from service import keys
 from service.config import FusewatchConfig
 from service.config.kinds import worker
 from service.config.workers import TerrainWorker
 from service.fusion.pairing import NearestBuffer
-from service.runtime import Context, Emit, Input, Output, Step
+from service.runtime import Context, Emit, Step
 from service.terrain.analyze import Registered, TerrainAnalyzer
 from service.terrain.panorama import Panorama
 
@@ -38,20 +38,10 @@ class TerrainStep(Step):
         self.tc = tc
         self.analyzer = TerrainAnalyzer(tc)
         self.omni = tc.color_omni is not None
-        if tc.source == "fused":
-            self.frame_key = keys.fused(tc.fused)
-            self.inputs: tuple[Input, ...] = (Input(self.frame_key, (FusedFrame,), depth=1, source="fused",
-                                                    stale_after_s=tc.stale_after_s),)
-        else:
-            self.frame_key = keys.raw("rgbd", tc.color)
-            self.thermal_key = keys.raw("thermal", tc.thermal)
-            self.inputs = (Input(self.frame_key, (RGBDFrame,), depth=1, source="color", stale_after_s=tc.stale_after_s),
-                           Input(self.thermal_key, (ThermalFrame,), depth=2, source="thermal",
-                                 stale_after_s=tc.stale_after_s))
+        ports = tc.wiring()
+        self.inputs, self.outputs = ports.inputs, ports.outputs
         self.pano_key = keys.fused(tc.color)
-        self.publishes_panorama = self.omni and tc.publish_panorama and tc.source == "raw"
-        self.outputs = (Output(keys.TERRAIN, Terrain),) + ((Output(self.pano_key, FusedFrame),) if self.publishes_panorama
-                                                           else ())
+        self.publishes_panorama = tc.publishes_panorama
         self.thermal: NearestBuffer[ThermalFrame] = NearestBuffer(int(tc.max_skew_ms * 1e6), size=4)
         self.last_terrain_ns = 0
         self.info["pairs"] = 0

@@ -17,7 +17,7 @@ from service.detect.camera import CameraPose
 from service.detect.depth_detector import cluster_mask, clusters
 from service.errors import CalibrationError
 from service.fusion.calibration import load_calibration
-from service.runtime import Context, Emit, Input, Output, Step
+from service.runtime import Context, Emit, Step
 from service.tof.radar_image import FORM, amplitude_bgr, radar_image, range_to_z, target_columns, three_channel, voronoi_x
 
 
@@ -27,12 +27,8 @@ class TofStep(Step):
         self.tc = tc
         self.radar_to_tof = radar_to_tof  # (R, t): tof optical = R radar + t, from the calibration file
         self.pose = CameraPose(**camera.model_dump())
-        self.tof_key = keys.raw("tof", tc.tof)
-        inputs = [Input(self.tof_key, (ToFFrame,), depth=1, source="tof", stale_after_s=tc.stale_after_s)]
-        if tc.radar_targets:
-            inputs.append(Input(keys.RADAR_TARGETS, (RadarTargets,), depth=4, source="radar", stale_after_s=tc.stale_after_s))
-        self.inputs = tuple(inputs)
-        self.outputs = (Output(keys.fused(tc.tof), FusedFrame),)
+        ports = tc.wiring()
+        self.inputs, self.outputs = ports.inputs, ports.outputs
         self.targets: RadarTargets | None = None
 
     def on_message(self, key: str, header: Header, body: Message, ctx: Context) -> list[Emit]:
