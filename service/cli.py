@@ -49,6 +49,8 @@ def cmd_status(args: argparse.Namespace) -> int:
 
 
 def cmd_config_check(args: argparse.Namespace) -> int:
+    from service.graph import build_graph
+
     rc = 0
     for path in args.files:
         try:
@@ -56,6 +58,9 @@ def cmd_config_check(args: argparse.Namespace) -> int:
             check_files(cfg)
             for line in absent_devices(cfg):
                 print(f"warning: {line}")
+            unread = [f"{key} ({n.section})" for n, key in build_graph(cfg).unread()]
+            if unread:
+                print(f"info: {path}: no process of the robot reads {', '.join(unread)}: for subscribers only")
             print(f"{path}: ok")
         except ConfigError as exc:
             for line in exc.problems:
@@ -66,6 +71,20 @@ def cmd_config_check(args: argparse.Namespace) -> int:
 
 def cmd_config_show(args: argparse.Namespace) -> int:
     print(json.dumps(json.loads(config_from_args(args).model_dump_json()), indent=2))
+    return 0
+
+
+def cmd_graph(args: argparse.Namespace) -> int:
+    from service.graph import build_graph, readme_graphs, render, with_graphs
+
+    if args.readme:  # the default run's graph and each rig's, into the README between its markers
+        rigs = Path(__file__).resolve().parent.parent / "deploy" / "rigs"
+        configs = {"default (`fusewatch run`)": load_config(None)}
+        configs |= {f"`{p.stem}`": load_config(p) for p in sorted(rigs.glob("*.toml"))}
+        readme = Path(args.readme)
+        readme.write_text(with_graphs(readme.read_text(encoding="utf-8"), readme_graphs(configs)), encoding="utf-8")
+        return 0
+    print(render(build_graph(load_config(args.config)), args.format))
     return 0
 
 
@@ -139,6 +158,14 @@ def build_parser() -> argparse.ArgumentParser:
     c = csub.add_parser("show", help="print the resolved configuration as JSON")
     add_bus_args(c)
     c.set_defaults(func=cmd_config_show)
+
+    from service.graph import FORMATS
+
+    p = sub.add_parser("graph", help="the processes and the keys between them, from the configuration")
+    p.add_argument("--config", "-c", metavar="FILE", help="configuration TOML (default: the simulated scene)")
+    p.add_argument("--format", "-f", choices=FORMATS, default="text")
+    p.add_argument("--readme", metavar="README.md", help="write the default run's and each rig's graph into it")
+    p.set_defaults(func=cmd_graph)
 
     p = sub.add_parser("schemas", help="message schemas")
     ssub = p.add_subparsers(dest="schemas_command", required=True)

@@ -176,7 +176,7 @@ def to_mermaid(g: Graph) -> str:
         if group is not None:
             lines.append("    end")
     for e in _merged_edges(g):
-        lines.append(f"    {_id(e[0])} -->|{e[2]}| {_id(e[1])}")
+        lines.append(f"    {_id(e[0])} -->|\"{e[2]}\"| {_id(e[1])}")
     for n, key in g.unread():
         out = _id(f"out {key}")
         lines.append(f"    {out}([\"{key}\"])")
@@ -214,3 +214,23 @@ def as_dict(g: Graph) -> dict[str, Any]:
 
 def to_json(g: Graph) -> str:
     return json.dumps(as_dict(g), indent=2)
+
+
+# ---- the README's graphs ----------------------------------------------------------------------
+
+README_BEGIN = "<!-- graphs: written by `fusewatch graph --readme README.md` from the configurations -->"
+README_END = "<!-- graphs end -->"
+
+
+def readme_graphs(configs: dict[str, FusewatchConfig]) -> str:
+    """Each configuration's graph as a mermaid block under its name, as the README shows them."""
+    parts = []
+    for name, cfg in configs.items():
+        parts.append(f"**{name}**\n\n```mermaid\n{to_mermaid(build_graph(cfg))}\n```")
+    return "\n\n".join(parts)
+
+
+def with_graphs(text: str, graphs: str) -> str:
+    """TEXT with the part between the README's graph markers replaced by GRAPHS."""
+    start, end = text.index(README_BEGIN) + len(README_BEGIN), text.index(README_END)
+    return f"{text[:start]}\n{graphs}\n{text[end:]}"

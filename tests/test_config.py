@@ -55,7 +55,9 @@ def test_a_good_file_checks_ok(tmp_path) -> None:
     good.write_text('robot = "r7"\n[sim]\nseed = 3\n[[sensors]]\nname = "rgbd0"\nkind = "sim_rgbd"\n'
                     '[workers.fusion]\nenabled = false\n[workers.radar]\nenabled = false\n[workers.detect]\nenabled = false\n')
     r = check(str(good))
-    assert r.returncode == 0 and r.stdout.strip() == f"{good}: ok"
+    assert r.returncode == 0 and r.stdout.strip().splitlines() == [
+        f"info: {good}: no process of the robot reads raw/rgbd/rgbd0 (sensors.rgbd0), sim/truth (sensors.rgbd0): "
+        "for subscribers only", f"{good}: ok"]
     assert load_config(good).processes() == ["rgbd0"]
 
 

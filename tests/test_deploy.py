@@ -42,7 +42,7 @@ def test_the_example_configuration_checks_clean() -> None:
     lines = r.stdout.strip().splitlines()
     assert r.returncode == 0 and lines[-1].endswith("fusewatch.toml: ok"), r.stdout
     assert all(("(cli_port): no such device" in p or "(data_port): no such device" in p) and p.startswith("warning: ")
-               for p in lines[:-1]), lines
+               for p in lines[:-1] if not p.startswith("info: ")), lines
 
 
 def test_install_sh_puts_everything_in_its_place_in_a_throwaway_root(tmp_path: Path) -> None:
