@@ -11,16 +11,23 @@ def _ten_people_frames(n: int):
     from service.config import SimScene
     from service.evaluate.sim_run import SimChain
 
-    chain = SimChain(SimScene(people=10, seed=3))
-    return [chain.frame(k, with_truth=False) for k in range(n)]
+    return list(SimChain(SimScene(people=10, seed=3)).frames(n))
 
 
-def _people(detect, f, offset_ns: int):
-    """The detection step on one simulated frame, as the worker runs it; later loops shifted in time."""
+def _node(detect):
+    """The detection step on a test node: each frame through the codec and the step's core, as
+    the worker's runner hands it over."""
+    from service.runtime.testnode import TestNode
+
+    return TestNode(detect, name="detect")
+
+
+def _people(node, f, offset_ns: int):
+    """The detection step on one simulated frame; later loops shifted in time."""
     from service import keys
-    from service.evaluate.sim_run import deliver
 
-    return deliver(detect, keys.fused("rgbd0"), f.fused, f.stamp_ns + offset_ns)[0].body
+    node.now_s = (f.stamp_ns + offset_ns) / 1e9
+    return node.feed(keys.fused("rgbd0"), f.fused, f.stamp_ns + offset_ns)[0].body
 
 
 @register("detect", iterations=300)
@@ -30,7 +37,7 @@ def detect_thermal():
     from service.evaluate.sim_run import detect_step
 
     frames = _ten_people_frames(60)
-    detect = detect_step()
+    detect = _node(detect_step())
     state = {"i": 0, "people": 0}
 
     def step():
@@ -54,8 +61,9 @@ def detect_onnx_overhead():
     if not model.is_file():
         return (lambda: None), {"skipped": f"no model at {model}"}
     frames = _ten_people_frames(30)
-    detect = detect_step(detector="onnx", model=str(model))
-    det = detect.pipeline.rgb.impl  # type: ignore[union-attr]
+    step = detect_step(detector="onnx", model=str(model))
+    detect = _node(step)
+    det = step.pipeline.rgb.impl  # type: ignore[union-attr]
     infer = det.infer
     spent = {"infer": 0.0}
 

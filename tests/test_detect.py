@@ -79,11 +79,10 @@ def test_dark_scene_is_seen_through_thermal() -> None:
 def test_glass_scene_is_seen_through_rgb_and_flagged() -> None:
     """People behind a pane of glass (clear to light, opaque to far infrared) are found in RGB, and
     their records say the thermal camera did not see them: not among the sources, no temperature."""
-    chain = SimChain(SimScene(scenario="glass"))
-    pipe = detect_step(detector="late")  # thermal cannot see through glass; HOG on RGB can
+    chain = SimChain(SimScene(scenario="glass"), detect={"detector": "late"})  # thermal cannot see through glass; HOG on RGB can
     behind = seen = cold = 0
     sources: set[str] = set()
-    for step in chain.run(pipe, 120):
+    for step in chain.frames(120):
         if step.t < 0.5:
             continue
         dets = step.people.people
@@ -107,10 +106,9 @@ def test_glass_scene_is_seen_through_rgb_and_flagged() -> None:
 
 
 def test_radar_targets_are_attached_to_people() -> None:
-    chain = SimChain(SimScene(), radar=True)
-    pipe = detect_step()
+    chain = SimChain(SimScene(), radar=True, detect={})
     with_radar = total = 0
-    for step in chain.run(pipe, 90):
+    for step in chain.frames(90):
         for p in step.people.people:
             total += 1
             if p.radial_velocity_mps is not None:
@@ -198,10 +196,10 @@ def test_without_depth_the_laser_gives_distance_and_position() -> None:
     from schemas import LaserScan
 
     chain = SimChain(SimScene())
-    pipe = detect_step(min_hits=1, laser="laser0").pipeline
+    pipe = detect_step(laser=True, min_hits=1).pipeline
     errs = []
     for k in range(30, 60, 3):
-        step = chain.frame(k)
+        step = chain.frame(k)  # the chain runs on to capture k
         f = step.fused.model_copy(update={"depth_m": np.full_like(step.fused.depth_m, np.nan)})
         scan = LaserScan(angle_min_rad=float(LASER_ANGLES[0]), angle_increment_rad=float(LASER_ANGLES[1] - LASER_ANGLES[0]),
                          range_min_m=0.05, range_max_m=10, ranges_m=laser_scan(chain.scene, step.t, np.random.default_rng(k)))

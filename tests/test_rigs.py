@@ -21,7 +21,8 @@ from service.config import FusewatchConfig, load_config, replace_sensors
 from service.evaluate.gtrack import agreement_in_process, live_agreement
 from service.evaluate.live import LiveRig
 from service.evaluate.metrics import Score
-from service.evaluate.rig_run import RigRun, score_rig, simulated
+from service.evaluate.rig_run import people_with_truth, score_rig, simulated
+from service.runtime.graph_run import GraphRun
 from tests.conftest import MODEL, ROOT, SHARED, requires_model
 
 RIGS = ROOT / "deploy" / "rigs"
@@ -339,10 +340,10 @@ def test_the_camera_laser_rig_reads_how_fast_each_person_crosses_the_line_of_sig
     6 s: 466 of 580 readings, median error 0.027 m/s; with the sign flipped it fails)."""
     cfg = simulated(load_config(ROOT / "deploy" / "rigs" / "camera-laser.toml"), 3)
     cfg.workers.detect.model = str(MODEL)
-    run = RigRun(cfg)
-    pipeline = run.nodes["detect"].step.pipeline  # type: ignore[attr-defined]
+    run = GraphRun(cfg)
+    pipeline = run.step("detect").pipeline  # type: ignore[attr-defined]
     errors, placed = [], 0
-    for _, _, truth in run.run(6.0):
+    for _, _, truth in people_with_truth(run, 6.0):
         assert truth is not None
         walkers = [p for p in truth.people if p.visible]
         for m in pipeline.last_measurements:
@@ -526,13 +527,13 @@ def test_the_tof_radar_rig_with_a_recording_in_place_of_its_tof_camera_and_radar
     0.99 / 0.99, distance 1.0 cm, a radial velocity for 68 % of them (as live)."""
     from schemas import Header, RadarCube, SimTruth, ToFFrame, encode
     from service.evaluate.live import Service
-    from service.evaluate.rig_run import RigRun, TruthView, score_frames, simulated
+    from service.evaluate.rig_run import TruthView, score_frames, simulated
     from service.tools.recording import Recorder
 
     rec_path = tmp_path / "tof-radar.mcap"
     rec = Recorder(rec_path, compress=True)
     truths: dict[int, SimTruth] = {}
-    for key, body, stamp in RigRun(simulated(load_config(RIGS / "tof-radar.toml"), 5)).messages(8.0):
+    for key, body, stamp in GraphRun(simulated(load_config(RIGS / "tof-radar.toml"), 5)).messages(8.0):
         if isinstance(body, (ToFFrame, RadarCube)):
             rec.add(f"fusewatch/robot1/{key}", body.SCHEMA, encode(body, Header(stamp_ns=stamp)), stamp, stamp)
         elif isinstance(body, SimTruth):

@@ -130,11 +130,10 @@ def test_radar_step_finds_the_walkers_and_drops_what_it_cannot_read() -> None:
 def test_detect_step_publishes_people_flags_quiet_sources_and_answers_queries() -> None:
     cfg = config(seed=3)
     detect = node("detect", cfg)
-    chain = SimChain(cfg.sim.model_copy(update={"epoch_ns": 0}))
+    chain = SimChain(cfg.sim)
     published = []
-    for k in range(45):  # 1.5 s of frames; neither radar targets nor laser scans arrive
-        step = chain.frame(k, with_truth=False)
-        detect.now_s = START_S + step.t
+    for step in chain.frames(45):  # 1.5 s of frames; neither radar targets nor laser scans arrive
+        detect.now_s = step.stamp_ns / 1e9
         out = detect.feed(keys.fused("rgbd0"), step.fused, step.stamp_ns)
         assert [e.key for e in out] == [keys.PEOPLE, keys.OBSTACLES]
         published.append(out[0])
@@ -196,7 +195,7 @@ def test_the_deployed_example_config_is_valid() -> None:
 
 def test_a_message_that_does_not_fit_together_is_counted_and_the_next_one_is_used() -> None:
     detect = node("detect", config())
-    good = SimChain(SimScene(seed=3)).frame(30, with_truth=False).fused
+    good = SimChain(SimScene(seed=3)).frame(30).fused
     # every field valid on its own, but the depth image is not the colour image's size
     bad = good.model_copy(update={"depth_m": np.ones((48, 64), np.float32), "thermal_c": None})
     assert detect.feed_payload(keys.fused("rgbd0"), encode(bad, Header())) == []

@@ -1,27 +1,24 @@
-"""Any rig's configuration on the simulated scene, every process in one, on one simulated clock.
+"""Any rig's configuration on the simulated scene, its graph on one simulated clock
+(service/runtime/graph_run.py), scored against the truth.
 
-Each configured process's own step (found through the registry, as the supervisor finds it)
-runs on a test node; the sensors tick at their own rates, earliest first, and every message
-they publish goes, through the wire codec, to each step that takes that key, as on the bus
-(with no transport time). The people each frame gives are paired with the simulator's truth of
-the same capture stamp and scored by ``score_frame``, the same scoring for every rig: by box in
-the image the rig's people are found in, or on the ground for a rig without one (radar alone).
+The people each frame gives are paired with the simulator's truth of the same capture stamp and
+scored by ``score_frame``, the same scoring for every rig: by box in the image the rig's people
+are found in, or on the ground for a rig without one (radar alone).
 """
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
-from schemas import Message, People, SimTruth
+from schemas import People, SimTruth
 from service import keys
 from service.config import FusewatchConfig
-from service.config.kinds import build_step
 from service.errors import FusewatchError
 from service.evaluate.metrics import Score, score_frame
-from service.runtime.testnode import START_S, TestNode
+from service.runtime.graph_run import GraphRun
+from service.runtime.testnode import START_S
 
 
 @dataclass(frozen=True)
@@ -67,52 +64,16 @@ def simulated(cfg: FusewatchConfig, seed: int) -> FusewatchConfig:
     return on_scene(cfg, seed, truth_view(cfg)[0])
 
 
-class RigRun:
-    """Every process of ``cfg`` (all sensors simulated) as steps on one simulated clock."""
-
-    def __init__(self, cfg: FusewatchConfig) -> None:
-        self.cfg = cfg
-        self.nodes: dict[str, TestNode] = {}
-        for name in cfg.processes():
-            step = build_step(name, cfg)
-            assert step is not None, name
-            self.nodes[name] = TestNode(step, name=name, robot=cfg.robot, now_s=START_S)
-        for n in self.nodes.values():
-            n.subscribed.add(keys.SIM_TRUTH)
-        self.routes: dict[str, list[TestNode]] = {}
-        for n in self.nodes.values():
-            for key in n.core.inputs:
-                self.routes.setdefault(key, []).append(n)
-        self.sensors = [n for n in self.nodes.values() if n.core.ticker is not None]
-
-    def run(self, seconds: float) -> Iterator[tuple[int, People, SimTruth | None]]:
-        """(capture stamp, people, that capture's truth) for every people message over ``seconds``."""
-        truths: dict[int, SimTruth] = {}
-        for key, body, stamp in self.messages(seconds):
-            if isinstance(body, SimTruth):
-                truths[stamp] = body
-                while len(truths) > 64:  # people come within a few frames of their capture
-                    del truths[min(truths)]
-            elif isinstance(body, People) and key == keys.PEOPLE:
-                yield stamp, body, truths.get(stamp)
-
-    def messages(self, seconds: float) -> Iterator[tuple[str, Message, int]]:
-        """(key, message, capture stamp) of every message any step publishes over ``seconds``, in
-        the order the bus would carry them."""
-        end_ns = int((START_S + seconds) * 1e9)
-        while self.sensors:
-            sensor = min(self.sensors, key=lambda n: n.core.ticker.next_ns)  # type: ignore[union-attr]
-            now_ns = sensor.core.ticker.next_ns  # type: ignore[union-attr]
-            if now_ns >= end_ns:
-                return
-            for n in self.nodes.values():
-                n.now_s = now_ns / 1e9
-            queue: deque[tuple[str, Message, int]] = deque((e.key, e.body, e.stamp_ns) for e in sensor.tick())
-            while queue:
-                key, body, stamp = queue.popleft()
-                yield key, body, stamp
-                for n in self.routes.get(key, []):
-                    queue.extend((e.key, e.body, e.stamp_ns) for e in n.feed(key, body, stamp))
+def people_with_truth(run: GraphRun, seconds: float) -> Iterator[tuple[int, People, SimTruth | None]]:
+    """(capture stamp, people, that capture's truth) for every people message over ``seconds``."""
+    truths: dict[int, SimTruth] = {}
+    for key, body, stamp in run.messages(seconds):
+        if isinstance(body, SimTruth):
+            truths[stamp] = body
+            while len(truths) > 64:  # people come within a few frames of their capture
+                del truths[min(truths)]
+        elif isinstance(body, People) and key == keys.PEOPLE:
+            yield stamp, body, truths.get(stamp)
 
 
 def score_frames(frames: Iterable[tuple[int, People, SimTruth | None]], tv: TruthView, start_ns: int,
@@ -137,4 +98,5 @@ def score_rig(cfg: FusewatchConfig, seed: int, seconds: float, warmup_s: float =
     """One scene of a rig, every process's step on one clock, scored against its truth."""
     rig = simulated(cfg, seed)
     _, tv = truth_view(rig)
-    return score_frames(RigRun(rig).run(seconds), tv, int(START_S * 1e9), warmup_s, min_visible, speed_min_age_s)
+    return score_frames(people_with_truth(GraphRun(rig), seconds), tv, int(START_S * 1e9), warmup_s, min_visible,
+                        speed_min_age_s)

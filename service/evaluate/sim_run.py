@@ -1,10 +1,10 @@
-"""The whole sensing chain on the simulated scene, in one process and in simulated time.
+"""The default sensing chain on the simulated scene, as a graph on one simulated clock.
 
-The simulated drivers' steps make the frames, the fusion worker's step fuses them, the radar
-worker's step turns cubes into targets and the detection worker's step finds people: the very
-objects the live processes run, called here on a simulated clock (the thermal camera at its own
-rate, so the RGB-D / thermal skew is as in the live system). Used by the tests, the benchmarks
-and ``fusewatch eval --sim``.
+The simulated RGB-D and thermal cameras (and the radar, when asked), the fusion worker, the radar
+worker and the detection worker: the configuration ``fusewatch run`` would run (with no laser and
+no capture jitter), its graph run by the one in-process runner (service/runtime/graph_run.py), so
+every message goes through the codec and each step's core as in production. Used by the tests,
+the benchmarks and ``fusewatch eval --sim``.
 """
 
 from __future__ import annotations
@@ -13,23 +13,22 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
-from drivers.sim.radar import SimRadar
-from drivers.sim.rgbd import SimRGBD
-from drivers.sim.thermal import SimThermal
-from schemas import FusedFrame, Header, Message, People, RadarTargets, SimTruth
+from schemas import FusedFrame, People, SimTruth
 from service import keys
-from service.config import DetectWorker, FusewatchConfig, FusionWorker, RadarWorker, SimScene, Workers
-from service.detect.worker import DetectStep
+from service.config import FusewatchConfig, SimScene
+from service.config.kinds import build_step
 from service.evaluate.metrics import Score, score_frame
-from service.fusion.worker import FusionStep, resolve_calibration
-from service.radar.worker import RadarStep
-from service.runtime import Context, Emit, Step
+from service.runtime.graph_run import GraphRun
+from service.runtime.step import Step
+from service.runtime.testnode import START_S
 
-EPOCH_NS = 1_000_000_000  # scene time zero on the simulated clock
+RGBD, THERMAL, RADAR, LASER = "rgbd0", "thermal0", "radar0", "laser0"
 
 
 @dataclass
-class SimStep:
+class SimFrame:
+    """One RGB-D capture of the chain: its scene time, stamp, fused frame, truth and people."""
+
     t: float
     stamp_ns: int
     fused: FusedFrame
@@ -37,93 +36,91 @@ class SimStep:
     people: People | None = None
 
 
-def deliver(step: Step, key: str, body: Message, stamp_ns: int, stages: dict[str, int] | None = None) -> list[Emit]:
-    """Hand one message to a step as the runner would, at simulated time ``stamp_ns``."""
-    return step.on_message(key, Header(stamp_ns=stamp_ns, stages=stages or {}), body, Context(now_ns=stamp_ns))
-
-
-def tick(step: Step, k: int, stamp_ns: int, wanted: bool = True) -> list[Emit]:
-    return step.on_tick(k, Context(now_ns=stamp_ns, tick_ns=stamp_ns, wanted=lambda _key: wanted))
-
-
-def _only(emits: list[Emit], key: str) -> Message:
-    return next(e.body for e in emits if e.key == key)
+def chain_config(scene: SimScene, rgb_hz: float = 30.0, thermal_hz: float = 8.7, radar: bool = False,
+                 form: str = "gray:0.3", detect: dict[str, Any] | None = None, laser: bool = False) -> FusewatchConfig:
+    """The chain's configuration: ``detect`` holds overrides of [workers.detect] (None: no
+    detection worker, fused frames only), ``laser`` adds the simulated laser for it to read; the
+    scene's clock is the runner's."""
+    sensors: list[dict[str, Any]] = [{"kind": "sim_rgbd", "name": RGBD, "rate_hz": rgb_hz, "jitter_ms": 0.0},
+                                     {"kind": "sim_thermal", "name": THERMAL, "rate_hz": thermal_hz, "jitter_ms": 0.0}]
+    if radar:
+        sensors.append({"kind": "sim_radar", "name": RADAR, "jitter_ms": 0.0})
+    if laser:
+        sensors.append({"kind": "sim_laser", "name": LASER, "jitter_ms": 0.0})
+    return FusewatchConfig.model_validate({
+        "sim": {**scene.model_dump(), "epoch_ns": round(START_S * 1e9)},
+        "sensors": sensors,
+        "workers": {"fusion": {"unified": form}, "radar": {"enabled": radar, "rdmap_every": 0},
+                    "detect": {"enabled": detect is not None, "laser": LASER if laser else None, "radar_targets": radar,
+                               **(detect or {})}},
+    })
 
 
 class SimChain:
+    """The chain of ``chain_config``; ``frames`` runs it."""
+
     def __init__(self, scene: SimScene, rgb_hz: float = 30.0, thermal_hz: float = 8.7, radar: bool = False,
-                 form: str = "gray:0.3") -> None:
-        self.cfg = FusewatchConfig(sim=scene.model_copy(update={"epoch_ns": EPOCH_NS}),
-                                   workers=Workers(fusion=FusionWorker(unified=form)))
-        self.rgbd = SimRGBD(name="rgbd0", rate_hz=rgb_hz, jitter_ms=0.0).step(self.cfg)
-        self.thermal = SimThermal(name="thermal0", rate_hz=thermal_hz, jitter_ms=0.0).step(self.cfg)
-        self.fusion = FusionStep(self.cfg.workers.fusion, resolve_calibration(self.cfg))
-        self.radar = radar
-        self.radar_sensor = SimRadar(name="radar0", jitter_ms=0.0).step(self.cfg) if radar else None
-        self.radar_worker = RadarStep(RadarWorker(rdmap_every=0))
-        self.scene = self.rgbd.scene  # type: ignore[attr-defined]
-        self.rgb_hz, self.thermal_hz = rgb_hz, thermal_hz
-        self._thermal_tick = -1
+                 form: str = "gray:0.3", detect: dict[str, Any] | None = None) -> None:
+        self.cfg = chain_config(scene, rgb_hz, thermal_hz, radar, form, detect)
+        self.run = GraphRun(self.cfg)
+        self.rgb_hz = rgb_hz
+        self.scene = self.run.step(RGBD).scene  # type: ignore[attr-defined]
+        self.detects = detect is not None
 
-    def stamp_ns(self, t: float) -> int:
-        return EPOCH_NS + round(t * 1e9)
+    def frames(self, n: int) -> Iterator[SimFrame]:
+        """The next ``n`` RGB-D captures, each with its fused frame, truth and (with a detection
+        worker) the people published for it."""
+        fused: dict[int, FusedFrame] = {}
+        truths: dict[int, SimTruth] = {}
+        ticker = self.run.nodes[RGBD].core.ticker
+        assert ticker is not None
+        # the clock stops half a period after the n-th capture from here: between two
+        end_ns = ticker.next_ns + (n - 0.5) * ticker.period_ns
+        for key, body, stamp in self.run.messages((end_ns - self.run.until_ns) / 1e9):
+            if isinstance(body, SimTruth):
+                truths[stamp] = body
+            elif isinstance(body, FusedFrame) and key == keys.fused(RGBD):
+                if not self.detects:
+                    yield self._frame(stamp, body, truths.pop(stamp))
+                else:
+                    fused[stamp] = body
+            elif isinstance(body, People) and key == keys.PEOPLE:
+                yield self._frame(stamp, fused.pop(stamp), truths.pop(stamp), body)
 
-    def _thermal_up_to(self, t: float) -> None:
-        """Deliver the thermal frames captured by scene time t (the camera ticks at its own rate)."""
-        k = int(t * self.thermal_hz + 1e-9)
-        if k != self._thermal_tick:
-            self._thermal_tick = k
-            stamp = self.stamp_ns(k / self.thermal_hz)
-            frame = _only(tick(self.thermal, k, stamp), keys.raw("thermal", "thermal0"))
-            deliver(self.fusion, keys.raw("thermal", "thermal0"), frame, stamp)
+    def frame(self, k: int) -> SimFrame:
+        """Capture ``k`` (the ones before it run too: the scene and the tracks have a past)."""
+        ticker = self.run.nodes[RGBD].core.ticker
+        assert ticker is not None
+        if k < ticker.tick:
+            raise ValueError(f"capture {k} is past: the chain is at capture {ticker.tick}")
+        *_, last = self.frames(k + 1 - ticker.tick)
+        return last
 
-    def frame(self, k: int, with_truth: bool = True) -> SimStep:
-        t = k / self.rgb_hz
-        stamp = self.stamp_ns(t)
-        self._thermal_up_to(t)
-        out = tick(self.rgbd, k, stamp, wanted=with_truth)
-        fused = _only(deliver(self.fusion, keys.raw("rgbd", "rgbd0"), _only(out, keys.raw("rgbd", "rgbd0")), stamp),
-                      keys.fused("rgbd0"))
-        truth = _only(out, keys.SIM_TRUTH) if with_truth else SimTruth(people=[])
-        assert isinstance(fused, FusedFrame) and isinstance(truth, SimTruth)
-        return SimStep(t, stamp, fused, truth)
-
-    def radar_targets(self, t: float) -> RadarTargets:
-        assert self.radar_sensor is not None
-        stamp = self.stamp_ns(t)
-        cube = _only(tick(self.radar_sensor, 0, stamp), keys.raw("radar", "radar0"))
-        targets = _only(deliver(self.radar_worker, keys.raw("radar", "radar0"), cube, stamp), keys.RADAR_TARGETS)
-        assert isinstance(targets, RadarTargets)
-        return targets
-
-    def run(self, detect: DetectStep, frames: int, start: int = 0) -> Iterator[SimStep]:
-        for k in range(start, start + frames):
-            step = self.frame(k)
-            if self.radar:
-                deliver(detect, keys.RADAR_TARGETS, self.radar_targets(step.t), step.stamp_ns)
-            people = _only(deliver(detect, keys.fused("rgbd0"), step.fused, step.stamp_ns), keys.PEOPLE)
-            assert isinstance(people, People)
-            step.people = people
-            yield step
+    def _frame(self, stamp: int, fused: FusedFrame, truth: SimTruth, people: People | None = None) -> SimFrame:
+        return SimFrame((stamp - START_S * 1e9) / 1e9, stamp, fused, truth, people)
 
 
-def detect_step(**overrides: Any) -> DetectStep:
-    """The detection worker's step as the default configuration builds it (no laser), with
-    ``overrides`` of its [workers.detect] section."""
-    dc = DetectWorker(**{"laser": None, **overrides})
-    return DetectStep(dc, "rgbd0", "thermal0")
+def detect_step(laser: bool = False, **overrides: Any) -> Step:
+    """The detection worker's step as the chain's configuration builds it (with the laser when
+    asked), with ``overrides`` of its [workers.detect] section: for tests that call its pipeline
+    directly."""
+    step = build_step("detect", chain_config(SimScene(), detect=overrides, laser=laser))
+    assert step is not None
+    return step
 
 
 def score_scene(scene: SimScene, frames: int, score: Score | None = None, warmup_s: float = 0.5,
                 min_visible: float = 0.8, speed_min_age_s: float = 1.0, **overrides: Any) -> Score:
     """Every frame's people scored against the truth of that frame (tracks are born during the
-    first ``warmup_s``); identities are per scene. ``min_visible`` and ``speed_min_age_s`` as in
-    ``score_frame``; ``overrides`` go to [workers.detect]."""
-    chain = SimChain(scene)
-    s = score or Score()
-    s._last_id.clear()
-    for step in chain.run(detect_step(**overrides), frames):
-        if step.t >= warmup_s and step.people is not None:
-            score_frame(s, step.people, step.truth, 1 / chain.rgb_hz, min_visible=min_visible,
-                        speed_min_age_s=speed_min_age_s)
-    return s
+    first ``warmup_s``); identities are per scene, the counts go into ``score`` when given.
+    ``min_visible`` and ``speed_min_age_s`` as in ``score_frame``; ``overrides`` go to
+    [workers.detect]."""
+    chain = SimChain(scene, detect=overrides)
+    s = Score()
+    for f in chain.frames(frames):
+        if f.t >= warmup_s and f.people is not None:
+            score_frame(s, f.people, f.truth, 1 / chain.rgb_hz, min_visible=min_visible, speed_min_age_s=speed_min_age_s)
+    if score is None:
+        return s
+    score.add(s)
+    return score

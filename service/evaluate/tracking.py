@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from schemas import People, SimTruth
+from schemas import SimTruth
 from service.config import SimScene
 from service.detect.boxes import iou_matrix
 from service.progress import progress
@@ -86,8 +86,8 @@ def tracking_run(seeds: Sequence[int], seconds: float, scenario: str = "default"
     import motmetrics as mm
     from motpy import Detection, MultiObjectTracker
 
-    from service import keys
-    from service.evaluate.sim_run import SimChain, deliver, detect_step
+    from service.detect.worker import DetectStep
+    from service.evaluate.sim_run import SimChain
 
     names = ["fusewatch", "motpy"] + (["norfair"] if have("norfair") else [])
     accs = {name: mm.MOTAccumulator(auto_id=True) for name in names}
@@ -98,21 +98,20 @@ def tracking_run(seeds: Sequence[int], seconds: float, scenario: str = "default"
         return numbers.setdefault(track, len(numbers))
 
     for seed in progress(seeds, "scenes"):
-        chain = SimChain(SimScene(seed=seed, scenario=scenario))  # type: ignore[arg-type]
-        step = detect_step()
+        chain = SimChain(SimScene(seed=seed, scenario=scenario), detect={})  # type: ignore[arg-type]
+        step = chain.run.step("detect")
+        assert isinstance(step, DetectStep)
         peer = MultiObjectTracker(dt=1 / chain.rgb_hz, tracker_kwargs={"max_staleness": 12},
                                   matching_fn_kwargs={"min_iou": 0.25},
                                   active_tracks_kwargs={"min_steps_alive": step.pipeline.cfg.min_hits, "max_staleness": 6})
         norfair = NorfairPeer(step.pipeline.cfg.min_hits) if "norfair" in names else None
         for seq in sequences.values():
             seq.append(HotaSequence())
-        for k in range(int(seconds * chain.rgb_hz)):
-            s = chain.frame(k)
+        for s in chain.frames(int(seconds * chain.rgb_hz)):
             gt_ids, gt_boxes = in_view(s.truth)
             gt_ids = [number(f"person {seed}:{i}") for i in gt_ids]  # one accumulator over scenes: ids per scene
-            out = deliver(step, keys.fused("rgbd0"), s.fused, s.stamp_ns)
-            people = next(e.body for e in out if e.key == keys.PEOPLE)
-            assert isinstance(people, People)
+            people = s.people
+            assert people is not None
             shown = [p for p in people.people if p.bbox is not None]
             ours = np.array([p.bbox for p in shown], float).reshape(-1, 4)
             accs["fusewatch"].update(gt_ids, [number(f"{seed}:{p.id}") for p in shown], distances(gt_boxes, ours))

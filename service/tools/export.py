@@ -41,20 +41,21 @@ def sim_frames(seed: int, scenario: str, seconds: float, every: int, form: str) 
     from service.evaluate.sim_run import SimChain
 
     chain = SimChain(SimScene(seed=seed, scenario=scenario), form=form)  # type: ignore[arg-type]
-    for k in range(0, int(seconds * 30), every):
-        step = chain.frame(k)
-        yield f"sim{seed}_{k:06d}", step.fused, step.truth
+    for k, step in enumerate(chain.frames(int(seconds * chain.rgb_hz))):
+        if k % every == 0:
+            yield f"sim{seed}_{k:06d}", step.fused, step.truth
 
 
 def rig_frames(rig: Path, seed: int, seconds: float, every: int) -> Iterator[tuple[str, FusedFrame, SimTruth]]:
     """Every EVERYth fused frame of a rig's steps on one simulated clock, with its truth."""
     from service.config import load_config
-    from service.evaluate.rig_run import RigRun, simulated
+    from service.evaluate.rig_run import simulated
+    from service.runtime.graph_run import GraphRun
 
     truths: dict[int, SimTruth] = {}
     kept: list[tuple[int, FusedFrame]] = []
     seen = 0
-    for _, body, stamp in RigRun(simulated(load_config(rig), seed)).messages(seconds):
+    for _, body, stamp in GraphRun(simulated(load_config(rig), seed)).messages(seconds):
         if isinstance(body, SimTruth):
             truths[stamp] = body
         elif isinstance(body, FusedFrame):

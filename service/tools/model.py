@@ -37,8 +37,9 @@ def calibration_images(frames: int, seed: int = 0) -> Iterator[np.ndarray]:
     per_seed = max(sim // 4, 1)
     for s in range(4):
         chain = SimChain(SimScene(seed=seed + s))
-        for k in range(per_seed):
-            yield chain.frame(k * 7).fused.color
+        for k, f in enumerate(chain.frames(per_seed * 7)):
+            if k % 7 == 0:
+                yield f.fused.color
 
 
 class _Reader:
