@@ -489,17 +489,9 @@ def _bench_headline(bench: list[dict[str, Any]]) -> list[str]:
     return rows
 
 
-def _eval_headline(evals: list[dict[str, Any]]) -> list[str]:
+def _detection_rows(evals: list[dict[str, Any]]) -> list[str]:
+    """LLVIP's late fusion and each rig on the simulated scene (one clock and real processes)."""
     rows = []
-    for run, title in (("people_sim", "seeds 1-4"), ("people_sim_held_out", "seeds 9-10, held out")):
-        r = find(evals, run, "seed", "all")
-        if r:
-            rows.append(f"| simulated scene, {title}, 20 s each (`eval --sim`): P / R, distance, temperature, speed "
-                        f"RMS, heading, id switches per 100 track-s | {_f(r['precision'], 3)} / {_f(r['recall'], 3)}, "
-                        f"{_f(100 * r['distance_median_err_m'], 1)} cm, {_f(r['temperature_median_err_c'], 3)} °C, "
-                        f"{_f(r['speed_rms_err_mps'], 3)} m/s, {_f(r['heading_mean_err_rad'], 3)} rad, "
-                        f"{_f(r['id_switches_per_100_track_s'], 2)} | P, R ≥ 0.95; 5 cm; 0.5 °C; 0.15 m/s; paper "
-                        "0.146 rad; ≤ 1 |")
     late = find(evals, "llvip", "input", "late")
     cv = find(evals, "llvip", "cross_validated_f1")
     if late:
@@ -513,6 +505,21 @@ def _eval_headline(evals: list[dict[str, Any]]) -> list[str]:
                             f"speed RMS | {_f(r['precision'], 3)} / {_f(r['recall'], 3)}, "
                             f"{_f(100 * r['distance_median_err_m'], 1)} cm, {_f(r['speed_rms_err_mps'], 3)} m/s "
                             f"| {RIG_TARGETS[name]} |")
+    return rows
+
+
+def _eval_headline(evals: list[dict[str, Any]]) -> list[str]:
+    rows = []
+    for run, title in (("people_sim", "seeds 1-4"), ("people_sim_held_out", "seeds 9-10, held out")):
+        r = find(evals, run, "seed", "all")
+        if r:
+            rows.append(f"| simulated scene, {title}, 20 s each (`eval --sim`): P / R, distance, temperature, speed "
+                        f"RMS, heading, id switches per 100 track-s | {_f(r['precision'], 3)} / {_f(r['recall'], 3)}, "
+                        f"{_f(100 * r['distance_median_err_m'], 1)} cm, {_f(r['temperature_median_err_c'], 3)} °C, "
+                        f"{_f(r['speed_rms_err_mps'], 3)} m/s, {_f(r['heading_mean_err_rad'], 3)} rad, "
+                        f"{_f(r['id_switches_per_100_track_s'], 2)} | P, R ≥ 0.95; 5 cm; 0.5 °C; 0.15 m/s; paper "
+                        "0.146 rad; ≤ 1 |")
+    rows += _detection_rows(evals)
     g = find(evals, "gtrack", "count_agreement")
     if g:
         rows.append(f"| radar-only on TI's recording through a replay (`eval-gtrack`): count agreement with gtrack, "

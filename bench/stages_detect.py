@@ -50,6 +50,21 @@ def detect_thermal():
     return step, {"people_per_frame": lambda: round(state["people"] / max(state["i"], 1), 2)}
 
 
+def _timed_inference(det):
+    """The detector's inference wrapped to add up its own time: {"infer": seconds so far}."""
+    infer = det.infer
+    spent = {"infer": 0.0}
+
+    def timed_infer(blob):
+        t0 = time.perf_counter()
+        out = infer(blob)
+        spent["infer"] += time.perf_counter() - t0
+        return out
+
+    det.infer = timed_infer
+    return spent
+
+
 @register("detect_onnx_overhead", iterations=120)
 def detect_onnx_overhead():
     """ONNX detector path: the worker's time per frame minus the model's own inference time."""
@@ -61,19 +76,9 @@ def detect_onnx_overhead():
     if not model.is_file():
         return (lambda: None), {"skipped": f"no model at {model}"}
     frames = _ten_people_frames(30)
-    step = detect_step(detector="onnx", model=str(model))
-    detect = _node(step)
-    det = step.pipeline.rgb.impl  # type: ignore[union-attr]
-    infer = det.infer
-    spent = {"infer": 0.0}
-
-    def timed_infer(blob):
-        t0 = time.perf_counter()
-        out = infer(blob)
-        spent["infer"] += time.perf_counter() - t0
-        return out
-
-    det.infer = timed_infer
+    worker = detect_step(detector="onnx", model=str(model))
+    detect = _node(worker)
+    spent = _timed_inference(worker.pipeline.rgb.impl)  # type: ignore[union-attr]
     state = {"i": 0}
 
     def step():
@@ -83,9 +88,8 @@ def detect_onnx_overhead():
         t0 = time.perf_counter()
         people = _people(detect, f, 2_000_000_000 * (state["i"] // len(frames)))
         encode(people, Header())
-        # busy-wait out the inference so the harness times only the overhead
-        overhead = (time.perf_counter() - t0) - (spent["infer"] - before)
-        return overhead
+        # the inference's own time taken out, so the harness times only the overhead
+        return (time.perf_counter() - t0) - (spent["infer"] - before)
 
     overheads: list[float] = []
 

@@ -54,9 +54,10 @@ def registration():
 @register("unified", iterations=1000)
 def unified_image():
     """The default unified image (0.3-weighted gray) from registered thermal."""
+    from service.config.forms import parse_form
     from service.fusion.model import SIM_RIG
     from service.fusion.register import Registrar
-    from service.fusion.unified import parse_form, unify
+    from service.fusion.unified import unify
 
     color, depth, thermal = _frames()
     reg = Registrar(SIM_RIG, (640, 480)).warp(thermal, depth)

@@ -25,7 +25,7 @@ from schemas.base import FusewatchError
 from service import keys
 from service.config import FusewatchConfig
 from service.config.zenoh import TlsSettings
-from service.runtime.health import Counters
+from service.counters import Counters
 
 logger = logging.getLogger(__name__)
 

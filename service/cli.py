@@ -11,8 +11,8 @@ from pathlib import Path
 
 from service.arguments import add_bus_args, config_from_args, overrides, tool_process
 from service.config import load_config
-from service.config.files import absent_devices, check_files
 from service.errors import EXIT_CANNOT_START, ConfigError, FusewatchError
+from service.preflight import absent_devices, check_files
 
 logger = logging.getLogger("fusewatch")
 
@@ -129,7 +129,24 @@ def cmd_bench(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="fusewatch", description="find people with fused sensors")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_service_commands(sub)
+    _add_configuration_commands(sub)
 
+    p = sub.add_parser("bench", help="benchmarks, one JSON line per stage")
+    p.add_argument("stages", nargs="*")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--iterations", type=int)
+    p.add_argument("--model", help="pipeline: run the service with this ONNX detector (as `fusewatch run --model`)")
+    p.set_defaults(func=cmd_bench)
+
+    from service import tools
+
+    tools.add_commands(sub)
+    return parser
+
+
+def _add_service_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """run, node, status: the service and what it says of itself."""
     p = sub.add_parser("run", help="run the whole service (the supervisor)")
     add_bus_args(p)
     p.add_argument("--listen", "-l", metavar="ENDPOINT", action="append", help="where the supervisor listens")
@@ -150,6 +167,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wait", type=float, default=2.5, help="seconds to listen for health")
     p.set_defaults(func=cmd_status)
 
+
+def _add_configuration_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """config check / show, graph, schemas export: what a configuration and the messages are."""
+    from service.graph import FORMATS
+
     p = sub.add_parser("config", help="check or show a configuration")
     csub = p.add_subparsers(dest="config_command", required=True)
     c = csub.add_parser("check", help="validate files; one line per problem, exit 1 on any")
@@ -158,8 +180,6 @@ def build_parser() -> argparse.ArgumentParser:
     c = csub.add_parser("show", help="print the resolved configuration as JSON")
     add_bus_args(c)
     c.set_defaults(func=cmd_config_show)
-
-    from service.graph import FORMATS
 
     p = sub.add_parser("graph", help="the processes and the keys between them, from the configuration")
     p.add_argument("--config", "-c", metavar="FILE", help="configuration TOML (default: the simulated scene)")
@@ -172,18 +192,6 @@ def build_parser() -> argparse.ArgumentParser:
     s = ssub.add_parser("export", help="write the JSON Schema of every message")
     s.add_argument("dir")
     s.set_defaults(func=cmd_schemas_export)
-
-    p = sub.add_parser("bench", help="benchmarks, one JSON line per stage")
-    p.add_argument("stages", nargs="*")
-    p.add_argument("--json", action="store_true")
-    p.add_argument("--iterations", type=int)
-    p.add_argument("--model", help="pipeline: run the service with this ONNX detector (as `fusewatch run --model`)")
-    p.set_defaults(func=cmd_bench)
-
-    from service import tools
-
-    tools.add_commands(sub)
-    return parser
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -102,7 +102,6 @@ def test_glass_scene_is_seen_through_rgb_and_flagged() -> None:
     assert sources == {"rgbd0"}
     # a reading is kept for half a second: a person who just stepped behind the pane still has one
     assert cold / seen >= 0.85, (cold, seen, behind)
-    assert "rgbd0" in sources or "rgbd" in sources
 
 
 def test_radar_targets_are_attached_to_people() -> None:
@@ -153,6 +152,13 @@ def test_history_window_and_latest() -> None:
     assert since == 24_000_000_000 and limit == 3 and len(h.window(since, until, limit)) == 3
     with pytest.raises(ValueError):
         parse_window("limit=0")
+    # a window answers at most 2000 messages, however many are held and asked for
+    many = PeopleHistory(keep_s=1000)
+    for i in range(2500):
+        many.add(Emit(keys.PEOPLE, People(people=[]), i * 10_000_000))
+    since, until, limit = parse_window("limit=99999999", now_ns=10**12)
+    got = many.window(since, until, limit)
+    assert limit == 2000 and len(got) == 2000 and got[-1].stamp_ns == 2499 * 10_000_000
 
 
 @requires_model()

@@ -67,8 +67,14 @@ def test_the_workers_take_every_drivers_messages(tmp_path: Path) -> None:
     assert isinstance(fused.body, FusedFrame) and fused.body.thermal_c is not None  # the Seek frame registered
     for s in scans:
         assert detect.feed(keys.raw("laser", "laser0"), s.body, int(START_S * 1e9)) == []
-    people = only(detect.feed(fused.key, fused.body, fused.stamp_ns), keys.PEOPLE).body
-    assert isinstance(people, People)
+    for k in range(4):  # the same scene a few frames running: tracks are born after three hits
+        detect.now_s = START_S + k / 30
+        people = only(detect.feed(fused.key, fused.body, fused.stamp_ns + k * 33_333_333), keys.PEOPLE).body
+    # the people of the Seek's frame, warm against the room (its factory radiometry, uncalibrated
+    # here, reads them at 26-38 °C)
+    assert isinstance(people, People) and people.people, people
+    assert all("thermal0" in p.sources and p.temperature_c is not None and 22 < p.temperature_c < 42
+               for p in people.people), people
     assert fusion.health().decode_errors == {} and detect.health().decode_errors == {}
 
 

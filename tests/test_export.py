@@ -89,7 +89,7 @@ def test_a_recording_with_truth_exports_as_voc_that_eval_reads(tmp_path: Path) -
     """A recording of the tof-radar rig's fused frames and the truth (as `fusewatch record` writes
     them) exported in the VOC layout `fusewatch eval` reads: the boxes are the truth's."""
     from schemas import Header, encode
-    from service.tools.recording import Recorder
+    from service.recording import Recorder
 
     frames = list(rig_frames(TOF_RIG, 4, 1.5, 1))
     rec = Recorder(tmp_path / "tof.mcap", compress=True)

@@ -49,6 +49,7 @@ def test_a_flood_of_malformed_payloads_and_queries_kills_nothing(tmp_path, endpo
     spawn("run", "--config", str(cfg), name="run")
     latest: dict[str, Health] = {}
     people: list[People] = []
+    stamps: set[int] = set()  # every people message's capture stamp, as the subscriber got them
 
     def on_health(smp) -> None:
         try:
@@ -59,7 +60,12 @@ def test_a_flood_of_malformed_payloads_and_queries_kills_nothing(tmp_path, endpo
 
     with session(endpoint) as s:
         s.declare_subscriber("fusewatch/flood/health/*", on_health)
-        s.declare_subscriber("fusewatch/flood/people", lambda smp: people.append(decode(smp.payload.to_bytes(), People).body))
+        def on_people(smp) -> None:
+            env = decode(smp.payload.to_bytes(), People)
+            people.append(env.body)
+            stamps.add(env.header.stamp_ns)
+
+        s.declare_subscriber("fusewatch/flood/people", on_people)
         wait_for(lambda: {"fusion", "detect", "supervisor"} <= set(latest) and people, 60, what="the service up")
         # memory is compared with the steady state's, not the first frame's: a fresh clone on a busy
         # machine measured fusion at 61 MB on its first frames and 94 MB after the flood, where an
@@ -80,8 +86,12 @@ def test_a_flood_of_malformed_payloads_and_queries_kills_nothing(tmp_path, endpo
                 bus.get(f"fusewatch/flood/{q}?{params}", timeout=2)
         (_, bad), = bus.get("fusewatch/flood/q/people/history?since=abc", timeout=3)
         assert isinstance(bad, str) and "bad query" in bad
+        seen = set(stamps)
         history = bus.get("fusewatch/flood/q/people/history?limit=99999999", timeout=3)
-        assert 1 <= len(history) <= 2000  # windows are capped
+        # a limit past the cap answers all it holds (every message the subscriber got: fewer than
+        # the cap of 2000 here, so the cap itself is tested on the history alone, in test_detect)
+        held = {env.header.stamp_ns for _, env in history if not isinstance(env, str)}
+        assert len(history) <= 2000 and seen <= held, (len(history), len(seen), len(seen - held))
         people.clear()
         wait_for(lambda: len(people) >= 5, 20, what="people still published after the flood")
         time.sleep(2.0)

@@ -13,8 +13,8 @@ from mcap.reader import make_reader
 
 from schemas import FusedFrame, Header, LaserScan, People, Person, RadarTarget, RadarTargets, encode
 from schemas.messages import Intrinsics
+from service.recording import Recorder
 from service.tools.foxglove import convert_recording
-from service.tools.recording import Recorder
 from tests.conftest import free_port, wait_for
 
 

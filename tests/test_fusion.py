@@ -17,13 +17,14 @@ from drivers.sim.render import Layers, draw_people, rgb_view, thermal_view
 from drivers.sim.scene import build_scene
 from schemas.messages import KinectDepthModel, mm_to_m
 from service.config import SimScene
+from service.config.forms import all_forms, parse_form
 from service.errors import CalibrationError
 from service.fusion.calibrate import Skipped, fit, measure_pair
 from service.fusion.calibration import load_calibration
 from service.fusion.model import PAPER_TABLE2, SIM_RIG, ThermalModel
 from service.fusion.pairing import NearestBuffer
 from service.fusion.register import Registrar
-from service.fusion.unified import all_forms, parse_form, unify
+from service.fusion.unified import unify
 from service.tools.calibrate import sim_pairs
 from tests.conftest import ROOT
 

@@ -278,7 +278,7 @@ def test_a_ti_style_cube_of_other_shape_goes_through_the_chain() -> None:
 
 
 def test_ifx_recording_of_a_person_breathing_gives_a_target_near_the_sensor() -> None:
-    from service.tools.datasets import ifx_cubes
+    from service.datasets import ifx_cubes
 
     gen, hz = ifx_cubes(ROOT.parent / "shared" / "data" / "radar_bgt60tr13c_person_breathing")
     msgs = [m for _, m, _ in gen]

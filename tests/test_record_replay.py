@@ -12,7 +12,7 @@ import numpy as np
 import zenoh
 
 from service.bus import zenoh_config
-from service.tools.recording import read_recording
+from service.recording import read_recording
 from tests.conftest import ROOT, wait_for, write_config
 
 DRIVERS_ONLY = ("[workers.fusion]\nenabled = false\n[workers.radar]\nenabled = false\n[workers.detect]\nenabled = false\n")
@@ -84,7 +84,7 @@ def test_a_recorder_killed_with_sigkill_leaves_a_file_that_replays(tmp_path, end
 
 def test_dataset_folders_replay_as_frames(tmp_path, endpoint) -> None:
     shared = ROOT.parent / "shared" / "data"
-    from service.tools.datasets import dataset_source
+    from service.datasets import dataset_source
 
     msgs, hz = dataset_source(shared / "llvip_visible_thermal" / "annotated_pairs")
     first = [next(msgs) for _ in range(2)]

@@ -12,7 +12,7 @@ from pathlib import Path
 from mcap.reader import make_reader
 
 from schemas import Header, People, Person, encode
-from service.tools.recording import Recorder, RotatingRecorder, read_recording
+from service.recording import Recorder, RotatingRecorder, read_recording
 from tests.conftest import ROOT, session, wait_for, write_config
 
 ONLY_LASER = ("[workers.fusion]\nenabled = false\n[workers.radar]\nenabled = false\n[workers.detect]\nenabled = false\n"

@@ -15,7 +15,7 @@ import pytest
 
 from schemas import People, RGBDFrame, ThermalFrame, decode
 from service.detect.boxes import iou_matrix
-from service.tools.recording import read_recording
+from service.recording import read_recording
 from tests.conftest import ROOT, SHARED, session, wait_for, write_config
 
 PIPELINE = ("[workers.radar]\nenabled = false\n[workers.detect]\nlaser = \"\"\nradar_targets = false\n")
@@ -134,8 +134,8 @@ def test_a_looping_replay_keeps_its_timeline_and_a_late_one_catches_up(tmp_path:
     from drivers.replay.driver import Replay, ReplayStep
     from schemas import Header, encode
     from service.config import FusewatchConfig, SimScene
+    from service.recording import Recorder
     from service.runtime import Context
-    from service.tools.recording import Recorder
 
     rec = tmp_path / "t.mcap"
     r = Recorder(rec)

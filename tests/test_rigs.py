@@ -100,8 +100,8 @@ def test_the_radar_only_rig_with_a_ti_mmwave_sensor_on_its_uarts(tmp_path: Path)
     from drivers.radar.ti_emulator import TiMmwaveEmulator
     from drivers.radar.ti_protocol import build_frame
     from schemas import RadarPoints
+    from service.datasets import ti_points
     from service.evaluate.gtrack import gtrack_tracks, watch_agreement
-    from service.tools.datasets import ti_points
 
     frames = []
     for i, (_, p, _) in enumerate(ti_points(GTRACK_MAT)):
@@ -273,24 +273,22 @@ def test_the_tof_radar_rig_finds_people_from_tof_depth_with_the_radars_velocity(
 def test_the_radar_only_rig_on_the_simulated_scene() -> None:
     """The rig's own steps on one simulated clock, scored as `eval --sim --rig` scores every rig
     (on the ground, every person in the radar's view within 4.5 m). Measured on seeds 3, 11, 12
-    (15 s): precision 0.89-0.91, recall 0.85-0.91, positions 5-6 cm, speed RMS 0.33-0.38 m/s (the
-    target 0.2 is not reached: the 2x2 array's coarse angle; people standing are seen now, and
-    their noisy places read as a little speed). Before people standing still were seen by their
-    breathing (the still part of frame_average), recall was 0.67: people who stood from the start
-    were never found. Seeds 20, 21, 40, 41 pooled: P 0.936, R 0.916; 50-55: 0.903 / 0.902 (a track
-    born where a person is held merged into the held one: before, 0.914 / 0.920 and 0.873 / 0.904)."""
+    (15 s): precision 0.943-0.966, recall 0.916-0.942, positions 3.9-4.3 cm (median), speed RMS
+    0.179-0.200 m/s; pooled P 0.957, R 0.928, speed RMS 0.188 m/s (the rig's target: 0.2). The
+    bounds sit a little under the measured figures: deterministic, but a change to the chain or
+    the tracker should be seen here."""
     cfg = load_config(ROOT / "deploy" / "rigs" / "radar-only.toml")
     results = [score_rig(cfg, seed, 15.0) for seed in (3, 11, 12)]
     for r in results:
         shown = ("precision", "recall", "position_median_err_m", "speed_rms_err_mps")
         print({k: v for k, v in r.summary().items() if k in shown})
-        assert r.precision >= 0.85 and r.recall >= 0.8
-        assert np.median(r.position_err) <= 0.1
+        assert r.precision >= 0.93 and r.recall >= 0.90
+        assert np.median(r.position_err) <= 0.05
     total = Score()
     for r in results:
         total.add(r)
-    assert total.precision >= 0.88 and total.recall >= 0.85
-    assert np.sqrt(np.mean(np.square(total.speed_err))) <= 0.4
+    assert total.precision >= 0.945 and total.recall >= 0.915
+    assert np.sqrt(np.mean(np.square(total.speed_err))) <= 0.2
 
 
 @requires_model()
@@ -388,8 +386,8 @@ def test_calibrate_laser_recovers_phi_and_delta_from_a_recording(tmp_path: Path)
     from drivers.sim import rig as sim_rig
     from schemas import Header, LaserScan, RGBDFrame, encode
     from service.laser.calibration import rotation_error_deg
+    from service.recording import Recorder
     from service.tools.calibrate_laser import sim_pairs
-    from service.tools.recording import Recorder
 
     pairs, truth = sim_pairs(80, seed=5)
     rec = Recorder(tmp_path / "board.mcap")
@@ -480,8 +478,8 @@ def test_calibrate_radar_tof_recovers_the_transform_from_a_recording(tmp_path: P
 
     from drivers.sim import rig as sim_rig
     from schemas import Header, RadarTarget, RadarTargets, ToFFrame, encode
+    from service.recording import Recorder
     from service.tof.calibration import nominal, sim_pairs
-    from service.tools.recording import Recorder
 
     r0, t0 = nominal(sim_rig.CAMERA_HEIGHT_M, sim_rig.RADAR_HEIGHT_M)
     rot = Rotation.from_euler("xyz", [-1.5, 2.5, 3.0], degrees=True).as_matrix() @ r0
@@ -528,7 +526,7 @@ def test_the_tof_radar_rig_with_a_recording_in_place_of_its_tof_camera_and_radar
     from schemas import Header, RadarCube, SimTruth, ToFFrame, encode
     from service.evaluate.live import Service
     from service.evaluate.rig_run import TruthView, score_frames, simulated
-    from service.tools.recording import Recorder
+    from service.recording import Recorder
 
     rec_path = tmp_path / "tof-radar.mcap"
     rec = Recorder(rec_path, compress=True)

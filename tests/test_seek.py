@@ -17,8 +17,8 @@ from drivers.seek.emulator import SeekEmulator
 from drivers.seek.protocol import COMPACT, COMPACT_PRO, Model
 from schemas import Header, ThermalFrame, encode
 from service.config import FusewatchConfig
+from service.recording import Recorder
 from service.runtime import Context, Emit
-from service.tools.recording import Recorder
 from tests.conftest import ROOT, session, write_config
 from tests.helpers.people_truth import PeopleAndTruth, score
 

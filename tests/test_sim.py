@@ -43,8 +43,8 @@ def test_a_person_at_two_metres_reads_two_metres_at_their_centre() -> None:
 def test_kinect_raw_depth_decodes_to_the_same_metres() -> None:
     """The simulated Kinect's raw frames, decoded by the fusion worker with the model they carry."""
     from schemas import RGBDFrame
+    from service.config.forms import parse_form
     from service.fusion.fuse import Fuser
-    from service.fusion.unified import parse_form
 
     scene = lone_walker(3.0)
     cache = make_cache(rgb_view(), scene, True, False)

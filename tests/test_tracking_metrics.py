@@ -92,4 +92,4 @@ def test_people_less_than_half_visible_are_counted_apart_and_young_tracks_scored
     for scene in (s, young):  # the "all" row of eval --sim: every count and error of every scene
         total.add(scene)
     assert (total.tp, total.partial, total.partial_found, total.speed_err) == (2, 4, 2, [pytest.approx(0.5)])
-    assert total.track_seconds == pytest.approx(2 / 30) and total._last_id == {}
+    assert total.track_seconds == pytest.approx(2 / 30) and total.last_id == {}

@@ -84,7 +84,7 @@ class McapSource:
     """One recorded key of an MCAP file, as Items; the start is the file's first message (any key)."""
 
     def __init__(self, path: Path, sensor: str, name: str, wanted: str | None) -> None:
-        from service.tools.recording import read_recording
+        from service.recording import read_recording
 
         self.path, self.read = path, read_recording
         first = next(iter(read_recording(path)), None)
@@ -130,7 +130,7 @@ class DatasetSource:
     """A dataset folder's messages of one sensor class, at the dataset's rate."""
 
     def __init__(self, root: Path, sensor: str) -> None:
-        from service.tools.datasets import dataset_source
+        from service.datasets import dataset_source
 
         self.root, self.sensor, self.dataset_source = root, sensor, dataset_source
         _, self.hz = dataset_source(root)

@@ -6,8 +6,10 @@ driver touches its own folder and nothing else. A worker is a ``service/<part>/w
 registers a step factory with ``@worker(name)``; its configuration is a field of ``Workers``.
 Configuration, ``config show`` and the supervisor find kinds here.
 
-Driver modules must import ``service.config.<module>``, never the ``service.config`` package:
-they are imported while that package is being built (the sensor union needs them).
+Imports point one way: models.py imports this registry, which names the configuration only for
+type checking; the driver modules are imported on first use of the registry (the sensor union is
+built then, not at import), so a driver may import any configuration module, in any order
+(tests/test_layout.py imports each alone).
 """
 
 from __future__ import annotations

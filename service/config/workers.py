@@ -79,14 +79,16 @@ class FusionWorker(WorkerSection):
     @field_validator("unified")
     @classmethod
     def _known_form(cls, v: str) -> str:
-        from service.fusion.unified import parse_form
+        from service.config.forms import parse_form
 
         parse_form(v)
         return v
 
 
-class RadarMount(ConfigModel):
-    """Where the radar sits on the robot (base frame) and its yaw; from the radar calibration."""
+class LevelMount(ConfigModel):
+    """Where a sensor mounted level sits on the robot (base frame) and its yaw: the radar (from its
+    calibration), the laser (``workers.detect.laser_mount``). A camera, which may pitch, has a
+    CameraMount; both become a CameraPose through ``CameraPose.of``."""
 
     x_m: float = 0.0
     y_m: float = 0.0
@@ -150,7 +152,7 @@ class RadarWorker(WorkerSection):
                                   "what changes in that mean against a slow average over frames (people standing "
                                   "still, by their breathing) at zero Doppler; none keeps static targets (corner "
                                   "reflectors)")
-    mount: RadarMount = Field(default_factory=RadarMount)
+    mount: LevelMount = Field(default_factory=LevelMount)
     azimuth_noise: AzimuthNoise = Field(default_factory=AzimuthNoise)
     angle_method: Literal["capon", "bartlett"] = "capon"
     max_range_m: float = Field(4.5, gt=0, le=100)
@@ -230,7 +232,7 @@ class DetectWorker(WorkerSection):
     laser: str | None = "laser0"
     radar_targets: bool = True
     camera: CameraMount = Field(default_factory=CameraMount)
-    laser_mount: RadarMount = Field(default_factory=lambda: RadarMount(z_m=0.3), description="the laser's pose on the robot")
+    laser_mount: LevelMount = Field(default_factory=lambda: LevelMount(z_m=0.3), description="the laser's pose on the robot")
     safety_radius_m: float = Field(0.5, gt=0, le=5, description="radius of the virtual obstacle a person becomes")
     map_pose: MapPose | None = Field(None, description="the robot's pose in the fleet's map; obstacles are then in the map frame")
 

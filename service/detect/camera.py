@@ -8,6 +8,8 @@ from functools import cached_property
 
 import numpy as np
 
+from service.config.workers import CameraMount, LevelMount
+
 
 @dataclass(frozen=True)
 class CameraPose:
@@ -18,6 +20,13 @@ class CameraPose:
     height_m: float = 1.0
     pitch_rad: float = 0.0
     yaw_rad: float = 0.0
+
+    @classmethod
+    def of(cls, mount: CameraMount | LevelMount) -> CameraPose:
+        """The pose of a configured mount: a camera's, or a level sensor's (its z is its height)."""
+        if isinstance(mount, LevelMount):
+            return cls(x_m=mount.x_m, y_m=mount.y_m, height_m=mount.z_m, yaw_rad=mount.yaw_rad)
+        return cls(**mount.model_dump())
 
     def rotation(self) -> np.ndarray:
         """R such that base = R @ optical + t (built once: the pose does not change)."""

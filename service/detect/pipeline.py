@@ -40,6 +40,7 @@ from service.detect.split import split_by_tracks
 from service.detect.still_legs import both_legs_still
 from service.detect.thermal_detector import ThermalDetector
 from service.detect.tracker import Track, Tracker
+from service.radar.frames import target_base_xyz
 
 PUBLISH_COAST_S = 0.2  # a track missed for less than this is still published
 RADAR_SCORE_PER_CELL = 0.1
@@ -317,7 +318,7 @@ class DetectionPipeline:
             self._across_velocities(ms, *shifts, f)
         ms += added
         if radar is not None and radar.targets:
-            txy = np.array([t.base_xyz_m[:2] if t.base_xyz_m else t.xyz_m[:2] for t in radar.targets], float)
+            txy = target_base_xyz(radar.targets)[:, :2]
             for pi, ti in associate([m.ground_xy for m in ms], txy).items():
                 ms[pi].sources.append(self.radar_name)
                 ms[pi].radar_velocity_mps = radar.targets[ti].radial_velocity_mps
@@ -396,8 +397,7 @@ def radar_measurements(targets: RadarTargets, radar_name: str, min_score: float)
     thresholds, five points (or fewer, strong ones) can start a person and two can keep one
     going; a single weak point is as likely a reflection as a person."""
     out = []
-    for t in targets.targets:
-        xyz = np.asarray(t.base_xyz_m if t.base_xyz_m is not None else (t.xyz_m[1], -t.xyz_m[0], t.xyz_m[2]), float)
+    for t, xyz in zip(targets.targets, target_base_xyz(targets.targets)):
         score = float(min(RADAR_SCORE_PER_CELL * t.cells + RADAR_SCORE_PER_DB * max(t.snr_db - RADAR_STRONG_DB, 0.0), 0.95))
         if score < min(min_score, 0.2):
             continue

@@ -58,6 +58,33 @@ def _solid_part(pix: np.ndarray, width: int, min_pixels: int) -> np.ndarray | No
     return result
 
 
+def _widest_run(flags: np.ndarray) -> tuple[int, int]:
+    """(length, start) of the longest run of True in FLAGS (the first of the longest)."""
+    best, run, start = (0, 0), 0, 0
+    for b, on in enumerate(flags):
+        if on:
+            if run == 0:
+                start = b
+            run += 1
+            if run > best[0]:
+                best = (run, start)
+        else:
+            run = 0
+    return best
+
+
+def _someone_behind(small: np.ndarray, depth_m: np.ndarray, k: Intrinsics, min_pixels: int) -> np.ndarray | None:
+    """The small side's solid body when it is someone far behind (tall, at one depth), else None."""
+    if _height_m(small, depth_m, k) < SPLIT_MIN_HEIGHT_M:
+        return None  # not even all of it is tall enough
+    body = _solid_part(small, depth_m.shape[1], min_pixels)
+    if body is None or _height_m(body, depth_m, k) < SPLIT_MIN_HEIGHT_M:
+        return None
+    bd = depth_m.ravel()[body]
+    p10, p90 = quantiles(bd[np.isfinite(bd)], (0.1, 0.9))
+    return None if p90 - p10 > BODY_DEPTH_SPREAD_M else body
+
+
 def _height_m(pix: np.ndarray, depth_m: np.ndarray, k: Intrinsics) -> float:
     """Height in metres of a region (flat indices) at its median depth."""
     rows = pix // depth_m.shape[1]
@@ -213,18 +240,7 @@ class ThermalDetector:
         edges = np.arange(lo, hi + 0.1, 0.1)
         idx = np.floor((v - lo) / 0.1).astype(np.intp)
         hist = np.bincount(idx[(idx >= 0) & (idx < edges.size - 1)], minlength=edges.size - 1)
-        sparse = hist <= max(2, 0.01 * v.size)
-        best, run, start = (0, 0), 0, 0
-        for b, empty in enumerate(sparse):
-            if empty:
-                if run == 0:
-                    start = b
-                run += 1
-                if run > best[0]:
-                    best = (run, start)
-            else:
-                run = 0
-        width, first = best
+        width, first = _widest_run(hist <= max(2, 0.01 * v.size))
         if width * 0.1 < self.cfg.depth_gap_m - 0.15:  # a valley of about 30 cm
             return [pix]
         cut = float(edges[first] + width * 0.05)
@@ -236,13 +252,7 @@ class ThermalDetector:
         # background where a walker was when the thermal frame was taken), or someone far behind,
         # small in the image. Only the last is a solid blob, tall, and at one depth.
         small, big = (near, far) if near.size < far.size else (far, near)
-        if _height_m(small, depth_m, k) < SPLIT_MIN_HEIGHT_M:
-            return [pix]  # not even all of it is tall enough
-        body = _solid_part(small, depth_m.shape[1], min_pixels)
-        if body is None or _height_m(body, depth_m, k) < SPLIT_MIN_HEIGHT_M:
-            return [pix]
-        bd = depth_m.ravel()[body]
-        p10, p90 = quantiles(bd[np.isfinite(bd)], (0.1, 0.9))
-        if p90 - p10 > BODY_DEPTH_SPREAD_M:
+        body = _someone_behind(small, depth_m, k, min_pixels)
+        if body is None:
             return [pix]
         return [q for p in (big, body) for q in self._split_by_depth(p, depth_m, k, min_pixels, depth_left - 1)]

@@ -291,52 +291,67 @@ class Tracker:
         return pairs, [t for t in tracks if t not in used_t], [i for i in range(len(dets)) if i not in used_d]
 
     def _apply(self, t: Track, d: Measurement, stamp_ns: int, dt: float) -> None:
-        walked_off = False
-        if t.still and t.speed_kf is not None and d.ground_xy is not None and d.standing_sigma_mps is None:
-            # A moving reading of someone held where they stood: they set off some time since they
-            # were last seen standing, so the speed filter's velocity starts from a walking pace
-            # either way, predicted over that time, and the reading's distance from where they stood
-            # becomes a velocity over that time, not over one frame (which said 2-3 m/s of a
-            # walker). Radar-only, speed RMS: seeds 1-30 0.206 -> 0.202, held out 100-129 0.210 ->
-            # 0.206, make eval's 60-69 0.214 -> 0.207; precision and recall the same.
-            walked_off = True
-            t.speed_kf.forget_velocity()
-            t.speed_kf.predict(max(t.time_since_update_s, (stamp_ns - t.stood_ns) / 1e9))
+        walked_off = self._walked_off(t, d, stamp_ns)
         if d.ground_xy is not None:
-            sigma = measurement_sigma(d)
-            if t.kf is None:
-                t.kf, t.speed_kf = self._filters(d.ground_xy, sigma)
-            elif d.position_reading is None or d.position_reading != t.last_reading:
-                # an unlikely jump (half the person hidden, depth from what is behind them):
-                # trusted less, so one bad frame does not throw the velocity off
-                scale = huber_scale(t.kf.mahalanobis(d.ground_xy, sigma), ROBUST_CHI2)
-                sigma *= scale
-                across = d.across_sigma_m * scale if d.across_sigma_m is not None else None
-                for k in t.filters:
-                    if k is t.speed_kf and d.radar_sigma_m is not None:
-                        self._radar_place(k, d.ground_xy, d.radar_sigma_m)
-                    else:
-                        k.update(d.ground_xy, sigma, d.position_axis, across)
-            elif d.position_axis is not None and d.across_sigma_m is not None:
-                for k in t.filters:
-                    k.update(d.ground_xy, OLD_RANGE_SIGMA_M, d.position_axis, d.across_sigma_m)
-            if self.radial_sigma is not None and d.radar_velocity_mps is not None:
-                los = t.kf.position - self.radar_xy
-                norm = float(np.hypot(*los))
-                if norm > 0.3:
-                    t.kf.update_radial(los / norm, d.radar_velocity_mps, self.radial_sigma)
-                    if t.speed_kf is not None and self.speed_radial_sigma is not None:
-                        t.speed_kf.update_radial(los / norm, d.radar_velocity_mps, self.speed_radial_sigma,
-                                                 DOPPLER_ROBUST_CHI2)
-            if d.across_velocity is not None and t.speed_kf is not None:
-                # the published velocity only: the tracking filter follows its person by place
-                # (taking it there too: camera-laser P 0.972 -> 0.969, speed 0.159 -> 0.170)
-                v = d.across_velocity
-                t.speed_kf.update_radial(v.axis, v.mps, v.sigma_mps)
-            fresh = d.position_reading is None or d.position_reading != t.last_reading
-            if d.standing_sigma_mps is not None and t.speed_kf is not None and fresh:
-                for axis in UNIT_AXES:  # at rest, every way (the published velocity only)
-                    t.speed_kf.update_radial(axis, 0.0, d.standing_sigma_mps)
+            self._place(t, d, d.ground_xy)
+            self._radial(t, d)
+        self._book(t, d, stamp_ns, walked_off)
+
+    def _walked_off(self, t: Track, d: Measurement, stamp_ns: int) -> bool:
+        """A moving reading of someone held where they stood: they set off some time since they
+        were last seen standing, so the speed filter's velocity starts from a walking pace either
+        way, predicted over that time (over one frame it said 2-3 m/s of a walker; radar-only speed
+        RMS 0.214 -> 0.207 on make eval's 60-69, docs/PERFORMANCE.md)."""
+        if not (t.still and t.speed_kf is not None and d.ground_xy is not None and d.standing_sigma_mps is None):
+            return False
+        t.speed_kf.forget_velocity()
+        t.speed_kf.predict(max(t.time_since_update_s, (stamp_ns - t.stood_ns) / 1e9))
+        return True
+
+    def _place(self, t: Track, d: Measurement, xy: np.ndarray) -> None:
+        """The reading's place into the track's filters (a new reading, or an old one's axis)."""
+        sigma = measurement_sigma(d)
+        if t.kf is None:
+            t.kf, t.speed_kf = self._filters(xy, sigma)
+        elif d.position_reading is None or d.position_reading != t.last_reading:
+            # an unlikely jump (half the person hidden, depth from what is behind them):
+            # trusted less, so one bad frame does not throw the velocity off
+            scale = huber_scale(t.kf.mahalanobis(xy, sigma), ROBUST_CHI2)
+            sigma *= scale
+            across = d.across_sigma_m * scale if d.across_sigma_m is not None else None
+            for k in t.filters:
+                if k is t.speed_kf and d.radar_sigma_m is not None:
+                    self._radar_place(k, xy, d.radar_sigma_m)
+                else:
+                    k.update(xy, sigma, d.position_axis, across)
+        elif d.position_axis is not None and d.across_sigma_m is not None:
+            for k in t.filters:
+                k.update(xy, OLD_RANGE_SIGMA_M, d.position_axis, d.across_sigma_m)
+
+    def _radial(self, t: Track, d: Measurement) -> None:
+        """Velocity readings along one axis: the radar's Doppler, the flow across the line of
+        sight, and standing still."""
+        assert t.kf is not None
+        if self.radial_sigma is not None and d.radar_velocity_mps is not None:
+            los = t.kf.position - self.radar_xy
+            norm = float(np.hypot(*los))
+            if norm > 0.3:
+                t.kf.update_radial(los / norm, d.radar_velocity_mps, self.radial_sigma)
+                if t.speed_kf is not None and self.speed_radial_sigma is not None:
+                    t.speed_kf.update_radial(los / norm, d.radar_velocity_mps, self.speed_radial_sigma,
+                                             DOPPLER_ROBUST_CHI2)
+        if d.across_velocity is not None and t.speed_kf is not None:
+            # the published velocity only: the tracking filter follows its person by place
+            # (taking it there too cost camera-laser precision: 0.972 -> 0.969)
+            v = d.across_velocity
+            t.speed_kf.update_radial(v.axis, v.mps, v.sigma_mps)
+        fresh = d.position_reading is None or d.position_reading != t.last_reading
+        if d.standing_sigma_mps is not None and t.speed_kf is not None and fresh:
+            for axis in UNIT_AXES:  # at rest, every way (the published velocity only)
+                t.speed_kf.update_radial(axis, 0.0, d.standing_sigma_mps)
+
+    def _book(self, t: Track, d: Measurement, stamp_ns: int, walked_off: bool) -> None:
+        """The track's record of this hit: box, image motion, hits, stillness, birth."""
         frame_dt = max((stamp_ns - t.last_ns) / 1e9, 1e-3)
         v_img = (d.box[:2] + d.box[2:] / 2 - t.box_centre) / frame_dt
         t.image_velocity = 0.7 * t.image_velocity + 0.3 * v_img  # smoothed image-plane motion

@@ -32,9 +32,8 @@ class DetectStep(Step):
                  radar_xy: tuple[float, float] = (0.0, 0.0)) -> None:
         super().__init__()
         self.dc = dc
-        lm = dc.laser_mount
-        self.pipeline = DetectionPipeline(dc, CameraPose(**dc.camera.model_dump()), rgb_name=rgbd, thermal_name=thermal,
-                                          laser_pose=CameraPose(x_m=lm.x_m, y_m=lm.y_m, height_m=lm.z_m, yaw_rad=lm.yaw_rad),
+        self.pipeline = DetectionPipeline(dc, CameraPose.of(dc.camera), rgb_name=rgbd, thermal_name=thermal,
+                                          laser_pose=CameraPose.of(dc.laser_mount),
                                           radar_xy=radar_xy, radar_name=radar, laser_name=dc.laser or "laser")
         self.radar_name = radar
         ports = dc.wiring(frames=rgbd)

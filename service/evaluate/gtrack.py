@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import zenoh
@@ -26,6 +26,9 @@ from schemas import People, Person, RadarPoints, SchemaError, decode
 from service import keys
 from service.config import FusewatchConfig, replace_sensors
 from service.errors import FusewatchError
+
+if TYPE_CHECKING:
+    from service.evaluate.live import Service
 
 TI_FRAME_S = 0.05  # the people-counting demo's frame period (the replay's rate for a TI .mat)
 START_AFTER_S = 5.0  # the replay starts this long after the run: every process up to take frame 0
@@ -88,16 +91,16 @@ def agreement(ours: dict[int, list[Person]], theirs: list[np.ndarray]) -> Agreem
 
 def agreement_in_process(cfg: FusewatchConfig, mat: Path) -> Agreement:
     """The rig's radar and detection steps fed the recording's point clouds frame by frame."""
-    from service.config.workers import RadarMount
+    from service.config.workers import LevelMount
+    from service.datasets import ti_points
     from service.detect.pipeline import DetectionPipeline
     from service.radar.worker import points_to_targets, to_message
-    from service.tools.datasets import ti_points
 
     pipe = DetectionPipeline(cfg.workers.detect)
     ours = {}
     for i, (_, points, _) in enumerate(ti_points(mat)):
         assert isinstance(points, RadarPoints)
-        targets = to_message(points_to_targets(points, cfg.workers.radar.eps_m), RadarMount(),
+        targets = to_message(points_to_targets(points, cfg.workers.radar.eps_m), LevelMount(),
                              cfg.workers.radar.azimuth_noise)
         ours[i] = pipe.step_radar(targets, int(i * TI_FRAME_S * 1e9), cfg.workers.radar.radar).people
     return agreement(ours, gtrack_tracks(mat))
@@ -122,7 +125,7 @@ class LiveAgreement:
 
 def frame_numbers(mat: Path) -> dict[int, int]:
     """The recording's frame numbers (as its RadarPoints carry them) -> frame index."""
-    from service.tools.datasets import ti_points
+    from service.datasets import ti_points
 
     return {int(p.frame_number): i for i, (_, p, _) in enumerate(ti_points(mat)) if isinstance(p, RadarPoints)}
 
@@ -134,6 +137,55 @@ def live_agreement(cfg: FusewatchConfig, root: Path, robot: str = "gtrack") -> L
     return watch_agreement(replayed(cfg, root, robot), gtrack_tracks(mat), frame_numbers(mat))
 
 
+class _Watch:
+    """What a subscriber beside the rig keeps: each radar frame's index and each frame's people,
+    by capture stamp (written by Zenoh's threads, read by the waiting one)."""
+
+    def __init__(self, index: dict[int, int]) -> None:
+        self.index = index
+        self.frame_of: dict[int, int] = {}  # capture stamp -> frame index
+        self.people: dict[int, list[Person]] = {}  # capture stamp -> people
+        self.lock = threading.Lock()
+
+    def on_points(self, s: zenoh.Sample) -> None:
+        try:
+            env = decode(s.payload.to_bytes(), RadarPoints)
+        except SchemaError:
+            return  # not a frame that can be told: its people are not compared
+        with self.lock:
+            self.frame_of[env.header.stamp_ns] = self.index.get(env.body.frame_number, -1)
+
+    def on_people(self, s: zenoh.Sample) -> None:
+        try:
+            env = decode(s.payload.to_bytes(), People)
+        except SchemaError:
+            return  # a frame without people: not compared (Agreement.frames says how many were)
+        with self.lock:
+            self.people[env.header.stamp_ns] = env.body.people
+
+    def last_frame(self, last: int) -> tuple[bool, bool]:
+        """(the last frame's points went out, and its people came)."""
+        with self.lock:
+            stamp = next((t for t, i in self.frame_of.items() if i == last), None)
+            return stamp is not None, stamp is not None and stamp in self.people
+
+    def wait(self, last: int, deadline: float, svc: Service) -> None:
+        """Until the last frame's people come (or 3 s after its points did)."""
+        last_seen: float | None = None
+        while True:
+            sent, done = self.last_frame(last)
+            if sent and last_seen is None:
+                last_seen = time.monotonic()
+            if done or (last_seen is not None and time.monotonic() - last_seen > 3.0):
+                return
+            if time.monotonic() > deadline or svc.popen.poll() is not None:
+                with self.lock:
+                    got = len(self.people)
+                raise FusewatchError(f"the replay did not reach its last frame ({got} people messages); "
+                                     f"the run's log ends:\n{svc.log_tail()}")
+            time.sleep(0.1)
+
+
 def watch_agreement(rig: FusewatchConfig, theirs: list[np.ndarray], index: dict[int, int],
                     ready: Callable[[zenoh.Session], object] | None = None) -> LiveAgreement:
     """RIG through real processes, its radar sending the recording's point clouds (a replay, or a
@@ -143,51 +195,15 @@ def watch_agreement(rig: FusewatchConfig, theirs: list[np.ndarray], index: dict[
     subscribers are declared."""
     from service.evaluate.live import Service
 
-    robot = rig.robot
-    frame_of: dict[int, int] = {}  # capture stamp -> frame index
-    people: dict[int, list[Person]] = {}  # capture stamp -> people
-    lock = threading.Lock()
-
-    def on_points(s: zenoh.Sample) -> None:
-        try:
-            env = decode(s.payload.to_bytes(), RadarPoints)
-        except SchemaError:
-            return  # not a frame that can be told: its people are not compared
-        with lock:
-            frame_of[env.header.stamp_ns] = index.get(env.body.frame_number, -1)
-
-    def on_people(s: zenoh.Sample) -> None:
-        try:
-            env = decode(s.payload.to_bytes(), People)
-        except SchemaError:
-            return  # a frame without people: not compared (Agreement.frames says how many were)
-        with lock:
-            people[env.header.stamp_ns] = env.body.people
-
-    last = len(theirs) - 1
+    watch = _Watch(index)
     with tempfile.TemporaryDirectory(prefix="fusewatch-gtrack-") as tmp, Service(rig, Path(tmp)) as svc, \
             svc.session() as z:
-        z.declare_subscriber(keys.key(robot, keys.raw("radar", rig.workers.radar.radar)), on_points)
-        z.declare_subscriber(keys.key(robot, keys.PEOPLE), on_people)
+        z.declare_subscriber(keys.key(rig.robot, keys.raw("radar", rig.workers.radar.radar)), watch.on_points)
+        z.declare_subscriber(keys.key(rig.robot, keys.PEOPLE), watch.on_people)
         if ready is not None:
             ready(z)
-        deadline = time.monotonic() + START_AFTER_S + len(theirs) * TI_FRAME_S + 60
-        last_seen: float | None = None  # when the last frame's points went out
-        while True:
-            with lock:
-                stamp = next((t for t, i in frame_of.items() if i == last), None)
-                done = stamp is not None and stamp in people
-            if stamp is not None and last_seen is None:
-                last_seen = time.monotonic()
-            if done or (last_seen is not None and time.monotonic() - last_seen > 3.0):
-                break
-            if time.monotonic() > deadline or svc.popen.poll() is not None:
-                with lock:
-                    got = len(people)
-                raise FusewatchError(f"the replay did not reach its last frame ({got} people messages); "
-                                     f"the run's log ends:\n{svc.log_tail()}")
-            time.sleep(0.1)
-    with lock:
-        ours = {frame_of[t]: p for t, p in people.items() if frame_of.get(t, -1) >= 0}
-        seen = [q for p in people.values() for q in p]
+        watch.wait(len(theirs) - 1, time.monotonic() + START_AFTER_S + len(theirs) * TI_FRAME_S + 60, svc)
+    with watch.lock:
+        ours = {watch.frame_of[t]: p for t, p in watch.people.items() if watch.frame_of.get(t, -1) >= 0}
+        seen = [q for p in watch.people.values() for q in p]
     return LiveAgreement(agreement(ours, theirs), seen)

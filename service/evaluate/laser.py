@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from service.evaluate.counts import precision, recall
 from service.laser.legs import legs, people_from_legs
 
 MATCH_M = 0.2  # a found leg this close to an annotated one is it
@@ -30,11 +31,11 @@ class LegScore:
 
     @property
     def precision(self) -> float:
-        return self.tp / max(self.tp + self.fp, 1)
+        return precision(self.tp, self.fp)
 
     @property
     def recall(self) -> float:
-        return self.tp / max(self.annotated, 1)
+        return recall(self.tp, self.annotated - self.tp)
 
 
 def _scan_sets(npz: Path) -> list[tuple[np.ndarray, float, float]]:
@@ -81,5 +82,5 @@ def evaluate(root: Path) -> dict[str, object]:
     tp, fp, ann = sum(s.tp for s in pos), sum(s.fp for s in pos), sum(s.annotated for s in pos)
     return {"files": [{"name": s.name, "scans": s.scans, "annotated_legs": s.annotated, "precision": round(s.precision, 3),
                        "recall": round(s.recall, 3)} for s in pos],
-            "precision": round(tp / max(tp + fp, 1), 3), "recall": round(tp / max(ann, 1), 3), "annotated_legs": ann,
+            "precision": round(precision(tp, fp), 3), "recall": round(recall(tp, ann - tp), 3), "annotated_legs": ann,
             "negative": neg}

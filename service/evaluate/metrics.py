@@ -10,6 +10,7 @@ from scipy.optimize import linear_sum_assignment
 
 from schemas import People, Person, SimTruth, TruthPerson
 from service.detect.boxes import covered, iou_matrix
+from service.evaluate.counts import precision, recall
 
 
 @dataclass
@@ -30,12 +31,12 @@ class Score:
     track_seconds: float = 0.0
     partial: int = 0  # people in range less than half visible (not scored) ...
     partial_found: int = 0  # ... and of them, those a published person's box matches
-    _last_id: dict[int, int] = field(default_factory=dict)
+    last_id: dict[int, int] = field(default_factory=dict)  # truth id -> the track id it had last (per scene)
 
     def add(self, other: Score) -> None:
         """Take in another scene's counts and errors (identities stay per scene)."""
         for f in fields(self):
-            if f.name.startswith("_"):
+            if f.name == "last_id":  # identities stay per scene
                 continue
             mine, theirs = getattr(self, f.name), getattr(other, f.name)
             if isinstance(mine, list):
@@ -45,11 +46,11 @@ class Score:
 
     @property
     def precision(self) -> float:
-        return self.tp / max(self.tp + self.fp, 1)
+        return precision(self.tp, self.fp)
 
     @property
     def recall(self) -> float:
-        return self.tp / max(self.tp + self.fn, 1)
+        return recall(self.tp, self.fn)
 
     def summary(self) -> dict[str, float]:
         def med(v: list[float]) -> float:
@@ -101,44 +102,11 @@ def score_frame(s: Score, people: People, truth: SimTruth, dt: float, min_d: flo
     s.partial += len(partial)
     s.partial_found += sum(1 for i in partial if i in matched_g)
     for r, c in pairs:
-        g, d = gts[r], dets[c]
-        if not want[r]:
-            continue
-        s.tp += 1
-        s.track_seconds += dt
-        if d.distance_m is not None:
-            s.distance_err.append(d.distance_m - g.distance_m)
-        if d.position_m is not None:
-            s.position_err.append(math.dist(g.position_m[:2], d.position_m[:2]))
-        if d.temperature_c is not None:
-            s.temperature_err.append(d.temperature_c - g.temperature_c)
-        if d.radial_velocity_mps is not None and math.hypot(*g.position_m[:2]) > 0:
-            los = np.asarray(g.position_m[:2]) / math.hypot(*g.position_m[:2])
-            err = abs(abs(d.radial_velocity_mps) - abs(float(np.dot(g.velocity_mps, los))))
-            close = any(o.id != g.id and math.dist(o.position_m[:2], g.position_m[:2]) < CLOSE_M for o in gts)
-            (s.radial_err_close if close else s.radial_err_alone).append(err)
-        true_speed = math.hypot(*g.velocity_mps)
-        if d.speed_mps is not None and d.age_s > speed_min_age_s:
-            s.speed_err.append(d.speed_mps - true_speed)
-            if true_speed > 0.5 and d.heading_rad is not None:
-                err = math.atan2(math.sin(d.heading_rad - math.atan2(g.velocity_mps[1], g.velocity_mps[0])),
-                                 math.cos(d.heading_rad - math.atan2(g.velocity_mps[1], g.velocity_mps[0])))
-                s.heading_err.append(err)
-    # Identity is judged on the ground (3D MOT): where two people cross, their boxes overlap and
-    # an image-box match would swap for a frame even when the tracks do not.
-    ground = [(i, g) for i, g in enumerate(gts) if want[i]]
-    placed = [(j, d.position_m) for j, d in enumerate(dets) if d.position_m is not None]
-    if ground and placed:
-        dist = np.array([[math.dist(g.position_m[:2], xyz[:2]) for _, xyz in placed] for _, g in ground])
-        rows, cols = linear_sum_assignment(dist)
-        for gi, pj in zip(rows, cols):
-            if dist[gi, pj] > GROUND_GATE_M:
-                continue
-            g, d = ground[gi][1], dets[placed[pj][0]]
-            prev = s._last_id.get(g.id)
-            if prev is not None and prev != d.id:
-                s.id_switches += 1
-            s._last_id[g.id] = d.id
+        if want[r]:
+            s.tp += 1
+            s.track_seconds += dt
+            _attributes(s, gts[r], dets[c], gts, speed_min_age_s)
+    _identities(s, [g for i, g in enumerate(gts) if want[i]], dets)
     s.fn += sum(1 for i, w in enumerate(want) if w and i not in matched_g)
     if view is None:  # on the ground: someone out of view or range is neither right nor wrong
         unscored = [g for g in truth.people if not evaluated(g, min_d, max_d, min_visible, None)]
@@ -146,6 +114,45 @@ def score_frame(s: Score, people: People, truth: SimTruth, dt: float, min_d: flo
     else:
         s.fp += sum(1 for c in range(len(dets))
                     if c not in matched_d and not _on_unscored(dets[c].bbox, gts, want, view))
+
+
+def _attributes(s: Score, g: TruthPerson, d: Person, gts: list[TruthPerson], speed_min_age_s: float) -> None:
+    """A matched person's errors: distance, place, temperature, radial velocity, speed, heading."""
+    if d.distance_m is not None:
+        s.distance_err.append(d.distance_m - g.distance_m)
+    if d.position_m is not None:
+        s.position_err.append(math.dist(g.position_m[:2], d.position_m[:2]))
+    if d.temperature_c is not None:
+        s.temperature_err.append(d.temperature_c - g.temperature_c)
+    if d.radial_velocity_mps is not None and math.hypot(*g.position_m[:2]) > 0:
+        los = np.asarray(g.position_m[:2]) / math.hypot(*g.position_m[:2])
+        err = abs(abs(d.radial_velocity_mps) - abs(float(np.dot(g.velocity_mps, los))))
+        close = any(o.id != g.id and math.dist(o.position_m[:2], g.position_m[:2]) < CLOSE_M for o in gts)
+        (s.radial_err_close if close else s.radial_err_alone).append(err)
+    true_speed = math.hypot(*g.velocity_mps)
+    if d.speed_mps is not None and d.age_s > speed_min_age_s:
+        s.speed_err.append(d.speed_mps - true_speed)
+        if true_speed > 0.5 and d.heading_rad is not None:
+            off = d.heading_rad - math.atan2(g.velocity_mps[1], g.velocity_mps[0])
+            s.heading_err.append(math.atan2(math.sin(off), math.cos(off)))
+
+
+def _identities(s: Score, ground: list[TruthPerson], dets: list[Person]) -> None:
+    """Identity is judged on the ground (3D MOT): where two people cross, their boxes overlap and
+    an image-box match would swap for a frame even when the tracks do not."""
+    placed = [(j, d.position_m) for j, d in enumerate(dets) if d.position_m is not None]
+    if not ground or not placed:
+        return
+    dist = np.array([[math.dist(g.position_m[:2], xyz[:2]) for _, xyz in placed] for g in ground])
+    rows, cols = linear_sum_assignment(dist)
+    for gi, pj in zip(rows, cols):
+        if dist[gi, pj] > GROUND_GATE_M:
+            continue
+        g, d = ground[gi], dets[placed[pj][0]]
+        prev = s.last_id.get(g.id)
+        if prev is not None and prev != d.id:
+            s.id_switches += 1
+        s.last_id[g.id] = d.id
 
 
 def _pairs(gts: list[TruthPerson], dets: list[Person], view: str | None, iou_thr: float) -> list[tuple[int, int]]:

@@ -40,7 +40,7 @@ def range_doppler(power: np.ndarray, chain: RadarChain) -> dict[str, object]:
 
 
 def bgt60(root: Path, cfg: ChainConfig) -> tuple[list[RadarCube], float]:
-    from service.tools.datasets import ifx_cubes
+    from service.datasets import ifx_cubes
 
     gen, hz = ifx_cubes(root)
     msgs = [m for _, m, _ in gen]

@@ -78,60 +78,82 @@ def have(module: str) -> bool:
     return importlib.util.find_spec(module) is not None
 
 
+class _Accumulators:
+    """One motmetrics accumulator per tracker over every scene, and one HOTA sequence per tracker
+    and scene; ids are made numeric (motmetrics takes numbers; motpy's are uuids) and per scene."""
+
+    def __init__(self, names: list[str]) -> None:
+        import motmetrics as mm
+
+        self.names = names
+        self.accs = {name: mm.MOTAccumulator(auto_id=True) for name in names}
+        self.sequences: dict[str, list[HotaSequence]] = {name: [] for name in names}
+        self.numbers: dict[str, int] = {}
+
+    def number(self, track: str) -> int:
+        return self.numbers.setdefault(track, len(self.numbers))
+
+    def new_scene(self) -> None:
+        for seq in self.sequences.values():
+            seq.append(HotaSequence())
+
+    def add(self, name: str, seed: int, truth: SimTruth, ids: Sequence[Any], boxes: np.ndarray) -> None:
+        gt_ids, gt_boxes = in_view(truth)
+        numbered = [self.number(f"person {seed}:{i}") for i in gt_ids]  # one accumulator over scenes
+        self.accs[name].update(numbered, [self.number(f"{name} {seed}:{i}") for i in ids], distances(gt_boxes, boxes))
+        self.sequences[name][-1].add(numbered, gt_boxes, list(ids), boxes)
+
+
+class MotpyPeer:
+    """motpy's tracker on boxes, with fusewatch's birth delay."""
+
+    def __init__(self, dt: float, min_hits: int) -> None:
+        from motpy import MultiObjectTracker
+
+        self.tracker = MultiObjectTracker(dt=dt, tracker_kwargs={"max_staleness": 12},
+                                          matching_fn_kwargs={"min_iou": 0.25},
+                                          active_tracks_kwargs={"min_steps_alive": min_hits, "max_staleness": 6})
+
+    def step(self, detections: Sequence[Any]) -> tuple[list[str], np.ndarray]:
+        from motpy import Detection
+
+        self.tracker.step([Detection(box=np.array([c.box[0], c.box[1], c.box[0] + c.box[2], c.box[1] + c.box[3]]),
+                                     score=c.score) for c in detections])
+        tracks = self.tracker.active_tracks()
+        boxes = np.array([[t.box[0], t.box[1], t.box[2] - t.box[0], t.box[3] - t.box[1]] for t in tracks],
+                         float).reshape(-1, 4)
+        return [t.id for t in tracks], boxes
+
+
 def tracking_run(seeds: Sequence[int], seconds: float, scenario: str = "default") -> dict[str, dict[str, float]]:
     """Every seed's scene through the simulated chain and the detection step: fusewatch's people
     and the peers' tracks on the same detections, each into one accumulator per tracker (and one
     HOTA sequence per tracker and scene, when TrackEval is installed). norfair is scored when it
     is installed."""
-    import motmetrics as mm
-    from motpy import Detection, MultiObjectTracker
-
     from service.detect.worker import DetectStep
     from service.evaluate.sim_run import SimChain
 
-    names = ["fusewatch", "motpy"] + (["norfair"] if have("norfair") else [])
-    accs = {name: mm.MOTAccumulator(auto_id=True) for name in names}
-    sequences: dict[str, list[HotaSequence]] = {name: [] for name in names}
-    numbers: dict[str, int] = {}
-
-    def number(track: str) -> int:  # motmetrics takes numeric ids; motpy's are uuids
-        return numbers.setdefault(track, len(numbers))
-
+    acc = _Accumulators(["fusewatch", "motpy"] + (["norfair"] if have("norfair") else []))
     for seed in progress(seeds, "scenes"):
         chain = SimChain(SimScene(seed=seed, scenario=scenario), detect={})  # type: ignore[arg-type]
         step = chain.run.step("detect")
         assert isinstance(step, DetectStep)
-        peer = MultiObjectTracker(dt=1 / chain.rgb_hz, tracker_kwargs={"max_staleness": 12},
-                                  matching_fn_kwargs={"min_iou": 0.25},
-                                  active_tracks_kwargs={"min_steps_alive": step.pipeline.cfg.min_hits, "max_staleness": 6})
-        norfair = NorfairPeer(step.pipeline.cfg.min_hits) if "norfair" in names else None
-        for seq in sequences.values():
-            seq.append(HotaSequence())
+        min_hits = step.pipeline.cfg.min_hits
+        peers: dict[str, MotpyPeer | NorfairPeer] = {"motpy": MotpyPeer(1 / chain.rgb_hz, min_hits)}
+        if "norfair" in acc.names:
+            peers["norfair"] = NorfairPeer(min_hits)
+        acc.new_scene()
         for s in chain.frames(int(seconds * chain.rgb_hz)):
-            gt_ids, gt_boxes = in_view(s.truth)
-            gt_ids = [number(f"person {seed}:{i}") for i in gt_ids]  # one accumulator over scenes: ids per scene
-            people = s.people
-            assert people is not None
-            shown = [p for p in people.people if p.bbox is not None]
-            ours = np.array([p.bbox for p in shown], float).reshape(-1, 4)
-            accs["fusewatch"].update(gt_ids, [number(f"{seed}:{p.id}") for p in shown], distances(gt_boxes, ours))
-            sequences["fusewatch"][-1].add(gt_ids, gt_boxes, [p.id for p in shown], ours)
-            dets = [Detection(box=np.array([c.box[0], c.box[1], c.box[0] + c.box[2], c.box[1] + c.box[3]]), score=c.score)
-                    for c in step.pipeline.last_detections]
-            peer.step(dets)
-            tracks = peer.active_tracks()
-            boxes = np.array([[t.box[0], t.box[1], t.box[2] - t.box[0], t.box[3] - t.box[1]] for t in tracks],
-                             float).reshape(-1, 4)
-            accs["motpy"].update(gt_ids, [number(f"motpy {seed}:{t.id}") for t in tracks], distances(gt_boxes, boxes))
-            sequences["motpy"][-1].add(gt_ids, gt_boxes, [t.id for t in tracks], boxes)
-            if norfair is not None:
-                ids, boxes = norfair.step(step.pipeline.last_detections)
-                accs["norfair"].update(gt_ids, [number(f"norfair {seed}:{i}") for i in ids], distances(gt_boxes, boxes))
-                sequences["norfair"][-1].add(gt_ids, gt_boxes, ids, boxes)
-    table = summarise(accs)
+            assert s.people is not None
+            shown = [p for p in s.people.people if p.bbox is not None]
+            acc.add("fusewatch", seed, s.truth, [p.id for p in shown],
+                    np.array([p.bbox for p in shown], float).reshape(-1, 4))
+            for name, peer in peers.items():
+                acc.add(name, seed, s.truth, *peer.step(step.pipeline.last_detections))
+    table = summarise(acc.accs)
     if have("trackeval"):
-        for name in names:
-            table[name].update(hota(sequences[name]))
+        for name in acc.names:
+            table[name].update(hota(acc.sequences[name]))
     return table
 
 

@@ -13,10 +13,11 @@ from collections import deque
 import numpy as np
 
 from schemas import FusedFrame, RGBDFrame, ThermalFrame
+from service.config.forms import Form
 from service.fusion.calibration import CalibrationFile
 from service.fusion.pairing import NearestBuffer
 from service.fusion.register import Registrar
-from service.fusion.unified import Form, unify
+from service.fusion.unified import unify
 
 SKEW_WINDOW = 300  # frames of skew kept for the health summary
 

@@ -20,57 +20,14 @@ unified image means the same thing from frame to frame (no per-frame stretch).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import cv2
 import numpy as np
+
+from service.config.forms import Form
 
 T_MIN_C = 15.0
 T_MAX_C = 40.0
 DEPTH_MAX_M = 8.0
-
-
-@dataclass(frozen=True)
-class Form:
-    kind: str  # gray | color | rgbt | rgbdt | rgb | depth | thermal | none
-    weight: float = 0.0
-    grayscale: bool = False  # the grayscale variant of a stack or of the thermal image
-
-    @property
-    def uses_thermal(self) -> bool:
-        return self.kind not in ("rgb", "depth", "none")
-
-    def __str__(self) -> str:
-        if self.kind in ("gray", "color"):
-            return f"{self.kind}:{self.weight:g}"
-        return f"{self.kind}:gray" if self.grayscale else self.kind
-
-
-def parse_form(text: str) -> Form:
-    """Parse ``gray:0.3`` and kin; raise ValueError naming the allowed forms."""
-    kind, _, weight = text.partition(":")
-    if kind in ("gray", "color"):
-        try:
-            w = float(weight)
-        except ValueError:
-            raise ValueError(f"unified form {text!r}: weight must be a number 0.1 to 0.9") from None
-        if not 0.1 <= w <= 0.9:
-            raise ValueError(f"unified form {text!r}: weight must be 0.1 to 0.9")
-        return Form(kind, w)
-    if kind in ("rgbt", "rgbdt", "thermal") and weight == "gray":
-        return Form(kind, grayscale=True)
-    if kind in ("rgbt", "rgbdt", "rgb", "depth", "thermal", "none") and not weight:
-        return Form(kind)
-    raise ValueError(f"unknown unified form {text!r}; use gray:W, color:W (W 0.1-0.9), rgbt, rgbdt, "
-                     "rgbt:gray, rgbdt:gray, rgb, depth, thermal, thermal:gray or none")
-
-
-def all_forms() -> list[Form]:
-    """The paper's weighted forms in gray and colour at 0.1 .. 0.9, and the two channel stacks."""
-    weights = [round(0.1 * i, 1) for i in range(1, 10)]
-    return ([Form("color", w) for w in weights] + [Form("rgbdt"), Form("rgbt")]
-            + [Form("gray", w) for w in weights] + [Form("rgbdt", grayscale=True), Form("rgbt", grayscale=True)]
-            + [Form("rgb"), Form("depth"), Form("thermal"), Form("thermal", grayscale=True)])
 
 
 def thermal_u8(thermal_c: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray:

@@ -8,11 +8,11 @@ from collections.abc import Mapping
 from schemas import Calibration, Header, Message, RGBDFrame, ThermalFrame
 from service import keys
 from service.config import FusewatchConfig, FusionWorker
+from service.config.forms import parse_form
 from service.config.kinds import worker
 from service.fusion.calibration import CalibrationFile, load_calibration
 from service.fusion.fuse import Fuser
 from service.fusion.model import SIM_RIG
-from service.fusion.unified import parse_form
 from service.runtime import Answer, Context, Emit, Step
 
 

@@ -6,7 +6,6 @@ The chain is built once per cube shape and parameters, so another radar with oth
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -16,9 +15,10 @@ from schemas.messages import vec3
 from service import keys
 from service.config import FusewatchConfig
 from service.config.kinds import worker
-from service.config.workers import AzimuthNoise, RadarMount, RadarWorker
+from service.config.workers import AzimuthNoise, LevelMount, RadarWorker
 from service.radar.chain import ChainConfig, CubeParams, RadarChain, Targets, no_targets
 from service.radar.cluster import dbscan
+from service.radar.frames import radar_to_base
 from service.runtime import Context, Emit, Step
 
 
@@ -36,14 +36,7 @@ def cube_params(msg: RadarCube) -> CubeParams:
                       positions_lambda=tuple((float(p[0]), float(p[1])) for p in msg.rx_positions_lambda))
 
 
-def radar_to_base(xyz: np.ndarray, mount: RadarMount) -> np.ndarray:
-    """Radar frame (x right, y forward, z up) to base frame (x forward, y left, z up)."""
-    fwd, left, up = xyz[:, 1], -xyz[:, 0], xyz[:, 2]
-    c, s = math.cos(mount.yaw_rad), math.sin(mount.yaw_rad)
-    return np.stack([mount.x_m + c * fwd - s * left, mount.y_m + s * fwd + c * left, mount.z_m + up], axis=1)
-
-
-def to_message(t: Targets, mount: RadarMount, noise: AzimuthNoise) -> RadarTargets:
+def to_message(t: Targets, mount: LevelMount, noise: AzimuthNoise) -> RadarTargets:
     """Targets in the radar frame and the base frame, each with its azimuth's noise: by how far its
     echo is from one plane wave where the array can tell, else at its SNR."""
     base = radar_to_base(t.xyz_m, mount) if len(t) else np.zeros((0, 3))

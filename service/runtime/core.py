@@ -14,8 +14,9 @@ from collections.abc import Callable
 import cv2
 
 from schemas import Header, Health, Message
+from service.counters import Counters
 from service.runtime.clock import Staleness, Ticker
-from service.runtime.health import Counters, HealthReport
+from service.runtime.health import HealthReport
 from service.runtime.step import Context, Emit, Input, Step
 
 logger = logging.getLogger(__name__)

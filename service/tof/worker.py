@@ -17,6 +17,7 @@ from service.detect.camera import CameraPose
 from service.detect.depth_detector import cluster_mask, clusters
 from service.errors import CalibrationError
 from service.fusion.calibration import load_calibration
+from service.radar.frames import target_base_xyz
 from service.runtime import Context, Emit, Step
 from service.tof.radar_image import FORM, amplitude_bgr, radar_image, range_to_z, target_columns, three_channel, voronoi_x
 
@@ -26,7 +27,7 @@ class TofStep(Step):
         super().__init__()
         self.tc = tc
         self.radar_to_tof = radar_to_tof  # (R, t): tof optical = R radar + t, from the calibration file
-        self.pose = CameraPose(**camera.model_dump())
+        self.pose = CameraPose.of(camera)
         ports = tc.wiring()
         self.inputs, self.outputs = ports.inputs, ports.outputs
         self.targets: RadarTargets | None = None
@@ -48,8 +49,7 @@ class TofStep(Step):
                 front = opt[:, 2] > 0.1
                 u = body.intrinsics.fx * opt[:, 0] / np.where(front, opt[:, 2], 1.0) + body.intrinsics.cx
             else:
-                xyz = np.array([t.base_xyz_m if t.base_xyz_m is not None else (t.xyz_m[1], -t.xyz_m[0], t.xyz_m[2])
-                                for t in targets.targets], float)
+                xyz = target_base_xyz(targets.targets)
                 u, front = target_columns(xyz, self.pose, body.intrinsics)
             v = np.array([t.radial_velocity_mps for t in targets.targets], float)
             diagram = voronoi_x(u[front], v[front], z.shape[1])

@@ -37,7 +37,7 @@ def recorded_pairs(path: Path, rgbd_key: str, thermal_key: str, max_skew_ms: flo
     """RGB-D / thermal pairs from an MCAP recording, nearest in capture time."""
     from schemas import RGBDFrame, ThermalFrame, decode
     from service.errors import CalibrationError
-    from service.tools.recording import read_recording
+    from service.recording import read_recording
 
     thermal: list[tuple[int, np.ndarray]] = []
     rgbd: list[tuple[int, RGBDFrame]] = []

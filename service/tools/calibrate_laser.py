@@ -6,15 +6,20 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from service.errors import CalibrationError
 
+if TYPE_CHECKING:
+    from schemas.messages import Intrinsics
+    from service.config import FusewatchConfig
+
 Pair = tuple[np.ndarray, np.ndarray, float, float]  # image, ranges, angle_min, angle_step
+Guess = tuple[np.ndarray, np.ndarray]  # the solver's start: (Phi, Delta)
 
 
 def sim_pairs(count: int, seed: int) -> tuple[Iterator[Pair], Any]:
@@ -36,7 +41,7 @@ def sim_pairs(count: int, seed: int) -> tuple[Iterator[Pair], Any]:
 def recorded_pairs(path: Path, rgbd_key: str, laser_key: str, max_skew_ms: float = 50.0) -> Iterator[Pair]:
     """Colour frames and the laser scan nearest in capture time, from a recording."""
     from schemas import LaserScan, RGBDFrame, decode
-    from service.tools.recording import read_recording
+    from service.recording import read_recording
 
     scans: list[tuple[int, LaserScan]] = []
     frames: list[tuple[int, RGBDFrame]] = []
@@ -56,6 +61,32 @@ def recorded_pairs(path: Path, rgbd_key: str, laser_key: str, max_skew_ms: float
             yield frame.color, s.ranges_m, s.angle_min_rad, s.angle_increment_rad
 
 
+def _views(args: argparse.Namespace, cfg: FusewatchConfig, guess: Guess) -> tuple[Iterable[Pair], Intrinsics, Any, Guess]:
+    """The board's views (image, scan) from the simulator or a recording, the camera's
+    intrinsics, the simulator's true answer (None from a recording) and the solver's start."""
+    if args.sim:
+        from scipy.spatial.transform import Rotation
+
+        from drivers.sim import rig
+
+        pairs, truth = sim_pairs(args.views, cfg.sim.seed)
+        # the simulator's rig is the nominal one: start the solver away from it, as a real rig's would be
+        start = (Rotation.from_euler("xyz", [3.0, -3.0, 4.0], degrees=True).as_matrix() @ guess[0], guess[1] + 0.05)
+        return pairs, rig.RGB_INTRINSICS, truth, start
+    if args.recording:
+        from schemas import RGBDFrame, decode
+        from service.recording import read_recording
+
+        rgbd_key, laser_key = f"raw/rgbd/{cfg.workers.fusion.rgbd}", f"raw/laser/{cfg.workers.detect.laser}"
+        first = next((decode(r.payload, RGBDFrame).body for r in read_recording(Path(args.recording))
+                      if r.key.endswith(rgbd_key)), None)
+        if first is None:
+            raise CalibrationError(f"{args.recording}: no {rgbd_key} frames")
+        return recorded_pairs(Path(args.recording), rgbd_key, laser_key), first.intrinsics, None, guess
+    raise CalibrationError("give --sim (the simulator's target) or --recording FILE.mcap "
+                           "(raw/rgbd/** and raw/laser/** while showing the checkerboard in many poses)")
+
+
 def cmd_calibrate_laser(args: argparse.Namespace) -> int:
     from service.arguments import config_from_args
     from service.detect.camera import CameraPose
@@ -64,33 +95,8 @@ def cmd_calibrate_laser(args: argparse.Namespace) -> int:
 
     cfg = config_from_args(args)
     dc = cfg.workers.detect
-    camera = CameraPose(**dc.camera.model_dump())
-    lm = dc.laser_mount
-    guess = nominal(camera, CameraPose(x_m=lm.x_m, y_m=lm.y_m, height_m=lm.z_m, yaw_rad=lm.yaw_rad))
-    truth = None
-    if args.sim:
-        pairs, truth = sim_pairs(args.views, cfg.sim.seed)
-        from drivers.sim import rig
-
-        k = rig.RGB_INTRINSICS
-        # the simulator's rig is the nominal one: start the solver away from it, as a real rig's would be
-        from scipy.spatial.transform import Rotation
-
-        guess = (Rotation.from_euler("xyz", [3.0, -3.0, 4.0], degrees=True).as_matrix() @ guess[0], guess[1] + 0.05)
-    elif args.recording:
-        from schemas import RGBDFrame, decode
-        from service.tools.recording import read_recording
-
-        rgbd_key, laser_key = f"raw/rgbd/{cfg.workers.fusion.rgbd}", f"raw/laser/{dc.laser}"
-        first = next((decode(r.payload, RGBDFrame).body for r in read_recording(Path(args.recording))
-                      if r.key.endswith(rgbd_key)), None)
-        if first is None:
-            raise CalibrationError(f"{args.recording}: no {rgbd_key} frames")
-        k = first.intrinsics
-        pairs = recorded_pairs(Path(args.recording), rgbd_key, laser_key)
-    else:
-        raise CalibrationError("give --sim (the simulator's target) or --recording FILE.mcap "
-                               "(raw/rgbd/** and raw/laser/** while showing the checkerboard in many poses)")
+    camera = CameraPose.of(dc.camera)
+    pairs, k, truth, guess = _views(args, cfg, nominal(camera, CameraPose.of(dc.laser_mount)))
     planes, points, skipped = [], [], 0
     for image, ranges, a0, da in pairs:
         plane, pts = board_plane(image, k), board_points(ranges, a0, da)

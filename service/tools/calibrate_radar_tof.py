@@ -17,9 +17,9 @@ def recorded_pairs(path: Path, tof_key: str, max_skew_ms: float = 40.0) -> Itera
     """(radar-frame, ToF-frame) reflector positions: the strongest radar target and the ToF's
     brightest spot, nearest in capture time."""
     from schemas import RadarTargets, ToFFrame, decode
+    from service.recording import read_recording
     from service.tof.calibration import reflector_in_tof
     from service.tof.radar_image import range_to_z
-    from service.tools.recording import read_recording
 
     radar: list[tuple[int, np.ndarray]] = []
     tof: list[tuple[int, np.ndarray]] = []

@@ -114,8 +114,8 @@ def _print_row(row: dict[str, object], as_json: bool) -> None:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
+    from service.config.forms import all_forms
     from service.evaluate.dataset import LOW_SCORE, run_input, samples, score
-    from service.fusion.unified import all_forms
 
     if args.sim:
         return cmd_eval_sim(args)

@@ -45,8 +45,8 @@ def check_configuration(args: argparse.Namespace) -> tuple[FusewatchConfig | Non
 
 
 def check_files(cfg: FusewatchConfig) -> list[Finding]:
-    from service.config.files import absent_devices
-    from service.config.files import check_files as check
+    from service.preflight import absent_devices
+    from service.preflight import check_files as check
 
     absent = [Finding("warn", line, _fix_for(line)) for line in absent_devices(cfg)]
     try:

@@ -9,20 +9,23 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from service.errors import FusewatchError
+
+if TYPE_CHECKING:
+    from service.evaluate.terrain import LabelledPair
+    from service.terrain.analyze import TerrainAnalyzer
 
 ROC_THRESHOLDS = (-0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
 
 
-def cmd_eval_terrain(args: argparse.Namespace) -> int:
+def _pairs(args: argparse.Namespace, overrides: dict[str, Any]) -> tuple[list[LabelledPair], TerrainAnalyzer]:
+    """The labelled pairs (the simulator's scenes, or a folder's) and the analyser that scores them."""
     from service.config.workers import TerrainWorker
-    from service.evaluate.terrain import LabelledPair, read_pairs, score_pairs, sim_pairs, summary, write_pair
+    from service.evaluate.terrain import read_pairs, sim_pairs, write_pair
     from service.terrain.analyze import TerrainAnalyzer
 
-    overrides = {k: v for k, v in (("index_threshold", args.threshold), ("method", args.method),
-                                   ("fusion", args.fusion)) if v is not None}
-    pairs: list[LabelledPair] = []
     if args.sim:
         scored = list(sim_pairs(args.view, args.seeds, overrides))
         pairs, analyzer = [p for p, _ in scored], scored[-1][1]
@@ -32,46 +35,63 @@ def cmd_eval_terrain(args: argparse.Namespace) -> int:
             for p in pairs:
                 write_pair(out, p, analyzer)
             print(f"wrote {len(pairs)} labelled pairs to {out}", flush=True)
-    else:
-        if args.dataset is None:
-            raise FusewatchError("give a folder of NAME_rgb.png, NAME_ir.png and NAME_mask.png, or --sim")
-        folder = Path(args.dataset)
-        if not folder.is_dir():
-            raise FusewatchError(f"{folder}: no such folder")
-        analyzer = TerrainAnalyzer(TerrainWorker.model_validate(overrides))
-        pairs = list(read_pairs(folder, analyzer))
-        if not pairs:
-            raise FusewatchError(f"{folder}: no NAME_rgb.png with NAME_ir.png and NAME_mask.png")
-    rows = score_pairs(pairs, analyzer)
-    table = {"MNDVI": summary([m for _, m, _ in rows]), "TRF": summary([t for _, _, t in rows])}
-    if args.json:
+        return pairs, analyzer
+    if args.dataset is None:
+        raise FusewatchError("give a folder of NAME_rgb.png, NAME_ir.png and NAME_mask.png, or --sim")
+    folder = Path(args.dataset)
+    if not folder.is_dir():
+        raise FusewatchError(f"{folder}: no such folder")
+    analyzer = TerrainAnalyzer(TerrainWorker.model_validate(overrides))
+    pairs = list(read_pairs(folder, analyzer))
+    if not pairs:
+        raise FusewatchError(f"{folder}: no NAME_rgb.png with NAME_ir.png and NAME_mask.png")
+    return pairs, analyzer
+
+
+def _print_rows(rows: list[tuple[str, Any, Any]], table: dict[str, dict[str, float]], as_json: bool) -> None:
+    if as_json:
         for name, m, t in rows:
             print(json.dumps({"image": name, "mndvi": {"tpr": m.tpr, "fpr": m.fpr, "fp_per_tp": m.fp_per_tp},
                               "trf": {"tpr": t.tpr, "fpr": t.fpr, "fp_per_tp": t.fp_per_tp}}))
         print(json.dumps({"summary": table}))
-    else:
-        print(f"{'image':<24}{'MNDVI TP %':>11}{'FP %':>7}{'FP/TP':>7}   {'TRF TP %':>9}{'FP %':>7}{'FP/TP':>7}")
-        for name, m, t in rows:
-            print(f"{name:<24}{100 * m.tpr:>11.1f}{100 * m.fpr:>7.1f}{m.fp_per_tp:>7.3f}   "
-                  f"{100 * t.tpr:>9.1f}{100 * t.fpr:>7.1f}{t.fp_per_tp:>7.3f}")
-        print(f"\n{'':<8}{'images':>7}{'TP %':>8}{'FP %':>8}{'FP/TP':>8}{'peak FP/TP':>12}   (Table VIII)")
-        for method, s in table.items():
-            print(f"{method:<8}{s['images']:>7}{100 * s['tpr']:>8.2f}{100 * s['fpr']:>8.2f}{s['fp_per_tp']:>8.4f}"
-                  f"{s['peak_fp_per_tp']:>12.4f}")
-    if args.roc:
-        from service.terrain.analyze import TerrainAnalyzer as Analyzer
+        return
+    print(f"{'image':<24}{'MNDVI TP %':>11}{'FP %':>7}{'FP/TP':>7}   {'TRF TP %':>9}{'FP %':>7}{'FP/TP':>7}")
+    for name, m, t in rows:
+        print(f"{name:<24}{100 * m.tpr:>11.1f}{100 * m.fpr:>7.1f}{m.fp_per_tp:>7.3f}   "
+              f"{100 * t.tpr:>9.1f}{100 * t.fpr:>7.1f}{t.fp_per_tp:>7.3f}")
+    print(f"\n{'':<8}{'images':>7}{'TP %':>8}{'FP %':>8}{'FP/TP':>8}{'peak FP/TP':>12}   (Table VIII)")
+    for method, s in table.items():
+        print(f"{method:<8}{s['images']:>7}{100 * s['tpr']:>8.2f}{100 * s['fpr']:>8.2f}{s['fp_per_tp']:>8.4f}"
+              f"{s['peak_fp_per_tp']:>12.4f}")
 
-        points: list[tuple[float, dict[str, float], dict[str, float]]] = []
-        for th in ROC_THRESHOLDS:
-            swept = score_pairs(pairs, Analyzer(analyzer.cfg.model_copy(update={"index_threshold": th})))
-            points.append((th, summary([x for _, x, _ in swept]), summary([y for _, _, y in swept])))
-        if args.json:
-            print(json.dumps({"roc": [{"threshold": th, "mndvi": [mn["fpr"], mn["tpr"]], "trf": [tr["fpr"], tr["tpr"]]}
-                                      for th, mn, tr in points]}))
-        else:
-            print("\nROC over the index threshold (FPR, TPR), Figs. 15-16")
-            for th, mn, tr in points:
-                print(f"  {th:>5.2f}  MNDVI ({mn['fpr']:.3f}, {mn['tpr']:.3f})  TRF ({tr['fpr']:.3f}, {tr['tpr']:.3f})")
+
+def _print_roc(pairs: list[LabelledPair], analyzer: TerrainAnalyzer, as_json: bool) -> None:
+    from service.evaluate.terrain import score_pairs, summary
+    from service.terrain.analyze import TerrainAnalyzer
+
+    points: list[tuple[float, dict[str, float], dict[str, float]]] = []
+    for th in ROC_THRESHOLDS:
+        swept = score_pairs(pairs, TerrainAnalyzer(analyzer.cfg.model_copy(update={"index_threshold": th})))
+        points.append((th, summary([x for _, x, _ in swept]), summary([y for _, _, y in swept])))
+    if as_json:
+        print(json.dumps({"roc": [{"threshold": th, "mndvi": [mn["fpr"], mn["tpr"]], "trf": [tr["fpr"], tr["tpr"]]}
+                                  for th, mn, tr in points]}))
+        return
+    print("\nROC over the index threshold (FPR, TPR), Figs. 15-16")
+    for th, mn, tr in points:
+        print(f"  {th:>5.2f}  MNDVI ({mn['fpr']:.3f}, {mn['tpr']:.3f})  TRF ({tr['fpr']:.3f}, {tr['tpr']:.3f})")
+
+
+def cmd_eval_terrain(args: argparse.Namespace) -> int:
+    from service.evaluate.terrain import score_pairs, summary
+
+    overrides = {k: v for k, v in (("index_threshold", args.threshold), ("method", args.method),
+                                   ("fusion", args.fusion)) if v is not None}
+    pairs, analyzer = _pairs(args, overrides)
+    rows = score_pairs(pairs, analyzer)
+    _print_rows(rows, {"MNDVI": summary([m for _, m, _ in rows]), "TRF": summary([t for _, _, t in rows])}, args.json)
+    if args.roc:
+        _print_roc(pairs, analyzer, args.json)
     return 0
 
 

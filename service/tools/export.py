@@ -27,8 +27,9 @@ import numpy as np
 
 from schemas import FusedFrame, SimTruth
 from service.arguments import add_source_args
+from service.config.forms import parse_form
 from service.errors import FusewatchError
-from service.fusion.unified import parse_form, unify
+from service.fusion.unified import unify
 from service.tof.radar_image import FORM as TOF_FORM
 
 SPLITS = ("train", "val", "test")
@@ -72,7 +73,7 @@ def rig_frames(rig: Path, seed: int, seconds: float, every: int) -> Iterator[tup
 def recorded_frames(path: Path, every: int) -> Iterator[tuple[str, FusedFrame, SimTruth]]:
     """Fused frames of a recording with the truth of the same capture stamp."""
     from schemas import decode
-    from service.tools.recording import read_recording
+    from service.recording import read_recording
 
     truths: dict[int, SimTruth] = {}
     frames: list[tuple[int, bytes]] = []

@@ -19,7 +19,7 @@ def convert_recording(src: Path, dst: Path) -> int:
     from schemas import SchemaError, decode
     from service import keys
     from service.foxglove.bridge import FoxgloveSink
-    from service.tools.recording import read_recording
+    from service.recording import read_recording
 
     ctx = foxglove.Context()
     n = 0

@@ -41,7 +41,7 @@ class Reference:
 def reference_counts(ref: Reference, sensor: str) -> tuple[float, int]:
     """The median raw counts of the reference's region over every frame of SENSOR, and how many frames."""
     from schemas import ThermalFrame, decode
-    from service.tools.recording import read_recording
+    from service.recording import read_recording
 
     if not ref.path.is_file():
         raise CalibrationError(f"{ref.path}: (file): no such recording")

@@ -18,7 +18,7 @@ from service.arguments import add_bus_args, tool_process
 from service.errors import FusewatchError
 
 if TYPE_CHECKING:
-    from service.tools.recording import Recorder, RotatingRecorder
+    from service.recording import Recorder, RotatingRecorder
 
 DEFAULT_KEYS = ["raw/**", "fused/**", "radar/**", "people", "obstacles", "sim/truth", "health/*"]
 
@@ -32,7 +32,7 @@ def _schema_of(payload: bytes) -> str:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
-    from service.tools.recording import Recorder, RotatingRecorder, recover
+    from service.recording import Recorder, RotatingRecorder, recover
 
     if args.recover:
         src = Path(args.recover)

@@ -28,7 +28,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
             time.sleep(0.05)
         time.sleep(0.5)
         if src.is_dir():
-            from service.tools.datasets import replay_dataset
+            from service.datasets import replay_dataset
 
             n = replay_dataset(node, src, args.rate or 1.0, args.fast, args.loop)
         else:
@@ -38,7 +38,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def replay_mcap(node: Process, path: Path, rate: float, fast: bool, loop: bool, robot: str | None) -> int:
-    from service.tools.recording import read_recording
+    from service.recording import read_recording
 
     pubs: dict[str, zenoh.Publisher] = {}
     sent = 0
