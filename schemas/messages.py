@@ -1,4 +1,4 @@
-"""Every message in ../shared/DESIGN.md, one pydantic model each.
+"""Every message that crosses Zenoh (docs/WIRE.md), one pydantic model each.
 
 Units are SI (m, m/s, rad, °C, ns). Camera geometry uses the optical frame (x right, y down,
 z forward); published positions use the robot base frame (x forward, y left, z up).
@@ -68,7 +68,7 @@ class ThermalFrame(Message):
 
 
 class KinectDepthModel(Model):
-    """Kinect raw 11-bit depth to metres: d = k3 * tan(r / k2 + k1) (DESIGN.md's working form).
+    """Kinect raw 11-bit depth to metres: d = k3 * tan(r / k2 + k1) (the working form of the thermal-RGB-D paper's garbled eq. 1).
 
     The one home of the Kinect model: the fusion worker decodes with the model each frame
     carries, and the simulated Kinect encodes with its inverse.
@@ -241,7 +241,7 @@ class RangeDopplerMap(Message):
 
 
 class Person(Model):
-    """One tracked person; the product's output (DESIGN.md, Person). None means unknown."""
+    """One tracked person; the product's output (docs/WIRE.md, Person). None means unknown."""
 
     id: int = Field(ge=0, description="stable track id")
     stamp_ns: int = Field(ge=0)

@@ -201,7 +201,7 @@ class Event(Generic[M]):
 
 
 class Bus:
-    """One process's Zenoh session with typed helpers. Keys are given as DESIGN.md suffixes."""
+    """One process's Zenoh session with typed helpers. Keys are given as the suffixes of docs/WIRE.md."""
 
     def __init__(self, session: zenoh.Session, robot: str, process: str) -> None:
         self.session, self.robot, self.process = session, robot, process

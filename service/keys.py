@@ -1,4 +1,4 @@
-"""The Zenoh key table of DESIGN.md, in one place. Every key lives under ``fusewatch/<robot>/``."""
+"""The Zenoh key table (docs/WIRE.md), in one place. Every key lives under ``fusewatch/<robot>/``."""
 
 from __future__ import annotations
 

@@ -76,7 +76,7 @@ def paper_place(q: np.ndarray, d_m: float) -> np.ndarray:
     m = PAPER_TABLE2
     rot = cv2.getRotationMatrix2D((160.0, 120.0), -math.degrees(m.rotation_rad), 1.0)
     rotated = rot @ np.array([q[0], q[1], 1.0])
-    v = 103.77 - 20.44 / d_m  # the parallax fit of Table 2's vertical corrections (DESIGN.md)
+    v = 103.77 - 20.44 / d_m  # the parallax fit of Table 2's vertical corrections (service/fusion/model.py)
     return rotated * m.magnification + np.array([m.h_px, v])
 
 

@@ -340,7 +340,7 @@ class TerrainWorker(WorkerSection):
     panorama_cols: int = Field(1760, ge=64, le=8000)
     publish_panorama: bool = Field(True, description="publish each unwrapped colour + thermal pair as fused/<color>, "
                                                      "for the person detector (omni rigs)")
-    rate_hz: float = Field(2.0, ge=0.1, le=5, description="terrain messages per second (1-5 Hz in DESIGN.md)")
+    rate_hz: float = Field(2.0, ge=0.1, le=5, description="terrain messages per second (1-5 Hz)")
     index_threshold: float = Field(0.3, ge=-1, le=1, description="MNDVI above this is vegetation")
     method: Literal["otsu", "triangle", "multi", "genetic"] = Field(
         "multi", description="IR region thresholds: eq. (11) at one split (otsu), the triangle method, eq. (11) at two "

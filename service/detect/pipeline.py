@@ -46,52 +46,31 @@ PUBLISH_COAST_S = 0.2  # a track missed for less than this is still published
 RADAR_SCORE_PER_CELL = 0.1
 RADAR_SCORE_PER_DB = 0.02  # above RADAR_STRONG_DB: one strong reflection counts as a few points
 RADAR_STRONG_DB = 20.0
-# A small array's angle is coarse (a 2x2 array resolves ~30°): a radar position is known to a
-# few tenths of a metre across the beam, far less well than depth's.
+# A small array's angle is coarse (a 2x2 array resolves ~30°): a radar position is known to a few
+# tenths of a metre across the beam, far less well than depth's (for following people) ...
 RADAR_SIGMA_M = 0.2
 RADAR_SIGMA_PER_M = 0.02
-# That is for following people, whose targets now and then come from an arm or from someone
-# beside them. A moving target's place, measured against the simulator's truth (seeds 1-10, RMS),
-# is good to 0.06-0.09 m along the line of sight and 0.04-0.17 m across it (0.5-4.5 m away); a
-# target of the still part only to 0.2-0.28 m either way. The speed filter takes a moving target
-# so (radar-only seeds 1-30: speed RMS 0.236 -> 0.229 m/s at the same 4 m/s², 0.225 at 3; held
-# out 100-129: 0.233 -> 0.223; precision and recall the same; taken by the tracking filter too,
-# precision 0.931 -> 0.920 held out).
+# ... but a moving target's place is good to 0.06-0.09 m along the line of sight: the speed filter
+# takes it so (radar-only speed RMS 0.236 -> 0.229 m/s; how each constant here was chosen, on which
+# seeds and against which held-out ones: docs/PERFORMANCE.md, "The detection pipeline's constants")
 RADAR_ALONG_SIGMA_M = 0.08
 RADAR_ACROSS_SIGMA_M = 0.02
-# Across the line of sight the noise is the range times the azimuth's, which the echo's strength
-# sets (the radar's noise model, RadarTarget.azimuth_sigma_rad; AzimuthNoise's defaults where a
-# recording's targets carry none), in place of 5 % of the range for every target: seeds 1-30 speed
-# RMS 0.216 -> 0.212 m/s (15 dB a doubling: 0.213; 0.035 / 0.06 rad at 30 dB: 0.214 / 0.213);
-# held out 100-129: 0.215 -> 0.212; precision and recall the same. Where the array has a 2x2 square,
-# the radar's model is by how far each echo is from one plane wave instead (AzimuthNoise's
-# from_residual): seeds 1-30 0.2021 -> 0.1947, held out 100-129 0.2061 -> 0.1975, make eval's
-# 60-69 0.2066 -> 0.2005; P / R, heading and place the same or better.
+# across the line of sight, the range times the azimuth's noise, which the echo sets (the radar's
+# noise model, RadarTarget.azimuth_sigma_rad; these defaults where a recording's targets carry none)
 DEFAULT_AZIMUTH_NOISE = AzimuthNoise()
-# The Doppler velocity of a radar-only person, trusted to this (m/s): its bins are 0.26 m/s wide,
-# and arms and legs move faster than the body. Speed RMS over seeds 3, 11, 12 (chosen on) and 20,
-# 21 (held out): 0.271 m/s without it, 0.224 with it; 0.5 gave 0.230.
+# a radar-only person's Doppler velocity (bins 0.26 m/s wide; arms and legs move faster than the
+# body): speed RMS 0.271 -> 0.224 m/s with it
 RADIAL_SIGMA_MPS = 0.3
-# ... and by the speed filter, now that the radar chain reads velocities between Doppler bins, a
-# reading far off its velocity (an arm's or a leg's echo) trusted less (Huber, DOPPLER_ROBUST_CHI2):
-# radar-only seeds 1-30, speed RMS 0.220 -> 0.216 m/s (0.1: 0.217; the Huber test at 2: 0.216;
-# 0.2 in the tracking filter as well: 0.222, precision 0.925 -> 0.923)
+# ... and in the speed filter, a reading far off its velocity trusted less (Huber): 0.220 -> 0.216
 SPEED_RADIAL_SIGMA_MPS = 0.15
-# Readings that say a person stands, and how surely (m/s): the speed filter takes them as a velocity
-# of zero. A radar target found only in the still part of the echo (RadarTarget.still): radar-only
-# rig, chosen on seeds 3, 11, 12, speed RMS 0.289 -> 0.246, people standing 0.31 -> 0.12 (across
-# the line of sight alone: 0.246; 0.3 / 0.7 / 1.0 m/s there: 0.257 / 0.246 / 0.254); held out 20,
-# 21, 40, 41: 0.285 -> 0.230; 50-55: 0.300 -> 0.243.
+# a radar target found only in the still part of the echo says its person stands: taken as a
+# velocity of zero, so sure (speed RMS 0.289 -> 0.246, held out 0.285 -> 0.230)
 STILL_TARGET_SIGMA_MPS = 0.5
-# Both legs still from one laser scan to the next (still_legs.py): camera-laser rig, chosen on
-# seeds 3, 11: 0.240 -> 0.223, people standing 0.26 -> 0.18 (a leg held still under 2 cm: 0.227,
-# and then trusted to 0.3 m/s: 0.228); held out 20, 21, 40, 41: 0.271 -> 0.257. Precision and
-# recall the same (the tracking filter is untouched).
+# both legs still from one laser scan to the next (still_legs.py): camera-laser 0.240 -> 0.223
 STILL_LEGS_SIGMA_MPS = 0.1
 FLOW_MAX_GAP_S = 0.2  # frames further apart than this: a torso may have moved too far to follow
 # a torso's shift is trusted to flow_sigma_px plus this many times how far its points disagree (an
-# arm across it, a box half off its person): camera-laser seeds 3, 11, speed RMS 0.169 m/s with a
-# fixed 1 px, 0.160 with 0.3 px + 3x (+ 2x, 6x: 0.161)
+# arm across it, a box half off its person): camera-laser speed RMS 0.169 -> 0.160 m/s
 FLOW_SPREAD_WEIGHT = 3.0
 FLOW_SIGMA_FLOOR_MPS = 0.05  # a torso sways a few centimetres as its person walks
 LASER_PEOPLE_RANGE_M = 6.0  # legs further off than this are too few points to be sure of

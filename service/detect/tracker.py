@@ -51,14 +51,11 @@ STILL_MIN_SPAN_S = 1.0  # ... spanning at least this, or the track is too young 
 STILL_MPS = 0.3  # slower than this over the window (or by the filter) when lost: standing
 STILL_AFTER_S = 0.15  # missed this long, a standing person is taken to have left the point cloud
 STILL_REACH_M = 1.0  # a person held where they stood comes back within this of it
-# A track this near a person held where they stood is them. Radar-only rig, seeds 3, 11, 12: the
-# same; 20, 21, 40, 41: P 0.914 -> 0.936, R 0.920 -> 0.916; 50-55: P 0.873 -> 0.903, R 0.904 ->
-# 0.902 (any two tracks this near: R 0.873 -> 0.848 on 3, 11, 12, where people cross)
+# A track this near a person held where they stood is them (radar-only, held out: P 0.914 -> 0.936)
 SAME_AS_HELD_M = 0.3
 # A slow reading's range seen again on a new camera frame (a 10 Hz laser under a 30 Hz camera) is
-# old news, but the box's bearing is new: the filter takes the bearing, with the range this loose.
-# Camera-laser rig, speed RMS (chosen on seeds 3, 11): 0.289 -> 0.254 m/s (2.0: 0.258); held out
-# (20, 21, 40, 41): 0.316 -> 0.280 m/s, precision and recall the same.
+# old news, but the box's bearing is new: the filter takes the bearing, with the range this loose
+# (camera-laser speed RMS, held out: 0.316 -> 0.280 m/s)
 OLD_RANGE_SIGMA_M = 0.7
 UNIT_AXES = (np.array([1.0, 0.0]), np.array([0.0, 1.0]))
 
@@ -431,11 +428,8 @@ def _standing(t: Track) -> bool:
 def _set_off(t: Track) -> bool:
     """Whether the track's last reading was of its person moving, from a sensor that says when
     they stand (it has said so of them before): the window can still call them standing, as they
-    stood for most of it, but they had set off. Radar-only rig, seeds 1-30 (chosen on): precision
-    0.960 -> 0.964, speed RMS 0.1927 -> 0.1919 m/s; make eval's 60-69: 0.950 -> 0.961, 0.1958 ->
-    0.1938; held out 100-129: 0.943 -> 0.954, 0.1963 -> 0.1968 (heading 0.166 -> 0.171 rad there,
-    the same elsewhere); recall the same. TI's on-chip point cloud never says, so its people are
-    held as before (gtrack agreement the same)."""
+    stood for most of it, but they had set off (radar-only precision, held out: 0.943 -> 0.954).
+    TI's on-chip point cloud never says, so its people are held as before."""
     return t.said_standing and t.last is not None and t.last.standing_sigma_mps is None
 
 

@@ -1,5 +1,5 @@
 """The fleet router's Zenoh configuration: TLS with mutual authentication on its listener, and
-access control by certificate name (DESIGN.md, Fleet security):
+access control by certificate name (README, Fleets):
 
 - a robot publishes, declares queryables and answers only under its own ``fusewatch/<robot>/**``,
   queries ``fusewatch/*/q/**``, and may subscribe to anything of the fleet;

@@ -84,6 +84,7 @@ class ThermalModel:
 # 4.8 cm above it and rolled by 0.03 rad.
 SIM_RIG = ThermalModel(rotation_rad=-0.03, magnification=1.96, h_px=6.0, v_inf_px=12.0, c_pxm=20.0)
 
-# The paper's rig, Table 2 means; v(d) fitted to its 50, 100 and 250 cm rows (DESIGN.md).
+# The paper's rig, Table 2 means; v(d) = v_inf - c / d fitted to its 50, 100 and 250 cm rows (eq. 2 as printed
+# has a pole near 62 cm).
 PAPER_TABLE2 = ThermalModel(rotation_rad=-0.050893, magnification=0.9721132, h_px=157.0132566,
                             v_inf_px=103.77, c_pxm=20.44)
