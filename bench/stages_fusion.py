@@ -23,8 +23,8 @@ def _frames():
 @register("fusion", iterations=1000)
 def registration():
     """640x480 RGB-D + 320x240 thermal: per-pixel depth-corrected warp (the worker's Registrar.warp)."""
-    from service.fusion.model import SIM_RIG
     from service.fusion.register import Registrar
+    from service.fusion.thermal_model import SIM_RIG
 
     color, depth, thermal = _frames()
     reg = Registrar(SIM_RIG, (640, 480))
@@ -55,8 +55,8 @@ def registration():
 def unified_image():
     """The default unified image (0.3-weighted gray) from registered thermal."""
     from service.config.forms import parse_form
-    from service.fusion.model import SIM_RIG
     from service.fusion.register import Registrar
+    from service.fusion.thermal_model import SIM_RIG
     from service.fusion.unified import unify
 
     color, depth, thermal = _frames()

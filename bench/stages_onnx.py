@@ -33,7 +33,7 @@ def onnx_options() -> dict[str, Any]:
 
     if not MODEL.is_file():
         return {"stage": "onnx_options", "skipped": f"no model at {MODEL}"}
-    from service.detect.onnx_detector import OnnxDetector
+    from service.detect.detectors.onnx import OnnxDetector
 
     det = OnnxDetector(str(MODEL))
     blob, _ = det.preprocess(np.zeros((480, 640, 3), np.uint8))

@@ -23,7 +23,7 @@ def sim_sensors() -> dict[str, Any]:
 
     def cost(kind: str, wanted: bool) -> tuple[float, float]:
         spec = drivers()[kind].spec.model_validate({"name": "s0", "kind": kind})
-        step = spec.step(cfg)
+        step = spec.make_step(cfg)
         rate = float(getattr(spec, "rate_hz", 10.0))
         times = []
         for k in range(FRAMES + 5):

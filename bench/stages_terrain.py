@@ -41,8 +41,8 @@ def omni_people():
     (beside: one tile per inference, as a plain tiling does)."""
     import time
 
-    from service.detect.onnx_detector import OnnxDetector
-    from service.detect.panorama import OVERLAP, TILE_ASPECT, detect_panorama
+    from service.detect.detectors.onnx import OnnxDetector
+    from service.detect.detectors.panorama_tiles import OVERLAP, TILE_ASPECT, detect_panorama
     from service.evaluate.terrain import sim_pairs
     from service.shared_files import REFERENCE_MODEL
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from schemas import People, SimTruth, decode
-from service.detect.boxes import iou_matrix
+from service.detect.measurement.boxes import iou_matrix
 from tests.conftest import free_port, session, wait_for, write_config
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -95,6 +95,19 @@ def test_dashboard_shows_live_people_and_recovers_after_a_restart(tmp_path, endp
         wait_for(lambda: page.eval_on_selector_all("#health tbody tr", "r => r.length") >= 8, 10,
                  what="a health row per process")
         wait_for(lambda: page.eval_on_selector("#fused", "i => i.naturalWidth") == 640, 10, what="the fused image")
+        # the graph view: the robot's processes and keys from its q/config, each edge at its live rate
+        expected = {("raw/rgbd/rgbd0", "fusion"), ("raw/thermal/thermal0", "fusion"), ("raw/radar/radar0", "radar"),
+                    ("raw/laser/laser0", "detect"), ("fused/rgbd0", "detect"), ("radar/targets", "detect")}
+
+        def edges() -> dict[tuple[str, str], float]:
+            got = page.eval_on_selector_all("#graph .edge",
+                                            "es => es.map(e => [e.dataset.key, e.dataset.reader, e.dataset.rate])")
+            return {(k, r): float(rate) for k, r, rate in got if rate}
+
+        rates = wait_for(lambda: (lambda e: e if set(e) == expected and all(v > 0 for v in e.values()) else None)(edges()),
+                         20, what="the graph view with every edge's rate")
+        assert 20 < rates[("raw/rgbd/rgbd0", "fusion")] < 40 and 5 < rates[("raw/thermal/thermal0", "fusion")] < 12, rates
+        assert page.eval_on_selector_all("#graph .node rect.silent", "r => r.length") == 0  # every process heard
         page.screenshot(path=str(tmp_path / "dashboard.png"))
         assert (tmp_path / "dashboard.png").stat().st_size > 20_000
 

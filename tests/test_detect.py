@@ -15,14 +15,14 @@ import pytest
 from schemas import People, Person
 from service import keys
 from service.config import SimScene
-from service.detect.attributes import Measurement
-from service.detect.boxes import iou_matrix, nms, sample_median
-from service.detect.detections import Detections
-from service.detect.history import PeopleHistory, parse_window
-from service.detect.late import merge
-from service.detect.onnx_detector import OnnxDetector
-from service.detect.tracker import Tracker
-from service.evaluate.metrics import Score
+from service.detect.detectors.detections import Detections
+from service.detect.detectors.late_fusion import merge
+from service.detect.detectors.onnx import OnnxDetector
+from service.detect.measurement.boxes import iou_matrix, nms, sample_median
+from service.detect.measurement.measure import Measurement
+from service.detect.tracking.history import PeopleHistory, parse_window
+from service.detect.tracking.tracker import Tracker
+from service.evaluate.scoring import Score
 from service.evaluate.sim_run import SimChain, detect_step, score_scene
 from service.runtime import Emit
 from tests.conftest import MODEL, ROOT, requires_model
@@ -209,7 +209,7 @@ def test_without_depth_the_laser_gives_distance_and_position() -> None:
         f = step.fused.model_copy(update={"depth_m": np.full_like(step.fused.depth_m, np.nan)})
         scan = LaserScan(angle_min_rad=float(LASER_ANGLES[0]), angle_increment_rad=float(LASER_ANGLES[1] - LASER_ANGLES[0]),
                          range_min_m=0.05, range_max_m=10, ranges_m=laser_scan(chain.scene, step.t, np.random.default_rng(k)))
-        people = pipe.step(f, step.stamp_ns, laser=scan)
+        people = pipe.people(f, step.stamp_ns, laser=scan)
         for p in people.people:
             gts = [g for g in step.truth.people if g.visible_fraction > 0.9 and "rgbd" in g.boxes]
             if not gts:
@@ -261,8 +261,8 @@ def test_the_laser_ranges_a_whole_person_by_the_thing_at_their_boxs_range_not_th
     person is about 4 m away, so the points at 4 m are theirs; a box cut by the image's edge
     (a near person, height unknown) takes the nearest thing."""
     from schemas.messages import Intrinsics
-    from service.detect.attributes import TORSO_AHEAD_OF_LEGS_M, laser_in_image, laser_measure
-    from service.detect.camera import CameraPose
+    from service.detect.measurement.camera import CameraPose
+    from service.detect.measurement.measure import TORSO_AHEAD_OF_LEGS_M, laser_in_image, laser_measure
 
     k = Intrinsics(fx=525.0, fy=525.0, cx=320.0, cy=240.0)
     step = math.radians(0.5)
@@ -299,7 +299,7 @@ def test_the_laser_ranges_a_whole_person_by_the_thing_at_their_boxs_range_not_th
 
 
 def test_flip_tta_fuses_the_two_views_boxes_and_halves_what_only_one_saw() -> None:
-    from service.detect.tta import FlipAveraged, fuse_boxes
+    from service.detect.detectors.tta import FlipAveraged, fuse_boxes
 
     class OneSided:
         """Sees a person at x 100-150 in both views, and a ghost only in the unmirrored one."""

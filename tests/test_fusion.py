@@ -21,9 +21,9 @@ from service.config.forms import all_forms, parse_form
 from service.errors import CalibrationError
 from service.fusion.calibrate import Skipped, fit, measure_pair
 from service.fusion.calibration import load_calibration
-from service.fusion.model import PAPER_TABLE2, SIM_RIG, ThermalModel
 from service.fusion.pairing import NearestBuffer
 from service.fusion.register import Registrar
+from service.fusion.thermal_model import PAPER_TABLE2, SIM_RIG, ThermalModel
 from service.fusion.unified import unify
 from service.tools.calibrate import sim_pairs
 from tests.conftest import ROOT
@@ -76,7 +76,7 @@ def paper_place(q: np.ndarray, d_m: float) -> np.ndarray:
     m = PAPER_TABLE2
     rot = cv2.getRotationMatrix2D((160.0, 120.0), -math.degrees(m.rotation_rad), 1.0)
     rotated = rot @ np.array([q[0], q[1], 1.0])
-    v = 103.77 - 20.44 / d_m  # the parallax fit of Table 2's vertical corrections (service/fusion/model.py)
+    v = 103.77 - 20.44 / d_m  # the parallax fit of Table 2's vertical corrections (service/fusion/thermal_model.py)
     return rotated * m.magnification + np.array([m.h_px, v])
 
 

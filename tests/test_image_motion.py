@@ -1,4 +1,4 @@
-"""The torso's flow across the image (service/detect/image_motion.py) on synthetic frames."""
+"""The torso's flow across the image (service/detect/measurement/image_motion.py) on synthetic frames."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from service.detect.image_motion import _row_medians, torso_shift
+from service.detect.measurement.image_motion import _row_medians, torso_shift
 
 BOX = np.array([[260.0, 100.0, 80.0, 240.0]])  # a person's box, xywh
 

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from schemas.messages import Intrinsics, LaserScan
-from service.detect.attributes import laser_in_image
-from service.detect.camera import CameraPose
-from service.detect.laser_people import unboxed_legs
-from service.detect.still_legs import both_legs_still
+from service.detect.detectors.laser_legs import unboxed_legs
+from service.detect.measurement.camera import CameraPose
+from service.detect.measurement.measure import laser_in_image
+from service.detect.measurement.still_legs import both_legs_still
 
 K = Intrinsics(fx=420.0, fy=420.0, cx=319.5, cy=239.5)
 SIZE = (640, 480)

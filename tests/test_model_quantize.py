@@ -13,7 +13,7 @@ from tests.conftest import MODEL, ROOT, requires_model
 
 @requires_model()
 def test_quantize_writes_an_int8_model_and_scores_it_beside_fp32(tmp_path: Path) -> None:
-    from service.detect.onnx_detector import OnnxDetector
+    from service.detect.detectors.onnx import OnnxDetector
     from service.tools.model import LOSS_LIMIT_F1
 
     out = tmp_path / "int8.onnx"

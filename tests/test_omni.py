@@ -154,8 +154,8 @@ def test_the_person_detector_finds_the_people_in_the_real_outdoor_mirror_image()
     """Two people stand clear in the outdoor mirror image (one walking on the left, one against
     the low sun on the right; others are a few pixels tall). Unwrapped with its OCamCalib model,
     YOLOX-Nano on tiles around the panorama finds both, once each."""
-    from service.detect.onnx_detector import OnnxDetector
-    from service.detect.panorama import detect_panorama
+    from service.detect.detectors.onnx import OnnxDetector
+    from service.detect.detectors.panorama_tiles import detect_panorama
 
     image = cv2.imread(str(OMNI / "outdoor_2022-07-07" / "example.jpg"))
     model = load_omni_model(str(OMNI / "outdoor_2022-07-07" / "scara.yaml"), OUTDOOR_OFFSETS["scara.yaml"])

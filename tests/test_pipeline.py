@@ -9,7 +9,7 @@ import threading
 import numpy as np
 
 from schemas import FusedFrame, Health, People, SimTruth, decode
-from service.detect.boxes import iou_matrix
+from service.detect.measurement.boxes import iou_matrix
 from tests.conftest import MODEL, local_endpoint, requires_model, session, wait_for, write_config
 
 

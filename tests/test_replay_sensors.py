@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from schemas import People, RGBDFrame, ThermalFrame, decode
-from service.detect.boxes import iou_matrix
+from service.detect.measurement.boxes import iou_matrix
 from service.recording import read_recording
 from tests.conftest import ROOT, SHARED, session, wait_for, write_config
 

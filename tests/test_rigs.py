@@ -20,8 +20,8 @@ from service import keys
 from service.config import FusewatchConfig, load_config, replace_sensors
 from service.evaluate.gtrack import agreement_in_process, live_agreement
 from service.evaluate.live import LiveRig
-from service.evaluate.metrics import Score
 from service.evaluate.rig_run import people_with_truth, score_rig, simulated
+from service.evaluate.scoring import Score
 from service.runtime.graph_run import GraphRun
 from tests.conftest import MODEL, ROOT, SHARED, requires_model
 
@@ -441,7 +441,7 @@ def test_calibrate_radar_tof_recovers_the_transform_and_the_tof_worker_uses_it(t
     import re
 
     from drivers.sim import rig
-    from service.tof.calibration import nominal
+    from service.tof_radar.calibration import nominal
 
     out = tmp_path / "calibration.json"
     r = subprocess.run([sys.executable, "-m", "service.cli", "calibrate", "radar-tof", "--sim", "--out", str(out)], cwd=ROOT,
@@ -479,7 +479,7 @@ def test_calibrate_radar_tof_recovers_the_transform_from_a_recording(tmp_path: P
     from drivers.sim import rig as sim_rig
     from schemas import Header, RadarTarget, RadarTargets, ToFFrame, encode
     from service.recording import Recorder
-    from service.tof.calibration import nominal, sim_pairs
+    from service.tof_radar.calibration import nominal, sim_pairs
 
     r0, t0 = nominal(sim_rig.CAMERA_HEIGHT_M, sim_rig.RADAR_HEIGHT_M)
     rot = Rotation.from_euler("xyz", [-1.5, 2.5, 3.0], degrees=True).as_matrix() @ r0
@@ -603,7 +603,7 @@ def test_the_radar_only_rig_runs_through_real_processes_on_its_simulated_radar()
 
 def test_a_rig_without_an_image_is_scored_on_the_ground() -> None:
     from schemas import Person, SimTruth, TruthPerson
-    from service.evaluate.metrics import Score, score_frame
+    from service.evaluate.scoring import Score, score_frame
 
     def truth_person(i: int, x: float, y: float, visible: bool = True) -> TruthPerson:
         return TruthPerson(id=i, distance_m=float(np.hypot(x, y)), position_m=(x, y, 0.9), temperature_c=34.0,

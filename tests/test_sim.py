@@ -152,7 +152,7 @@ def test_glass_hides_people_from_thermal_only() -> None:
 
 
 def _recall(detector, frames: int = 12) -> float:
-    from service.detect.boxes import iou_matrix
+    from service.detect.measurement.boxes import iou_matrix
 
     scene = build_scene(SimScene())
     cache = make_cache(rgb_view(), scene, True, False)
@@ -176,12 +176,12 @@ def _recall(detector, frames: int = 12) -> float:
 
 @requires_model()
 def test_a_coco_detector_finds_most_simulated_people() -> None:
-    from service.detect.onnx_detector import OnnxDetector
+    from service.detect.detectors.onnx import OnnxDetector
 
     assert _recall(OnnxDetector(MODEL)) >= 0.6
 
 
 def test_opencv_hog_finds_most_simulated_people() -> None:
-    from service.detect.hog import HogDetector
+    from service.detect.detectors.hog import HogDetector
 
     assert _recall(HogDetector()) >= 0.6

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from service.config import FusewatchConfig
-from service.detect.detections import Detections
-from service.detect.panorama import bearing_of_box, detect_panorama
+from service.detect.detectors.detections import Detections
+from service.detect.detectors.panorama_tiles import bearing_of_box, detect_panorama
 from service.evaluate.terrain import score_pairs, sim_pairs, summary
 from service.terrain.thermal_regions import (
     genetic_thresholds,

@@ -12,13 +12,13 @@ import pytest
 
 from schemas.messages import Intrinsics
 from service.config import SimScene
-from service.detect.attributes import Measurement, VelocityReading
-from service.detect.boxes import iou_matrix, quantiles
-from service.detect.camera import CameraPose
-from service.detect.kalman import MAX_SPEED_MPS, GroundKalman
-from service.detect.split import split_by_tracks
-from service.detect.thermal_detector import ThermalDetector
-from service.detect.tracker import LOST_AFTER_S, Tracker
+from service.detect.detectors.thermal import ThermalDetector
+from service.detect.measurement.boxes import iou_matrix, quantiles
+from service.detect.measurement.camera import CameraPose
+from service.detect.measurement.measure import Measurement, VelocityReading
+from service.detect.measurement.split import split_by_tracks
+from service.detect.tracking.kalman import MAX_SPEED_MPS, GroundKalman
+from service.detect.tracking.tracker import LOST_AFTER_S, Tracker
 from service.evaluate.sim_run import SimChain, detect_step
 
 FRAME_NS = 33_333_333
@@ -183,8 +183,8 @@ def test_quantiles_match_numpy_nearest_rank() -> None:
 
 
 def test_a_missed_person_is_published_unless_someone_nearer_covers_them() -> None:
-    from service.detect.pipeline import _published
-    from service.detect.tracker import Track
+    from service.detect.tracking.records import published
+    from service.detect.tracking.tracker import Track
 
     def track(tid: int, x: float, box_x: float, since: float) -> Track:
         m = _det(x, 0.0, box_x)
@@ -195,7 +195,7 @@ def test_a_missed_person_is_published_unless_someone_nearer_covers_them() -> Non
     behind = track(2, 4.0, 105, 0.1)  # missed for a moment, its box inside the nearer person's
     beside = track(3, 4.0, 130, 0.1)  # missed, but half of its box is clear
     gone = track(4, 4.0, 400, 0.5)  # missed too long
-    assert [t.id for t in _published([front, behind, beside, gone])] == [1, 3]
+    assert [t.id for t in published([front, behind, beside, gone])] == [1, 3]
 
 
 def test_a_range_and_bearing_reading_is_trusted_across_more_than_along() -> None:
@@ -238,7 +238,7 @@ def test_a_track_born_where_a_person_is_held_is_that_person() -> None:
     """Radar alone: a person standing still is held where they stood; a track born on them as they
     move again (which the held one would take turns with) is merged into it, the older id kept.
     One further off is someone else."""
-    from service.detect.tracker import SAME_AS_HELD_M, Track
+    from service.detect.tracking.tracker import SAME_AS_HELD_M, Track
 
     def radar(x: float, y: float) -> Measurement:
         m = _det(x, y)
@@ -377,17 +377,17 @@ def test_a_radar_only_person_is_published_where_the_steadier_filter_places_them(
     published before: people found 0.4-0.8 m off where they stood)."""
     from schemas import RadarTarget, RadarTargets
     from service.config import load_config
-    from service.detect.pipeline import DetectionPipeline
+    from service.detect.pipeline import RadarPeople
 
     rng = np.random.default_rng(3)
-    pipe = DetectionPipeline(load_config(RIGS / "radar-only.toml").workers.detect)
+    pipe = RadarPeople(load_config(RIGS / "radar-only.toml").workers.detect, "radar0")
     raw, published = [], []
     for i in range(150):
         xy = np.array([3.0, 0.5]) + rng.normal(0, 0.15, 2)
         target = RadarTarget(range_m=float(np.hypot(*xy)), radial_velocity_mps=0.0, azimuth_rad=0.0, elevation_rad=0.0,
                              xyz_m=(float(-xy[1]), float(xy[0]), 0.0), base_xyz_m=(float(xy[0]), float(xy[1]), 0.0),
                              snr_db=30.0, cells=6)
-        people = pipe.step_radar(RadarTargets(targets=[target]), i * 50_000_000, "radar0").people
+        people = pipe.people(RadarTargets(targets=[target]), i * 50_000_000).people
         if i >= 50:
             (person,) = people
             raw.append(np.hypot(*(xy - [3.0, 0.5])))
@@ -400,7 +400,7 @@ def test_a_faint_radar_targets_place_is_trusted_less_across_the_beam() -> None:
     the range's is not: a target at 20 dB is taken as coarser across the line of sight than one at
     40 dB at the same range, and alike along it, and a still-part target keeps the coarse noise."""
     from schemas import RadarTarget, RadarTargets
-    from service.detect.pipeline import radar_measurements
+    from service.detect.measurement.radar_targets import radar_measurements
 
     def target(snr: float, still: bool = False) -> RadarTarget:
         return RadarTarget(range_m=3.0, radial_velocity_mps=0.8, azimuth_rad=0.0, elevation_rad=0.0, xyz_m=(0.0, 3.0, 0.0),
@@ -499,7 +499,7 @@ def test_a_person_seen_but_no_longer_placed_has_no_velocity_after_a_moment() -> 
 
 
 def test_a_box_bearing_is_the_ray_through_its_middle_column() -> None:
-    from service.detect.attributes import box_bearing
+    from service.detect.measurement.measure import box_bearing
 
     k = Intrinsics(fx=500.0, fy=500.0, cx=320.0, cy=240.0)
     pose = CameraPose(height_m=1.0, pitch_rad=0.1, yaw_rad=0.3)

@@ -71,7 +71,7 @@ def test_fusewatch_and_the_peers_are_scored_on_the_same_people() -> None:
 
 def test_people_less_than_half_visible_are_counted_apart_and_young_tracks_scored_when_asked() -> None:
     from schemas import People, Person, SimTruth, TruthPerson
-    from service.evaluate.metrics import Score, score_frame
+    from service.evaluate.scoring import Score, score_frame
 
     def truth_person(i: int, x: float, visible: float) -> TruthPerson:
         return TruthPerson(id=i, distance_m=3.0, position_m=(3.0, x, 0.9), temperature_c=34.0, velocity_mps=(1.0, 0.0),

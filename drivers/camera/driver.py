@@ -51,7 +51,7 @@ class ColorCamera(SensorSpec):
             return "device"
         return "file"
 
-    def step(self, cfg: FusewatchConfig) -> Step:
+    def make_step(self, cfg: FusewatchConfig) -> Step:
         return CameraStep(self)
 
     def problems(self) -> list[str]:

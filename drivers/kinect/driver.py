@@ -35,7 +35,7 @@ class Kinect(SensorSpec):
                                                                    "registered: mm aligned to colour by libfreenect")
     model: KinectDepthModel = Field(default_factory=KinectDepthModel, description="this unit's raw depth to metres")
 
-    def step(self, cfg: FusewatchConfig) -> Step:
+    def make_step(self, cfg: FusewatchConfig) -> Step:
         return KinectStep(self)
 
     def problems(self) -> list[str]:

@@ -34,7 +34,7 @@ class RadarCubeFile(SensorSpec):
     rate_hz: float = Field(10.0, gt=0)
     loop: bool = True
 
-    def step(self, cfg: FusewatchConfig) -> Step:
+    def make_step(self, cfg: FusewatchConfig) -> Step:
         return CubeFileStep(self)
 
     def problems(self) -> list[str]:

@@ -41,7 +41,7 @@ class TIMmWave(SensorSpec):
     data_baud: int = Field(921600, gt=0)
     cfg_file: str | None = Field(None, description="chirp .cfg sent to the CLI port at start")
 
-    def step(self, cfg: FusewatchConfig) -> Step:
+    def make_step(self, cfg: FusewatchConfig) -> Step:
         return TIMmWaveStep(self)
 
     def problems(self) -> list[str]:

@@ -37,7 +37,7 @@ class RealSense(SensorSpec):
     height: int = Field(480, gt=0)
     rate_hz: Literal[6, 15, 30, 60] = 30
 
-    def step(self, cfg: FusewatchConfig) -> Step:
+    def make_step(self, cfg: FusewatchConfig) -> Step:
         return RealSenseStep(self)
 
     def problems(self) -> list[str]:

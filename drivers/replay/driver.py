@@ -61,7 +61,7 @@ class Replay(SensorSpec):
         """Any message its sensor class carries: which one, the recording says (the step reads it)."""
         return tuple(Output(self.key, m) for m in SENSOR_MESSAGES[self.sensor])
 
-    def step(self, cfg: FusewatchConfig) -> Step:
+    def make_step(self, cfg: FusewatchConfig) -> Step:
         return ReplayStep(self, cfg)
 
     def problems(self) -> list[str]:

@@ -61,7 +61,7 @@ class Rplidar(SensorSpec):
         found = absent_device(self.port, "port", self.name)
         return [found] if found else []
 
-    def step(self, cfg: FusewatchConfig) -> Step:
+    def make_step(self, cfg: FusewatchConfig) -> Step:
         return RplidarStep(self)
 
     def problems(self) -> list[str]:

@@ -58,7 +58,7 @@ class SeekThermal(SensorSpec):
     def shows_sim_rig(self) -> bool:
         return self.emulate and self.model == "compact_pro"  # the Compact's 207x154 is not the sim rig's image
 
-    def step(self, cfg: FusewatchConfig) -> Step:
+    def make_step(self, cfg: FusewatchConfig) -> Step:
         return SeekStep(self, cfg)
 
     def problems(self) -> list[str]:

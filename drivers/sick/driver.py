@@ -58,7 +58,7 @@ class SickLMS(SensorSpec):
         found = absent_device(self.port, "port", self.name)
         return [found] if found else []
 
-    def step(self, cfg: FusewatchConfig) -> Step:
+    def make_step(self, cfg: FusewatchConfig) -> Step:
         return SickStep(self)
 
     def problems(self) -> list[str]:

@@ -23,7 +23,7 @@ class SimLaser(SimSensor):
     rate_hz: float = Field(10.0, gt=0, le=100)
     jitter_ms: float = Field(1.0, ge=0, le=50)
 
-    def step(self, cfg: FusewatchConfig) -> Step:
+    def make_step(self, cfg: FusewatchConfig) -> Step:
         return SimLaserStep(self, cfg)
 
 

@@ -32,7 +32,7 @@ class SimRadar(SimSensor):
     publish_truth: bool = Field(False, description="publish sim/truth for every frame (the radar-only rig, which has "
                                                    "no camera to publish it); visible = in the radar's field of view")
 
-    def step(self, cfg: FusewatchConfig) -> Step:
+    def make_step(self, cfg: FusewatchConfig) -> Step:
         return SimRadarStep(self, cfg)
 
 

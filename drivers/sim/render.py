@@ -2,7 +2,7 @@
 
 People are capsules drawn far to near (painter's order) with OpenCV's drawing calls, which keeps
 a frame to a few hundred vectorised calls. The thermal view draws the same capsules through the
-rig's true thermal model (:mod:`service.fusion.model`), so registration has an exact answer.
+rig's true thermal model (:mod:`service.fusion.thermal_model`), so registration has an exact answer.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from drivers.sim import rig
 from drivers.sim.body import Capsule, body_capsules
 from drivers.sim.scene import PersonState, Room, Scene, Target
 from schemas.messages import Intrinsics
-from service.fusion.model import ThermalModel
+from service.fusion.thermal_model import ThermalModel
 
 SHIFT = 4  # sub-pixel bits for OpenCV drawing
 ONE = 1 << SHIFT

@@ -30,7 +30,7 @@ class SimRGBD(SimSensor):
                           "camera with no depth (the camera-laser rig's IP camera)")
     publish_truth: bool = Field(True, description="publish sim/truth for every frame")
 
-    def step(self, cfg: FusewatchConfig) -> Step:
+    def make_step(self, cfg: FusewatchConfig) -> Step:
         return SimRGBDStep(self, cfg)
 
 

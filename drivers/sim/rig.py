@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from schemas.messages import Intrinsics
-from service.fusion.model import SIM_RIG, ThermalModel
+from service.fusion.thermal_model import SIM_RIG, ThermalModel
 
 CAMERA_HEIGHT_M = 1.0
 RGB_SIZE = (640, 480)

@@ -68,7 +68,7 @@ class SimTerrainColor(SimTerrainCamera):
     rate_hz: float = Field(10.0, gt=0, le=60)
     publish_truth: bool = Field(True, description="publish sim/truth: each person's bearing and distance")
 
-    def step(self, cfg: FusewatchConfig) -> Step:
+    def make_step(self, cfg: FusewatchConfig) -> Step:
         return SimTerrainColorStep(self, cfg)
 
 
@@ -112,7 +112,7 @@ class SimTerrainThermal(SimTerrainCamera):
     width: int = Field(320, ge=64, le=1920)
     height: int = Field(240, ge=48, le=1080)
 
-    def step(self, cfg: FusewatchConfig) -> Step:
+    def make_step(self, cfg: FusewatchConfig) -> Step:
         return SimTerrainThermalStep(self, cfg)
 
 

@@ -23,7 +23,7 @@ class SimThermal(SimSensor):
     rate_hz: float = Field(8.7, gt=0, le=60)
     jitter_ms: float = Field(2.0, ge=0, le=50)
 
-    def step(self, cfg: FusewatchConfig) -> Step:
+    def make_step(self, cfg: FusewatchConfig) -> Step:
         return SimThermalStep(self, cfg)
 
 

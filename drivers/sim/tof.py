@@ -27,7 +27,7 @@ class SimToF(SimSensor):
     publish_truth: bool = Field(False, description="publish sim/truth for every frame (the tof-radar rig, which has "
                                                    "no RGB-D camera to publish it)")
 
-    def step(self, cfg: FusewatchConfig) -> Step:
+    def make_step(self, cfg: FusewatchConfig) -> Step:
         return SimToFStep(self, cfg)
 
 

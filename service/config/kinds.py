@@ -85,7 +85,7 @@ class SensorSpec(ConfigModel):
         simulator's true calibration applies to it)."""
         return False
 
-    def step(self, cfg: FusewatchConfig) -> Step:
+    def make_step(self, cfg: FusewatchConfig) -> Step:
         """The driver's step for this sensor."""
         raise NotImplementedError(f"driver kind {self.kind!r} has no step")
 
@@ -202,7 +202,7 @@ def build_step(name: str, cfg: FusewatchConfig) -> Step | None:
     """The step of configured process NAME: an enabled sensor's driver, or an enabled worker."""
     spec = cfg.sensor(name)
     if spec is not None:
-        return spec.step(cfg)
+        return spec.make_step(cfg)
     if name in cfg.workers.enabled():
         return workers()[name].build(cfg)
     return None

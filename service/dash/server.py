@@ -23,6 +23,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
 from urllib.parse import parse_qs, urlparse
 
+from service import keys
 from service.dash.state import DashState
 from service.runtime.process import Process
 
@@ -137,6 +138,30 @@ def make_handler(state: DashState, page: bytes, stop: threading.Event,
     return type("Handler", (DashHandler,), attrs)
 
 
+CONFIG_ASK_S = 5.0  # a robot whose configuration is not known yet is asked this often ...
+CONFIG_REFRESH_S = 30.0  # ... and one whose is, this often (it may have been restarted with another)
+
+
+def ask_configurations(node: Process, state: DashState, asked: dict[str, float]) -> None:
+    """Each robot's running configuration from its q/config, for the graph view."""
+    from schemas import ConfigSnapshot
+    from service.dash.graph_view import graph_of
+
+    now = time.monotonic()
+    with state.lock:
+        robots = {name: r.graph is not None for name, r in state.robots.items() if name}
+    for name, known in robots.items():
+        if now - asked.get(name, -1e9) < (CONFIG_REFRESH_S if known else CONFIG_ASK_S):
+            continue
+        asked[name] = now
+        replies = node.bus.get(f"fusewatch/{name}/{keys.Q_CONFIG}", timeout=1.0)
+        docs = [env.body.config for _, env in replies if not isinstance(env, str) and isinstance(env.body, ConfigSnapshot)]
+        graph = graph_of(docs[0]) if docs else None
+        if graph is not None:
+            with state.lock:
+                state.robot(name).graph = graph
+
+
 def run_dash(node: Process, port: int, host: str = "127.0.0.1", token: str | None = None) -> None:
     state = DashState()
     for k in KEYS:
@@ -150,8 +175,10 @@ def run_dash(node: Process, port: int, host: str = "127.0.0.1", token: str | Non
     suffix = f"?token={token}" if token else ""
     print(f"fusewatch dashboard: http://{host}:{server.server_address[1]}/{suffix}", flush=True)
     fused_sub = None
+    asked: dict[str, float] = {}  # robot -> when its configuration was last asked for
     try:
         while not node.stop.wait(0.5):
+            ask_configurations(node, state, asked)
             node.info["robots"] = len(state.robots)
             node.info["bad_messages"] = state.bad
             wanted = time.monotonic() - state.fused_wanted < FUSED_IDLE_S

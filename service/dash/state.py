@@ -13,6 +13,8 @@ import zenoh
 
 from schemas import FusedFrame, Health, Message, People, RadarTargets, RangeDopplerMap, SchemaError, Terrain, decode
 from service import keys
+from service.dash.graph_view import live_graph
+from service.graph import Graph
 
 M = TypeVar("M", bound=Message)
 
@@ -26,6 +28,7 @@ class RobotState:
     terrain: tuple[int, Terrain] | None = None  # (receive time ns, message)
     fused_raw: bytes | None = None  # decoded only when an image is asked for
     rdmap_raw: bytes | None = None
+    graph: Graph | None = None  # from the robot's q/config, once asked (graph_view.py)
     seq: int = 0
 
 
@@ -94,6 +97,8 @@ class DashState:
                 t, terrain = r.terrain
                 out["terrain_age_s"] = (now - t) / 1e9
                 out["terrain"] = terrain.model_dump(exclude={"mask_png"})
+            if r.graph is not None:
+                out["graph"] = live_graph(r.graph, r.health, {n: (now - t) / 1e9 for n, t in r.health_seen.items()})
             out["seq"] = r.seq
         return out
 

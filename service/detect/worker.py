@@ -17,10 +17,10 @@ from schemas import FusedFrame, Header, LaserScan, Message, Obstacle, Obstacles,
 from service import keys
 from service.config import DetectWorker, FusewatchConfig
 from service.config.kinds import worker
-from service.detect.camera import CameraPose
-from service.detect.history import PeopleHistory, parse_window
-from service.detect.onnx_detector import OnnxDetector
-from service.detect.pipeline import DetectionPipeline
+from service.detect.detectors.onnx import OnnxDetector
+from service.detect.measurement.camera import CameraPose
+from service.detect.pipeline import ImagePeople, RadarPeople, people_finder
+from service.detect.tracking.history import PeopleHistory, parse_window
 from service.runtime import Answer, Context, Emit, Step
 
 logger = logging.getLogger(__name__)
@@ -32,28 +32,25 @@ class DetectStep(Step):
                  radar_xy: tuple[float, float] = (0.0, 0.0)) -> None:
         super().__init__()
         self.dc = dc
-        self.pipeline = DetectionPipeline(dc, CameraPose.of(dc.camera), rgb_name=rgbd, thermal_name=thermal,
-                                          laser_pose=CameraPose.of(dc.laser_mount),
-                                          radar_xy=radar_xy, radar_name=radar, laser_name=dc.laser or "laser")
-        self.radar_name = radar
+        self.pipeline = people_finder(dc, CameraPose.of(dc.camera), rgbd, thermal, CameraPose.of(dc.laser_mount),
+                                      radar_xy, radar, dc.laser or "laser")
         ports = dc.wiring(frames=rgbd)
         self.inputs, self.outputs = ports.inputs, ports.outputs
         self.history = PeopleHistory(dc.history_s)
-        if dc.detector == "radar":  # the radar-only rig: people from radar/targets, nothing else
-            return
-        rgb = self.pipeline.rgb
+        self.radar: RadarTargets | None = None
+        self.scan: LaserScan | None = None
+        rgb = self.pipeline.rgb if isinstance(self.pipeline, ImagePeople) else None
         if rgb is not None and isinstance(rgb.impl, OnnxDetector):  # which execution provider runs, and why
             self.info["provider"] = rgb.impl.provider
             self.flag("provider-fallback", bool(rgb.impl.provider_note))
             if rgb.impl.provider_note:
                 self.info["provider_note"] = rgb.impl.provider_note
                 logger.warning("detect: %s", rgb.impl.provider_note)
-        self.radar: RadarTargets | None = None
-        self.scan: LaserScan | None = None
 
     def on_message(self, key: str, header: Header, body: Message, ctx: Context) -> list[Emit]:
-        if isinstance(body, RadarTargets) and self.dc.detector == "radar":
-            return self._publish(self.pipeline.step_radar(body, header.stamp_ns, self.radar_name), header, ctx)
+        if isinstance(self.pipeline, RadarPeople):  # its one input: radar/targets
+            assert isinstance(body, RadarTargets)
+            return self._publish(self.pipeline.people(body, header.stamp_ns), header, ctx)
         if isinstance(body, RadarTargets):
             self.radar = body
             return []
@@ -63,8 +60,8 @@ class DetectStep(Step):
         assert isinstance(body, FusedFrame)
         stale = (["thermal"] if body.thermal_c is None else []) + [s for s in OPTIONAL_SOURCES if s in ctx.stale]
         self.flag("thermal-stale", body.thermal_c is None)
-        people = self.pipeline.step(body, header.stamp_ns, None if "radar" in stale else self.radar, stale,
-                                    None if "laser" in stale else self.scan)
+        people = self.pipeline.people(body, header.stamp_ns, None if "radar" in stale else self.radar, stale,
+                                      None if "laser" in stale else self.scan)
         return self._publish(people, header, ctx)
 
     def _publish(self, people: People, header: Header, ctx: Context) -> list[Emit]:

@@ -10,10 +10,10 @@ import cv2
 import numpy as np
 
 from service.config.forms import Form, parse_form
-from service.detect.boxes import iou_matrix, nms
-from service.detect.detections import Detections, ImageDetector
-from service.detect.late import MATCH_IOU, merge
-from service.detect.tta import fuse_boxes
+from service.detect.detectors.detections import Detections, ImageDetector
+from service.detect.detectors.late_fusion import MATCH_IOU, merge
+from service.detect.detectors.tta import fuse_boxes
+from service.detect.measurement.boxes import iou_matrix, nms
 
 LOW_SCORE = 0.05  # keep low-score boxes for AP; F1 is taken at the operating threshold
 OPERATING = 0.3

@@ -93,16 +93,16 @@ def agreement_in_process(cfg: FusewatchConfig, mat: Path) -> Agreement:
     """The rig's radar and detection steps fed the recording's point clouds frame by frame."""
     from service.config.workers import LevelMount
     from service.datasets import ti_points
-    from service.detect.pipeline import DetectionPipeline
+    from service.detect.pipeline import RadarPeople
     from service.radar.worker import points_to_targets, to_message
 
-    pipe = DetectionPipeline(cfg.workers.detect)
+    pipe = RadarPeople(cfg.workers.detect, cfg.workers.radar.radar)
     ours = {}
     for i, (_, points, _) in enumerate(ti_points(mat)):
         assert isinstance(points, RadarPoints)
         targets = to_message(points_to_targets(points, cfg.workers.radar.eps_m), LevelMount(),
                              cfg.workers.radar.azimuth_noise)
-        ours[i] = pipe.step_radar(targets, int(i * TI_FRAME_S * 1e9), cfg.workers.radar.radar).people
+        ours[i] = pipe.people(targets, int(i * TI_FRAME_S * 1e9)).people
     return agreement(ours, gtrack_tracks(mat))
 
 

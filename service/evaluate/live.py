@@ -25,8 +25,8 @@ from pydantic import BaseModel
 from schemas import Message, People, SchemaError, SimTruth, decode
 from service.config import FusewatchConfig, load_config
 from service.errors import FusewatchError
-from service.evaluate.metrics import Score
 from service.evaluate.rig_run import score_frames, truth_view
+from service.evaluate.scoring import Score
 
 M = TypeVar("M", bound=Message)
 ROOT = Path(__file__).resolve().parents[2]

@@ -16,7 +16,7 @@ from schemas import People, SimTruth
 from service import keys
 from service.config import FusewatchConfig
 from service.errors import FusewatchError
-from service.evaluate.metrics import Score, score_frame
+from service.evaluate.scoring import Score, score_frame
 from service.runtime.graph_run import GraphRun
 from service.runtime.testnode import START_S
 

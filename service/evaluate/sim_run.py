@@ -17,7 +17,7 @@ from schemas import FusedFrame, People, SimTruth
 from service import keys
 from service.config import FusewatchConfig, SimScene
 from service.config.kinds import build_step
-from service.evaluate.metrics import Score, score_frame
+from service.evaluate.scoring import Score, score_frame
 from service.runtime.graph_run import GraphRun
 from service.runtime.step import Step
 from service.runtime.testnode import START_S

@@ -14,7 +14,7 @@ import numpy as np
 
 from schemas import SimTruth
 from service.config import SimScene
-from service.detect.boxes import iou_matrix
+from service.detect.measurement.boxes import iou_matrix
 from service.progress import progress
 
 METRICS = ("mota", "idf1", "num_switches", "precision", "recall", "num_frames", "num_objects")
@@ -130,6 +130,7 @@ def tracking_run(seeds: Sequence[int], seconds: float, scenario: str = "default"
     and the peers' tracks on the same detections, each into one accumulator per tracker (and one
     HOTA sequence per tracker and scene, when TrackEval is installed). norfair is scored when it
     is installed."""
+    from service.detect.pipeline import ImagePeople
     from service.detect.worker import DetectStep
     from service.evaluate.sim_run import SimChain
 
@@ -137,8 +138,9 @@ def tracking_run(seeds: Sequence[int], seconds: float, scenario: str = "default"
     for seed in progress(seeds, "scenes"):
         chain = SimChain(SimScene(seed=seed, scenario=scenario), detect={})  # type: ignore[arg-type]
         step = chain.run.step("detect")
-        assert isinstance(step, DetectStep)
-        min_hits = step.pipeline.cfg.min_hits
+        assert isinstance(step, DetectStep) and isinstance(step.pipeline, ImagePeople)
+        finder = step.pipeline
+        min_hits = finder.cfg.min_hits
         peers: dict[str, MotpyPeer | NorfairPeer] = {"motpy": MotpyPeer(1 / chain.rgb_hz, min_hits)}
         if "norfair" in acc.names:
             peers["norfair"] = NorfairPeer(min_hits)
@@ -149,7 +151,7 @@ def tracking_run(seeds: Sequence[int], seconds: float, scenario: str = "default"
             acc.add("fusewatch", seed, s.truth, [p.id for p in shown],
                     np.array([p.bbox for p in shown], float).reshape(-1, 4))
             for name, peer in peers.items():
-                acc.add(name, seed, s.truth, *peer.step(step.pipeline.last_detections))
+                acc.add(name, seed, s.truth, *peer.step(finder.last_detections))
     table = summarise(acc.accs)
     if have("trackeval"):
         for name in acc.names:

@@ -22,7 +22,7 @@ import numpy as np
 
 from service.errors import CalibrationError
 from service.fusion.calibration import FORMAT
-from service.fusion.model import ThermalModel
+from service.fusion.thermal_model import ThermalModel
 
 
 @dataclass

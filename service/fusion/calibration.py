@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from service.errors import CalibrationError
-from service.fusion.model import ThermalModel
+from service.fusion.thermal_model import ThermalModel
 
 FORMAT = "fusewatch-calibration/1"
 THERMAL_FIELDS = ("rotation_rad", "magnification", "h_px", "v_inf_px", "c_pxm")

@@ -1,6 +1,6 @@
 """Registering thermal (°C) into the RGB frame, per pixel, with the depth-dependent correction.
 
-For an RGB pixel p seen at distance d, the thermal pixel is (see :mod:`service.fusion.model`)
+For an RGB pixel p seen at distance d, the thermal pixel is (see :mod:`service.fusion.thermal_model`)
 
     q = A^-1 (p - (h, v_inf) - b) + c_th  +  (c / d) A^-1 (0, 1)
 
@@ -13,7 +13,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from service.fusion.model import ThermalModel
+from service.fusion.thermal_model import ThermalModel
 
 
 class Registrar:

@@ -12,7 +12,7 @@ from service.config.forms import parse_form
 from service.config.kinds import worker
 from service.fusion.calibration import CalibrationFile, load_calibration
 from service.fusion.fuse import Fuser
-from service.fusion.model import SIM_RIG
+from service.fusion.thermal_model import SIM_RIG
 from service.runtime import Answer, Context, Emit, Step
 
 

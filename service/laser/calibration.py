@@ -18,7 +18,7 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from schemas.messages import Intrinsics
-from service.detect.camera import CameraPose
+from service.detect.measurement.camera import CameraPose
 
 PATTERN = (7, 5)  # inner corners of the board
 SQUARE_M = 0.08

@@ -26,7 +26,7 @@ def sim_pairs(count: int, seed: int) -> tuple[Iterator[Pair], Any]:
     """The simulator's target, seen through the simulator's rig (whose true transform is returned)."""
     from drivers.sim import rig
     from drivers.sim.frames import LASER_ANGLES
-    from service.detect.camera import CameraPose
+    from service.detect.measurement.camera import CameraPose
     from service.laser.calibration import Extrinsics, nominal
     from service.laser.sim_target import views
 
@@ -89,7 +89,7 @@ def _views(args: argparse.Namespace, cfg: FusewatchConfig, guess: Guess) -> tupl
 
 def cmd_calibrate_laser(args: argparse.Namespace) -> int:
     from service.arguments import config_from_args
-    from service.detect.camera import CameraPose
+    from service.detect.measurement.camera import CameraPose
     from service.fusion.calibration import update_calibration
     from service.laser.calibration import board_plane, board_points, laser_mount, nominal, rotation_error_deg, solve
 

@@ -18,8 +18,8 @@ def recorded_pairs(path: Path, tof_key: str, max_skew_ms: float = 40.0) -> Itera
     brightest spot, nearest in capture time."""
     from schemas import RadarTargets, ToFFrame, decode
     from service.recording import read_recording
-    from service.tof.calibration import reflector_in_tof
-    from service.tof.radar_image import range_to_z
+    from service.tof_radar.calibration import reflector_in_tof
+    from service.tof_radar.radar_image import range_to_z
 
     radar: list[tuple[int, np.ndarray]] = []
     tof: list[tuple[int, np.ndarray]] = []
@@ -48,7 +48,7 @@ def cmd_calibrate_radar_tof(args: argparse.Namespace) -> int:
     from drivers.sim import rig
     from service.arguments import config_from_args
     from service.fusion.calibration import update_calibration
-    from service.tof.calibration import fit_rigid, nominal, sim_pairs
+    from service.tof_radar.calibration import fit_rigid, nominal, sim_pairs
 
     cfg = config_from_args(args)
     truth = None

@@ -9,7 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from service.detect.detections import Detections, ImageDetector
+from service.detect.detectors.detections import Detections, ImageDetector
 from service.errors import FusewatchError
 from service.progress import progress
 from service.shared_files import REFERENCE_MODEL
@@ -20,9 +20,9 @@ TTA_HELP = "test-time augmentation: also the mirror image, boxes fused (WBF)"
 
 
 def _detector(model: str | None, threshold: float, tta: str | None = None) -> ImageDetector:
-    from service.detect.hog import HogDetector
-    from service.detect.onnx_detector import OnnxDetector
-    from service.detect.tta import FlipAveraged
+    from service.detect.detectors.hog import HogDetector
+    from service.detect.detectors.onnx import OnnxDetector
+    from service.detect.detectors.tta import FlipAveraged
 
     det: ImageDetector = OnnxDetector(model, score_threshold=threshold) if model else HogDetector(score_threshold=threshold)
     return FlipAveraged(det) if tta == "flip" else det
@@ -57,7 +57,7 @@ def cmd_detect(args: argparse.Namespace) -> int:
 def cmd_eval_sim(args: argparse.Namespace) -> int:
     """The people record on the simulated scene, scored against its truth, per seed and over all."""
     from service.config import SimScene
-    from service.evaluate.metrics import Score
+    from service.evaluate.scoring import Score
     from service.evaluate.sim_run import score_scene
 
     if args.rig:
@@ -80,8 +80,8 @@ def cmd_eval_rig(args: argparse.Namespace) -> int:
     """A rig's configuration on the simulated scene, every process's step on one clock, scored
     by the same scoring for every rig."""
     from service.config import load_config
-    from service.evaluate.metrics import Score
     from service.evaluate.rig_run import score_rig
+    from service.evaluate.scoring import Score
 
     cfg = load_config(args.rig)
     if cfg.workers.detect.detector in ("onnx", "late") and cfg.workers.detect.model is None:

@@ -30,7 +30,7 @@ from service.arguments import add_source_args
 from service.config.forms import parse_form
 from service.errors import FusewatchError
 from service.fusion.unified import unify
-from service.tof.radar_image import FORM as TOF_FORM
+from service.tof_radar.radar_image import FORM as TOF_FORM
 
 SPLITS = ("train", "val", "test")
 TOF_RIG = Path(__file__).resolve().parents[2] / "deploy" / "rigs" / "tof-radar.toml"

@@ -12,7 +12,7 @@ from service.arguments import add_bus_args, tool_process
 def cmd_metrics(args: argparse.Namespace) -> int:
     from schemas import Health, SchemaError, decode
     from service import keys
-    from service.metrics import HealthBook, serve
+    from service.prometheus import HealthBook, serve
 
     book = HealthBook()
 

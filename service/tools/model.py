@@ -46,7 +46,7 @@ class _Reader:
     """onnxruntime's CalibrationDataReader: the detector's own preprocessing of each image."""
 
     def __init__(self, model: str, images: Iterator[np.ndarray]) -> None:
-        from service.detect.onnx_detector import OnnxDetector
+        from service.detect.detectors.onnx import OnnxDetector
 
         self.det = OnnxDetector(model)
         self.images = images
@@ -93,7 +93,7 @@ def quantize(src: str, dst: str, frames: int, per_channel: bool) -> int:
 def compare(model: str) -> dict[str, float]:
     """F1 / AP50 of a model on the annotated LLVIP pairs (visible) and the COCO person photos, and
     its inference time (p50 ms, one thread)."""
-    from service.detect.onnx_detector import OnnxDetector
+    from service.detect.detectors.onnx import OnnxDetector
     from service.evaluate.dataset import LOW_SCORE, coco_samples, samples, score
 
     det = OnnxDetector(model, score_threshold=LOW_SCORE)

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 from schemas import People, SimTruth
 from service.evaluate.live import PeopleWithTruth
-from service.evaluate.metrics import Score, score_frame
+from service.evaluate.scoring import Score, score_frame
 from tests.conftest import wait_for
 
 

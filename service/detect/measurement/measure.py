@@ -12,8 +12,8 @@ import cv2
 import numpy as np
 
 from schemas.messages import Intrinsics
-from service.detect.boxes import region_box, sample_median, spread
-from service.detect.camera import CameraPose
+from service.detect.measurement.boxes import region_box, sample_median, spread
+from service.detect.measurement.camera import CameraPose
 
 TORSO_BAND_M = (0.95, 1.40)  # height above the floor where the torso is, for most adults
 TRUNK_HALF_WIDTH_M = 0.12

@@ -5,8 +5,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from service.detect.boxes import nms
-from service.detect.detections import Detections
+from service.detect.detectors.detections import Detections
+from service.detect.measurement.boxes import nms
 
 
 class HogDetector:

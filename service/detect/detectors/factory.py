@@ -8,9 +8,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from service.config import DetectWorker
-from service.detect.detections import Detections
-from service.detect.hog import HogDetector
-from service.detect.onnx_detector import OnnxDetector
+from service.detect.detectors.detections import Detections
+from service.detect.detectors.hog import HogDetector
+from service.detect.detectors.onnx import OnnxDetector
 
 
 @dataclass

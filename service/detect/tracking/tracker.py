@@ -32,9 +32,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from service.detect.attributes import Measurement
-from service.detect.boxes import iou_matrix
-from service.detect.kalman import GroundKalman, huber_scale
+from service.detect.measurement.boxes import iou_matrix
+from service.detect.measurement.measure import Measurement
+from service.detect.tracking.kalman import GroundKalman, huber_scale
 
 GATE_CHI2 = 13.8  # 99.9 % for 2 degrees of freedom
 WALK_GATE_MPS = 2.5  # a person cannot be further from where last seen than this speed allows

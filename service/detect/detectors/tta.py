@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from service.detect.boxes import iou_matrix
-from service.detect.detections import Detections, ImageDetector
+from service.detect.detectors.detections import Detections, ImageDetector
+from service.detect.measurement.boxes import iou_matrix
 
 FUSE_IOU = 0.55  # boxes of two views overlapping this much are one person (WBF's usual threshold)
 

@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 
 from schemas.messages import Intrinsics
-from service.detect.camera import CameraPose
+from service.detect.measurement.camera import CameraPose
 
 FORM = "tof-radar"  # the unified_form of the three-channel image (what `export --form` names it)
 DIAGRAM_SIZE = 200  # the paper's 200x200 diagram

@@ -12,9 +12,9 @@ import cv2
 import numpy as np
 
 from schemas.messages import Intrinsics
-from service.detect.boxes import quantiles, region_box, sample_median, spread
-from service.detect.camera import CameraPose
-from service.detect.detections import Detections
+from service.detect.detectors.detections import Detections
+from service.detect.measurement.boxes import quantiles, region_box, sample_median, spread
+from service.detect.measurement.camera import CameraPose
 
 
 @dataclass(frozen=True)

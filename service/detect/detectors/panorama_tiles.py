@@ -11,7 +11,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from service.detect.detections import Detections
+from service.detect.detectors.detections import Detections
 
 TILE_ASPECT = 2.0  # tile width / panorama height
 OVERLAP = 0.25

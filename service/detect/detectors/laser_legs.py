@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from schemas.messages import Intrinsics
-from service.detect.attributes import PERSON_HEIGHT_M, LaserInImage
-from service.detect.camera import CameraPose
+from service.detect.measurement.camera import CameraPose
+from service.detect.measurement.measure import PERSON_HEIGHT_M, LaserInImage
 
 THING_GAP_M = 0.15  # neighbouring points further apart than this are different things
 LEGS_WIDTH_M = 0.6  # one leg, or two side by side, seen by a laser at knee height, is no wider

@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from schemas.messages import Intrinsics
-from service.detect.boxes import spread
-from service.detect.camera import CameraPose
+from service.detect.measurement.boxes import spread
+from service.detect.measurement.camera import CameraPose
 
 BODY_RADIUS_M = 0.45  # a pixel this close (on the ground) to a predicted person may be theirs
 MIN_SHARE = 0.15  # each person cut out holds at least this share of the region's pixels

@@ -12,8 +12,8 @@ import cv2
 import numpy as np
 
 from schemas.messages import Intrinsics
-from service.detect.camera import CameraPose
-from service.detect.detections import Detections
+from service.detect.detectors.detections import Detections
+from service.detect.measurement.camera import CameraPose
 
 MIN_PIXELS = 150
 WIDTH_M = (0.25, 1.3)

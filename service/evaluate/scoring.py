@@ -9,7 +9,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from schemas import People, Person, SimTruth, TruthPerson
-from service.detect.boxes import covered, iou_matrix
+from service.detect.measurement.boxes import covered, iou_matrix
 from service.evaluate.counts import precision, recall
 
 

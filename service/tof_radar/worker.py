@@ -13,13 +13,13 @@ from service import keys
 from service.config import FusewatchConfig
 from service.config.kinds import worker
 from service.config.workers import CameraMount, TofWorker
-from service.detect.camera import CameraPose
-from service.detect.depth_detector import cluster_mask, clusters
+from service.detect.detectors.depth import cluster_mask, clusters
+from service.detect.measurement.camera import CameraPose
 from service.errors import CalibrationError
 from service.fusion.calibration import load_calibration
 from service.radar.frames import target_base_xyz
 from service.runtime import Context, Emit, Step
-from service.tof.radar_image import FORM, amplitude_bgr, radar_image, range_to_z, target_columns, three_channel, voronoi_x
+from service.tof_radar.radar_image import FORM, amplitude_bgr, radar_image, range_to_z, target_columns, three_channel, voronoi_x
 
 
 class TofStep(Step):

@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from service.detect.boxes import iou_matrix
-from service.detect.detections import Detections
+from service.detect.detectors.detections import Detections
+from service.detect.measurement.boxes import iou_matrix
 
 Merged = tuple[np.ndarray, float, list[str], int, int]
 MATCH_IOU = 0.45  # two views' boxes overlapping this much are one person

@@ -15,8 +15,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from service.detect.boxes import clip_boxes, nms
-from service.detect.detections import Detections
+from service.detect.detectors.detections import Detections
+from service.detect.measurement.boxes import clip_boxes, nms
 from service.errors import ConfigError
 
 STRIDES = (8, 16, 32)

@@ -1,0 +1,1 @@
+"""Measuring each detection: range, place, temperature, bearing, motion, and who the radar sees."""
