@@ -178,7 +178,7 @@ def test_people_on_the_simulated_omni_rig_have_their_bearings() -> None:
 
 
 def test_a_terrain_worker_without_its_cameras_is_one_line() -> None:
-    with pytest.raises(ValueError, match=r"workers.terrain.thermal: names sensor 'omni_ir'"):
+    with pytest.raises(ValueError, match=r"workers.terrain.thermal: reads raw/thermal/omni_ir, which no enabled process "):
         FusewatchConfig.model_validate({"sensors": [{"kind": "sim_terrain_rgb", "name": "omni_rgb"}],
                                         "workers": {"terrain": {"enabled": True}, "fusion": {"enabled": False},
                                                     "radar": {"enabled": False}, "detect": {"enabled": False}}})
