@@ -12,6 +12,7 @@ from service.config.sim import SimScene
 from service.config.supervisor import SupervisorSettings
 from service.config.workers import DetectWorker, FusionWorker, RadarWorker, Workers
 from service.config.zenoh import ZenohSettings
+from service.graph import build_graph
 
 
 @functools.cache
@@ -91,8 +92,6 @@ def check_sensor_names_unique(cfg: FusewatchConfig) -> None:
 def check_graph(cfg: FusewatchConfig) -> None:
     """Every input has a producer of a type it takes, and no key has two: from the graph of the
     processes' own declarations (a worker waiting for a key nobody publishes would wait for ever)."""
-    from service.graph import build_graph  # the graph is built of configuration: imported once this module is
-
     problems = build_graph(cfg).problems()
     if problems:
         raise ValueError(problems[0])
