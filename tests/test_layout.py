@@ -91,7 +91,8 @@ def test_every_driver_module_imports_alone_in_a_fresh_interpreter() -> None:
     """No import order to remember: each driver module can be the first thing a program imports."""
     names = [".".join(p.relative_to(ROOT).with_suffix("").parts) for p in sorted((ROOT / "drivers").rglob("*.py"))
              if p.name != "__init__.py"]
-    script = "import importlib, sys\nfor n in sys.argv[1:]:\n    importlib.import_module(n)\n"
-    for name in names:
-        r = subprocess.run([sys.executable, "-c", script, name], cwd=ROOT, capture_output=True, text=True, timeout=120)
-        assert r.returncode == 0, (name, r.stderr[-2000:])
+    script = "import importlib, sys\nimportlib.import_module(sys.argv[1])\n"
+    procs = {name: subprocess.Popen([sys.executable, "-c", script, name], cwd=ROOT, stdout=subprocess.DEVNULL,
+                                    stderr=subprocess.PIPE, text=True) for name in names}  # all at once: they only wait
+    errors = {name: p.communicate(timeout=300)[1][-2000:] for name, p in procs.items()}
+    assert {name: err for name, err in errors.items() if procs[name].returncode != 0} == {}
