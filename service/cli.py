@@ -75,14 +75,12 @@ def cmd_config_show(args: argparse.Namespace) -> int:
 
 
 def cmd_graph(args: argparse.Namespace) -> int:
-    from service.graph import build_graph, readme_graphs, render, with_graphs
+    from service.graph import build_graph, readme_configs, readme_graphs, render, with_graphs
 
     if args.readme:  # the default run's graph and each rig's, into the README between its markers
-        rigs = Path(__file__).resolve().parent.parent / "deploy" / "rigs"
-        configs = {"default (`fusewatch run`)": load_config(None)}
-        configs |= {f"`{p.stem}`": load_config(p) for p in sorted(rigs.glob("*.toml"))}
         readme = Path(args.readme)
-        readme.write_text(with_graphs(readme.read_text(encoding="utf-8"), readme_graphs(configs)), encoding="utf-8")
+        readme.write_text(with_graphs(readme.read_text(encoding="utf-8"), readme_graphs(readme_configs())),
+                          encoding="utf-8")
         return 0
     print(render(build_graph(load_config(args.config)), args.format))
     return 0

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from schemas import Message
@@ -53,9 +54,6 @@ class Graph:
     nodes: tuple[Node, ...]  # enabled processes, upstream first (drivers, then workers in start order)
     disabled: tuple[Node, ...] = ()  # what a disabled process would read and write: said in the errors
     edges: tuple[Edge, ...] = field(default=())
-
-    def node(self, name: str) -> Node:
-        return next(n for n in self.nodes if n.name == name)
 
     def producers(self, key: str) -> list[Node]:
         return [n for n in self.nodes if n.writes(key)]
@@ -220,6 +218,15 @@ def to_json(g: Graph) -> str:
 
 README_BEGIN = "<!-- graphs: written by `fusewatch graph --readme README.md` from the configurations -->"
 README_END = "<!-- graphs end -->"
+
+
+def readme_configs() -> dict[str, FusewatchConfig]:
+    """What the README draws: the default run, and each rig in deploy/rigs, by name."""
+    from service.config import load_config  # the configuration imports this module
+
+    rigs = Path(__file__).resolve().parent.parent / "deploy" / "rigs"
+    return {"default (`fusewatch run`)": load_config(None)} | {f"`{p.stem}`": load_config(p)
+                                                               for p in sorted(rigs.glob("*.toml"))}
 
 
 def readme_graphs(configs: dict[str, FusewatchConfig]) -> str:

@@ -14,7 +14,7 @@ from schemas import RadarCube, RadarPoints
 from service.config import load_config
 from service.config.kinds import build_step
 from service.errors import ConfigError
-from service.graph import README_BEGIN, README_END, build_graph, readme_graphs, with_graphs
+from service.graph import README_BEGIN, README_END, build_graph, readme_configs, readme_graphs, with_graphs
 from tests.conftest import MODEL, ROOT
 
 RIGS = ROOT / "deploy" / "rigs"
@@ -151,8 +151,8 @@ def test_fusewatch_graph_draws_the_running_system_in_every_format() -> None:
 
 def test_the_readmes_graphs_are_the_codes(tmp_path: Path) -> None:
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    configs = {"default (`fusewatch run`)": load_config(None)}
-    configs |= {f"`{p.stem}`": load_config(p) for p in sorted(RIGS.glob("*.toml"))}
+    configs = readme_configs()
+    assert set(configs) == {"default (`fusewatch run`)"} | {f"`{p.stem}`" for p in RIGS.glob("*.toml")}
     assert README_BEGIN in readme and README_END in readme
     assert with_graphs(readme, readme_graphs(configs)) == readme, "run `fusewatch graph --readme README.md`"
     # and the command writes exactly that
