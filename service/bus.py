@@ -167,17 +167,19 @@ class Publisher(Generic[M]):
 class Subscription(Generic[M]):
     """A subscription whose callback only stores the raw sample in a bounded ring.
 
-    Decoding happens in the caller's thread (``Bus.events``), never in Zenoh's callback.
+    Decoding happens in the caller's thread (``Bus.events``), never in Zenoh's callback. A
+    ``raw`` one (another system's topic: ROS 2) keeps payload and attachment as they came.
     """
 
-    def __init__(self, bus: Bus, keyexpr: str, schema: type[M] | None, depth: int, name: str) -> None:
-        self.bus, self.keyexpr, self.schema, self.name = bus, keyexpr, schema, name
-        self.ring: deque[tuple[int, str, bytes]] = deque()
+    def __init__(self, bus: Bus, keyexpr: str, schema: type[M] | None, depth: int, name: str, raw: bool = False) -> None:
+        self.bus, self.keyexpr, self.schema, self.name, self.raw = bus, keyexpr, schema, name, raw
+        self.ring: deque[tuple[int, str, bytes, bytes | None]] = deque()
         self.depth = depth
         self._sub = bus.session.declare_subscriber(keyexpr, self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        item = (next(self.bus._arrivals), str(sample.key_expr), sample.payload.to_bytes())
+        att = sample.attachment.to_bytes() if self.raw and sample.attachment is not None else None
+        item = (next(self.bus._arrivals), str(sample.key_expr), sample.payload.to_bytes(), att)
         with self.bus._cond:
             if len(self.ring) >= self.depth:
                 self.ring.popleft()
@@ -188,6 +190,16 @@ class Subscription(Generic[M]):
 
     def undeclare(self) -> None:
         self._sub.undeclare()
+
+
+@dataclass
+class RawSample:
+    """One sample of a raw subscription: the full key, its payload and attachment."""
+
+    sub: Subscription[Any]
+    key: str
+    payload: bytes
+    attachment: bytes | None
 
 
 @dataclass
@@ -217,10 +229,11 @@ class Bus:
         return Publisher(self, suffix, schema, lossless=lossless)
 
     def subscribe(self, suffix_or_expr: str, schema: type[M] | None = None, depth: int = 2,
-                  absolute: bool = False) -> Subscription[M]:
-        """Subscribe to a key suffix of this robot (or an absolute key expression)."""
+                  absolute: bool = False, raw: bool = False) -> Subscription[M]:
+        """Subscribe to a key suffix of this robot (or an absolute key expression; ``raw``: bytes
+        of another system's format, handed over undecoded by ``arrivals``)."""
         expr = suffix_or_expr if absolute else self.key(suffix_or_expr)
-        sub = Subscription(self, expr, schema, depth, suffix_or_expr)
+        sub = Subscription(self, expr, schema, depth, suffix_or_expr, raw)
         self._subs.append(sub)
         return sub
 
@@ -229,16 +242,25 @@ class Bus:
 
         Messages that fail to decode are counted per key and skipped.
         """
+        for ev in self.arrivals(timeout):
+            if isinstance(ev, Event):
+                yield ev
+
+    def arrivals(self, timeout: float) -> Iterator[Event[Any] | RawSample]:
+        """As ``events``, with the raw subscriptions' samples among them in their order."""
         with self._cond:
             if not any(s.ring for s in self._subs):
                 self._cond.wait(timeout)
-            items: list[tuple[int, str, bytes, Subscription[Any]]] = []
+            items: list[tuple[int, str, bytes, bytes | None, Subscription[Any]]] = []
             for s in self._subs:
                 while s.ring:
-                    n, k, p = s.ring.popleft()
-                    items.append((n, k, p, s))
+                    n, k, p, a = s.ring.popleft()
+                    items.append((n, k, p, a, s))
         items.sort(key=lambda it: it[0])
-        for _, k, payload, s in items:
+        for _, k, payload, att, s in items:
+            if s.raw:
+                yield RawSample(s, k, payload, att)
+                continue
             try:
                 env = decode(payload, s.schema)
             except SchemaError as exc:

@@ -80,10 +80,9 @@ def build_graph(cfg: FusewatchConfig) -> Graph:
     groups = {m: g for g, members in cfg.process_groups().items() for m in members if members != [g]}
     nodes = [Node(s.name, f"sensors.{s.name}", s.kind, s.enabled, (), s.outputs(), groups.get(s.name))
              for s in cfg.sensors]
-    for name in type(cfg.workers).model_fields:
-        section = getattr(cfg.workers, name)
+    for name, (place, section) in cfg.worker_sections().items():
         ports = section.ports(cfg)
-        nodes.append(Node(name, f"workers.{name}", "worker", section.enabled, ports.inputs, ports.outputs))
+        nodes.append(Node(name, place, "worker", section.enabled, ports.inputs, ports.outputs))
     on = tuple(n for n in nodes if n.enabled)
     edges = tuple(Edge(i.key, p.name, r.name, _agreed(p.writes(i.key), i.schemas))
                   for r in on for i in r.inputs for p in on if p.writes(i.key) and p is not r)

@@ -9,7 +9,7 @@ import sys
 import time
 
 from schemas import Obstacles, People, decode
-from tests.conftest import ROOT, free_port, session, wait_for
+from tests.conftest import ROOT, free_port, listening, session, wait_for
 
 LIGHT = """robot = "{robot}"
 [zenoh]
@@ -134,6 +134,8 @@ def test_ten_robots_across_two_meshed_routers_answer_one_query_within_a_second(s
     for i, robot in enumerate(robots):
         spawn("node", "detect", "--robot", robot, "--connect", a if i % 2 == 0 else b, name=robot)
     import zenoh
+
+    listening(a)  # a client opened before the router listens gives up after its connect timeout
 
     with zenoh.open(zenoh_config("client", connect=[a])) as z:
         def alive() -> int:

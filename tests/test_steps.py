@@ -47,13 +47,16 @@ def test_every_driver_module_registers_its_kind_and_the_config_takes_them_all() 
                 declared.add(cls.name)
     kinds = drivers()
     assert {k.spec.__name__ for k in kinds.values()} == declared
-    assert all(k.sensor in SENSOR_CLASSES for k in kinds.values() if k.kind != "replay")
+    assert all(k.sensor in SENSOR_CLASSES for k in kinds.values() if k.kind not in ("replay", "ros2"))
     assert kinds["replay"].sensor is None  # a replay publishes as the sensor it replays
-    assert set(workers()) == {"fusion", "tof", "radar", "terrain", "detect"}
+    assert kinds["ros2"].sensor is None  # and a ROS topic as the sensor it stands for
+    assert set(workers()) == {"fusion", "tof", "radar", "terrain", "detect", "ros2"}
+    also = {"ros2": {"camera_info": "camera/camera_info"}}  # an rgbd topic needs its camera model
     for kind in kinds.values():  # each kind is a valid [[sensors]] entry (required fields filled in)
         fields = {n: get_args(f.annotation)[0] if get_origin(f.annotation) is Literal else "x"
                   for n, f in kind.spec.model_fields.items() if f.is_required() and n not in ("name", "kind")}
-        cfg = FusewatchConfig.model_validate({"sensors": [{"name": "s0", "kind": kind.kind, **fields}],
+        cfg = FusewatchConfig.model_validate({"sensors": [{"name": "s0", "kind": kind.kind, **fields,
+                                                           **also.get(kind.kind, {})}],
                                               "workers": {name: {"enabled": False} for name in ("fusion", "radar", "detect")}})
         assert isinstance(cfg.sensors[0], kind.spec) and isinstance(cfg.sensors[0], SensorSpec)
 

@@ -203,6 +203,6 @@ def build_step(name: str, cfg: FusewatchConfig) -> Step | None:
     spec = cfg.sensor(name)
     if spec is not None:
         return spec.make_step(cfg)
-    if name in cfg.workers.enabled():
+    if name in cfg.workers_enabled():
         return workers()[name].build(cfg)
     return None

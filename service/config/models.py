@@ -8,9 +8,10 @@ from pydantic import Field, SerializeAsAny, TypeAdapter, field_validator, model_
 
 from service.config.base import ConfigModel
 from service.config.kinds import SensorSpec, drivers
+from service.config.ros2 import Ros2Settings
 from service.config.sim import SimScene
 from service.config.supervisor import SupervisorSettings
-from service.config.workers import DetectWorker, FusionWorker, RadarWorker, Workers
+from service.config.workers import DetectWorker, FusionWorker, RadarWorker, Workers, WorkerSection
 from service.config.zenoh import ZenohSettings
 from service.graph import build_graph
 
@@ -33,7 +34,7 @@ DEFAULT_SENSORS: list[dict[str, Any]] = [
     {"kind": "sim_laser", "name": "laser0"},
 ]
 SIM_PROCESS = "sim"  # the process the simulated sensors share (sim.one_process)
-PROCESS_NAMES_TAKEN = ("supervisor", SIM_PROCESS)
+PROCESS_NAMES_TAKEN = ("supervisor", SIM_PROCESS, "ros2")
 
 
 def default_sensors() -> list[SensorSpec]:
@@ -47,6 +48,7 @@ class FusewatchConfig(ConfigModel):
     sensors: list[SerializeAsAny[SensorSpec]] = Field(default_factory=lambda: default_sensors())
     workers: Workers = Field(default_factory=Workers)
     supervisor: SupervisorSettings = Field(default_factory=SupervisorSettings)
+    ros2: Ros2Settings = Field(default_factory=Ros2Settings)
 
     @field_validator("sensors", mode="before")
     @classmethod
@@ -58,14 +60,26 @@ class FusewatchConfig(ConfigModel):
         check_sensor_names_unique(self)
         check_graph(self)
         check_required_processes(self)
+        check_ros_router(self)
         return self
+
+    def worker_sections(self) -> dict[str, tuple[str, WorkerSection]]:
+        """Every process that is not a driver, by name: its section's place and the section.
+        The workers of ``[workers]``, then the ROS 2 process (``[ros2]``), which reads what they publish."""
+        found = {name: (f"workers.{name}", getattr(self.workers, name)) for name in type(self.workers).model_fields}
+        found["ros2"] = ("ros2", self.ros2)
+        return found
+
+    def workers_enabled(self) -> list[str]:
+        """Names of the enabled non-driver processes, in the order they start (upstream first)."""
+        return [name for name, (_, section) in self.worker_sections().items() if section.enabled]
 
     def sensor(self, name: str) -> SensorSpec | None:
         return next((s for s in self.sensors if s.name == name and s.enabled), None)
 
     def processes(self) -> list[str]:
         """Names of every process the supervisor starts: enabled drivers, then enabled workers."""
-        return [s.name for s in self.sensors if s.enabled] + self.workers.enabled()
+        return [s.name for s in self.sensors if s.enabled] + self.workers_enabled()
 
     def process_groups(self) -> dict[str, list[str]]:
         """The operating-system processes the supervisor starts, each with the processes of
@@ -95,6 +109,18 @@ def check_graph(cfg: FusewatchConfig) -> None:
     problems = build_graph(cfg).problems()
     if problems:
         raise ValueError(problems[0])
+
+
+def check_ros_router(cfg: FusewatchConfig) -> None:
+    """rmw_zenohd and fusewatch's supervisor would both listen on 7447, the port of each's
+    default: with ROS 2 on, fusewatch listens elsewhere (README, "ROS 2")."""
+    if not cfg.ros2.enabled:
+        return
+    ports = {ep.rsplit(":", 1)[-1] for ep in cfg.ros2.router}
+    for ep in cfg.zenoh.listen:
+        if ep.rsplit(":", 1)[-1] in ports:
+            raise ValueError(f"zenoh.listen: {ep} takes the port of the ROS 2 router ros2.router ({', '.join(cfg.ros2.router)}); "
+                             "rmw_zenohd listens there: give fusewatch another, e.g. listen = [\"tcp/127.0.0.1:7448\"]")
 
 
 def check_required_processes(cfg: FusewatchConfig) -> None:

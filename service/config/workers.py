@@ -404,7 +404,3 @@ class Workers(ConfigModel):
     radar: RadarWorker = Field(default_factory=RadarWorker)
     terrain: TerrainWorker = Field(default_factory=TerrainWorker)
     detect: DetectWorker = Field(default_factory=DetectWorker)
-
-    def enabled(self) -> list[str]:
-        """Names of the enabled workers, in the order they start (upstream first)."""
-        return [name for name in type(self).model_fields if getattr(self, name).enabled]

@@ -17,7 +17,7 @@ from schemas import Header, Health, Message
 from service.counters import Counters
 from service.runtime.clock import Staleness, Ticker
 from service.runtime.health import HealthReport
-from service.runtime.step import Context, Emit, Input, Step
+from service.runtime.step import Context, Emit, Foreign, Input, Sample, Step
 
 logger = logging.getLogger(__name__)
 
@@ -36,7 +36,14 @@ class StepCore:
         self.staleness = Staleness({i.source: i.stale_after_s for i in step.inputs if i.source}, monotonic())
         self.ticker = Ticker(step.rate_hz, wall_ns()) if step.rate_hz else None
         self.wanted: Callable[[str], bool] = lambda _key: True
+        self.foreign = Foreign()
+        self._warned: set[str] = set()
         self._ticked = False
+
+    def join(self, session_id: str) -> Foreign:
+        """The step's foreign topics, once its session's id is known."""
+        self.foreign = self.step.join(session_id)
+        return self.foreign
 
     def context(self, tick_ns: int = 0) -> Context:
         return Context(now_ns=self.wall_ns(), stale=self.staleness.stale(self.monotonic()), tick_ns=tick_ns,
@@ -67,6 +74,29 @@ class StepCore:
             self.counters.bad(key, f"step failed on it: {type(exc).__name__}: {exc}")
             return []
         return self._done(ctx, out)
+
+    def sample(self, name: str, key: str, payload: bytes, attachment: bytes | None) -> list[Emit]:
+        """One sample on a foreign key (``name``: the subscription's expression, where health
+        counts it). What the step cannot use is counted as bad there and dropped, with one
+        warning line the first time a subscription has one; the process goes on."""
+        ctx = self.context()
+        try:
+            out = self.step.on_sample(key, payload, attachment, ctx)
+        except (ValueError, IndexError, cv2.error) as exc:
+            if name not in self._warned:
+                self._warned.add(name)
+                logger.warning("%s: dropped a sample on %s (and will count, not say, any more): %s", self.name, key, exc)
+            self.counters.bad(name, f"{type(exc).__name__}: {exc}")
+            return []
+        return self._done(ctx, out)
+
+    def samples(self) -> list[Sample]:
+        """The foreign samples the step sent since last asked."""
+        out, self.step.outbox = self.step.outbox, []
+        for s in out:
+            if s.key not in self.foreign.publishes:
+                raise KeyError(f"step {self.name} sent on {s.key!r}, which it did not declare")
+        return out
 
     def wait_s(self, cap_s: float) -> float:
         """How long the runner may wait for input before the step needs calling again."""

@@ -7,15 +7,18 @@ import contextlib
 import logging
 import threading
 from collections.abc import Callable
+from typing import Any
+
+import zenoh
 
 from schemas import Header, Message
-from service.bus import Bus, Publisher
+from service.bus import Bus, Publisher, RawSample, congestion
 from service.config import FusewatchConfig
 from service.config.kinds import build_step
 from service.errors import ConfigError
 from service.runtime.core import StepCore
 from service.runtime.process import Process, setup_process
-from service.runtime.step import Answer, Emit, Step
+from service.runtime.step import Answer, Emit, Foreign, Sample, Step
 
 logger = logging.getLogger(__name__)
 
@@ -30,11 +33,18 @@ def run_process(name: str, cfg: FusewatchConfig, connect: list[str] | None) -> i
         return run_together(name, members, cfg, connect)
     step = build_step(name, cfg)
     if step is None:
-        known = [s.name for s in cfg.sensors if s.enabled] + cfg.workers.enabled()
+        known = [s.name for s in cfg.sensors if s.enabled] + cfg.workers_enabled()
         raise ConfigError([f"no process named {name!r}; configured: {', '.join(known)}"])
-    with Process(name, cfg, connect, service=True) as process:
+    with Process(name, cfg, with_joins(cfg, connect, step), service=True) as process:
         run_step(process, step)
     return 0
+
+
+def with_joins(cfg: FusewatchConfig, connect: list[str] | None, step: Step) -> list[str] | None:
+    """Where the process connects: the supervisor, and the other networks its step joins."""
+    if not step.joins:
+        return connect
+    return list(dict.fromkeys([*(connect or cfg.zenoh.listen + cfg.zenoh.connect), *step.joins]))
 
 
 def run_together(group: str, names: list[str], cfg: FusewatchConfig, connect: list[str] | None) -> int:
@@ -61,7 +71,8 @@ def run_together(group: str, names: list[str], cfg: FusewatchConfig, connect: li
 
     with contextlib.ExitStack() as sessions:
         # every member on the bus before any captures: no sensor starts while another is still connecting
-        processes = [sessions.enter_context(Process(name, cfg, connect, stop=stop, service=True)) for name in steps]
+        processes = [sessions.enter_context(Process(name, cfg, with_joins(cfg, connect, steps[name]), stop=stop,
+                                                    service=True)) for name in steps]
         threads = [threading.Thread(target=member, args=(p, steps[p.name]), name=p.name) for p in processes]
         for t in threads:
             t.start()
@@ -79,17 +90,56 @@ def run_step(process: Process, step: Step) -> None:
     for inp in step.inputs:
         bus.subscribe(inp.key, inp.schemas[0] if len(inp.schemas) == 1 else None, depth=inp.depth)
     pubs: dict[str, Publisher[Message]] = {o.key: bus.publisher(o.key, o.schema) for o in step.outputs}
-    core.wanted = lambda key: pubs[key].has_subscribers
+    foreign = ForeignTopics(bus, core.join(str(bus.session.info.zid())))
+    core.wanted = lambda key: pubs[key].has_subscribers if key in pubs else foreign.wanted(key)
     for suffix, answer in step.queries().items():
         bus.queryable(suffix, _replies(bus, answer))
     try:
         while not process.stop.is_set() and not step.done:
-            for ev in bus.events(timeout=core.wait_s(IDLE_WAIT_S)):
-                publish(pubs, core.message(ev.sub.name, ev.header, ev.body))
+            for ev in bus.arrivals(timeout=core.wait_s(IDLE_WAIT_S)):
+                if isinstance(ev, RawSample):
+                    publish(pubs, core.sample(ev.sub.name, ev.key, ev.payload, ev.attachment))
+                else:
+                    publish(pubs, core.message(ev.sub.name, ev.header, ev.body))
+                foreign.send(core.samples())
             publish(pubs, core.tick())
+            foreign.send(core.samples())
             core.prepare()
     finally:
+        foreign.close()
         step.close()
+
+
+class ForeignTopics:
+    """The runner's side of a step's foreign topics: raw publishers and subscriptions, and the
+    liveliness tokens, on the process's session."""
+
+    def __init__(self, bus: Bus, foreign: Foreign) -> None:
+        self.bus = bus
+        self.pubs = {k: bus.session.declare_publisher(k, congestion_control=congestion(False)) for k in foreign.publishes}
+        for expr in foreign.subscribes:
+            bus.subscribe(expr, depth=foreign.depth, absolute=True, raw=True)
+        self.tokens = [bus.session.liveliness().declare_token(t) for t in foreign.tokens]
+
+    def wanted(self, key: str) -> bool:
+        pub = self.pubs.get(key)
+        if pub is None:
+            return False
+        try:
+            status: Any = pub.matching_status  # as Publisher.has_subscribers reads it
+            return bool(status.matching)
+        except zenoh.ZError:
+            return True
+
+    def send(self, samples: list[Sample]) -> None:
+        for s in samples:
+            self.pubs[s.key].put(s.payload, attachment=s.attachment)
+            self.bus.counters.sent(s.key)
+
+    def close(self) -> None:
+        for t in self.tokens:
+            with contextlib.suppress(zenoh.ZError):
+                t.undeclare()
 
 
 def publish(pubs: dict[str, Publisher[Message]], emits: list[Emit]) -> None:

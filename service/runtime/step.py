@@ -58,6 +58,29 @@ class Ports:
     outputs: tuple[Output, ...] = ()
 
 
+@dataclass(frozen=True)
+class Foreign:
+    """Another system's topics a step speaks (ROS 2 over rmw_zenoh): absolute keys that carry
+    bytes in that system's format, and the liveliness tokens that announce the step there. The
+    runner publishes what the step ``send``s on ``publishes``, hands what arrives on
+    ``subscribes`` to ``on_sample`` (the newest ``depth`` waiting, older ones dropped and counted),
+    and holds ``tokens`` while the process runs."""
+
+    publishes: tuple[str, ...] = ()
+    subscribes: tuple[str, ...] = ()
+    tokens: tuple[str, ...] = ()
+    depth: int = 2
+
+
+@dataclass(frozen=True)
+class Sample:
+    """Bytes for a foreign key: its payload and attachment, in the other system's format."""
+
+    key: str
+    payload: bytes
+    attachment: bytes | None = None
+
+
 @dataclass
 class Emit:
     """A message to publish: on which output key, its body, and what goes into its header."""
@@ -99,12 +122,14 @@ class Step:
     outputs: Sequence[Output] = ()
     rate_hz: float | None = None
     polls: ClassVar[bool] = False
+    joins: Sequence[str] = ()  # another network's endpoints the process connects to as well (a ROS 2 router)
 
     def __init__(self) -> None:
         self.degraded: set[str] = set()
         self.info: dict[str, float | int | str] = {}
         self.decode_errors: dict[str, int] = {}
         self.done = False  # set when the step has nothing more to do (a recording played out): the process ends
+        self.outbox: list[Sample] = []  # foreign samples sent, taken by the runner after each call
 
     def on_message(self, key: str, header: Header, body: Message, ctx: Context) -> list[Emit]:
         return []
@@ -114,6 +139,20 @@ class Step:
 
     def poll(self, ctx: Context) -> list[Emit]:
         return []
+
+    def join(self, session_id: str) -> Foreign:
+        """Called once the process is on the bus, with its session's id (the tokens of another
+        system may name it): the foreign topics the step speaks. None by default."""
+        return Foreign()
+
+    def on_sample(self, key: str, payload: bytes, attachment: bytes | None, ctx: Context) -> list[Emit]:
+        """A sample on one of the foreign keys subscribed (bytes as they came)."""
+        return []
+
+    def send(self, sample: Sample) -> None:
+        """Publish bytes on one of the foreign keys (they are not fusewatch messages, so they do
+        not travel as ``Emit``s)."""
+        self.outbox.append(sample)
 
     def prepare(self, tick: int, ctx: Context) -> None:
         """Called once a tick's messages are out, with the next tick's number (``ctx.tick_ns``

@@ -8,16 +8,25 @@ from collections.abc import Iterable
 
 from schemas import Header, Health, Message, SchemaError, decode, encode
 from service.runtime.core import StepCore
-from service.runtime.step import Emit, Step
+from service.runtime.step import Emit, Sample, Step
+
+
+def zenoh_match(expr: str, key: str) -> bool:
+    """Whether a key expression whose only wildcard is a last ``*`` chunk takes ``key``."""
+    head, _, last = expr.rpartition("/")
+    return key == expr or (last == "*" and key.rpartition("/")[0] == head)
+
 
 START_S = 1_000.0  # a test node's clock starts here (seconds); simulated scenes run on it start there too
+SESSION_ID = "1f" * 16  # the Zenoh id a test node's step is told it has
 
 
 class TestNode:
     """``feed`` an input message, ``tick`` a periodic or polling step, ``query`` its queryables.
 
     ``now_s`` is the test's clock (seconds); ``advance`` moves it. Published messages are
-    returned from each call and also kept in ``published``.
+    returned from each call and also kept in ``published``; the foreign samples the step sends
+    (ROS 2) are kept in ``samples``.
     """
 
     __test__ = False  # not a pytest test class
@@ -25,9 +34,11 @@ class TestNode:
     def __init__(self, step: Step, name: str = "step", robot: str = "test", now_s: float = START_S) -> None:
         self.step, self.robot, self.now_s = step, robot, now_s
         self.core = StepCore(name, step, monotonic=lambda: self.now_s, wall_ns=self.now_ns)
-        self.subscribed: set[str] = {o.key for o in step.outputs}
+        self.foreign = self.core.join(SESSION_ID)
+        self.subscribed: set[str] = {o.key for o in step.outputs} | set(self.foreign.publishes)
         self.core.wanted = lambda key: key in self.subscribed
         self.published: list[Emit] = []
+        self.samples: list[Sample] = []
         self._seq = 0
 
     def now_ns(self) -> int:
@@ -81,7 +92,13 @@ class TestNode:
         body = decode(encode(e.body, header)).body
         return Emit(e.key, body, e.stamp_ns, e.frame_id, e.stages)
 
+    def feed_sample(self, key: str, payload: bytes, attachment: bytes | None) -> list[Emit]:
+        """Deliver bytes on a key of one of the step's foreign subscriptions, as the bus hands them over."""
+        name = next((e for e in self.foreign.subscribes if zenoh_match(e, key)), key)
+        return self._out(self.core.sample(name, key, payload, attachment))
+
     def _out(self, emits: Iterable[Emit]) -> list[Emit]:
         out = [self._roundtrip(e) for e in emits]
         self.published += out
+        self.samples += self.core.samples()
         return out

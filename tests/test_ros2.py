@@ -1,0 +1,347 @@
+"""fusewatch as a ROS 2 participant over rmw_zenoh, held to the wire format of docs/ROS2.md (no ROS
+here): keys, type hashes, liveliness tokens, attachments, and what a ROS node receives."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xxhash
+import zenoh
+import zenoh.ext
+
+from schemas import People
+from service.config import FusewatchConfig
+from service.ros2 import types, wire
+from service.runtime.graph_run import GraphRun
+from service.runtime.testnode import SESSION_ID
+from tests.conftest import ROOT, free_port, listening, wait_for
+from tests.helpers.ros_graph import ros_node_config
+
+ROS_ON = {"ros2": {"enabled": True}, "zenoh": {"listen": ["tcp/127.0.0.1:7448"]}}
+
+
+# --- the wire format, rule by rule -------------------------------------------------------------
+
+def test_a_topics_key_is_domain_topic_dds_type_and_hash() -> None:
+    h = types.type_hash(types.DETECTIONS)
+    assert h == "RIHS01_793f5eab9595ac1c0da07873cc859db42eae51f0ee76056db8562515d830e018"  # vision_msgs 4.1.1
+    assert wire.topic_key(0, "/robot1/people", types.DETECTIONS, h) == \
+        f"0/robot1/people/vision_msgs::msg::dds_::Detection3DArray_/{h}"
+    assert wire.dds_type_name(types.SCAN) == "sensor_msgs::msg::dds_::LaserScan_"
+
+
+def test_tokens_mangle_names_have_no_empty_chunk_and_write_every_qos_number() -> None:
+    node = wire.Node(3, "8b20aa", 0, "/robot1", "fusewatch")
+    ep = wire.Endpoint(node, 7, "MP", "/robot1/people", types.DETECTIONS, types.type_hash(types.DETECTIONS),
+                       wire.Qos("best_effort", 5))
+    assert node.token() == "@ros2_lv/3/8b20aa/0/0/NN/%/%robot1/fusewatch"
+    assert ep.token() == ("@ros2_lv/3/8b20aa/0/7/MP/%/%robot1/fusewatch/%robot1%people/"
+                          f"vision_msgs::msg::dds_::Detection3DArray_/{ep.type_hash}/2:2:1,5:,:,:,,")
+    parsed = wire.parse_token(ep.token())
+    assert (parsed.kind, parsed.namespace, parsed.node, parsed.topic, parsed.qos) == \
+        ("MP", "/robot1", "fusewatch", "/robot1/people", "2:2:1,5:,:,:,,")
+    assert wire.Node(0, "ab", 0, "/", "n").token().split("/")[7] == "%"  # the root namespace is unset, not empty
+    for bad in ("@ros2_lv/0/ab/0/0/NN/%//n", "@ros2_lv/0/ab/0/1/MP/%/%/n/%t"):
+        with pytest.raises(ValueError):
+            wire.parse_token(bad)
+
+
+def test_the_attachment_is_33_bytes_zenoh_ext_would_write_and_the_gid_is_the_tokens_xxh3() -> None:
+    token = "@ros2_lv/0/ab/0/1/MP/%/%r/n/%r%people/vision_msgs::msg::dds_::Detection3DArray_/RIHS01_x/1:2:1,10:,:,:,,"
+    gid = wire.gid_of(token)
+    digest = xxhash.xxh3_128_intdigest(token.encode())
+    assert gid[:8] == (digest & (2**64 - 1)).to_bytes(8, "little") and gid[8:] == (digest >> 64).to_bytes(8, "little")
+    raw = wire.attachment(1, 1_700_000_000_000_000_123, gid)
+    assert len(raw) == 33
+    assert raw == zenoh.ext.z_serialize((zenoh.ext.Int64(1), zenoh.ext.Int64(1_700_000_000_000_000_123), gid)).to_bytes()
+    assert wire.parse_attachment(raw) == wire.Attachment(1, 1_700_000_000_000_000_123, gid)
+    for bad in (None, raw[:20], raw[:16] + b"\x08" + raw[17:]):
+        with pytest.raises(ValueError):
+            wire.parse_attachment(bad)
+
+
+def test_payloads_are_little_endian_cdr_with_the_encapsulation_header() -> None:
+    from service.ros2 import to_ros
+
+    people = People(people=[])
+    assert types.cdr(to_ros.detections(people, 5, "base_link"), types.DETECTIONS)[:4] == b"\x00\x01\x00\x00"
+
+
+# --- what the ROS 2 process sends, on the run's own clock -------------------------------------
+
+@pytest.fixture(scope="module")
+def ros_run() -> GraphRun:
+    run = GraphRun(FusewatchConfig.model_validate(ROS_ON))
+    run.people = [(b, stamp) for key, b, stamp in run.messages(4.0) if key == "people"]  # type: ignore[attr-defined]
+    return run
+
+
+def samples_of(run: GraphRun, msgtype: str, topic: str) -> list:
+    return [s for s in run.nodes["ros2"].samples if s.key.startswith(f"0/{topic}/{wire.dds_type_name(msgtype)}/")]
+
+
+def test_each_people_message_becomes_a_detection3darray_of_the_same_people(ros_run: GraphRun) -> None:
+    sent = samples_of(ros_run, types.DETECTIONS, "robot1/people")
+    assert len(sent) == len(ros_run.people) > 20  # type: ignore[attr-defined]
+    for sample, (people, stamp) in zip(sent, ros_run.people):  # type: ignore[attr-defined]
+        msg = types.from_cdr(sample.payload, types.DETECTIONS)
+        assert msg.header.frame_id == "base_link"
+        assert msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec == stamp  # the capture time
+        placed = [p for p in people.people if p.position_m is not None]
+        assert [d.id for d in msg.detections] == [str(p.id) for p in placed]
+        for d, p in zip(msg.detections, placed):
+            (hyp,) = d.results
+            assert hyp.hypothesis.class_id == "person" and hyp.hypothesis.score == pytest.approx(p.confidence)
+            assert (d.bbox.center.position.x, d.bbox.center.position.y) == pytest.approx(p.position_m[:2])
+    assert any(len(types.from_cdr(s.payload, types.DETECTIONS).detections) >= 2 for s in sent)
+
+
+def test_sequence_counts_from_one_without_gaps_and_the_gid_is_the_publishers_token(ros_run: GraphRun) -> None:
+    node = ros_run.nodes["ros2"]
+    tokens = {wire.gid_of(t): wire.parse_token(t) for t in node.foreign.tokens if "/MP/" in t}
+    keys = {s.key for s in node.samples}
+    assert len(keys) == 6  # people, markers, obstacles, radar, scan, tf_static (images are off by default)
+    for key in keys:
+        atts = [wire.parse_attachment(s.attachment) for s in node.samples if s.key == key]
+        assert [a.sequence for a in atts] == list(range(1, len(atts) + 1))
+        (token,) = {tokens[a.gid] for a in atts}
+        assert f"{token.domain_id}/{token.topic.strip('/')}/{token.dds_type}/{token.type_hash}" == key
+        assert token.zid == SESSION_ID
+
+
+def test_markers_delete_all_then_draw_a_cylinder_an_arrow_and_a_label_a_person(ros_run: GraphRun) -> None:
+    sent = samples_of(ros_run, types.MARKERS, "robot1/people/markers")
+    msg = types.from_cdr(sent[-1].payload, types.MARKERS)
+    people = [p for p in ros_run.people[-1][0].people if p.position_m is not None]  # type: ignore[attr-defined]
+    m = types.store().types["visualization_msgs/msg/Marker"]
+    assert msg.markers[0].action == m.DELETEALL
+    kinds = [(k.ns, k.type) for k in msg.markers[1:]]
+    assert kinds.count(("people", m.CYLINDER)) == len(people) == kinds.count(("labels", m.TEXT_VIEW_FACING))
+    label = next(k.text for k in msg.markers if k.ns == "labels" and k.id == people[0].id)
+    assert label.startswith(f"#{people[0].id} ") and "°C" in label and "m/s" in label
+
+
+def test_obstacles_radar_and_scans_are_point_clouds_and_laserscans_nav2_takes(ros_run: GraphRun) -> None:
+    obstacles = types.from_cdr(samples_of(ros_run, types.POINTS, "robot1/obstacles")[-1].payload, types.POINTS)
+    assert [f.name for f in obstacles.fields] == ["x", "y", "z"] and obstacles.width > 0
+    pts = np.frombuffer(obstacles.data.tobytes(), "<f4").reshape(-1, 3)
+    people = [p for p in ros_run.people[-1][0].people if p.position_m is not None]  # type: ignore[attr-defined]
+    centres = np.array([p.position_m[:2] for p in people])
+    nearest = np.min(np.linalg.norm(pts[:, None, :2] - centres[None], axis=2), axis=1)
+    assert nearest == pytest.approx(np.full(len(pts), 0.5), abs=0.3)  # on the safety circle of someone
+    radar = types.from_cdr(samples_of(ros_run, types.POINTS, "robot1/radar/targets")[-1].payload, types.POINTS)
+    assert [f.name for f in radar.fields] == ["x", "y", "z", "velocity", "snr"]
+    scan = types.from_cdr(samples_of(ros_run, types.SCAN, "robot1/scan")[-1].payload, types.SCAN)
+    assert scan.header.frame_id == "laser0" and scan.ranges.size > 100 and scan.angle_increment > 0
+
+
+def test_tf_static_gives_each_sensors_mount_under_the_base_frame(ros_run: GraphRun) -> None:
+    from scipy.spatial.transform import Rotation
+
+    msg = types.from_cdr(samples_of(ros_run, types.TF, "tf_static")[-1].payload, types.TF)
+    frames = {t.child_frame_id: t for t in msg.transforms}
+    assert set(frames) == {"rgbd0", "radar0", "laser0"} and {t.header.frame_id for t in msg.transforms} == {"base_link"}
+    cam = frames["rgbd0"].transform
+    q = cam.rotation
+    forward = Rotation.from_quat([q.x, q.y, q.z, q.w]).apply([0.0, 0.0, 1.0])  # the optical axis
+    assert forward[0] > 0.9  # looks ahead along the base's x
+    assert frames["laser0"].transform.translation.z == pytest.approx(0.3)
+
+
+# --- through real processes, as a ROS 2 machine has them --------------------------------------
+
+@pytest.fixture
+def ros_router(tmp_path: Path):
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    p = subprocess.Popen([sys.executable, "-m", "tests.helpers.ros_graph", "router", endpoint], cwd=ROOT,
+                         stdout=subprocess.PIPE, start_new_session=True)
+    listening(endpoint)
+    yield endpoint
+    p.terminate()
+    p.wait(10)
+
+
+ROS_RUN = """robot = "robot1"
+[zenoh]
+listen = ["tcp/127.0.0.1:{port}"]
+[[sensors]]
+name = "rgbd0"
+kind = "sim_rgbd"
+rate_hz = 10
+[[sensors]]
+name = "thermal0"
+kind = "sim_thermal"
+rate_hz = 5
+[workers.radar]
+enabled = false
+[workers.detect]
+laser = ""
+radar_targets = false
+[ros2]
+enabled = true
+router = ["{router}"]
+"""
+
+
+def test_a_ros_node_on_the_ros_router_sees_the_node_and_receives_the_people_fusewatch_publishes(
+        tmp_path: Path, spawn, ros_router: str) -> None:
+    cfg = tmp_path / "ros.toml"
+    cfg.write_text(ROS_RUN.format(port=free_port(), router=ros_router))
+    spawn("run", "--config", str(cfg), name="run")
+    h = types.type_hash(types.DETECTIONS)
+    with zenoh.open(ros_node_config(ros_router)) as ros:
+        def graph() -> list[wire.ParsedToken]:
+            return [wire.parse_token(str(r.ok.key_expr)) for r in ros.liveliness().get("@ros2_lv/0/**", timeout=1.0)
+                    if r.ok is not None]
+
+        found = wait_for(lambda: [t for t in graph() if t.kind == "MP" and t.topic == "/robot1/people"] and graph(),
+                         90, step=0.5, what="fusewatch's publisher token in the ROS graph")
+        assert any(t.kind == "NN" and t.node == "fusewatch" and t.namespace == "/robot1" for t in found)  # ros2 node list
+        (people_token,) = [t for t in found if t.kind == "MP" and t.topic == "/robot1/people"]
+        ros_side: list[tuple[object, wire.Attachment]] = []
+        ros.declare_subscriber(f"0/robot1/people/{wire.dds_type_name(types.DETECTIONS)}/{h}", lambda s: ros_side.append(
+            (types.from_cdr(s.payload.to_bytes(), types.DETECTIONS),
+             wire.parse_attachment(s.attachment.to_bytes() if s.attachment is not None else None))))
+        ours: dict[int, People] = {}
+        from schemas import decode
+
+        ros.declare_subscriber("fusewatch/robot1/people", lambda s: ours.setdefault(
+            (env := decode(s.payload.to_bytes())).header.stamp_ns, env.body))  # type: ignore[arg-type]
+        wait_for(lambda: len(ros_side) >= 20, 60, step=0.2, what="20 Detection3DArray samples on the ROS key")
+    seqs = [a.sequence for _, a in ros_side]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # no gaps
+    assert {a.gid for _, a in ros_side} == {wire.gid_of(_token_of(people_token))}
+    matched = 0
+    for msg, _ in ros_side:
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if stamp in ours:
+            placed = [p for p in ours[stamp].people if p.position_m is not None]
+            assert [d.id for d in msg.detections] == [str(p.id) for p in placed]
+            matched += 1
+    assert matched >= 10
+
+
+def _token_of(t: wire.ParsedToken) -> str:
+    """A parsed endpoint token written back (the GID is the hash of the token as declared)."""
+    return (f"{wire.ADMIN}/{t.domain_id}/{t.zid}/{t.node_id}/{t.entity_id}/{t.kind}/%/{wire.mangle(t.namespace)}/"
+            f"{t.node}/{wire.mangle(t.topic)}/{t.dds_type}/{t.type_hash}/{t.qos}")
+
+
+SDK_PEER = [sys.executable, "-m", "tests.helpers.ros_sdk_peer"]
+
+
+def sdk_peer(*args: str) -> subprocess.Popen[str]:
+    p = subprocess.Popen([*SDK_PEER, *args], cwd=ROOT, stdout=subprocess.PIPE, text=True, start_new_session=True)
+    assert p.stdout is not None and p.stdout.readline().strip() == "ready"
+    return p
+
+
+def test_zenoh_ros2_sdks_subscriber_an_independent_peer_receives_the_people(tmp_path: Path, spawn,
+                                                                             ros_router: str) -> None:
+    cfg = tmp_path / "ros.toml"
+    cfg.write_text(ROS_RUN.format(port=free_port(), router=ros_router))
+    spawn("run", "--config", str(cfg), name="run")
+    sub = sdk_peer("sub", ros_router, "/robot1/people", types.DETECTIONS)
+    try:
+        assert sub.stdout is not None
+        lines = [json.loads(sub.stdout.readline()) for _ in range(10)]  # the test's timeout bounds the wait
+    finally:
+        sub.kill()
+    assert any(line["ids"] for line in lines)
+    stamps = [line["sec"] * 1_000_000_000 + line["nanosec"] for line in lines]
+    assert stamps == sorted(stamps) and abs(stamps[-1] - time.time_ns()) < 30e9
+
+
+ROS_FED = """robot = "robot1"
+[zenoh]
+listen = ["tcp/127.0.0.1:{port}"]
+[[sensors]]
+name = "rgbd0"
+kind = "ros2"
+sensor = "rgbd"
+topic = "camera/color/image_raw"
+depth_topic = "camera/depth/image_raw"
+camera_info = "camera/color/camera_info"
+[[sensors]]
+name = "laser0"
+kind = "ros2"
+sensor = "laser"
+topic = "scan"
+[workers.radar]
+enabled = false
+[workers.detect]
+detector = "depth"
+radar_targets = false
+[ros2]
+router = ["{router}"]
+"""
+
+
+def test_a_robots_camera_and_laser_on_ros_topics_feed_the_pipeline_and_people_come_out(
+        tmp_path: Path, spawn, ros_router: str) -> None:
+    """The robot runs its own camera and laser drivers (here zenoh-ros2-sdk's publishers of the
+    simulated scene: colour, aligned 16UC1 depth, CameraInfo, LaserScan); fusewatch has no driver
+    of its own, only `kind = "ros2"` sensors, and finds the people in them."""
+    from tests.helpers.people_truth import PeopleAndTruth, score
+
+    port = free_port()
+    cfg = tmp_path / "fed.toml"
+    cfg.write_text(ROS_FED.format(port=port, router=ros_router))
+    spawn("run", "--config", str(cfg), name="run")
+    listening(f"tcp/127.0.0.1:{port}")
+    peer = sdk_peer("pub-sim", ros_router, "/robot1", f"tcp/127.0.0.1:{port}", "robot1")
+    try:
+        with zenoh.open(ros_node_config(ros_router)) as z:
+            def subscribers() -> set[str]:
+                return {wire.parse_token(str(r.ok.key_expr)).topic for r in z.liveliness().get("@ros2_lv/0/**", timeout=1.0)
+                        if r.ok is not None and "/MS/" in str(r.ok.key_expr)}
+
+            wait_for(lambda: {"/robot1/scan", "/robot1/camera/color/image_raw"} <= subscribers(), 60, step=0.5,
+                     what="fusewatch's subscription tokens (ros2 topic info)")
+        with zenoh.open(ros_node_config(f"tcp/127.0.0.1:{port}")) as z:
+            scans: list[object] = []
+            z.declare_subscriber("fusewatch/robot1/raw/laser/laser0", scans.append)
+            frames = PeopleAndTruth(z, "robot1").wait(30, 120)
+            assert len(scans) >= 10  # the laser's topic came through as fusewatch's LaserScan
+    finally:
+        peer.kill()
+    s = score(frames, view=None)
+    print(s.precision, s.recall, s.sources)
+    assert s.precision >= 0.8 and s.recall >= 0.6
+    assert "rgbd0" in s.sources
+
+
+def test_a_sample_of_another_distro_without_attachment_or_garbled_is_counted_and_dropped() -> None:
+    from schemas import LaserScan
+    from service.config.kinds import build_step
+    from service.ros2 import to_ros
+    from service.runtime.testnode import TestNode
+
+    cfg = FusewatchConfig.model_validate({"sensors": [{"kind": "ros2", "name": "laser0", "sensor": "laser",
+                                                                 "topic": "scan"}],
+                                          "workers": {"fusion": {"enabled": False}, "radar": {"enabled": False},
+                                                      "detect": {"enabled": False}}})
+    step = build_step("laser0", cfg)
+    assert step is not None
+    node = TestNode(step, name="laser0", robot="robot1")
+    (sub,) = node.foreign.subscribes
+    assert sub == f"0/robot1/scan/{wire.dds_type_name(types.SCAN)}/*"  # any hash: another distro's is seen
+    assert any("/MS/" in t and "%robot1%scan" in t for t in node.foreign.tokens)
+    scan = LaserScan(angle_min_rad=-1.0, angle_increment_rad=0.01, range_min_m=0.1, range_max_m=10.0,
+                     ranges_m=np.full(201, 2.0, np.float32))
+    good = types.cdr(to_ros.laser_scan(scan, 5_000_000_000, "laser"), types.SCAN)
+    key, att = sub[:-1] + types.type_hash(types.SCAN), wire.attachment(1, 5, b"g" * 16)
+    for bad_key, payload, attachment in [(sub[:-1] + "RIHS01_" + "0" * 64, good, att), (key, good, None),
+                                         (key, good[:30], att), (key, b"\x00\x01\x00\x00" + b"\xff" * 8, att)]:
+        assert node.feed_sample(bad_key, payload, attachment) == []
+    (out,) = node.feed_sample(key, good, att)  # and the process goes on
+    assert isinstance(out.body, LaserScan) and out.stamp_ns == 5_000_000_000 and out.frame_id == "laser"
+    assert np.allclose(out.body.ranges_m, 2.0)
+    health = node.health()
+    assert health.decode_errors == {sub: 4}
