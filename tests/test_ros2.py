@@ -78,7 +78,9 @@ def test_payloads_are_little_endian_cdr_with_the_encapsulation_header() -> None:
 @pytest.fixture(scope="module")
 def ros_run() -> GraphRun:
     run = GraphRun(FusewatchConfig.model_validate(ROS_ON))
-    run.people = [(b, stamp) for key, b, stamp in run.messages(4.0) if key == "people"]  # type: ignore[attr-defined]
+    out = [(key, b, stamp) for key, b, stamp in run.messages(4.0) if key in ("people", "obstacles")]
+    run.people = [(b, stamp) for key, b, stamp in out if key == "people"]  # type: ignore[attr-defined]
+    run.obstacles = [b for key, b, _ in out if key == "obstacles"]  # type: ignore[attr-defined]
     return run
 
 
@@ -131,10 +133,11 @@ def test_obstacles_radar_and_scans_are_point_clouds_and_laserscans_nav2_takes(ro
     obstacles = types.from_cdr(samples_of(ros_run, types.POINTS, "robot1/obstacles")[-1].payload, types.POINTS)
     assert [f.name for f in obstacles.fields] == ["x", "y", "z"] and obstacles.width > 0
     pts = np.frombuffer(obstacles.data.tobytes(), "<f4").reshape(-1, 3)
-    people = [p for p in ros_run.people[-1][0].people if p.position_m is not None]  # type: ignore[attr-defined]
-    centres = np.array([p.position_m[:2] for p in people])
-    nearest = np.min(np.linalg.norm(pts[:, None, :2] - centres[None], axis=2), axis=1)
-    assert nearest == pytest.approx(np.full(len(pts), 0.5), abs=0.3)  # on the safety circle of someone
+    last = ros_run.obstacles[-1].obstacles  # type: ignore[attr-defined]
+    assert len(pts) == 32 * len(last)  # 16 points a circle, at two heights
+    for i, o in enumerate(last):  # each on its person's safety circle
+        ring = pts[i * 16:(i + 1) * 16, :2]
+        assert np.linalg.norm(ring - np.array(o.center_m), axis=1) == pytest.approx(np.full(16, o.radius_m), abs=1e-4)
     radar = types.from_cdr(samples_of(ros_run, types.POINTS, "robot1/radar/targets")[-1].payload, types.POINTS)
     assert [f.name for f in radar.fields] == ["x", "y", "z", "velocity", "snr"]
     scan = types.from_cdr(samples_of(ros_run, types.SCAN, "robot1/scan")[-1].payload, types.SCAN)
@@ -191,9 +194,12 @@ router = ["{router}"]
 
 def test_a_ros_node_on_the_ros_router_sees_the_node_and_receives_the_people_fusewatch_publishes(
         tmp_path: Path, spawn, ros_router: str) -> None:
-    cfg = tmp_path / "ros.toml"
-    cfg.write_text(ROS_RUN.format(port=free_port(), router=ros_router))
+    cfg, port = tmp_path / "ros.toml", free_port()
+    cfg.write_text(ROS_RUN.format(port=port, router=ros_router))
     spawn("run", "--config", str(cfg), name="run")
+    listening(f"tcp/127.0.0.1:{port}")
+    recorder = spawn("record", "--ros2", "--out", str(tmp_path / "live"), "--duration", "8", "--connect",
+                     f"tcp/127.0.0.1:{port}", "--robot", "robot1", "--quiet", name="record")
     h = types.type_hash(types.DETECTIONS)
     with zenoh.open(ros_node_config(ros_router)) as ros:
         def graph() -> list[wire.ParsedToken]:
@@ -225,6 +231,12 @@ def test_a_ros_node_on_the_ros_router_sees_the_node_and_receives_the_people_fuse
             assert [d.id for d in msg.detections] == [str(p.id) for p in placed]
             matched += 1
     assert matched >= 10
+    assert recorder.popen.wait(60) == 0, recorder.output()  # record --ros2: a rosbag2 of what came
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([tmp_path / "live"], default_typestore=types.store()) as bag:
+        counts = {c.topic: c.msgcount for c in bag.connections}
+    assert counts.get("/robot1/people", 0) >= 10 and counts.get("/robot1/rgbd0/color/image_raw", 0) >= 10, counts
 
 
 def _token_of(t: wire.ParsedToken) -> str:
@@ -345,3 +357,113 @@ def test_a_sample_of_another_distro_without_attachment_or_garbled_is_counted_and
     assert np.allclose(out.body.ranges_m, 2.0)
     health = node.health()
     assert health.decode_errors == {sub: 4}
+
+
+# --- rosbag2 out and in ------------------------------------------------------------------------
+
+SIM_FED = {"robot": "robot1",
+           "sensors": [{"kind": "sim_rgbd", "name": "rgbd0", "rate_hz": 10}, {"kind": "sim_laser", "name": "laser0"}],
+           "workers": {"radar": {"enabled": False}, "detect": {"detector": "depth", "radar_targets": False}}}
+
+
+def record_sim(path: Path, seconds: float) -> list[tuple[People, int]]:
+    """A `fusewatch record` file of the simulated run of SIM_FED (every key), and its people."""
+    from schemas import Header, encode
+    from service import keys
+    from service.recording import Recorder
+
+    rec, people = Recorder(path), []
+    for key, body, stamp in GraphRun(FusewatchConfig.model_validate(SIM_FED)).messages(seconds):
+        rec.add(keys.key("robot1", key), body.SCHEMA, encode(body, Header(robot="robot1", source="sim", stamp_ns=stamp)),
+                stamp, stamp)
+        if isinstance(body, People):
+            people.append((body, stamp))
+    rec.close()
+    return people
+
+
+def test_a_recording_exported_as_rosbag2_replays_as_sensors_into_the_same_people(tmp_path: Path) -> None:
+    """export --ros2 writes a bag mcap-ros2-support decodes; `kind = "replay"` sensors read that
+    bag's camera and laser topics, and the same steps find the same people in them."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from service.config.kinds import build_step
+
+    first = record_sim(tmp_path / "run.mcap", 5.0)
+    r = subprocess.run([sys.executable, "-m", "service.cli", "export", "--ros2", str(tmp_path / "bag"),
+                        str(tmp_path / "run.mcap")], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    with open(tmp_path / "bag" / "bag.mcap", "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == "ros2"
+        topics: dict[str, int] = {}
+        ids = []
+        for schema, channel, _, msg in reader.iter_decoded_messages():
+            topics[channel.topic] = topics.get(channel.topic, 0) + 1
+            assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
+            if channel.topic == "/robot1/people":
+                ids.append([d.id for d in msg.detections])
+    assert ids == [[str(p.id) for p in ps.people if p.position_m is not None] for ps, _ in first]
+    from ruamel.yaml import YAML  # rosbags' own YAML library
+
+    meta = YAML(typ="safe").load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    hashes = {t["topic_metadata"]["name"]: t["topic_metadata"]["type_description_hash"]
+              for t in meta["topics_with_message_count"]}
+    assert meta["version"] == 9 and hashes["/robot1/people"] == types.type_hash(types.DETECTIONS)
+    assert {"/robot1/rgbd0/color/image_raw", "/robot1/rgbd0/aligned_depth_to_color/image_raw",
+            "/robot1/rgbd0/color/camera_info", "/robot1/scan", "/robot1/obstacles", "/tf_static"} <= set(topics)
+
+    bag = str(tmp_path / "bag")
+    replayed = FusewatchConfig.model_validate({**SIM_FED, "sensors": [
+        {"kind": "replay", "name": "rgbd0", "sensor": "rgbd", "path": bag, "topic": "/robot1/rgbd0/color/image_raw",
+         "depth_topic": "/robot1/rgbd0/aligned_depth_to_color/image_raw", "camera_info": "/robot1/rgbd0/color/camera_info"},
+        {"kind": "replay", "name": "laser0", "sensor": "laser", "path": bag, "topic": "/robot1/scan"}]})
+    from service.runtime.testnode import TestNode
+
+    nodes = {n: TestNode(build_step(n, replayed), name=n, robot="robot1") for n in ("fusion", "detect")}  # type: ignore[arg-type]
+    items = sorted(((it.offset_ns, name, it) for name in ("rgbd0", "laser0")
+                    for it in build_step(name, replayed).source.items()), key=lambda x: x[0])  # type: ignore[union-attr]
+    again: list[tuple[People, int]] = []
+    for _, name, it in items:
+        key = f"raw/{'rgbd' if name == 'rgbd0' else 'laser'}/{name}"
+        for n in (nodes["fusion"], nodes["detect"]):
+            n.now_s = it.stamp_ns / 1e9
+        readers = [nodes["fusion"]] if name == "rgbd0" else [nodes["detect"]]
+        for reader in readers:
+            for e in reader.feed(key, it.body, it.stamp_ns):
+                for out in nodes["detect"].feed(e.key, e.body, e.stamp_ns):
+                    if isinstance(out.body, People):
+                        again.append((out.body, out.stamp_ns))
+    assert [s for _, s in again] == [s for _, s in first]
+    placed = lambda ps: [(p.id, round(p.position_m[0], 3), round(p.position_m[1], 3)) for p in ps.people if p.position_m]  # noqa: E731
+    assert [placed(p) for p, _ in again] == [placed(p) for p, _ in first]
+    assert sum(len(placed(p)) for p, _ in first) > 20
+
+
+def test_a_sqlite3_rosbag2_replays_its_laser_topic(tmp_path: Path) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from schemas import LaserScan
+    from service.config.kinds import build_step
+    from service.ros2 import to_ros
+
+    with Writer(tmp_path / "scans", version=8, storage_plugin=StoragePlugin.SQLITE3) as w:
+        conn = w.add_connection("/scan", types.SCAN, typestore=types.store())
+        for i in range(5):
+            scan = LaserScan(angle_min_rad=-1.0, angle_increment_rad=0.01, range_min_m=0.1, range_max_m=10.0,
+                             ranges_m=np.full(201, 1.0 + i, np.float32))
+            w.write(conn, 10**9 * (100 + i), types.cdr(to_ros.laser_scan(scan, 10**9 * (100 + i), "laser"), types.SCAN))
+    assert next((tmp_path / "scans").glob("*.db3"))
+    cfg = FusewatchConfig.model_validate({"sensors": [{"kind": "replay", "name": "laser0", "sensor": "laser",
+                                                       "path": str(tmp_path / "scans"), "topic": "/scan"}],
+                                          "workers": {"fusion": {"enabled": False}, "radar": {"enabled": False},
+                                                      "detect": {"enabled": False}}})
+    items = list(build_step("laser0", cfg).source.items())  # type: ignore[union-attr]
+    assert [round(float(it.body.ranges_m[0]), 3) for it in items] == [1.0, 2.0, 3.0, 4.0, 5.0]
+    assert [it.offset_ns for it in items] == [i * 10**9 for i in range(5)]
+    wrong = cfg.sensors[0].model_copy(update={"topic": "/nope"})
+    with pytest.raises(Exception, match="/nope not in the bag"):
+        from drivers.replay.driver import ReplayStep
+
+        ReplayStep(wrong, cfg)  # type: ignore[arg-type]

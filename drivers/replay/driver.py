@@ -1,8 +1,9 @@
 """A recording in place of a sensor: ``kind = "replay"`` publishes what a recorded sensor sent, as
 the sensor it names, on that sensor's key.
 
-The source is an MCAP recording (``fusewatch record``) or a dataset folder in the formats under
-../shared/data (paired visible/infrared images, Infineon radar cubes, TI point clouds). Messages
+The source is an MCAP recording (``fusewatch record``), a rosbag2 recording (MCAP or sqlite3:
+the sensor's ``topic``, read as a ``ros2`` sensor reads it live), or a dataset folder in the
+formats under ../shared/data (paired visible/infrared images, Infineon radar cubes, TI point clouds). Messages
 go out at the recorded timing (scaled by ``speed``), or as fast as the step runs (``fast``), and
 again from the start when ``loop`` is set; at the end without it the process ends.
 
@@ -22,6 +23,7 @@ from typing import TYPE_CHECKING, Literal
 
 from pydantic import Field
 
+from drivers.ros2.spec import RosTopicFields
 from schemas import MESSAGES, Message, SchemaError, decode
 from service.config.kinds import SENSOR_CLASSES, SENSOR_MESSAGES, SensorSpec, driver, missing_file
 from service.errors import DriverError
@@ -34,8 +36,9 @@ LONGEST_NAP_S = 0.1
 
 
 @driver(sensor=None)
-class Replay(SensorSpec):
-    """A recording of a sensor, published as that sensor."""
+class Replay(SensorSpec, RosTopicFields):
+    """A recording of a sensor, published as that sensor (from a rosbag2: its ``topic`` and, for
+    RGB-D, ``depth_topic`` and ``camera_info``)."""
 
     kind: Literal["replay"] = "replay"
     sensor: Literal["thermal", "rgbd", "tof", "radar", "laser"] = Field(description="what it publishes as: raw/<sensor>/<name>")
@@ -65,7 +68,12 @@ class Replay(SensorSpec):
         return ReplayStep(self, cfg)
 
     def problems(self) -> list[str]:
+        from service.ros2.bag import is_bag
+
         p = Path(self.path)
+        if p.exists() and is_bag(p):
+            problem = self.topic_problem(self.sensor)
+            return [f"{self.path}: {problem} (sensor {self.name}: a rosbag2 is read by topic)"] if problem else []
         if p.is_dir():
             return []
         found = missing_file(self.path, "path", self.name)
@@ -150,6 +158,27 @@ class DatasetSource:
                 yield Item(i * period, body, i * period, frame_id)
 
 
+class RosbagSource:
+    """One sensor's topics of a rosbag2, as Items; the start is the bag's first message (any topic)."""
+
+    def __init__(self, path: Path, spec: Replay) -> None:
+        from service.ros2.bag import bag_start_ns
+
+        problem = spec.topic_problem(spec.sensor)
+        if problem:
+            raise DriverError(f"{path}: {problem} (sensor {spec.name}: a rosbag2 is read by topic)")
+        self.path, self.topics = path, spec.topic_set(spec.sensor)
+        self.name = spec.topic or ""
+        self.start_ns = bag_start_ns(path)
+        self.decode_errors = 0
+
+    def items(self) -> Iterator[Item]:
+        from service.ros2.bag import read_frames
+
+        for t_ns, frame in read_frames(self.path, self.topics):
+            yield Item(t_ns - self.start_ns, frame.body, frame.stamp_ns, frame.frame_id)
+
+
 class ReplayStep(Step):
     polls = True
 
@@ -161,8 +190,16 @@ class ReplayStep(Step):
         if spec.sensor not in SENSOR_CLASSES:
             raise DriverError(f"sensors.{spec.name}: sensor: {spec.sensor!r} is not one of {SENSOR_CLASSES}")
         self.key = spec.key
+        from service.ros2.bag import is_bag
+
         path = Path(spec.path)
-        self.source = DatasetSource(path, spec.sensor) if path.is_dir() else McapSource(path, spec.sensor, spec.name, spec.source)
+        self.source: McapSource | DatasetSource | RosbagSource
+        if is_bag(path):
+            self.source = RosbagSource(path, spec)
+        elif path.is_dir():
+            self.source = DatasetSource(path, spec.sensor)
+        else:
+            self.source = McapSource(path, spec.sensor, spec.name, spec.source)
         self.items = self.source.items()
         self.pending: Item | None = next(self.items, None)
         if self.pending is None:

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from schemas import LaserScan, Obstacles, People, RadarTargets, ThermalFrame
+from schemas import LaserScan, Obstacles, People, RadarTargets, RGBDFrame, ThermalFrame
 from service.ros2.types import store
 
 PERSON_HEIGHT_M = 1.7  # the box and cylinder of a person whose height nobody measured
@@ -206,6 +206,16 @@ def thermal_image(frame: ThermalFrame, stamp_ns: int, frame_id: str) -> Any:
     """The thermal frame in °C as 32FC1."""
     celsius = frame.counts.astype(np.float32) * np.float32(frame.celsius_per_count) + np.float32(frame.celsius_offset)
     return image(celsius.astype("<f4"), "32FC1", stamp_ns, frame_id)
+
+
+def camera_info(f: RGBDFrame, stamp_ns: int, frame_id: str) -> Any:
+    """The colour camera's model (pinhole, no distortion: fusewatch's frames are rectified)."""
+    k, (h, w) = f.intrinsics, f.color.shape[:2]
+    roi = _t("sensor_msgs/msg/RegionOfInterest")(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
+    return _t("sensor_msgs/msg/CameraInfo")(
+        header=header(stamp_ns, frame_id), height=h, width=w, distortion_model="plumb_bob", d=np.zeros(5),
+        k=np.array([k.fx, 0.0, k.cx, 0.0, k.fy, k.cy, 0.0, 0.0, 1.0]), r=np.eye(3).reshape(-1),
+        p=np.array([k.fx, 0.0, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0]), binning_x=0, binning_y=0, roi=roi)
 
 
 @dataclass(frozen=True)

@@ -12,13 +12,13 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from schemas import FusedFrame, Header, LaserScan, Message, Obstacles, People, RadarTargets, ThermalFrame
+from schemas import Header, Message
 from service.config import FusewatchConfig
 from service.config.kinds import worker
-from service.config.ros2 import Ros2Topic
 from service.ros2 import to_ros, types
 from service.ros2.mounts import sensor_mounts
 from service.ros2.publishers import RosNode, RosPublisher
+from service.ros2.translate import Translator
 from service.runtime.step import Context, Emit, Foreign, Step
 
 
@@ -31,61 +31,34 @@ class Ros2Step(Step):
         self.rate_hz = self.settings.topics.tf_static.rate_hz if self.settings.topics.tf_static.enabled else None
         self.mounts = sensor_mounts(cfg)
         self.joins = self.settings.router
-        self.pubs: dict[str, RosPublisher] = {}
-        self.scans: dict[str, RosPublisher] = {}
-        self.thermals: dict[str, RosPublisher] = {}
-        self.people: People | None = None  # the newest, drawn on the fused image
+        self.translator = Translator(cfg)
+        self.pubs: dict[tuple[str, str], RosPublisher] = {}  # (field of [ros2.topics], sensor) -> its publisher
 
     def join(self, session_id: str) -> Foreign:
-        s, t = self.settings, self.settings.topics
+        s = self.settings
         node = RosNode(s.domain_id, session_id, s.namespace_of(self.cfg.robot), s.node)
-        wanted = {"people": types.DETECTIONS, "markers": types.MARKERS, "obstacles": types.POINTS, "radar": types.POINTS,
-                  "image": types.COMPRESSED, "tf_static": types.TF}
-        for name, msgtype in wanted.items():
-            topic = getattr(t, name)
+        for field, msgtype, sensors in self._topics():
+            topic = self.translator.setting(field)
             if topic.enabled:
-                self.pubs[name] = node.publisher(topic, msgtype)
-        self.scans = self._per_sensor(node, "laser", t.scan, types.SCAN) if t.scan.enabled else {}
-        self.thermals = self._per_sensor(node, "thermal", t.thermal, types.IMAGE) if t.thermal.enabled else {}
-        keys = tuple(p.key for p in [*self.pubs.values(), *self.scans.values(), *self.thermals.values()])
-        return Foreign(publishes=keys, tokens=node.tokens())
+                for sensor in sensors:
+                    self.pubs[field, sensor] = node.publisher(topic, msgtype, self.translator.topic(field, sensor))
+        return Foreign(publishes=tuple(p.key for p in self.pubs.values()), tokens=node.tokens())
 
-    def _per_sensor(self, node: RosNode, sensor_class: str, topic: Ros2Topic, msgtype: str) -> dict[str, RosPublisher]:
-        """One topic per sensor of a class: the configured name for one, ``<sensor>/<name>`` for several."""
-        keys = [i.key for i in self.inputs if i.key.startswith(f"raw/{sensor_class}/")]
-        return {k: node.publisher(topic, msgtype, topic.name if len(keys) == 1 else f"{k.rsplit('/', 1)[-1]}/{topic.name}")
-                for k in keys}
+    def _topics(self) -> list[tuple[str, str, list[str]]]:
+        """(field, ROS type, the sensors it has a topic for) of everything it may publish."""
+        def of(cls: str) -> list[str]:
+            return [i.key.rsplit("/", 1)[-1] for i in self.inputs if i.key.startswith(f"raw/{cls}/")]
+
+        return [("people", types.DETECTIONS, [""]), ("markers", types.MARKERS, [""]), ("obstacles", types.POINTS, [""]),
+                ("radar", types.POINTS, [""]), ("image", types.COMPRESSED, [""]), ("tf_static", types.TF, [""]),
+                ("scan", types.SCAN, of("laser")), ("thermal", types.IMAGE, of("thermal"))]
 
     def on_message(self, key: str, header: Header, body: Message, ctx: Context) -> list[Emit]:
-        frames, stamp = self.settings, header.stamp_ns
-        if isinstance(body, People):
-            self.people = body
-            self._send("people", lambda: to_ros.detections(body, stamp, frames.base_frame), ctx)
-            self._send("markers", lambda: to_ros.markers(body, stamp, frames.base_frame), ctx)
-        elif isinstance(body, Obstacles):
-            frame = frames.map_frame if body.frame == "map" else frames.base_frame
-            self._send("obstacles", lambda: to_ros.obstacle_cloud(body, stamp, frame), ctx)
-        elif isinstance(body, RadarTargets):
-            radar = self.cfg.workers.radar.radar
-            self._send("radar", lambda: to_ros.radar_cloud(body, stamp, frames.base_frame, radar), ctx)
-        elif isinstance(body, LaserScan):
-            self._send_to(self.scans.get(key), lambda: to_ros.laser_scan(body, stamp, key.rsplit("/", 1)[-1]), ctx)
-        elif isinstance(body, FusedFrame):
-            self._send("image", lambda: self._image(body, stamp, key), ctx)
-        elif isinstance(body, ThermalFrame):
-            self._send_to(self.thermals.get(key),
-                          lambda: to_ros.thermal_image(body, stamp, self.cfg.workers.fusion.rgbd), ctx)
+        for t in self.translator.messages(key, body, header.stamp_ns, header.frame_id):
+            self._send(self.pubs.get((t.field, t.sensor)), t.build, ctx)
         return []
 
-    def _image(self, f: FusedFrame, stamp: int, key: str) -> Any:
-        from service.dash.state import render_fused
-
-        return to_ros.compressed_image(render_fused(f, self.people) or b"", stamp, key.rsplit("/", 1)[-1])
-
-    def _send(self, name: str, build: Callable[[], Any], ctx: Context) -> None:
-        self._send_to(self.pubs.get(name), build, ctx)
-
-    def _send_to(self, pub: RosPublisher | None, build: Callable[[], Any], ctx: Context) -> None:
+    def _send(self, pub: RosPublisher | None, build: Callable[[], Any], ctx: Context) -> None:
         # nothing built for a topic switched off, over its rate, or that no ROS node subscribes to
         if pub is None or not pub.due(ctx.now_ns) or not ctx.wanted(pub.key):
             return
@@ -96,7 +69,7 @@ class Ros2Step(Step):
     def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
         if self.mounts:
             mounts, parent = self.mounts, self.settings.base_frame
-            self._send("tf_static", lambda: to_ros.tf_static(mounts, ctx.now_ns, parent), ctx)
+            self._send(self.pubs.get(("tf_static", "")), lambda: to_ros.tf_static(mounts, ctx.now_ns, parent), ctx)
         return []
 
 

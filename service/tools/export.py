@@ -174,7 +174,25 @@ def export(frames: list[tuple[str, FusedFrame, SimTruth]], out: Path, form: str,
     return counts
 
 
+def cmd_export_ros2(args: argparse.Namespace) -> int:
+    """``--ros2 OUT RECORDING``: a recording as a rosbag2 (MCAP), with the configuration's frames."""
+    from service.config import load_config
+    from service.ros2.bag import export_recording
+
+    out, src = (Path(p) for p in args.ros2)
+    if not src.is_file():
+        raise FusewatchError(f"{src}: no such recording")
+    counts = export_recording(src, out, load_config(args.config))
+    print(f"wrote {sum(counts.values())} ROS 2 messages on {len(counts)} topics to {out}/ (rosbag2, MCAP): "
+          + ", ".join(f"{t} {n}" for t, n in sorted(counts.items())), file=sys.stderr)
+    return 0
+
+
 def cmd_export(args: argparse.Namespace) -> int:
+    if args.ros2:
+        return cmd_export_ros2(args)
+    if not args.out:
+        raise FusewatchError("give --out DIR (a data set), or --ros2 OUT RECORDING.mcap (a rosbag2)")
     fractions = tuple(float(v) for v in args.split.split(","))
     if len(fractions) != 3 or abs(sum(fractions) - 1.0) > 1e-6 or min(fractions) < 0:
         raise FusewatchError(f"--split {args.split!r}: three fractions that add up to 1, e.g. 0.8,0.1,0.1")
@@ -196,7 +214,10 @@ def cmd_export(args: argparse.Namespace) -> int:
 def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("export", help="a labelled data set (COCO or VOC) of unified images, for training a detector")
     add_source_args(p, "the simulated scene (the default)", "fused/** and sim/truth of a recording")
-    p.add_argument("--out", "-o", required=True)
+    p.add_argument("--out", "-o", help="the data set's folder")
+    p.add_argument("--ros2", nargs=2, metavar=("OUT", "RECORDING.mcap"),
+                   help="instead: RECORDING (`fusewatch record`) as a rosbag2 folder OUT (MCAP) for ros2 bag play and Foxglove")
+    p.add_argument("--config", help="with --ros2: the configuration whose frames and topic names to use")
     p.add_argument("--format", choices=("coco", "voc"), default="coco")
     p.add_argument("--form", default="gray:0.3", help="unified form (gray:0.3, color:0.5, rgbdt, ...; tof-radar: the "
                                                        "ToF paper's depth, amplitude and radar image)")

@@ -15,10 +15,12 @@ import msgpack
 import zenoh
 
 from service.arguments import add_bus_args, tool_process
+from service.config import FusewatchConfig
 from service.errors import FusewatchError
 
 if TYPE_CHECKING:
     from service.recording import Recorder, RotatingRecorder
+    from service.ros2.bag import BagRecorder
 
 DEFAULT_KEYS = ["raw/**", "fused/**", "radar/**", "people", "obstacles", "sim/truth", "health/*"]
 
@@ -32,7 +34,7 @@ def _schema_of(payload: bytes) -> str:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
-    from service.recording import Recorder, RotatingRecorder, recover
+    from service.recording import RotatingRecorder, recover
 
     if args.recover:
         src = Path(args.recover)
@@ -58,11 +60,9 @@ def cmd_record(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     rotating = bool(args.rotate_mb or args.rotate_s)
-    rec: Recorder | RotatingRecorder = (
-        RotatingRecorder(out, int(args.rotate_mb * 1e6), args.rotate_s or 0.0, args.keep, compress=args.compress)
-        if rotating else Recorder(out, compress=args.compress))
     with node_cm as node:
         robot = node.cfg.robot if args.robot or args.config else "*"
+        rec = _recorder(args, out, rotating, node.cfg, robot)
         subs = [node.bus.session.declare_subscriber(k if k.startswith("fusewatch/") else f"fusewatch/{robot}/{k}", on_sample)
                 for k in keys]
         try:
@@ -79,8 +79,22 @@ def cmd_record(args: argparse.Namespace) -> int:
     return 0
 
 
+def _recorder(args: argparse.Namespace, out: Path, rotating: bool, cfg: FusewatchConfig,
+              robot: str) -> Recorder | RotatingRecorder | BagRecorder:
+    from service.recording import Recorder, RotatingRecorder
+    from service.ros2.bag import BagRecorder
+
+    if args.ros2:
+        if robot == "*":
+            raise FusewatchError("--ros2 records one robot: give --robot NAME (or --config)")
+        return BagRecorder(out, cfg, robot)
+    if rotating:
+        return RotatingRecorder(out, int(args.rotate_mb * 1e6), args.rotate_s or 0.0, args.keep, compress=args.compress)
+    return Recorder(out, compress=args.compress)
+
+
 def _write_until_stopped(stop: threading.Event, queue: deque[tuple[str, bytes, int]], lock: threading.Condition,
-                         rec: Recorder | RotatingRecorder, out: Path, args: argparse.Namespace) -> None:
+                         rec: Recorder | RotatingRecorder | BagRecorder, out: Path, args: argparse.Namespace) -> None:
     """Move what the subscribers queued into the recording until stopped or --duration is up."""
     start = time.monotonic()
     last_print = start
@@ -117,4 +131,6 @@ def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     p.add_argument("--rotate-s", type=float, default=0.0, help="start a new file after this many seconds")
     p.add_argument("--keep", type=int, default=0, help="with rotation: keep only the newest N files")
     p.add_argument("--recover", metavar="FILE", help="rewrite a recording cut by a kill whole (footer, index)")
+    p.add_argument("--ros2", action="store_true", help="write a rosbag2 folder OUT (MCAP, ROS 2 messages) for ros2 bag "
+                                                       "play and Foxglove, of one robot (--robot)")
     p.set_defaults(func=cmd_record)
