@@ -283,6 +283,17 @@ class Obstacles(Message):
     obstacles: list[Obstacle]
 
 
+class RobotPose(Message):
+    """Where the robot is in the map (from its localisation: a ROS 2 robot's /amcl_pose or TF):
+    obstacles are then placed in the map frame as it moves."""
+
+    SCHEMA = "RobotPose/1"
+    frame: str = "map"
+    x_m: Float
+    y_m: Float
+    yaw_rad: Float
+
+
 class Terrain(Message):
     """Vegetation from visual + far-IR (thresholded region fusion of MNDVI and thermal regions)."""
 
@@ -377,6 +388,7 @@ MESSAGES: dict[str, type[Message]] = {
         RangeDopplerMap,
         People,
         Obstacles,
+        RobotPose,
         Terrain,
         SimTruth,
         Health,

@@ -21,6 +21,7 @@ RADAR_TARGETS = "radar/targets"
 RADAR_RDMAP = "radar/range_doppler"
 PEOPLE = "people"
 OBSTACLES = "obstacles"
+POSE = "pose"  # the robot's pose in the map, when something localises it (the ROS 2 process)
 TERRAIN = "terrain"
 SIM_TRUTH = "sim/truth"
 Q_PEOPLE = "q/people"

@@ -18,10 +18,10 @@ TRIPLE = ("[[sensors]]\nname = \"rgbd0\"\nkind = \"sim_rgbd\"\nrate_hz = 90\n"
           "[[sensors]]\nname = \"radar0\"\nkind = \"sim_radar\"\nrate_hz = 30\n"
           "[[sensors]]\nname = \"tof0\"\nkind = \"sim_tof\"\nrate_hz = 105\n"
           "[[sensors]]\nname = \"laser0\"\nkind = \"sim_laser\"\nrate_hz = 30\n")
-RUN_S = 60.0
+RUN_S = 40.0  # the short version; a soak of hours is a make target's (issue 41)
 
 
-def test_three_times_the_sensor_rates_for_a_minute(tmp_path, endpoint, spawn) -> None:
+def test_three_times_the_sensor_rates_for_forty_seconds(tmp_path, endpoint, spawn) -> None:
     cfg = write_config(tmp_path / "c.toml", endpoint, robot="load", extra=TRIPLE)
     run = spawn("run", "--config", str(cfg), name="run")
     health: dict[str, Health] = {}
@@ -56,18 +56,18 @@ def test_three_times_the_sensor_rates_for_a_minute(tmp_path, endpoint, spawn) ->
             lat = [(t - start, v) for t, v in latency if t >= start]
     assert run.popen.poll() is None
     assert {name: h.pid for name, h in final.items() if name in pids} == pids  # nothing died or was restarted
-    # memory: what it holds after 20 s is what it holds at the end (no queue grows)
-    early = np.median([m for t, m in memory if 10 <= t <= 25])
+    # memory: what it holds after 10-20 s is what it holds at the end (no queue grows)
+    early = np.median([m for t, m in memory if 10 <= t <= 20])
     late = np.median([m for t, m in memory if t >= RUN_S - 15])
     assert late <= early + 40, memory
-    # latency: bounded, and not growing through the minute (a queue that grew would add seconds; the
+    # latency: bounded, and not growing through the run (a queue that grew would add seconds; the
     # margins are for a shared machine, where other work slows everyone: alone here p99 is 0.05 s)
-    first = np.percentile([v for t, v in lat if t < 20], 99)
-    last = np.percentile([v for t, v in lat if t >= RUN_S - 20], 99)
-    first_median = np.median([v for t, v in lat if t < 20])
-    last_median = np.median([v for t, v in lat if t >= RUN_S - 20])
+    first = np.percentile([v for t, v in lat if t < 15], 99)
+    last = np.percentile([v for t, v in lat if t >= RUN_S - 15], 99)
+    first_median = np.median([v for t, v in lat if t < 15])
+    last_median = np.median([v for t, v in lat if t >= RUN_S - 15])
     assert last < 2.0 and last_median <= 3 * first_median + 0.1, (first, last, first_median, last_median)
-    assert len([1 for t, _ in lat if t >= RUN_S - 20]) >= 40  # people kept coming
+    assert len([1 for t, _ in lat if t >= RUN_S - 15]) >= 30  # people kept coming
     # what could not be done is counted: frames the workers dropped, ticks the sensors missed
     drops = {f"{name}.{k}": n for name, h in final.items() for k, n in h.drops.items() if n}
     assert drops, {name: h.drops for name, h in final.items()}

@@ -467,3 +467,56 @@ def test_a_sqlite3_rosbag2_replays_its_laser_topic(tmp_path: Path) -> None:
         from drivers.replay.driver import ReplayStep
 
         ReplayStep(wrong, cfg)  # type: ignore[arg-type]
+
+
+def _ros_sample(msg: object, msgtype: str, topic: str, seq: int = 1) -> tuple[str, bytes, bytes]:
+    return (wire.topic_key(0, topic, msgtype, types.type_hash(msgtype)), types.cdr(msg, msgtype),
+            wire.attachment(seq, 5, b"p" * 16))
+
+
+def _transform(parent: str, child: str, x: float, y: float, yaw: float) -> object:
+    from service.ros2 import to_ros
+
+    t = types.store().types
+    return t["geometry_msgs/msg/TransformStamped"](
+        header=to_ros.header(7_000_000_000, parent), child_frame_id=child,
+        transform=t["geometry_msgs/msg/Transform"](translation=t["geometry_msgs/msg/Vector3"](x=x, y=y, z=0.0),
+                                                   rotation=to_ros.quaternion((0, 0, np.sin(yaw / 2), np.cos(yaw / 2)))))
+
+
+@pytest.mark.parametrize("source", ["/amcl_pose", "tf"])
+def test_the_robots_pose_from_amcl_or_tf_puts_its_obstacles_in_the_map_as_it_moves(source: str) -> None:
+    from schemas import Obstacles, Person, RobotPose
+    from service.config.kinds import build_step
+    from service.graph import build_graph
+    from service.ros2 import to_ros
+    from service.runtime.testnode import TestNode
+
+    cfg = FusewatchConfig.model_validate({**ROS_ON, "ros2": {"enabled": True, "pose": source}})
+    assert any(e.key == "pose" and (e.producer, e.reader) == ("ros2", "detect") for e in build_graph(cfg).edges)
+    ros2 = TestNode(build_step("ros2", cfg), name="ros2", robot="robot1")  # type: ignore[arg-type]
+    t = types.store().types
+    if source == "tf":
+        msgs = [(t[types.TF](transforms=[_transform("map", "odom", 10.0, 5.0, np.pi / 2)]), types.TF, "/tf"),
+                (t[types.TF](transforms=[_transform("odom", "base_link", 1.0, 0.0, 0.0)]), types.TF, "/tf")]
+    else:
+        pose = t["geometry_msgs/msg/Pose"](position=t["geometry_msgs/msg/Point"](x=10.0, y=6.0, z=0.0),
+                                           orientation=to_ros.quaternion((0, 0, np.sin(np.pi / 4), np.cos(np.pi / 4))))
+        msgs = [(t[types.POSE](header=to_ros.header(7_000_000_000, "map"), pose=t["geometry_msgs/msg/PoseWithCovariance"](
+            pose=pose, covariance=np.zeros(36))), types.POSE, "/amcl_pose")]
+    out = []
+    for i, (msg, msgtype, topic) in enumerate(msgs, 1):
+        out += ros2.feed_sample(*_ros_sample(msg, msgtype, topic, i))
+    (last,) = out[-1:]
+    assert isinstance(last.body, RobotPose) and last.key == "pose"
+    assert (last.body.x_m, last.body.y_m, last.body.yaw_rad) == pytest.approx((10.0, 6.0, np.pi / 2))
+
+    detect = TestNode(build_step("detect", cfg), name="detect", robot="robot1")  # type: ignore[arg-type]
+    detect.feed("pose", last.body, last.stamp_ns)
+    from service.detect.worker import obstacles
+
+    person = Person(id=1, stamp_ns=1, bbox=None, confidence=0.9, position_m=[2.0, 0.0, 1.0], velocity_mps=[1.0, 0.0])
+    o = obstacles(People(people=[person]), cfg.workers.detect, detect.step.pose)  # type: ignore[attr-defined]
+    assert isinstance(o, Obstacles) and o.frame == "map"
+    assert o.obstacles[0].center_m == pytest.approx((10.0, 8.0))  # 2 m ahead of a robot facing +y at (10, 6)
+    assert o.obstacles[0].velocity_mps == pytest.approx((0.0, 1.0))

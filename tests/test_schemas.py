@@ -73,6 +73,7 @@ STRATEGIES = {
     m.People: st.builds(m.People, people=st.lists(person, max_size=4)),
     m.Obstacles: st.builds(m.Obstacles, frame=name, obstacles=st.lists(st.builds(
         m.Obstacle, id=st.integers(0, 99), center_m=vec2, radius_m=positive, velocity_mps=st.none() | vec2), max_size=3)),
+    m.RobotPose: st.builds(m.RobotPose, frame=name, x_m=finite, y_m=finite, yaw_rad=finite),
     m.Terrain: st.builds(m.Terrain, vegetation_fraction=st.floats(0, 1), warm_fraction=st.floats(0, 1),
                          mask_png=st.none() | st.binary(max_size=64), thresholds=st.lists(st.integers(0, 255), max_size=2),
                          sector_passable=st.lists(st.floats(0, 1), max_size=4)),

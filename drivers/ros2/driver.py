@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Literal
 
 from pydantic import Field, model_validator
 
-from drivers.ros2.spec import RosTopicFields
+from drivers.ros2.spec import ROS_NAME, RosTopicFields
 from schemas import Message, RadarPoints, RGBDFrame, ThermalFrame
 from service.config.kinds import SensorSpec, driver
 from service.runtime import Context, Emit, Step
@@ -21,6 +21,7 @@ from service.runtime.step import Foreign, Output
 
 if TYPE_CHECKING:
     from service.config.models import FusewatchConfig
+    from service.ros2.publishers import RosSubscriptions
 
 
 @driver(sensor=None)
@@ -30,6 +31,8 @@ class Ros2Sensor(SensorSpec, RosTopicFields):
 
     kind: Literal["ros2"] = "ros2"
     sensor: Literal["rgbd", "thermal", "laser", "radar"] = Field(description="what it publishes as: raw/<sensor>/<name>")
+    topic: str = Field(pattern=ROS_NAME, description="the colour image, thermal image, LaserScan or radar PointCloud2 "
+                                                     "topic (relative to [ros2] namespace unless it starts with /)")
     reliability: Literal["reliable", "best_effort"] = "best_effort"
     stale_after_s: float = Field(2.0, gt=0, le=60, description="a topic quiet this long is reported in health")
 
@@ -66,32 +69,23 @@ class Ros2SensorStep(Step):
         self.joins = self.ros.router
         self.topics = spec.topic_set(spec.sensor)
         self.frames = FrameAssembler(self.topics)
-        self.roles: dict[str, tuple[str, str, str, str]] = {}  # key expression -> role, topic, type, hash
+        self.subs: RosSubscriptions | None = None
         self.last_seen: dict[str, float] = {}
         self.started_s: float | None = None
 
     def join(self, session_id: str) -> Foreign:
         from service.ros2 import wire
-        from service.ros2.publishers import RosNode
+        from service.ros2.publishers import RosNode, RosSubscriptions
 
         node = RosNode(self.ros.domain_id, session_id, self.namespace, f"{self.ros.node}_{self.spec.name}")
-        for role, topic, msgtype in self.topics.topics():
-            ep = node.endpoint("MS", topic, msgtype, wire.Qos(self.spec.reliability, 2))
-            self.roles[ep.key.rsplit("/", 1)[0] + "/*"] = (role, ep.topic, msgtype, ep.type_hash)
-        return Foreign(subscribes=tuple(self.roles), tokens=node.tokens(), depth=2)
+        self.subs = RosSubscriptions(node)
+        exprs = [self.subs.add(role, topic, msgtype, wire.Qos(self.spec.reliability, 2))
+                 for role, topic, msgtype in self.topics.topics()]
+        return Foreign(subscribes=tuple(exprs), tokens=node.tokens(), depth=2)
 
     def on_sample(self, key: str, payload: bytes, attachment: bytes | None, ctx: Context) -> list[Emit]:
-        from service.ros2 import types, wire
-
-        expr, theirs = key.rsplit("/", 1)
-        role, topic, msgtype, ours = self.roles[expr + "/*"]
-        if theirs != ours:
-            raise ValueError(f"topic {topic}: type hash {theirs} is not {msgtype}'s {ours} (another ROS distro's message?)")
-        wire.parse_attachment(attachment)
-        try:
-            msg = types.from_cdr(payload, msgtype)
-        except Exception as exc:  # rosbags raises what the bytes make it (struct, index, unicode errors)
-            raise ValueError(f"topic {topic}: does not decode as {msgtype}: {type(exc).__name__}: {exc}") from None
+        assert self.subs is not None
+        role, msg = self.subs.decode(key, payload, attachment)
         self.last_seen[role] = ctx.now_ns / 1e9
         out = [Emit(self.spec.key, f.body, f.stamp_ns, f.frame_id) for f in self.frames.take(role, msg)]
         self.flag("no-camera-info", self.spec.sensor == "rgbd" and self.frames.intrinsics is None)

@@ -11,11 +11,11 @@ from typing import TYPE_CHECKING, Literal
 
 from pydantic import Field, model_validator
 
-from schemas import FusedFrame, LaserScan, Obstacles, People, RadarTargets, ThermalFrame
+from schemas import FusedFrame, LaserScan, Obstacles, People, RadarTargets, RobotPose, ThermalFrame
 from service import keys
 from service.config.base import ConfigModel
 from service.config.workers import WorkerSection
-from service.runtime.step import Input, Ports
+from service.runtime.step import Input, Output, Ports
 
 if TYPE_CHECKING:
     from service.config.models import FusewatchConfig
@@ -40,7 +40,8 @@ class Ros2Topics(ConfigModel):
     crosses to the process to be rate-limited there, which costs on a small computer."""
 
     people: Ros2Topic = Field(default_factory=lambda: Ros2Topic(name="people"))
-    markers: Ros2Topic = Field(default_factory=lambda: Ros2Topic(name="people/markers"))
+    # for a viewer (RViz, Foxglove): ten a second look smooth, and a MarkerArray costs 1.5 ms to make
+    markers: Ros2Topic = Field(default_factory=lambda: Ros2Topic(name="people/markers", rate_hz=10.0))
     obstacles: Ros2Topic = Field(default_factory=lambda: Ros2Topic(name="obstacles"))
     radar: Ros2Topic = Field(default_factory=lambda: Ros2Topic(name="radar/targets"))
     scan: Ros2Topic = Field(default_factory=lambda: Ros2Topic(name="scan", reliability="best_effort", depth=5))
@@ -62,12 +63,19 @@ class Ros2Settings(WorkerSection):
     router: list[str] = Field(default_factory=lambda: [ROS_ROUTER],
                               description="the ROS graph's Zenoh router (rmw_zenohd) the ROS 2 processes join")
     topics: Ros2Topics = Field(default_factory=Ros2Topics)
+    pose: str | None = Field(None, pattern=r"^(tf|/?[A-Za-z_][A-Za-z0-9_/]*)$",
+                             description="where the robot is in the map: a PoseWithCovarianceStamped topic (e.g. "
+                                         "/amcl_pose), or tf (map_frame -> base_frame through /tf)")
 
     @model_validator(mode="after")
     def _relative_namespace(self) -> Ros2Settings:
         if self.namespace is not None and not self.namespace.startswith("/"):
             self.namespace = "/" + self.namespace
         return self
+
+    def pose_input(self) -> Input | None:
+        """What a worker reads for the robot's pose, when this process publishes it."""
+        return Input(keys.POSE, (RobotPose,), depth=2, optional=True, field="pose") if self.enabled and self.pose else None
 
     def namespace_of(self, robot: str) -> str:
         return self.namespace or f"/{robot}"
@@ -91,4 +99,4 @@ class Ros2Settings(WorkerSection):
         if t.thermal.enabled:
             inputs += [Input(s.key, (ThermalFrame,), depth=1, optional=True, field="topics.thermal")
                        for s in own if s.sensor_class == "thermal"]
-        return Ports(tuple(inputs), ())
+        return Ports(tuple(inputs), (Output(keys.POSE, RobotPose),) if self.pose else ())

@@ -240,14 +240,16 @@ class DetectWorker(WorkerSection):
         """The fused/<id> it reads: its own ``frames``, else what the fusion worker fuses."""
         return self.frames or cfg.workers.fusion.rgbd
 
-    def wiring(self, frames: str) -> Ports:
+    def wiring(self, frames: str, pose: Input | None = None) -> Ports:
         """The radar-only rig (``detector = "radar"``) reads radar/targets alone; the others read
-        fused frames, and radar targets and laser scans beside them when configured."""
+        fused frames, and radar targets and laser scans beside them when configured. ``pose``:
+        the robot's pose, when a process publishes it (its obstacles then follow it in the map)."""
         limit = self.stale_after_s
         outputs = (Output(keys.PEOPLE, People), Output(keys.OBSTACLES, Obstacles))
+        also = (pose,) if pose is not None else ()
         if self.detector == "radar":
-            return Ports((Input(keys.RADAR_TARGETS, (RadarTargets,), depth=2, source="radar", stale_after_s=limit),),
-                         outputs)
+            return Ports((Input(keys.RADAR_TARGETS, (RadarTargets,), depth=2, source="radar", stale_after_s=limit),
+                          *also), outputs)
         inputs = [Input(keys.fused(frames), (FusedFrame,), depth=1, source="fused", stale_after_s=limit)]
         if self.radar_targets:
             inputs.append(Input(keys.RADAR_TARGETS, (RadarTargets,), depth=4, source="radar", stale_after_s=limit,
@@ -255,10 +257,10 @@ class DetectWorker(WorkerSection):
         if self.laser:
             inputs.append(Input(keys.raw("laser", self.laser), (LaserScan,), depth=2, source="laser", stale_after_s=limit,
                                 field="laser"))
-        return Ports(tuple(inputs), outputs)
+        return Ports((*inputs, *also), outputs)
 
     def ports(self, cfg: FusewatchConfig) -> Ports:
-        return self.wiring(self.frames_of(cfg))
+        return self.wiring(self.frames_of(cfg), cfg.ros2.pose_input())
 
     @field_validator("speed_accel_sigma", "flow_sigma_px")
     @classmethod

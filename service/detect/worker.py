@@ -13,7 +13,7 @@ import math
 import time
 from collections.abc import Mapping
 
-from schemas import FusedFrame, Header, LaserScan, Message, Obstacle, Obstacles, People, RadarTargets
+from schemas import FusedFrame, Header, LaserScan, Message, Obstacle, Obstacles, People, RadarTargets, RobotPose
 from service import keys
 from service.config import DetectWorker, FusewatchConfig
 from service.config.kinds import worker
@@ -22,6 +22,7 @@ from service.detect.measurement.camera import CameraPose
 from service.detect.pipeline import ImagePeople, RadarPeople, people_finder
 from service.detect.tracking.history import PeopleHistory, parse_window
 from service.runtime import Answer, Context, Emit, Step
+from service.runtime.step import Input
 
 logger = logging.getLogger(__name__)
 OPTIONAL_SOURCES = ("radar", "laser")  # used when they are fresh; the frame's thermal is checked per frame
@@ -29,16 +30,17 @@ OPTIONAL_SOURCES = ("radar", "laser")  # used when they are fresh; the frame's t
 
 class DetectStep(Step):
     def __init__(self, dc: DetectWorker, rgbd: str, thermal: str, radar: str = "radar0",
-                 radar_xy: tuple[float, float] = (0.0, 0.0)) -> None:
+                 radar_xy: tuple[float, float] = (0.0, 0.0), pose: Input | None = None) -> None:
         super().__init__()
         self.dc = dc
         self.pipeline = people_finder(dc, CameraPose.of(dc.camera), rgbd, thermal, CameraPose.of(dc.laser_mount),
                                       radar_xy, radar, dc.laser or "laser")
-        ports = dc.wiring(frames=rgbd)
+        ports = dc.wiring(frames=rgbd, pose=pose)
         self.inputs, self.outputs = ports.inputs, ports.outputs
         self.history = PeopleHistory(dc.history_s)
         self.radar: RadarTargets | None = None
         self.scan: LaserScan | None = None
+        self.pose: RobotPose | None = None  # the robot's, from its localisation; else the configured map_pose
         rgb = self.pipeline.rgb if isinstance(self.pipeline, ImagePeople) else None
         if rgb is not None and isinstance(rgb.impl, OnnxDetector):  # which execution provider runs, and why
             self.info["provider"] = rgb.impl.provider
@@ -48,6 +50,9 @@ class DetectStep(Step):
                 logger.warning("detect: %s", rgb.impl.provider_note)
 
     def on_message(self, key: str, header: Header, body: Message, ctx: Context) -> list[Emit]:
+        if isinstance(body, RobotPose):
+            self.pose = body
+            return []
         if isinstance(self.pipeline, RadarPeople):  # its one input: radar/targets
             assert isinstance(body, RadarTargets)
             return self._publish(self.pipeline.people(body, header.stamp_ns), header, ctx)
@@ -73,7 +78,7 @@ class DetectStep(Step):
         self.info["people"] = len(people.people)
         out = Emit(keys.PEOPLE, people, header.stamp_ns, header.frame_id, header.stages)
         self.history.add(out)
-        return [out, Emit(keys.OBSTACLES, obstacles(people, self.dc), header.stamp_ns)]
+        return [out, Emit(keys.OBSTACLES, obstacles(people, self.dc, self.pose), header.stamp_ns)]
 
     def queries(self) -> Mapping[str, Answer]:
         def latest(_params: str) -> list[Emit]:
@@ -86,10 +91,11 @@ class DetectStep(Step):
         return {keys.Q_PEOPLE: latest, keys.Q_PEOPLE_HISTORY: window}
 
 
-def obstacles(people: People, dc: DetectWorker) -> Obstacles:
+def obstacles(people: People, dc: DetectWorker, live: RobotPose | None = None) -> Obstacles:
     """People as circular virtual obstacles (camera-laser-fusion-amr-fleet.txt): in the fleet's map
-    frame when the robot's pose is configured, else in the base frame."""
-    pose = dc.map_pose
+    frame when the robot's pose is known (``live``, from its localisation, else the configured
+    ``map_pose``), else in the base frame."""
+    pose = live or dc.map_pose
     c, s = (math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)) if pose else (1.0, 0.0)
     ox, oy = (pose.x_m, pose.y_m) if pose else (0.0, 0.0)
     out = []
@@ -108,4 +114,4 @@ def build(cfg: FusewatchConfig) -> Step:
     dc = cfg.workers.detect
     mount = cfg.workers.radar.mount
     return DetectStep(dc, dc.frames_of(cfg), cfg.workers.fusion.thermal, cfg.workers.radar.radar,
-                      (mount.x_m, mount.y_m))
+                      (mount.x_m, mount.y_m), cfg.ros2.pose_input())

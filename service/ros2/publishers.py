@@ -1,6 +1,7 @@
-"""A ROS node's publishers as rmw_zenoh has them: each topic's key, token, GID, sequence and rate
-limit, and the sample (CDR payload, 33-byte attachment) of each message. No Zenoh here: the
-runner publishes the samples and holds the tokens."""
+"""A ROS node's publishers and subscriptions as rmw_zenoh has them: each topic's key, token, GID,
+sequence and rate limit, the sample (CDR payload, 33-byte attachment) of each message sent, and
+each sample received checked and decoded. No Zenoh here: the runner carries the samples and
+holds the tokens."""
 
 from __future__ import annotations
 
@@ -56,3 +57,34 @@ class RosNode:
 
     def tokens(self) -> tuple[str, ...]:
         return (self.node.token(), *(ep.token() for ep in self.endpoints))
+
+
+class RosSubscriptions:
+    """A node's subscriptions: each a key expression under any type hash (so another distro's
+    message is said, not silently missed), and the samples that arrive decoded."""
+
+    def __init__(self, node: RosNode) -> None:
+        self.node = node
+        self.roles: dict[str, tuple[str, str, str, str]] = {}  # key expression -> role, topic, type, hash
+
+    def add(self, role: str, topic: str, msgtype: str, qos: wire.Qos) -> str:
+        ep = self.node.endpoint("MS", topic, msgtype, qos)
+        expr = ep.key.rsplit("/", 1)[0] + "/*"
+        self.roles[expr] = (role, ep.topic, msgtype, ep.type_hash)
+        return expr
+
+    def decode(self, key: str, payload: bytes, attachment: bytes | None) -> tuple[str, Any]:
+        """(role, message) of a sample; ValueError naming the topic when it is another type's
+        (both hashes), has no attachment, or does not decode."""
+        expr, theirs = key.rsplit("/", 1)
+        role, topic, msgtype, ours = self.roles[expr + "/*"]
+        if theirs != ours:
+            raise ValueError(f"topic {topic}: type hash {theirs} is not {msgtype}'s {ours} (another ROS distro's message?)")
+        try:
+            wire.parse_attachment(attachment)
+        except ValueError as exc:
+            raise ValueError(f"topic {topic}: {exc}") from None
+        try:
+            return role, types.from_cdr(payload, msgtype)
+        except Exception as exc:  # rosbags raises what the bytes make it (struct, index, unicode errors)
+            raise ValueError(f"topic {topic}: does not decode as {msgtype}: {type(exc).__name__}: {exc}") from None

@@ -12,12 +12,14 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from schemas import Header, Message
+from schemas import Header, Message, RobotPose
+from service import keys
 from service.config import FusewatchConfig
 from service.config.kinds import worker
-from service.ros2 import to_ros, types
+from service.ros2 import to_ros, types, wire
 from service.ros2.mounts import sensor_mounts
-from service.ros2.publishers import RosNode, RosPublisher
+from service.ros2.pose import TfTree, from_pose
+from service.ros2.publishers import RosNode, RosPublisher, RosSubscriptions
 from service.ros2.translate import Translator
 from service.runtime.step import Context, Emit, Foreign, Step
 
@@ -33,6 +35,8 @@ class Ros2Step(Step):
         self.joins = self.settings.router
         self.translator = Translator(cfg)
         self.pubs: dict[tuple[str, str], RosPublisher] = {}  # (field of [ros2.topics], sensor) -> its publisher
+        self.subs: RosSubscriptions | None = None
+        self.tf = TfTree()
 
     def join(self, session_id: str) -> Foreign:
         s = self.settings
@@ -42,7 +46,14 @@ class Ros2Step(Step):
             if topic.enabled:
                 for sensor in sensors:
                     self.pubs[field, sensor] = node.publisher(topic, msgtype, self.translator.topic(field, sensor))
-        return Foreign(publishes=tuple(p.key for p in self.pubs.values()), tokens=node.tokens())
+        self.subs = RosSubscriptions(node)
+        listens: tuple[str, ...] = ()
+        if s.pose == "tf":
+            listens = (self.subs.add("tf", "/tf", types.TF, wire.Qos("reliable", 100)),)
+        elif s.pose:
+            listens = (self.subs.add("pose", s.pose, types.POSE, wire.Qos("reliable", 1)),)
+        return Foreign(publishes=tuple(p.key for p in self.pubs.values()), subscribes=listens, tokens=node.tokens(),
+                       depth=100 if s.pose == "tf" else 2)  # /tf: every transform counts, not only the newest
 
     def _topics(self) -> list[tuple[str, str, list[str]]]:
         """(field, ROS type, the sensors it has a topic for) of everything it may publish."""
@@ -65,6 +76,22 @@ class Ros2Step(Step):
         t0 = time.perf_counter()
         self.send(pub.sample(build(), ctx.now_ns))
         ctx.observe(f"ros2.{pub.endpoint.topic}", time.perf_counter() - t0)
+
+    def on_sample(self, key: str, payload: bytes, attachment: bytes | None, ctx: Context) -> list[Emit]:
+        """The robot's pose, from its localisation: on ``pose`` for the detect worker."""
+        assert self.subs is not None
+        role, msg = self.subs.decode(key, payload, attachment)
+        s = self.settings
+        if role == "pose":
+            return [Emit(keys.POSE, from_pose(msg, s.map_frame), to_ros.stamp_ns_of(msg.header), s.map_frame)]
+        self.tf.take(msg)
+        found = self.tf.lookup(s.map_frame, s.base_frame)
+        self.flag("no-pose", found is None)
+        if found is None or not msg.transforms:
+            return []
+        x, y, yaw = found
+        stamp = max(to_ros.stamp_ns_of(t.header) for t in msg.transforms)
+        return [Emit(keys.POSE, RobotPose(frame=s.map_frame, x_m=x, y_m=y, yaw_rad=yaw), stamp, s.map_frame)]
 
     def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
         if self.mounts:

@@ -93,10 +93,12 @@ class StepCore:
     def samples(self) -> list[Sample]:
         """The foreign samples the step sent since last asked."""
         out, self.step.outbox = self.step.outbox, []
-        for s in out:
-            if s.key not in self.foreign.publishes:
-                raise KeyError(f"step {self.name} sent on {s.key!r}, which it did not declare")
-        return out
+        return [self.checked(s) for s in out]
+
+    def checked(self, s: Sample) -> Sample:
+        if s.key not in self.foreign.publishes:
+            raise KeyError(f"step {self.name} sent on {s.key!r}, which it did not declare")
+        return s
 
     def wait_s(self, cap_s: float) -> float:
         """How long the runner may wait for input before the step needs calling again."""

@@ -91,6 +91,7 @@ def run_step(process: Process, step: Step) -> None:
         bus.subscribe(inp.key, inp.schemas[0] if len(inp.schemas) == 1 else None, depth=inp.depth)
     pubs: dict[str, Publisher[Message]] = {o.key: bus.publisher(o.key, o.schema) for o in step.outputs}
     foreign = ForeignTopics(bus, core.join(str(bus.session.info.zid())))
+    step.sink = lambda sample: foreign.send([core.checked(sample)])
     core.wanted = lambda key: pubs[key].has_subscribers if key in pubs else foreign.wanted(key)
     for suffix, answer in step.queries().items():
         bus.queryable(suffix, _replies(bus, answer))
@@ -101,9 +102,7 @@ def run_step(process: Process, step: Step) -> None:
                     publish(pubs, core.sample(ev.sub.name, ev.key, ev.payload, ev.attachment))
                 else:
                     publish(pubs, core.message(ev.sub.name, ev.header, ev.body))
-                foreign.send(core.samples())
             publish(pubs, core.tick())
-            foreign.send(core.samples())
             core.prepare()
     finally:
         foreign.close()

@@ -130,6 +130,7 @@ class Step:
         self.decode_errors: dict[str, int] = {}
         self.done = False  # set when the step has nothing more to do (a recording played out): the process ends
         self.outbox: list[Sample] = []  # foreign samples sent, taken by the runner after each call
+        self.sink: Callable[[Sample], None] | None = None  # or handed to the runner as they are sent
 
     def on_message(self, key: str, header: Header, body: Message, ctx: Context) -> list[Emit]:
         return []
@@ -151,8 +152,12 @@ class Step:
 
     def send(self, sample: Sample) -> None:
         """Publish bytes on one of the foreign keys (they are not fusewatch messages, so they do
-        not travel as ``Emit``s)."""
-        self.outbox.append(sample)
+        not travel as ``Emit``s): at once where the runner takes them so (one message may make
+        several, the first need not wait for the last), else after the call."""
+        if self.sink is not None:
+            self.sink(sample)
+        else:
+            self.outbox.append(sample)
 
     def prepare(self, tick: int, ctx: Context) -> None:
         """Called once a tick's messages are out, with the next tick's number (``ctx.tick_ns``

@@ -32,6 +32,7 @@ def examples() -> list[m.Message]:
         m.RangeDopplerMap(power_db=rng.random((24, 32), dtype=np.float32), range_resolution_m=0.15, velocity_resolution_mps=0.26),
         m.People(people=[m.Person(id=1, stamp_ns=5, bbox=(1, 2, 3, 4), confidence=0.9, distance_m=2.0, temperature_c=34.0)]),
         m.Obstacles(obstacles=[m.Obstacle(id=1, center_m=(2, 0), radius_m=0.5)]),
+        m.RobotPose(x_m=3.0, y_m=-1.5, yaw_rad=0.4),
         m.Terrain(vegetation_fraction=0.2, warm_fraction=0.1, mask_png=b"\x89PNG", sector_passable=[1.0, 0.5],
                   sector_bearing_deg=[90.0, 270.0], panorama=True),
         m.SimTruth(people=[m.TruthPerson(id=1, distance_m=2, position_m=(2, 0, 1), temperature_c=34, velocity_mps=(1, 0),
