@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import xxhash
 import zenoh
 import zenoh.ext
@@ -66,11 +68,54 @@ def test_the_attachment_is_33_bytes_zenoh_ext_would_write_and_the_gid_is_the_tok
             wire.parse_attachment(bad)
 
 
-def test_payloads_are_little_endian_cdr_with_the_encapsulation_header() -> None:
+def _people(draw: st.DrawFn) -> People:
+    from schemas import Person
+
+    maybe = st.one_of(st.none(), st.floats(-30, 30))
+    people = []
+    for i in range(draw(st.integers(0, 5))):
+        placed = draw(st.booleans())
+        moving = draw(st.booleans())
+        people.append(Person(
+            id=draw(st.integers(0, 2**31 - 1)), stamp_ns=1, bbox=[0.0, 0.0, 10.0, 10.0], sources=["rgbd0"],
+            confidence=draw(st.floats(0, 1)), distance_m=draw(maybe), temperature_c=draw(maybe),
+            position_m=[draw(st.floats(-50, 50)), draw(st.floats(-50, 50)), 0.0] if placed else None,
+            velocity_mps=[draw(st.floats(-3, 3)), draw(st.floats(-3, 3))] if moving else None,
+            speed_mps=draw(st.floats(0, 3)) if moving else None, heading_rad=draw(st.one_of(st.none(), st.floats(-3, 3))),
+            age_s=0.0))
+    return People(people=people)
+
+
+people_st = st.composite(_people)()
+frames = st.text(st.characters(codec="utf-8", exclude_characters="\x00"), max_size=12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(people=people_st, stamp=st.integers(0, 2**31 * 10**9 - 1), frame=frames, n=st.integers(0, 9),
+       names=st.lists(st.sampled_from("xyzvs"), min_size=1, max_size=5, unique=True))
+def test_the_fast_cdr_writer_gives_the_bytes_rosbags_gives_and_its_decoder_reads_them_back(
+        people: People, stamp: int, frame: str, n: int, names: list[str]) -> None:
+    """Detection3DArray, MarkerArray and PointCloud2 are written by cdr.py, not by rosbags: each
+    decodes by rosbags to the same people and serialises back by rosbags to the same bytes."""
     from service.ros2 import to_ros
 
-    people = People(people=[])
-    assert types.cdr(to_ros.detections(people, 5, "base_link"), types.DETECTIONS)[:4] == b"\x00\x01\x00\x00"
+    placed = [p for p in people.people if p.position_m is not None]
+    det = to_ros.detections(people, stamp, frame)
+    assert det[:4] == b"\x00\x01\x00\x00"  # little-endian CDR's encapsulation header
+    msg = types.from_cdr(det, types.DETECTIONS)
+    assert types.cdr(msg, types.DETECTIONS) == det
+    assert (to_ros.stamp_ns_of(msg.header), msg.header.frame_id) == (stamp, frame)
+    assert [d.id for d in msg.detections] == [str(p.id) for p in placed]
+    assert [d.results[0].hypothesis.score for d in msg.detections] == [p.confidence for p in placed]
+    mk = to_ros.markers(people, stamp, frame)
+    decoded = types.from_cdr(mk, types.MARKERS)
+    assert types.cdr(decoded, types.MARKERS) == mk
+    assert [m.text for m in decoded.markers if m.ns == "labels"] == [to_ros.label(p) for p in placed]
+    pts = np.arange(n * len(names), dtype=np.float32).reshape(n, len(names))
+    cloud = to_ros.cloud(pts, names, stamp, frame)
+    back = types.from_cdr(cloud, types.POINTS)
+    assert types.cdr(back, types.POINTS) == cloud
+    assert np.array_equal(np.frombuffer(back.data.tobytes(), "<f4").reshape(n, len(names)), pts)
 
 
 # --- what the ROS 2 process sends, on the run's own clock -------------------------------------

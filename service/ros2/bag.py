@@ -42,11 +42,11 @@ class BagWriter:
         self.counts: Counter[str] = Counter()
         self.mounts_written = False
 
-    def _write(self, topic: str, msgtype: str, t_ns: int, msg: Any) -> None:
+    def _write(self, topic: str, msgtype: str, t_ns: int, payload: bytes) -> None:
         conn = self.connections.get(topic)
         if conn is None:
             conn = self.connections[topic] = self.writer.add_connection(topic, msgtype, typestore=types.store())
-        self.writer.write(conn, t_ns, types.cdr(msg, msgtype))
+        self.writer.write(conn, t_ns, payload)
         self.counts[topic] += 1
 
     def add(self, key: str, payload: bytes, log_time_ns: int) -> bool:
@@ -62,11 +62,11 @@ class BagWriter:
             mounts = sensor_mounts(self.cfg)
             if mounts:
                 self._write(TF_STATIC, types.TF, log_time_ns,
-                            to_ros.tf_static(mounts, log_time_ns, self.cfg.ros2.base_frame))
+                            types.cdr(to_ros.tf_static(mounts, log_time_ns, self.cfg.ros2.base_frame), types.TF))
         found = self.translator.messages(suffix, env.body, env.header.stamp_ns, env.header.frame_id)
         for t in found:
             if t.field != "image":  # the boxes drawn on the camera's picture: the raw frames are there
-                self._write(self.translator.topic(t.field, t.sensor), t.msgtype, log_time_ns, t.build())
+                self._write(self.translator.topic(t.field, t.sensor), t.msgtype, log_time_ns, t.encode())
         return bool(found)
 
     def close(self) -> None:

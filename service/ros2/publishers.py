@@ -31,11 +31,11 @@ class RosPublisher:
         """Whether the rate limit lets a message go now."""
         return self.rate_hz is None or self.last_ns is None or now_ns - self.last_ns >= 1e9 / self.rate_hz * 0.95
 
-    def sample(self, msg: Any, now_ns: int) -> Sample:
+    def sample(self, payload: bytes, now_ns: int) -> Sample:
+        """The CDR ``payload`` as this topic's next sample."""
         self.sequence += 1
         self.last_ns = now_ns
-        return Sample(self.key, types.cdr(msg, self.endpoint.msgtype),
-                      wire.attachment(self.sequence, now_ns, self.endpoint.gid))
+        return Sample(self.key, payload, wire.attachment(self.sequence, now_ns, self.endpoint.gid))
 
 
 class RosNode:

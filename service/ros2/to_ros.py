@@ -1,4 +1,5 @@
-"""fusewatch messages -> ROS 2 messages (rosbags' classes; plain functions, no Zenoh).
+"""fusewatch messages -> ROS 2 messages (plain functions, no Zenoh): those sent at the camera's
+rate (people, markers, point clouds) as CDR bytes from cdr.py, the rest as rosbags' classes.
 
 Frames follow REP 103 as fusewatch's base frame does (x forward, y left, z up), so positions
 carry over unchanged; header stamps are the capture time of what they describe."""
@@ -13,12 +14,12 @@ from typing import Any
 import numpy as np
 
 from schemas import LaserScan, Obstacles, People, RadarTargets, RGBDFrame, ThermalFrame
+from service.ros2 import cdr
 from service.ros2.types import store
 
 PERSON_HEIGHT_M = 1.7  # the box and cylinder of a person whose height nobody measured
 PERSON_DIAMETER_M = 0.5
 MARKER_LIFETIME_NS = 500_000_000  # a marker not refreshed in half a second goes (a person lost)
-FLOAT32 = 7  # sensor_msgs/PointField.FLOAT32
 
 
 def _t(name: str) -> Any:
@@ -34,74 +35,35 @@ def stamp_ns_of(hdr: Any) -> int:
     return int(hdr.stamp.sec) * 1_000_000_000 + int(hdr.stamp.nanosec)
 
 
-def _point(x: float, y: float, z: float) -> Any:
-    return _t("geometry_msgs/msg/Point")(x=float(x), y=float(y), z=float(z))
-
-
 def _vector(x: float, y: float, z: float) -> Any:
     return _t("geometry_msgs/msg/Vector3")(x=float(x), y=float(y), z=float(z))
-
-
-def _yaw(yaw: float) -> Any:
-    return _t("geometry_msgs/msg/Quaternion")(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))
 
 
 def quaternion(q: Sequence[float]) -> Any:
     return _t("geometry_msgs/msg/Quaternion")(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))
 
 
-def _pose(x: float, y: float, z: float, yaw: float = 0.0) -> Any:
-    return _t("geometry_msgs/msg/Pose")(position=_point(x, y, z), orientation=_yaw(yaw))
-
-
 def _ground(position_m: Sequence[float]) -> tuple[float, float]:
     return float(position_m[0]), float(position_m[1])
 
 
-def detections(people: People, stamp_ns: int, frame_id: str) -> Any:
-    """One Detection3D a placed person: the track id, class "person" with its confidence, and a
-    person-sized box standing on the ground under their position, facing where they walk."""
-    hdr = header(stamp_ns, frame_id)
-    out = []
-    for p in people.people:
-        if p.position_m is None:
-            continue
+def _placed(people: People) -> list[Any]:
+    return [p for p in people.people if p.position_m is not None]
+
+
+def detections(people: People, stamp_ns: int, frame_id: str) -> bytes:
+    """One Detection3D a placed person (CDR): the track id, class "person" with its confidence,
+    and a person-sized box standing on the ground under their position, facing where they walk."""
+    rows = []
+    for p in _placed(people):
         x, y = _ground(p.position_m)
-        pose = _pose(x, y, PERSON_HEIGHT_M / 2, p.heading_rad or 0.0)
-        cov = np.zeros(36, dtype=np.float64)
-        hyp = _t("vision_msgs/msg/ObjectHypothesisWithPose")(
-            hypothesis=_t("vision_msgs/msg/ObjectHypothesis")(class_id="person", score=float(p.confidence)),
-            pose=_t("geometry_msgs/msg/PoseWithCovariance")(pose=pose, covariance=cov))
-        box = _t("vision_msgs/msg/BoundingBox3D")(center=pose, size=_vector(PERSON_DIAMETER_M, PERSON_DIAMETER_M,
-                                                                             PERSON_HEIGHT_M))
-        out.append(_t("vision_msgs/msg/Detection3D")(header=hdr, results=[hyp], bbox=box, id=str(p.id)))
-    return _t("vision_msgs/msg/Detection3DArray")(header=hdr, detections=out)
+        rows.append((str(p.id), float(p.confidence), (x, y, PERSON_HEIGHT_M / 2), cdr.yaw_quaternion(p.heading_rad or 0.0)))
+    return cdr.detection3d_array(stamp_ns, frame_id, rows, (PERSON_DIAMETER_M, PERSON_DIAMETER_M, PERSON_HEIGHT_M))
 
 
-@dataclass(frozen=True)
-class Colour:
-    r: float
-    g: float
-    b: float
-    a: float = 1.0
-
-    def msg(self) -> Any:
-        return _t("std_msgs/msg/ColorRGBA")(r=self.r, g=self.g, b=self.b, a=self.a)
-
-
-PERSON_COLOUR, ARROW_COLOUR, TEXT_COLOUR = Colour(0.3, 0.9, 0.3, 0.8), Colour(1.0, 0.85, 0.3), Colour(1.0, 1.0, 1.0)
-
-
-def _marker(hdr: Any, ns: str, mid: int, kind: int, action: int, pose: Any, scale: Any, colour: Colour,
-            text: str = "") -> Any:
-    m = _t("visualization_msgs/msg/Marker")
-    duration = _t("builtin_interfaces/msg/Duration")(sec=0, nanosec=MARKER_LIFETIME_NS)
-    return m(header=hdr, ns=ns, id=mid, type=kind, action=action, pose=pose, scale=scale, color=colour.msg(),
-             lifetime=duration, frame_locked=False, points=[], colors=[], texture_resource="",
-             texture=_t("sensor_msgs/msg/CompressedImage")(header=hdr, format="", data=np.zeros(0, np.uint8)),
-             uv_coordinates=[], text=text, mesh_resource="",
-             mesh_file=_t("visualization_msgs/msg/MeshFile")(filename="", data=np.zeros(0, np.uint8)),
-             mesh_use_embedded_materials=False)
+PERSON_COLOUR, ARROW_COLOUR, TEXT_COLOUR = (0.3, 0.9, 0.3, 0.8), (1.0, 0.85, 0.3, 1.0), (1.0, 1.0, 1.0, 1.0)
+# visualization_msgs/Marker's type and action constants
+ARROW, CUBE, CYLINDER, TEXT_VIEW_FACING, ADD, DELETEALL = 0, 1, 3, 9, 0, 3
 
 
 def label(p: Any) -> str:
@@ -116,42 +78,31 @@ def label(p: Any) -> str:
     return " ".join(parts)
 
 
-def markers(people: People, stamp_ns: int, frame_id: str) -> Any:
-    """For RViz and Foxglove: DELETEALL first, then a cylinder a person, an arrow along their
-    velocity, and a text with id, distance, °C and speed."""
-    m = _t("visualization_msgs/msg/Marker")
-    hdr = header(stamp_ns, frame_id)
-    zero = _vector(0, 0, 0)
-    out = [_marker(hdr, "", 0, m.CUBE, m.DELETEALL, _pose(0, 0, 0), zero, TEXT_COLOUR)]
-    for p in people.people:
-        if p.position_m is None:
-            continue
+def markers(people: People, stamp_ns: int, frame_id: str) -> bytes:
+    """For RViz and Foxglove (CDR): DELETEALL first, then a cylinder a person, an arrow along
+    their velocity, and a text with id, distance, °C and speed."""
+    upright, life = cdr.yaw_quaternion(0.0), MARKER_LIFETIME_NS
+    out = [cdr.Marker("", 0, CUBE, DELETEALL, (0.0, 0.0, 0.0), upright, (0.0, 0.0, 0.0), TEXT_COLOUR, life)]
+    for p in _placed(people):
         x, y = _ground(p.position_m)
-        out.append(_marker(hdr, "people", p.id, m.CYLINDER, m.ADD, _pose(x, y, PERSON_HEIGHT_M / 2),
-                           _vector(PERSON_DIAMETER_M, PERSON_DIAMETER_M, PERSON_HEIGHT_M), PERSON_COLOUR))
+        out.append(cdr.Marker("people", p.id, CYLINDER, ADD, (x, y, PERSON_HEIGHT_M / 2), upright,
+                              (PERSON_DIAMETER_M, PERSON_DIAMETER_M, PERSON_HEIGHT_M), PERSON_COLOUR, life))
         if p.velocity_mps is not None and p.speed_mps:
             yaw = math.atan2(p.velocity_mps[1], p.velocity_mps[0])
-            out.append(_marker(hdr, "velocity", p.id, m.ARROW, m.ADD, _pose(x, y, 1.0, yaw),
-                               _vector(max(p.speed_mps, 0.05), 0.06, 0.06), ARROW_COLOUR))
-        out.append(_marker(hdr, "labels", p.id, m.TEXT_VIEW_FACING, m.ADD, _pose(x, y, PERSON_HEIGHT_M + 0.3),
-                           _vector(0, 0, 0.25), TEXT_COLOUR, label(p)))
-    return _t("visualization_msgs/msg/MarkerArray")(markers=out)
+            out.append(cdr.Marker("velocity", p.id, ARROW, ADD, (x, y, 1.0), cdr.yaw_quaternion(yaw),
+                                  (max(p.speed_mps, 0.05), 0.06, 0.06), ARROW_COLOUR, life))
+        out.append(cdr.Marker("labels", p.id, TEXT_VIEW_FACING, ADD, (x, y, PERSON_HEIGHT_M + 0.3), upright,
+                              (0.0, 0.0, 0.25), TEXT_COLOUR, life, label(p)))
+    return cdr.marker_array(stamp_ns, frame_id, out)
 
 
-def cloud(points: np.ndarray, names: Sequence[str], stamp_ns: int, frame_id: str) -> Any:
-    """A PointCloud2 of float32 columns (``points`` [N, len(names)]), unordered (height 1)."""
-    pts = np.ascontiguousarray(points, dtype="<f4").reshape(-1, len(names))
-    field = _t("sensor_msgs/msg/PointField")
-    fields = [field(name=n, offset=4 * i, datatype=FLOAT32, count=1) for i, n in enumerate(names)]
-    step = 4 * len(names)
-    return _t("sensor_msgs/msg/PointCloud2")(
-        header=header(stamp_ns, frame_id), height=1, width=pts.shape[0], fields=fields, is_bigendian=False,
-        point_step=step, row_step=step * pts.shape[0], data=pts.view(np.uint8).reshape(-1),
-        is_dense=bool(np.isfinite(pts).all()))
+def cloud(points: np.ndarray, names: Sequence[str], stamp_ns: int, frame_id: str) -> bytes:
+    """A PointCloud2 (CDR) of float32 columns (``points`` [N, len(names)]), unordered (height 1)."""
+    return cdr.point_cloud2(stamp_ns, frame_id, points, names)
 
 
 def obstacle_cloud(obstacles: Obstacles, stamp_ns: int, frame_id: str, per_circle: int = 16,
-                   heights_m: Sequence[float] = (0.2, 1.0)) -> Any:
+                   heights_m: Sequence[float] = (0.2, 1.0)) -> bytes:
     """Points on each person's circle, at a knee's and a chest's height, for Nav2's obstacle and
     voxel layers (whose height filters keep what stands between their limits)."""
     if not obstacles.obstacles:
@@ -167,7 +118,7 @@ def obstacle_cloud(obstacles: Obstacles, stamp_ns: int, frame_id: str, per_circl
 RADAR_FIELDS = ("x", "y", "z", "velocity", "snr")
 
 
-def radar_cloud(targets: RadarTargets, stamp_ns: int, base_frame: str, radar_frame: str) -> Any:
+def radar_cloud(targets: RadarTargets, stamp_ns: int, base_frame: str, radar_frame: str) -> bytes:
     """Targets with x, y, z, velocity (radial, m/s) and snr (dB): in the base frame when the radar
     is calibrated (every target has its base position), else in the radar's own frame."""
     calibrated = all(t.base_xyz_m is not None for t in targets.targets)

@@ -1,8 +1,8 @@
 """Which ROS messages a fusewatch message becomes, and on which topic: what the ROS 2 process
 publishes live and what a rosbag2 export writes are the same table.
 
-A ROS message is built only when asked (``Translated.build``): the live process skips topics
-nobody subscribes to or that are over their rate."""
+A ROS message is built and serialised only when asked (``Translated.encode``): the live process
+skips topics nobody subscribes to or that are over their rate."""
 
 from __future__ import annotations
 
@@ -24,12 +24,17 @@ CAMERA_TOPICS = {"color": "color/image_raw", "depth": "aligned_depth_to_color/im
 @dataclass(frozen=True)
 class Translated:
     """One ROS message a fusewatch message becomes: its topic's field of ``[ros2.topics]`` (or a
-    camera's raw topic), the sensor it is of (per-sensor topics), its type and how to build it."""
+    camera's raw topic), the sensor it is of (per-sensor topics), its type and how to make its CDR."""
 
     field: str
     sensor: str
     msgtype: str
-    build: Callable[[], Any]
+    encode: Callable[[], bytes]
+
+
+def _serialised(field: str, sensor: str, msgtype: str, build: Callable[[], Any]) -> Translated:
+    """A message built as rosbags' object and serialised by it (the types not written by cdr.py)."""
+    return Translated(field, sensor, msgtype, lambda: types.cdr(build(), msgtype))
 
 
 class Translator:
@@ -72,12 +77,12 @@ class Translator:
             radar = self.cfg.workers.radar.radar
             return [Translated("radar", "", types.POINTS, lambda: to_ros.radar_cloud(body, stamp, s.base_frame, radar))]
         if isinstance(body, LaserScan):
-            return [Translated("scan", sensor, types.SCAN, lambda: to_ros.laser_scan(body, stamp, sensor))]
+            return [_serialised("scan", sensor, types.SCAN, lambda: to_ros.laser_scan(body, stamp, sensor))]
         if isinstance(body, ThermalFrame):
             camera = self.cfg.workers.fusion.rgbd  # registered onto it: given in its frame
-            return [Translated("thermal", sensor, types.IMAGE, lambda: to_ros.thermal_image(body, stamp, camera))]
+            return [_serialised("thermal", sensor, types.IMAGE, lambda: to_ros.thermal_image(body, stamp, camera))]
         if isinstance(body, FusedFrame):
-            return [Translated("image", "", types.COMPRESSED, lambda: self._image(body, stamp, sensor))]
+            return [_serialised("image", "", types.COMPRESSED, lambda: self._image(body, stamp, sensor))]
         if isinstance(body, RGBDFrame):
             return self._camera(body, stamp, sensor)
         return []
@@ -89,10 +94,10 @@ class Translator:
 
     def _camera(self, f: RGBDFrame, stamp: int, sensor: str) -> list[Translated]:
         # the camera model first, as camera drivers send it: a reader has it for the image after it
-        out = [Translated("camera_info", sensor, types.CAMERA_INFO, lambda: to_ros.camera_info(f, stamp, sensor)),
-               Translated("color", sensor, types.IMAGE, lambda: to_ros.image(f.color, "bgr8", stamp, sensor))]
+        out = [_serialised("camera_info", sensor, types.CAMERA_INFO, lambda: to_ros.camera_info(f, stamp, sensor)),
+               _serialised("color", sensor, types.IMAGE, lambda: to_ros.image(f.color, "bgr8", stamp, sensor))]
         if f.depth is not None:
-            out.append(Translated("depth", sensor, types.IMAGE, lambda: to_ros.image(depth_mm(f), "16UC1", stamp, sensor)))
+            out.append(_serialised("depth", sensor, types.IMAGE, lambda: to_ros.image(depth_mm(f), "16UC1", stamp, sensor)))
         return out
 
 

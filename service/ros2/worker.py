@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import Any
 
 from schemas import Header, Message, RobotPose
 from service import keys
@@ -66,15 +65,15 @@ class Ros2Step(Step):
 
     def on_message(self, key: str, header: Header, body: Message, ctx: Context) -> list[Emit]:
         for t in self.translator.messages(key, body, header.stamp_ns, header.frame_id):
-            self._send(self.pubs.get((t.field, t.sensor)), t.build, ctx)
+            self._send(self.pubs.get((t.field, t.sensor)), t.encode, ctx)
         return []
 
-    def _send(self, pub: RosPublisher | None, build: Callable[[], Any], ctx: Context) -> None:
+    def _send(self, pub: RosPublisher | None, encode: Callable[[], bytes], ctx: Context) -> None:
         # nothing built for a topic switched off, over its rate, or that no ROS node subscribes to
         if pub is None or not pub.due(ctx.now_ns) or not ctx.wanted(pub.key):
             return
         t0 = time.perf_counter()
-        self.send(pub.sample(build(), ctx.now_ns))
+        self.send(pub.sample(encode(), ctx.now_ns))
         ctx.observe(f"ros2.{pub.endpoint.topic}", time.perf_counter() - t0)
 
     def on_sample(self, key: str, payload: bytes, attachment: bytes | None, ctx: Context) -> list[Emit]:
@@ -96,7 +95,8 @@ class Ros2Step(Step):
     def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
         if self.mounts:
             mounts, parent = self.mounts, self.settings.base_frame
-            self._send(self.pubs.get(("tf_static", "")), lambda: to_ros.tf_static(mounts, ctx.now_ns, parent), ctx)
+            self._send(self.pubs.get(("tf_static", "")),
+                       lambda: types.cdr(to_ros.tf_static(mounts, ctx.now_ns, parent), types.TF), ctx)
         return []
 
 
