@@ -37,6 +37,7 @@ BENCH_RUNS: list[tuple[str, list[str], list[Path]]] = [
     ("sim", ["bench", "sim", "--json"], []),
     ("onnx_options", ["bench", "onnx_options", "--json"], [MODEL]),
     ("transport", ["bench", "transport", "--json"], []),
+    ("ros2", ["bench", "ros2", "--json"], []),
     ("pipeline", ["bench", "pipeline", "--json"], []),
     ("pipeline_model", ["bench", "pipeline", "--model", str(MODEL), "--json"], [MODEL]),
 ]
@@ -174,7 +175,7 @@ def bench_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
                 "(target ≤ 400): " + ", ".join(f"{k} {v}" for k, v in (p.get("pss_by_process_mb") or {}).items()), ""]
         if f"memory_{name}.png" in plots:
             out += [f"![memory per process](report/memory_{name}.png)", ""]
-    for name in ("sim", "onnx_options", "transport"):
+    for name in ("sim", "onnx_options", "transport", "ros2"):
         r = next((r for r in rows if r.get("run") == name and "skipped" not in r and "failed" not in r), None)
         if r:
             out += [f"`bench {name}`: " + ", ".join(f"{k} {v}" for k, v in r.items() if k not in ("run", "stage")), ""]

@@ -76,6 +76,8 @@ def test_a_good_file_checks_ok(tmp_path) -> None:
     ('[supervisor]\nrequired = ["nobody"]\n', "supervisor.required: names ['nobody']"),
     ('[workers.radar.azimuth_noise]\nmin_rad = 0.2\n', "workers.radar.azimuth_noise: "),
     ('[sim\nseed = 1\n', "(syntax)"),
+    ('[ros2]\ndomain_id = -1\n', "ros2.domain_id: Input should be greater than or equal to 0"),  # "ros2" is a kind too
+    ('[ros2.topics.markers]\nrate_hz = 0\n', "ros2.topics.markers.rate_hz: Input should be greater than 0 (got 0)"),
 ])
 def test_cross_field_and_syntax_problems_name_the_field(tmp_path, toml, where) -> None:
     p = tmp_path / "c.toml"
@@ -85,6 +87,13 @@ def test_cross_field_and_syntax_problems_name_the_field(tmp_path, toml, where) -
     assert len(exc.value.problems) >= 1
     assert all(line.startswith(f"{p}: ") for line in exc.value.problems)
     assert where in "\n".join(exc.value.problems)
+
+
+def test_a_ros_topics_table_changes_only_what_it_names() -> None:
+    from service.config import FusewatchConfig
+
+    topics = FusewatchConfig.model_validate({"ros2": {"topics": {"markers": {"rate_hz": 30}}}}).ros2.topics
+    assert (topics.markers.name, topics.markers.rate_hz, topics.markers.reliability) == ("people/markers", 30, "reliable")
 
 
 def test_robot_override_from_the_command_line() -> None:

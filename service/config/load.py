@@ -22,14 +22,15 @@ else:  # pragma: no cover - Jetson images still ship 3.10
 
 
 def _loc(loc: tuple[Any, ...]) -> str:
-    out = ""
+    out, after_index = "", False
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
-        elif part in drivers():
-            continue  # discriminator tags pydantic adds to the path; the index already says which
+        elif after_index and part in drivers():
+            pass  # the discriminator tag pydantic adds after a sensor's index; the index says which
         else:
             out += ("." if out else "") + str(part)
+        after_index = isinstance(part, int)
     return out or "(top level)"
 
 

@@ -40,7 +40,7 @@ class Ros2Topics(ConfigModel):
     crosses to the process to be rate-limited there, which costs on a small computer."""
 
     people: Ros2Topic = Field(default_factory=lambda: Ros2Topic(name="people"))
-    # for a viewer (RViz, Foxglove): ten a second look smooth, and a MarkerArray costs 1.5 ms to make
+    # for a viewer (RViz, Foxglove): ten a second look smooth
     markers: Ros2Topic = Field(default_factory=lambda: Ros2Topic(name="people/markers", rate_hz=10.0))
     obstacles: Ros2Topic = Field(default_factory=lambda: Ros2Topic(name="obstacles"))
     radar: Ros2Topic = Field(default_factory=lambda: Ros2Topic(name="radar/targets"))
@@ -51,6 +51,21 @@ class Ros2Topics(ConfigModel):
         name="thermal/image", enabled=False, rate_hz=5.0, reliability="best_effort", depth=1))
     # no transient-local durability (docs/ROS2.md): the mounts are sent again each second instead
     tf_static: Ros2Topic = Field(default_factory=lambda: Ros2Topic(name="/tf_static", rate_hz=1.0, depth=1))
+
+    @model_validator(mode="before")
+    @classmethod
+    def over_the_defaults(cls, data: object) -> object:
+        """A topic's table changes what it names, the rest stays the topic's default
+        (``[ros2.topics.markers] rate_hz = 30`` keeps its name and QoS)."""
+        if not isinstance(data, dict):
+            return data
+        out = dict(data)
+        for name, given in data.items():
+            field = cls.model_fields.get(name)
+            if isinstance(given, dict) and field is not None and field.default_factory is not None:
+                default = field.default_factory()  # type: ignore[call-arg]
+                out[name] = {**default.model_dump(), **given}
+        return out
 
 
 class Ros2Settings(WorkerSection):

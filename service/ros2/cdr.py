@@ -1,8 +1,9 @@
 """Little-endian CDR (XCDR1, what rmw_zenoh's payloads and rosbag2's MCAP hold) written straight
 from fusewatch's messages for the topics sent at the camera's rate: Detection3DArray,
-MarkerArray and PointCloud2. Building rosbags' message objects and serialising them cost 0.4 ms a
-people message and 2.3 ms a MarkerArray (docs/PERFORMANCE.md); these write the same bytes (a test
-holds them byte-equal to rosbags' serialiser of to_ros's objects) in a fraction of it.
+MarkerArray and PointCloud2. Building rosbags' message objects and serialising them took 0.085 ms
+a people message of six and 0.28 ms its MarkerArray; these take 0.029 and 0.17 (measured beside
+each other, docs/PERFORMANCE.md), and write the same bytes: a test holds them byte-equal to
+rosbags' serialiser and decoder.
 
 Rules relied on (OMG DDS-XTypes 1.3, 7.4.3.5, as ROS 2's Fast-CDR writes them): the 4-byte
 encapsulation header 00 01 00 00, then each primitive aligned to its own size counted from the
