@@ -123,3 +123,15 @@ def alive(pid: int) -> bool:
 
 def requires_model() -> pytest.MarkDecorator:
     return pytest.mark.skipif(not MODEL.is_file(), reason=f"reference model not found at {MODEL}")
+
+
+@pytest.fixture
+def ros_router() -> Iterator[str]:
+    """A router as a ROS 2 machine's rmw_zenohd (tests/helpers/ros_graph.py) on a free port."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    p = subprocess.Popen([sys.executable, "-m", "tests.helpers.ros_graph", "router", endpoint], cwd=ROOT,
+                         stdout=subprocess.PIPE, start_new_session=True)
+    listening(endpoint)
+    yield endpoint
+    p.terminate()
+    p.wait(10)

@@ -69,7 +69,7 @@ def test_speed_and_heading_follow_the_walkers(default_scene) -> None:
 
 def test_ids_stay_stable_when_people_cross(default_scene) -> None:
     s = default_scene.summary()
-    assert s["track_seconds"] > 300
+    assert s["track_seconds"] > 150  # two scenes of four walkers: about 94 track-seconds each
     assert s["id_switches_per_100_track_s"] <= 1.0, s
 
 

@@ -1,6 +1,8 @@
 """A TLS fleet on loopback: a robot with its certificate works end to end through the router; a
 robot's valid certificate cannot publish or answer under another robot; a viewer cannot publish;
-a client with no certificate gets nothing. Zenoh denies silently, so the tests watch what arrives."""
+a client with no certificate gets nothing. The robot has ROS 2 on (its ROS process on the ROS
+router of its own machine): that keeps working, and none of it reaches the fleet. Zenoh denies
+silently, so the tests watch what arrives."""
 
 from __future__ import annotations
 
@@ -13,7 +15,9 @@ from pathlib import Path
 import zenoh
 
 from schemas import Header, People, Person, decode, encode
+from service.ros2 import types, wire
 from tests.conftest import ROOT, free_port, listening, wait_for
+from tests.helpers.ros_graph import ros_node_config
 from tests.test_fleet import LIGHT
 
 TLS = """[zenoh.tls]
@@ -40,7 +44,13 @@ def fake(pid: int) -> bytes:
     return encode(People(people=[Person(id=pid, stamp_ns=1, bbox=(0, 0, 1, 1), confidence=1.0)]), Header(robot="alpha"))
 
 
-def test_a_tls_fleet_lets_each_robot_speak_only_for_itself(tmp_path, spawn) -> None:
+ROS2 = """[ros2]
+enabled = true
+router = ["{router}"]
+"""
+
+
+def test_a_tls_fleet_lets_each_robot_speak_only_for_itself(tmp_path, spawn, ros_router) -> None:
     certs = tmp_path / "fleet"
     for args in (["init"], ["issue", "router"], ["issue", "alpha"], ["issue", "bravo"], ["issue", "dash"]):
         subprocess.run([sys.executable, "-m", "service.cli", "certs", *args, "--dir", str(certs)], cwd=ROOT, check=True,
@@ -50,8 +60,13 @@ def test_a_tls_fleet_lets_each_robot_speak_only_for_itself(tmp_path, spawn) -> N
           name="router")
     listening(router)
     cfg = tmp_path / "alpha.toml"
-    cfg.write_text(LIGHT.format(robot="alpha", port=free_port(), x=0.0, y=0.0, yaw=0.0) + TLS.format(certs=certs))
+    cfg.write_text(LIGHT.format(robot="alpha", port=free_port(), x=0.0, y=0.0, yaw=0.0) + TLS.format(certs=certs)
+                   + ROS2.format(router=ros_router))
     spawn("run", "--config", str(cfg), "--connect", router, name="alpha")
+    ros_side: list[int] = []  # the detections of each Detection3DArray a ROS node receives
+    ros = zenoh.open(ros_node_config(ros_router))
+    ros.declare_subscriber(f"0/alpha/people/{wire.dds_type_name(types.DETECTIONS)}/*", lambda smp: ros_side.append(
+        len(types.from_cdr(smp.payload.to_bytes(), types.DETECTIONS).detections)))
 
     zenoh.init_log_from_env_or("error")
     seen: list[tuple[str, int]] = []  # (key, person id) of every People the viewer receives
@@ -62,6 +77,8 @@ def test_a_tls_fleet_lets_each_robot_speak_only_for_itself(tmp_path, spawn) -> N
             seen.append((str(smp.key_expr), -1))  # a message, whoever is in it
 
         dash.declare_subscriber("fusewatch/*/people", on_people)
+        leaked: list[str] = []  # ROS keys are the robot's own graph's, not the fleet's
+        dash.declare_subscriber("0/**", lambda smp: leaked.append(str(smp.key_expr)))
 
         def answers() -> list[str]:
             return [str(r.ok.key_expr) for r in dash.get("fusewatch/*/q/people", timeout=2) if r.ok]
@@ -69,6 +86,8 @@ def test_a_tls_fleet_lets_each_robot_speak_only_for_itself(tmp_path, spawn) -> N
         # the robot, with its certificate, works end to end: its people arrive, its queryable answers
         wait_for(lambda: any(k == "fusewatch/alpha/people" for k, _ in seen), 90, what="alpha's people at the viewer")
         assert answers() == ["fusewatch/alpha/q/people"]
+        wait_for(lambda: len(ros_side) >= 5 and any(ros_side), 30, what="alpha's people as Detection3DArray on ROS")
+        ros.close()
 
         with zenoh.open(client(certs, "bravo", router)) as bravo, zenoh.open(client(certs, "dash", router)) as dash2:
             bravo.declare_queryable("fusewatch/alpha/q/people", lambda q: q.reply("fusewatch/alpha/q/people", fake(666)))
@@ -84,6 +103,7 @@ def test_a_tls_fleet_lets_each_robot_speak_only_for_itself(tmp_path, spawn) -> N
             assert replies and all(all(p.id != 666 for p in b.people) for b in replies)  # only alpha answers
         time.sleep(0.5)
         assert not [s for s in seen if s[1] in (666, 888)], seen
+        assert leaked == []
 
     try:  # a client with no certificate gets nothing, or no session at all
         stranger = zenoh.open(client(certs, None, router))

@@ -11,11 +11,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 import xxhash
 import zenoh
 import zenoh.ext
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from schemas import People
 from service.config import FusewatchConfig
@@ -73,7 +73,7 @@ def _people(draw: st.DrawFn) -> People:
 
     maybe = st.one_of(st.none(), st.floats(-30, 30))
     people = []
-    for i in range(draw(st.integers(0, 5))):
+    for _ in range(draw(st.integers(0, 5))):
         placed = draw(st.booleans())
         moving = draw(st.booleans())
         people.append(Person(
@@ -203,17 +203,6 @@ def test_tf_static_gives_each_sensors_mount_under_the_base_frame(ros_run: GraphR
 
 
 # --- through real processes, as a ROS 2 machine has them --------------------------------------
-
-@pytest.fixture
-def ros_router(tmp_path: Path):
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    p = subprocess.Popen([sys.executable, "-m", "tests.helpers.ros_graph", "router", endpoint], cwd=ROOT,
-                         stdout=subprocess.PIPE, start_new_session=True)
-    listening(endpoint)
-    yield endpoint
-    p.terminate()
-    p.wait(10)
-
 
 ROS_RUN = """robot = "robot1"
 [zenoh]
