@@ -48,6 +48,10 @@ def test_every_rig_file_is_a_valid_configuration() -> None:
         r = subprocess.run([sys.executable, "-m", "service.cli", "config", "check", str(RIGS / f"{name}.toml")], cwd=ROOT,
                            capture_output=True, text=True, timeout=60)
         assert r.returncode == 0 and r.stdout.strip().endswith("ok"), (name, r.stdout)
+        # as shipped, on the simulated scene, a subscriber can score it: its truth is on the wire
+        from service.graph import build_graph
+
+        assert build_graph(load_config(RIGS / f"{name}.toml")).producers(keys.SIM_TRUTH), name
 
 
 def rig_config(name: str, seed: int, edit: Callable[[dict[str, Any]], None] | None = None) -> FusewatchConfig:
