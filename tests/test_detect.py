@@ -27,6 +27,8 @@ from service.evaluate.sim_run import SimChain, detect_step, score_scene
 from service.runtime import Emit
 from tests.conftest import MODEL, ROOT, requires_model
 
+pytestmark = pytest.mark.parallel_safe  # no service on the wall clock: `make test` runs it beside another
+
 LLVIP = ROOT.parent / "shared" / "data" / "llvip_visible_thermal" / "annotated_pairs"
 
 
@@ -256,6 +258,29 @@ def test_cross_validation_scores_a_choice_on_images_it_was_not_made_on() -> None
     cv = cross_validate(dets, truth, folds=2)  # interleaved folds: fold 0 is the even images, fold 1 the odd
     assert cv.in_sample[2] == pytest.approx(2 / 3)  # either form: precision 1, recall 1/2
     assert cv.f1 == pytest.approx(0.0)  # chosen on the even images, "even" misses every odd one, and back
+
+
+def test_a_box_the_laser_misses_is_placed_from_the_image_where_its_feet_meet_the_floor() -> None:
+    """A camera 1 m up, level: a person 4 m ahead and 1 m to the left stands where the ray through
+    their box's bottom meets the floor; a box cut at the bottom is placed by its top at a head's
+    height; one cut at both ends is not placed (nothing in the image says how far)."""
+    from schemas.messages import Intrinsics
+    from service.detect.measurement.camera import CameraPose
+    from service.detect.measurement.measure import PERSON_HEIGHT_M, ground_measure
+
+    k = Intrinsics(fx=525.0, fy=525.0, cx=320.0, cy=240.0)
+    camera = CameraPose(height_m=1.0)
+    # the person's feet at (4, 1) on the floor: optical x = -1 / 4, y = 1 / 4 (1 m below the camera)
+    u, foot_v, head_v = 320.0 - 525.0 * 1.0 / 4.0, 240.0 + 525.0 * 1.0 / 4.0, 240.0 - 525.0 * (PERSON_HEIGHT_M - 1.0) / 4.0
+    whole = Measurement(box=np.array([u - 30, head_v, 60.0, foot_v - head_v]), score=0.9, sources=["rgbd0"])
+    assert ground_measure(whole, k, camera, 480)
+    assert whole.distance_m == pytest.approx(math.hypot(4.0, 1.0), rel=0.01)
+    assert whole.position_m is not None and whole.position_m[:2] == pytest.approx([4.0, 1.0], abs=0.05)
+    assert whole.position_sigma_m is not None and whole.position_sigma_m >= 0.5  # trusted less than a laser
+    cut = Measurement(box=np.array([u - 30, head_v, 60.0, 480.0 - head_v]), score=0.9, sources=["rgbd0"])
+    assert ground_measure(cut, k, camera, 480) and cut.distance_m == pytest.approx(math.hypot(4.0, 1.0), rel=0.01)
+    both = Measurement(box=np.array([u - 30, 0.0, 60.0, 480.0]), score=0.9, sources=["rgbd0"])
+    assert not ground_measure(both, k, camera, 480) and both.position_m is None
 
 
 def test_the_laser_ranges_a_whole_person_by_the_thing_at_their_boxs_range_not_the_legs_in_front() -> None:

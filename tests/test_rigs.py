@@ -41,6 +41,7 @@ def rig(name: str, endpoint: str, tmp_path: Path, robot: str, replace: dict[str,
     return out
 
 
+@pytest.mark.parallel_safe
 def test_every_rig_file_is_a_valid_configuration() -> None:
     names = sorted(p.stem for p in RIGS.glob("*.toml"))
     assert {"thermal-rgbd", "radar-only", "camera-laser"} <= set(names)
@@ -205,7 +206,9 @@ def test_the_camera_laser_rig_ranges_people_by_the_laser_and_publishes_them_as_o
     assert s["speed_rms_err_mps"] <= 0.3
     seen = [q for _, p, _ in s["frames"] for q in p.people]
     assert seen and all(q.temperature_c is None for q in seen)  # no thermal camera: no temperature
-    assert all(("laser0" in q.sources) == (q.distance_m is not None) for q in seen)  # ranged by the laser alone
+    # every person has a place: ranged by the laser, or where it missed them from the image (said so)
+    assert all(q.position_m is not None and q.distance_m is not None for q in seen)
+    assert all(("laser0" in q.sources) != ("laser" in q.degraded) for q in seen)
     with lock:
         placed = [o for ob in obstacles for o in ob.obstacles]
     assert obstacles and all(ob.frame == "map" for ob in obstacles) and placed
@@ -265,6 +268,7 @@ def tof_radar_run(seconds: float, seed: int, calibration: Path | None = None) ->
     return score_rig(cfg, seed, seconds).summary()
 
 
+@pytest.mark.parallel_safe
 def test_the_tof_radar_rig_finds_people_from_tof_depth_with_the_radars_velocity() -> None:
     result = tof_radar_run(seconds=8.0, seed=3)
     print(result)
@@ -275,6 +279,7 @@ def test_the_tof_radar_rig_finds_people_from_tof_depth_with_the_radars_velocity(
     assert result["radial_velocity_err_alone_mps"] < result["radial_velocity_err_close_mps"]
 
 
+@pytest.mark.parallel_safe
 def test_the_radar_only_rig_on_the_simulated_scene() -> None:
     """The rig's own steps on one simulated clock, scored as `eval --sim --rig` scores every rig
     (on the ground, every person in the radar's view within 4.5 m). Measured on seeds 3, 11, 12
@@ -296,6 +301,7 @@ def test_the_radar_only_rig_on_the_simulated_scene() -> None:
     assert np.sqrt(np.mean(np.square(total.speed_err))) <= 0.2
 
 
+@pytest.mark.parallel_safe
 @requires_model()
 def test_the_camera_laser_rig_on_the_simulated_scene() -> None:
     """The rig's own steps on one clock, scored as `eval --sim --rig` scores every rig. Seeds 3, 11
@@ -314,10 +320,12 @@ def test_the_camera_laser_rig_on_the_simulated_scene() -> None:
         total.add(score_rig(cfg, seed, 15.0))
     print(total.summary())
     assert total.precision >= 0.95 and total.recall >= 0.935
+    assert total.unplaced == 0  # where the laser misses someone, the image places them
     assert np.median(np.abs(total.distance_err)) <= 0.1  # the laser's range: within 10 cm (the issue's)
     assert np.sqrt(np.mean(np.square(total.speed_err))) <= 0.2  # the issue's target
 
 
+@pytest.mark.parallel_safe
 def test_the_thermal_rgbd_rig_on_the_simulated_scene() -> None:
     """The rig's own steps on one clock, scored as `eval --sim --rig` scores every rig, every person
     at least half visible, a track's first second included. Seeds 1, 2 (15 s), pooled: P / R 0.968
@@ -335,6 +343,7 @@ def test_the_thermal_rgbd_rig_on_the_simulated_scene() -> None:
     assert s["heading_mean_err_rad"] <= 0.146  # the ToF paper's
 
 
+@pytest.mark.parallel_safe
 @requires_model()
 def test_the_camera_laser_rig_reads_how_fast_each_person_crosses_the_line_of_sight() -> None:
     """The torso's flow across the image, as the pipeline turns it into a velocity across the line
@@ -363,6 +372,7 @@ def test_the_camera_laser_rig_reads_how_fast_each_person_crosses_the_line_of_sig
     assert float(np.median(np.abs(errors))) <= 0.06
 
 
+@pytest.mark.parallel_safe
 def test_calibrate_laser_recovers_phi_and_delta_on_the_simulators_target(tmp_path: Path) -> None:
     import json
     import re
@@ -381,6 +391,7 @@ def test_calibrate_laser_recovers_phi_and_delta_on_the_simulators_target(tmp_pat
     assert "[workers.detect.laser_mount]" in r.stdout
 
 
+@pytest.mark.parallel_safe
 def test_calibrate_laser_recovers_phi_and_delta_from_a_recording(tmp_path: Path) -> None:
     """The board in 80 poses, recorded as the camera-laser rig's drivers publish it (colour frames
     with no depth at 30 Hz, scans at 10 Hz, in an MCAP `fusewatch record` writes), and a
@@ -424,6 +435,7 @@ def test_calibrate_laser_recovers_phi_and_delta_from_a_recording(tmp_path: Path)
     assert abs(laser["mount"]["z_m"] - sim_rig.LASER_HEIGHT_M) < 0.01 and abs(laser["mount"]["yaw_rad"]) < 0.01
 
 
+@pytest.mark.parallel_safe
 @requires_model()
 def test_the_tof_radar_rig_can_run_the_onnx_model_on_the_amplitude_image() -> None:
     from service import keys
@@ -441,6 +453,7 @@ def test_the_tof_radar_rig_can_run_the_onnx_model_on_the_amplitude_image() -> No
     assert found and all(p.bbox is not None and p.distance_m is not None and "tof0" in p.sources for p in found)
 
 
+@pytest.mark.parallel_safe
 def test_calibrate_radar_tof_recovers_the_transform_and_the_tof_worker_uses_it(tmp_path: Path) -> None:
     import json
     import re
@@ -473,6 +486,7 @@ def test_calibrate_radar_tof_recovers_the_transform_and_the_tof_worker_uses_it(t
         tof_radar_run(0.1, seed=3, calibration=bad)
 
 
+@pytest.mark.parallel_safe
 def test_calibrate_radar_tof_recovers_the_transform_from_a_recording(tmp_path: Path) -> None:
     """A corner reflector moved through the shared view (400 positions, as --sim takes), recorded as the tof-radar rig publishes
     it (ToF frames with the reflector the brightest spot, the radar worker's targets), radar and
@@ -606,6 +620,7 @@ def test_the_radar_only_rig_runs_through_real_processes_on_its_simulated_radar()
     assert all((q.speed_mps is None) == (q.heading_rad is None) == (q.velocity_mps is None) for q in seen)
 
 
+@pytest.mark.parallel_safe
 def test_a_rig_without_an_image_is_scored_on_the_ground() -> None:
     from schemas import Person, SimTruth, TruthPerson
     from service.evaluate.scoring import Score, score_frame
@@ -623,6 +638,7 @@ def test_a_rig_without_an_image_is_scored_on_the_ground() -> None:
     assert (s.tp, s.fp, s.fn) == (1, 1, 1) and s.speed_err == [pytest.approx(0.2)]
 
 
+@pytest.mark.parallel_safe
 def test_eval_sim_scores_a_rig_with_every_process_step_on_one_clock() -> None:
     import json
 

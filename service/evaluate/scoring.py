@@ -31,6 +31,9 @@ class Score:
     track_seconds: float = 0.0
     partial: int = 0  # people in range less than half visible (not scored) ...
     partial_found: int = 0  # ... and of them, those a published person's box matches
+    # people whose box a published person matches but who have no place: a planner or a fleet
+    # cannot use them, so they count as missed
+    unplaced: int = 0
     last_id: dict[int, int] = field(default_factory=dict)  # truth id -> the track id it had last (per scene)
 
     def add(self, other: Score) -> None:
@@ -71,6 +74,7 @@ class Score:
             "id_switches": self.id_switches, "track_seconds": round(self.track_seconds, 1),
             "id_switches_per_100_track_s": round(100 * self.id_switches / max(self.track_seconds, 1e-9), 3),
             "recall_less_than_half_visible": round(self.partial_found / self.partial, 4) if self.partial else float("nan"),
+            "unplaced": self.unplaced,
         }
 
 
@@ -102,7 +106,10 @@ def score_frame(s: Score, people: People, truth: SimTruth, dt: float, min_d: flo
     s.partial += len(partial)
     s.partial_found += sum(1 for i in partial if i in matched_g)
     for r, c in pairs:
-        if want[r]:
+        if want[r] and dets[c].position_m is None:
+            s.unplaced += 1
+            s.fn += 1
+        elif want[r]:
             s.tp += 1
             s.track_seconds += dt
             _attributes(s, gts[r], dets[c], gts, speed_min_age_s)
@@ -139,20 +146,31 @@ def _attributes(s: Score, g: TruthPerson, d: Person, gts: list[TruthPerson], spe
 
 def _identities(s: Score, ground: list[TruthPerson], dets: list[Person]) -> None:
     """Identity is judged on the ground (3D MOT): where two people cross, their boxes overlap and
-    an image-box match would swap for a frame even when the tracks do not."""
-    placed = [(j, d.position_m) for j, d in enumerate(dets) if d.position_m is not None]
-    if not ground or not placed:
+    an image-box match would swap for a frame even when the tracks do not. As CLEAR MOT counts
+    switches (Bernardin and Stiefelhagen 2008, as py-motmetrics does): a person still within the
+    gate of the track they had keeps it, and only the others are matched afresh, so two people
+    side by side are not a switch each time their places' noise favours the other pairing."""
+    placed = {d.id: d.position_m for d in dets if d.position_m is not None}
+    free = []
+    for g in ground:
+        kept = placed.get(s.last_id.get(g.id, -1))
+        if kept is not None and math.dist(g.position_m[:2], kept[:2]) <= GROUND_GATE_M:
+            del placed[s.last_id[g.id]]
+        else:
+            free.append(g)
+    if not free or not placed:
         return
-    dist = np.array([[math.dist(g.position_m[:2], xyz[:2]) for _, xyz in placed] for g in ground])
+    ids = list(placed)
+    dist = np.array([[math.dist(g.position_m[:2], placed[i][:2]) for i in ids] for g in free])
     rows, cols = linear_sum_assignment(dist)
     for gi, pj in zip(rows, cols):
         if dist[gi, pj] > GROUND_GATE_M:
             continue
-        g, d = ground[gi], dets[placed[pj][0]]
+        g, tid = free[gi], ids[pj]
         prev = s.last_id.get(g.id)
-        if prev is not None and prev != d.id:
+        if prev is not None and prev != tid:
             s.id_switches += 1
-        s.last_id[g.id] = d.id
+        s.last_id[g.id] = tid
 
 
 def _pairs(gts: list[TruthPerson], dets: list[Person], view: str | None, iou_thr: float) -> list[tuple[int, int]]:

@@ -14,7 +14,7 @@ from service.config import DetectWorker
 from service.detect.detectors.configured import Candidate
 from service.detect.detectors.laser_legs import unboxed_legs
 from service.detect.measurement.camera import CameraPose
-from service.detect.measurement.measure import LaserInImage, Measurement, laser_in_image, laser_measure
+from service.detect.measurement.measure import LaserInImage, Measurement, ground_measure, laser_in_image, laser_measure
 from service.detect.measurement.still_legs import both_legs_still
 
 LASER_PEOPLE_RANGE_M = 6.0  # legs further off than this are too few points to be sure of
@@ -53,11 +53,15 @@ class LaserRanging:
                                                 (f.color.shape[1], f.color.shape[0]), LASER_PEOPLE_RANGE_M)]
         for m in unranged:
             self._measure(m, scan, f)
-        return [m for m in found if self._measure(m, scan, f)]  # legs the laser no longer sees: no one
+        return [m for m in found if self._measure(m, scan, f, sure_box=False)]  # legs it no longer sees: no one
 
-    def _measure(self, m: Measurement, scan: LaserInImage, f: FusedFrame) -> bool:
+    def _measure(self, m: Measurement, scan: LaserInImage, f: FusedFrame, sure_box: bool = True) -> bool:
         unsure = m.score < self.cfg.score_threshold
         if not laser_measure(m, scan, f.intrinsics, self.pose, f.color.shape[0], strict=unsure):
+            # a box the detector is sure of keeps a place where the laser misses the person (a
+            # leg behind another, out of its plane): from the image, said in ``degraded``
+            if sure_box and not unsure and ground_measure(m, f.intrinsics, self.pose, f.color.shape[0]):
+                m.degraded.append("laser")
             return False
         m.sources.append(self.laser_name)
         m.position_reading = self.reading

@@ -315,6 +315,42 @@ def laser_measure(m: Measurement, scan: LaserInImage, k: Intrinsics, pose: Camer
     return True
 
 
+# A place from the image alone (the laser missed them) is known to this share of its range along
+# the line of sight (a foot row a few pixels off, a person of another height), to at least
+# GROUND_SIGMA_MIN_M
+GROUND_SIGMA_RATIO = 0.3
+GROUND_SIGMA_MIN_M = 0.5
+
+
+def ground_measure(m: Measurement, k: Intrinsics, pose: CameraPose, image_h: int) -> bool:
+    """Distance and position from the image alone, for a box no sensor ranged: the ray through
+    the middle of its bottom row meets the floor where the person stands (the box not cut by
+    the image's bottom edge), else the ray through its top row meets a head's height
+    (PERSON_HEIGHT_M; the top not cut, the camera below it). Placed on the box's bearing, trusted
+    to GROUND_SIGMA_RATIO of the range along it. Returns whether it placed them."""
+    x, y, w, h = m.box
+    r = pose.rotation()
+    if y + h < image_h - 2:
+        ray, height = r @ np.array([(x + w / 2 - k.cx) / k.fx, (y + h - k.cy) / k.fy, 1.0]), 0.0
+    elif y > 2:
+        ray, height = r @ np.array([(x + w / 2 - k.cx) / k.fx, (y - k.cy) / k.fy, 1.0]), PERSON_HEIGHT_M
+    else:
+        return False
+    rise = height - pose.origin[2]
+    if ray[2] * rise <= 1e-9:  # the ray never reaches that height in front of the camera
+        return False
+    foot = pose.origin + ray * (rise / ray[2])
+    ground = float(np.hypot(*(foot[:2] - pose.origin[:2])))
+    axis = box_bearing(m.box, k, pose)
+    if axis is None or not 0.3 < ground < 30.0:
+        return False
+    m.distance_m = ground
+    m.position_m = np.array([*(pose.origin[:2] + axis * ground), pose.origin[2]])
+    m.position_axis, m.across_sigma_m = axis, LASER_ACROSS_SIGMA_M
+    m.position_sigma_m = max(GROUND_SIGMA_MIN_M, GROUND_SIGMA_RATIO * ground)
+    return True
+
+
 def box_bearing(box: np.ndarray, k: Intrinsics, pose: CameraPose) -> np.ndarray | None:
     """The unit ground vector (base frame) from the camera through the box's middle column."""
     x, y, w, h = box
