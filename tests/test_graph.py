@@ -17,6 +17,8 @@ from service.errors import ConfigError
 from service.graph import README_BEGIN, README_END, build_graph, readme_configs, readme_graphs, with_graphs
 from tests.conftest import MODEL, ROOT
 
+pytestmark = pytest.mark.parallel_safe  # no service on the wall clock: `make test` runs it beside another
+
 RIGS = ROOT / "deploy" / "rigs"
 
 # (producer, reader, key) of every edge, as a user would draw each configuration by hand
@@ -41,7 +43,7 @@ EXPECTED_UNREAD = {
     "thermal-rgbd": {"sim/truth", "people", "obstacles"},
     "tof-radar": {"sim/truth", "radar/range_doppler", "people", "obstacles"},
     "camera-laser": {"sim/truth", "people", "obstacles"},
-    "radar-only": {"radar/range_doppler", "people", "obstacles"},
+    "radar-only": {"sim/truth", "radar/range_doppler", "people", "obstacles"},
     "omni-terrain": {"sim/truth", "terrain", "people", "obstacles"},
 }
 
@@ -124,8 +126,9 @@ def test_config_check_lists_the_outputs_only_subscribers_read(tmp_path: Path) ->
     r = check(RIGS / "radar-only.toml")
     assert r.returncode == 0
     info = [line for line in r.stdout.splitlines() if line.startswith("info: ")]
-    assert info == [f"info: {RIGS / 'radar-only.toml'}: no process of the robot reads radar/range_doppler "
-                    "(workers.radar), people (workers.detect), obstacles (workers.detect): for subscribers only"]
+    assert info == [f"info: {RIGS / 'radar-only.toml'}: no process of the robot reads sim/truth (sensors.radar0), "
+                    "radar/range_doppler (workers.radar), people (workers.detect), obstacles (workers.detect): "
+                    "for subscribers only"]
 
 
 def graph_cli(*args: str) -> str:
