@@ -363,6 +363,28 @@ def test_a_robots_camera_and_laser_on_ros_topics_feed_the_pipeline_and_people_co
     assert "rgbd0" in s.sources
 
 
+def test_a_ros_publisher_faster_than_the_pipeline_the_newest_samples_win_and_the_rest_are_counted() -> None:
+    """What a ros2 sensor's runner does with a topic: 50 samples arrive before it reads any; it
+    reads the newest two (its subscription's depth), payload and attachment as sent, and the
+    other 48 are counted as drops, as for every other input."""
+    from service.bus import Bus, free_endpoint, zenoh_config
+
+    ep = free_endpoint()
+    key = f"0/robot1/scan/{wire.dds_type_name(types.SCAN)}/{types.type_hash(types.SCAN)}"
+    with zenoh.open(zenoh_config("peer", listen=[ep])) as ros, zenoh.open(zenoh_config("peer", connect=[ep])) as ours:
+        bus = Bus(ours, "robot1", "laser0")
+        sub = bus.subscribe(key.rsplit("/", 1)[0] + "/*", depth=2, absolute=True, raw=True)
+        time.sleep(1.0)  # the subscription known to the publisher's session
+        gid = bytes(range(16))
+        for seq in range(1, 51):
+            ros.put(key, f"scan {seq}".encode(), attachment=wire.attachment(seq, 1000 + seq, gid))
+        wait_for(lambda: bus.counters.received[sub.name] == 50, 10, what="the 50 samples at the subscription")
+        got = list(bus.arrivals(0.1))
+    assert [g.payload for g in got] == [b"scan 49", b"scan 50"]  # type: ignore[union-attr]
+    assert [wire.parse_attachment(g.attachment).sequence for g in got] == [49, 50]  # type: ignore[union-attr]
+    assert bus.counters.drops[sub.name] == 48
+
+
 def test_a_sample_of_another_distro_without_attachment_or_garbled_is_counted_and_dropped() -> None:
     from schemas import LaserScan
     from service.config.kinds import build_step
