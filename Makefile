@@ -20,8 +20,12 @@ venv: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/fusewatch demo
 
+# every test but those that measure rates and timing of real processes two at a time (one per
+# core; a file's tests on one worker, so a module's fixture is made once), then those (marked
+# exclusive) one at a time, as their rates need the machine; the slowest of each said, for CI's time
 test: $(STAMP) check
-	$(BIN)/python -m pytest -q tests
+	$(BIN)/python -m pytest -q -m "not exclusive" -n 2 --dist loadfile --durations=15 tests
+	$(BIN)/python -m pytest -q -m exclusive --durations=15 tests
 
 # types (mypy --strict, pydantic plugin) and lint (ruff), on every `make test`
 check: $(STAMP)

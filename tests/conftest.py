@@ -26,6 +26,11 @@ def local_endpoint() -> str:
     return free_endpoint()
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line("markers", "exclusive: measures rates or timing of real processes, so needs the "
+                                       "machine to itself: `make test` runs the rest two at a time, then these alone")
+
+
 @pytest.fixture
 def endpoint() -> str:
     return local_endpoint()

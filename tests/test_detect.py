@@ -27,8 +27,6 @@ from service.evaluate.sim_run import SimChain, detect_step, score_scene
 from service.runtime import Emit
 from tests.conftest import MODEL, ROOT, requires_model
 
-pytestmark = pytest.mark.parallel_safe  # no service on the wall clock: `make test` runs it beside another
-
 LLVIP = ROOT.parent / "shared" / "data" / "llvip_visible_thermal" / "annotated_pairs"
 
 

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import msgpack
+import pytest
 
 from schemas import Health, People, SchemaError, decode
 from service.bus import Bus
@@ -129,6 +130,7 @@ def test_doctor_says_what_is_wrong_and_how_to_fix_it(tmp_path) -> None:
     assert good.returncode == 0, good.stdout
 
 
+@pytest.mark.exclusive
 def test_a_stalled_subscriber_does_not_slow_the_pipeline(tmp_path, endpoint, spawn) -> None:
     """A dashboard that stops reading (its callback blocks) must cost the robot nothing."""
     extra = LIGHT.replace("rate_hz = 5", "rate_hz = 10", 1)

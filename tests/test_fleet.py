@@ -8,6 +8,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from schemas import Obstacles, People, decode
 from tests.conftest import ROOT, free_port, listening, session, wait_for
 
@@ -122,6 +124,7 @@ def test_a_robot_comes_back_by_itself_when_the_router_restarts(tmp_path, spawn) 
     assert robot.popen.poll() is None
 
 
+@pytest.mark.exclusive
 def test_ten_robots_across_two_meshed_routers_answer_one_query_within_a_second(spawn) -> None:
     """Each robot here is the process that answers its people queries (the detect worker, alone);
     five join each router, the routers join each other, and a client on one router asks all."""

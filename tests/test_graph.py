@@ -17,8 +17,6 @@ from service.errors import ConfigError
 from service.graph import README_BEGIN, README_END, build_graph, readme_configs, readme_graphs, with_graphs
 from tests.conftest import MODEL, ROOT
 
-pytestmark = pytest.mark.parallel_safe  # no service on the wall clock: `make test` runs it beside another
-
 RIGS = ROOT / "deploy" / "rigs"
 
 # (producer, reader, key) of every edge, as a user would draw each configuration by hand

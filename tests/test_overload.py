@@ -8,6 +8,7 @@ import threading
 import time
 
 import numpy as np
+import pytest
 
 from schemas import Health, People, decode
 from tests.conftest import session, wait_for, write_config
@@ -21,6 +22,7 @@ TRIPLE = ("[[sensors]]\nname = \"rgbd0\"\nkind = \"sim_rgbd\"\nrate_hz = 90\n"
 RUN_S = 40.0  # the short version; a soak of hours is a make target's (issue 41)
 
 
+@pytest.mark.exclusive
 def test_three_times_the_sensor_rates_for_forty_seconds(tmp_path, endpoint, spawn) -> None:
     cfg = write_config(tmp_path / "c.toml", endpoint, robot="load", extra=TRIPLE)
     run = spawn("run", "--config", str(cfg), name="run")

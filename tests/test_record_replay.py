@@ -9,6 +9,7 @@ import threading
 import time
 
 import numpy as np
+import pytest
 import zenoh
 
 from service.bus import zenoh_config
@@ -24,6 +25,7 @@ def _cli(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
                           timeout=timeout)
 
 
+@pytest.mark.exclusive
 def test_record_then_replay_gives_the_same_messages_with_the_same_timing(tmp_path, endpoint, spawn) -> None:
     cfg = write_config(tmp_path / "c.toml", endpoint, robot="rec", extra=DRIVERS_ONLY)
     run = spawn("run", "--config", str(cfg), name="run")

@@ -41,7 +41,6 @@ def rig(name: str, endpoint: str, tmp_path: Path, robot: str, replace: dict[str,
     return out
 
 
-@pytest.mark.parallel_safe
 def test_every_rig_file_is_a_valid_configuration() -> None:
     names = sorted(p.stem for p in RIGS.glob("*.toml"))
     assert {"thermal-rgbd", "radar-only", "camera-laser"} <= set(names)
@@ -67,6 +66,7 @@ def rig_config(name: str, seed: int, edit: Callable[[dict[str, Any]], None] | No
 
 
 @pytest.mark.skipif(not GTRACK_MAT.is_file(), reason="the gtrack recording is not in ../shared")
+@pytest.mark.exclusive
 def test_radar_only_people_agree_with_ti_gtrack_on_its_own_recording_through_a_replay() -> None:
     """TI's people-counting recording (up to 4 people) with gtrack's tracks (TI's tracker, not
     truth): its point clouds replayed as RadarPoints in place of the rig's radar, every process
@@ -96,6 +96,7 @@ def test_radar_only_people_agree_with_ti_gtrack_on_its_own_recording_through_a_r
 
 
 @pytest.mark.skipif(not GTRACK_MAT.is_file(), reason="the gtrack recording is not in ../shared")
+@pytest.mark.exclusive
 def test_the_radar_only_rig_with_a_ti_mmwave_sensor_on_its_uarts(tmp_path: Path) -> None:
     """The rig as on the hardware, its radar `kind = "ti_mmwave"` on its CLI and data UARTs: here
     a sensor emulated on two pseudo-terminals that takes the chirp configuration and sends TI's
@@ -170,6 +171,7 @@ def live(cfg: FusewatchConfig, seed: int, seconds: float, also: Callable[[LiveRi
 # fall below a target the ten together meet, so a test's bound is what every one of the ten met.
 
 
+@pytest.mark.exclusive
 def test_the_thermal_rgbd_rig_through_real_processes_with_kinect_raw_depth() -> None:
     """Measured (seed 7, 12 s): P / R 0.986 / 0.967, distance 1.0 cm, temperature 0.014 °C, speed
     RMS over every person at least half visible, a track's first second included (the issue's
@@ -184,6 +186,7 @@ def test_the_thermal_rgbd_rig_through_real_processes_with_kinect_raw_depth() -> 
 
 
 @requires_model()
+@pytest.mark.exclusive
 def test_the_camera_laser_rig_ranges_people_by_the_laser_and_publishes_them_as_obstacles() -> None:
     """Measured (seed 7, 10 s): P / R 0.989 / 0.959, distance 4.3 cm from the laser points in
     each box (no depth), speed RMS 0.213 m/s. Ten scenes of 15 s (two runs): 0.963-0.965 /
@@ -215,6 +218,7 @@ def test_the_camera_laser_rig_ranges_people_by_the_laser_and_publishes_them_as_o
     assert np.median([o.center_m[0] for o in placed]) > 10.0  # ahead of the robot, which stands at x = 10 m
 
 
+@pytest.mark.exclusive
 def test_the_thermal_rgbd_rig_with_a_seek_compact_pro_on_usb(tmp_path: Path) -> None:
     """The rig as on the hardware, its thermal camera `kind = "seek"`: here the Seek Compact Pro
     emulated behind pyusb (its response, noise and dead pixels: unit 7) showing the simulated
@@ -233,6 +237,7 @@ def test_the_thermal_rgbd_rig_with_a_seek_compact_pro_on_usb(tmp_path: Path) -> 
 
 
 @requires_model()
+@pytest.mark.exclusive
 def test_the_camera_laser_rig_with_a_sick_lms_on_its_serial_port(tmp_path: Path) -> None:
     """The rig as on the hardware, its laser `kind = "sick_lms"` on a serial port: here a
     pseudo-terminal with an emulated LMS (180°, 0.5°, 500 kbaud) scanning the simulated scene on
@@ -268,7 +273,6 @@ def tof_radar_run(seconds: float, seed: int, calibration: Path | None = None) ->
     return score_rig(cfg, seed, seconds).summary()
 
 
-@pytest.mark.parallel_safe
 def test_the_tof_radar_rig_finds_people_from_tof_depth_with_the_radars_velocity() -> None:
     result = tof_radar_run(seconds=8.0, seed=3)
     print(result)
@@ -279,7 +283,6 @@ def test_the_tof_radar_rig_finds_people_from_tof_depth_with_the_radars_velocity(
     assert result["radial_velocity_err_alone_mps"] < result["radial_velocity_err_close_mps"]
 
 
-@pytest.mark.parallel_safe
 def test_the_radar_only_rig_on_the_simulated_scene() -> None:
     """The rig's own steps on one simulated clock, scored as `eval --sim --rig` scores every rig
     (on the ground, every person in the radar's view within 4.5 m). Measured on seeds 3, 11, 12
@@ -301,7 +304,6 @@ def test_the_radar_only_rig_on_the_simulated_scene() -> None:
     assert np.sqrt(np.mean(np.square(total.speed_err))) <= 0.2
 
 
-@pytest.mark.parallel_safe
 @requires_model()
 def test_the_camera_laser_rig_on_the_simulated_scene() -> None:
     """The rig's own steps on one clock, scored as `eval --sim --rig` scores every rig. Seeds 3, 11
@@ -325,7 +327,6 @@ def test_the_camera_laser_rig_on_the_simulated_scene() -> None:
     assert np.sqrt(np.mean(np.square(total.speed_err))) <= 0.2  # the issue's target
 
 
-@pytest.mark.parallel_safe
 def test_the_thermal_rgbd_rig_on_the_simulated_scene() -> None:
     """The rig's own steps on one clock, scored as `eval --sim --rig` scores every rig, every person
     at least half visible, a track's first second included. Seeds 1, 2 (15 s), pooled: P / R 0.968
@@ -343,7 +344,6 @@ def test_the_thermal_rgbd_rig_on_the_simulated_scene() -> None:
     assert s["heading_mean_err_rad"] <= 0.146  # the ToF paper's
 
 
-@pytest.mark.parallel_safe
 @requires_model()
 def test_the_camera_laser_rig_reads_how_fast_each_person_crosses_the_line_of_sight() -> None:
     """The torso's flow across the image, as the pipeline turns it into a velocity across the line
@@ -372,7 +372,6 @@ def test_the_camera_laser_rig_reads_how_fast_each_person_crosses_the_line_of_sig
     assert float(np.median(np.abs(errors))) <= 0.06
 
 
-@pytest.mark.parallel_safe
 def test_calibrate_laser_recovers_phi_and_delta_on_the_simulators_target(tmp_path: Path) -> None:
     import json
     import re
@@ -391,7 +390,6 @@ def test_calibrate_laser_recovers_phi_and_delta_on_the_simulators_target(tmp_pat
     assert "[workers.detect.laser_mount]" in r.stdout
 
 
-@pytest.mark.parallel_safe
 def test_calibrate_laser_recovers_phi_and_delta_from_a_recording(tmp_path: Path) -> None:
     """The board in 80 poses, recorded as the camera-laser rig's drivers publish it (colour frames
     with no depth at 30 Hz, scans at 10 Hz, in an MCAP `fusewatch record` writes), and a
@@ -435,7 +433,6 @@ def test_calibrate_laser_recovers_phi_and_delta_from_a_recording(tmp_path: Path)
     assert abs(laser["mount"]["z_m"] - sim_rig.LASER_HEIGHT_M) < 0.01 and abs(laser["mount"]["yaw_rad"]) < 0.01
 
 
-@pytest.mark.parallel_safe
 @requires_model()
 def test_the_tof_radar_rig_can_run_the_onnx_model_on_the_amplitude_image() -> None:
     from service import keys
@@ -453,7 +450,6 @@ def test_the_tof_radar_rig_can_run_the_onnx_model_on_the_amplitude_image() -> No
     assert found and all(p.bbox is not None and p.distance_m is not None and "tof0" in p.sources for p in found)
 
 
-@pytest.mark.parallel_safe
 def test_calibrate_radar_tof_recovers_the_transform_and_the_tof_worker_uses_it(tmp_path: Path) -> None:
     import json
     import re
@@ -486,7 +482,6 @@ def test_calibrate_radar_tof_recovers_the_transform_and_the_tof_worker_uses_it(t
         tof_radar_run(0.1, seed=3, calibration=bad)
 
 
-@pytest.mark.parallel_safe
 def test_calibrate_radar_tof_recovers_the_transform_from_a_recording(tmp_path: Path) -> None:
     """A corner reflector moved through the shared view (400 positions, as --sim takes), recorded as the tof-radar rig publishes
     it (ToF frames with the reflector the brightest spot, the radar worker's targets), radar and
@@ -535,6 +530,7 @@ def test_calibrate_radar_tof_recovers_the_transform_from_a_recording(tmp_path: P
     assert got["positions"] == 400 and err_deg <= 0.5 and err_m <= 0.01  # the issue's
 
 
+@pytest.mark.exclusive
 def test_the_tof_radar_rig_with_a_recording_in_place_of_its_tof_camera_and_radar(tmp_path: Path) -> None:
     """The rig's hardware path while no public SDK drives the pmd camera: its ToF camera (and here
     its radar too) a `kind = "replay"` of a recording (an MCAP as `fusewatch record` writes,
@@ -581,6 +577,7 @@ def test_the_tof_radar_rig_with_a_recording_in_place_of_its_tof_camera_and_radar
     assert s["with_radial_velocity"] >= 0.5  # the replayed radar's targets, paired with the replayed ToF
 
 
+@pytest.mark.exclusive
 def test_the_tof_radar_rig_runs_through_real_processes() -> None:
     """Measured (seed 7, 8 s): P / R 0.98 / 0.935-0.98, distance 0.9 cm, speed RMS 0.141 m/s.
     Ten scenes of 15 s (two runs): 0.985 / 0.975-0.977, 1.1 cm, 0.135-0.139 m/s; the lowest scene
@@ -605,6 +602,7 @@ def test_the_tof_radar_rig_runs_through_real_processes() -> None:
     assert all("tof0" in q.sources and ("radar0" in q.sources) == (q.radial_velocity_mps is not None) for q in seen)
 
 
+@pytest.mark.exclusive
 def test_the_radar_only_rig_runs_through_real_processes_on_its_simulated_radar() -> None:
     """Scored on the ground against the simulated radar's truth (every person in view within
     4.5 m). Measured (seed 7, 15 s): P / R 0.976-1.0 / 0.914-0.956, speed RMS 0.18 m/s. Ten
@@ -620,7 +618,6 @@ def test_the_radar_only_rig_runs_through_real_processes_on_its_simulated_radar()
     assert all((q.speed_mps is None) == (q.heading_rad is None) == (q.velocity_mps is None) for q in seen)
 
 
-@pytest.mark.parallel_safe
 def test_a_rig_without_an_image_is_scored_on_the_ground() -> None:
     from schemas import Person, SimTruth, TruthPerson
     from service.evaluate.scoring import Score, score_frame
@@ -638,7 +635,6 @@ def test_a_rig_without_an_image_is_scored_on_the_ground() -> None:
     assert (s.tp, s.fp, s.fn) == (1, 1, 1) and s.speed_err == [pytest.approx(0.2)]
 
 
-@pytest.mark.parallel_safe
 def test_eval_sim_scores_a_rig_with_every_process_step_on_one_clock() -> None:
     import json
 
@@ -654,6 +650,7 @@ def test_eval_sim_scores_a_rig_with_every_process_step_on_one_clock() -> None:
     assert total["temperature_median_err_c"] != total["temperature_median_err_c"]  # NaN: no thermal camera, none made up
 
 
+@pytest.mark.exclusive
 def test_eval_sim_live_scores_a_rig_through_real_processes_from_the_command_line() -> None:
     import json
 

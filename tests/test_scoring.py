@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
-
-pytestmark = pytest.mark.parallel_safe  # no service on the wall clock: `make test` runs it beside another
 
 
 def _truth(people: list[tuple[int, float, float]]) -> object:

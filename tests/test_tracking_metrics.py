@@ -10,8 +10,6 @@ pytest.importorskip("motmetrics", reason="the [eval] extra (motmetrics, motpy) i
 
 from service.evaluate.tracking import distances, summarise, tracking_run  # noqa: E402
 
-pytestmark = pytest.mark.parallel_safe  # no service on the wall clock: `make test` runs it beside another
-
 
 def test_distances_are_one_minus_iou_and_nan_past_half() -> None:
     truth = np.array([[0, 0, 10, 10]], float)
