@@ -69,17 +69,23 @@ def test_dashboard_shows_live_people_and_recovers_after_a_restart(tmp_path, endp
     from playwright.sync_api import sync_playwright
 
     cfg = write_config(tmp_path / "c.toml", endpoint, robot="dash1")
-    run = spawn("run", "--config", str(cfg), name="run")
     port = free_port()
     dash = spawn("dash", "--connect", endpoint, "--robot", "dash1", "--port", str(port), name="dash")
     wait_for(lambda: f"http://127.0.0.1:{port}/" in dash.output(), 20, what="the dashboard to print its URL")
     view = ThermalView()
     with session(endpoint) as z, sync_playwright() as pw:
-        z.declare_subscriber("fusewatch/dash1/people", view.on_people)
-        z.declare_subscriber("fusewatch/dash1/sim/truth", view.on_truth)
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         page = browser.new_page(viewport={"width": 1400, "height": 1000})
         page.goto(f"http://127.0.0.1:{port}/?robot=dash1")
+        # before the robot runs: each image panel says what it waits for, and no image is broken
+        wait_for(lambda: "waiting for the first fused frame on fusewatch/dash1/fused/*" in page.inner_text("#fused-wait")
+                 and "waiting for the first range-Doppler map on fusewatch/dash1/radar/range_doppler"
+                 in page.inner_text("#rd-wait"), 10, what="the image panels to say what they wait for")
+        assert page.eval_on_selector_all("img", "is => is.filter(i => !i.hidden && !(i.complete && i.naturalWidth))"
+                                                ".map(i => i.id)") == []
+        run = spawn("run", "--config", str(cfg), name="run")
+        z.declare_subscriber("fusewatch/dash1/people", view.on_people)
+        z.declare_subscriber("fusewatch/dash1/sim/truth", view.on_truth)
         page.wait_for_selector("#people tbody tr.person", timeout=60_000)
         # the table is redrawn at the people rate, and a frame may hold nobody: read a full one
         first = wait_for(lambda: _rows(page), 10, what="a table with people in it")
@@ -95,6 +101,8 @@ def test_dashboard_shows_live_people_and_recovers_after_a_restart(tmp_path, endp
         wait_for(lambda: page.eval_on_selector_all("#health tbody tr", "r => r.length") >= 8, 10,
                  what="a health row per process")
         wait_for(lambda: page.eval_on_selector("#fused", "i => i.naturalWidth") == 640, 10, what="the fused image")
+        assert page.is_hidden("#fused-wait")
+        wait_for(lambda: page.is_visible("#rd") and page.is_hidden("#rd-wait"), 10, what="the range-Doppler map")
         # the graph view: the robot's processes and keys from its q/config, each edge at its live rate
         expected = {("raw/rgbd/rgbd0", "fusion"), ("raw/thermal/thermal0", "fusion"), ("raw/radar/radar0", "radar"),
                     ("raw/laser/laser0", "detect"), ("fused/rgbd0", "detect"), ("radar/targets", "detect")}

@@ -69,6 +69,16 @@ class DashHandler(BaseHTTPRequestHandler):
         self.end_headers()
         self.wfile.write(body)
 
+    def _image(self, ctype: str, img: bytes | None, key: str) -> None:
+        """The image, or 204 with the key it waits for (the page says so instead of a broken image)."""
+        if img:
+            self._send(200, ctype, img)
+            return
+        self.send_response(204)
+        self.send_header("X-Waiting-For", key)
+        self.send_header("Cache-Control", "no-store")
+        self.end_headers()
+
     def _token_ok(self, query: dict[str, list[str]]) -> bool:
         token = self.token
         if token is None:
@@ -105,14 +115,11 @@ class DashHandler(BaseHTTPRequestHandler):
             self._events(robot)
         elif url.path == "/fused.jpg":
             self.state.fused_wanted = time.monotonic()
-            img = self.state.fused_jpeg(robot)
-            self._send(200, "image/jpeg", img) if img else self._send(204, "text/plain", b"")
+            self._image("image/jpeg", self.state.fused_jpeg(robot), keys.key(robot or "*", keys.fused("*")))
         elif url.path == "/terrain.png":
-            img = self.state.terrain_png(robot)
-            self._send(200, "image/png", img) if img else self._send(204, "text/plain", b"")
+            self._image("image/png", self.state.terrain_png(robot), keys.key(robot or "*", keys.TERRAIN))
         elif url.path == "/rdmap.png":
-            img = self.state.rdmap_png(robot)
-            self._send(200, "image/png", img) if img else self._send(204, "text/plain", b"")
+            self._image("image/png", self.state.rdmap_png(robot), keys.key(robot or "*", keys.RADAR_RDMAP))
         else:
             self._send(404, "text/plain", b"not found")
 
