@@ -253,9 +253,27 @@ def test_cross_validation_scores_a_choice_on_images_it_was_not_made_on() -> None
     cv = cross_validate(dets, truth, folds=5)
     assert cv.f1 == pytest.approx(1.0) and all(p[0] == "all" for p in cv.picks)  # the right choice holds out too
     dets = {"even": dets["even"], "odd": [miss if i % 2 == 0 else hit for i in range(10)]}
-    cv = cross_validate(dets, truth, folds=2)  # interleaved folds: fold 0 is the even images, fold 1 the odd
+    cv = cross_validate(dets, truth, folds=2, blocks=False)  # interleaved: fold 0 the even images, fold 1 the odd
     assert cv.in_sample[2] == pytest.approx(2 / 3)  # either form: precision 1, recall 1/2
     assert cv.f1 == pytest.approx(0.0)  # chosen on the even images, "even" misses every odd one, and back
+
+
+def test_folds_by_blocks_are_runs_of_consecutive_frames_with_their_neighbours_kept_out_of_training() -> None:
+    """LLVIP's 33 annotated pairs are consecutive video frames: a fold is a run of them, each frame
+    tested once, and no frame within two of a test block trains the choice scored on it."""
+    from service.evaluate.dataset import fold_split
+
+    tested = []
+    for k in range(5):
+        train, test = fold_split(33, 5, k)
+        assert np.array_equal(test, np.arange(test[0], test[-1] + 1))  # one run
+        assert not set(train) & set(range(test[0] - 2, test[-1] + 3))  # the gap either side
+        assert len(train) + len(test) + sum(1 for i in (test[0] - 2, test[0] - 1, test[-1] + 1, test[-1] + 2)
+                                            if 0 <= i < 33) == 33
+        tested += list(test)
+    assert tested == list(range(33))
+    train, test = fold_split(33, 5, 0, blocks=False)
+    assert list(test) == list(range(0, 33, 5)) and 1 in train  # interleaved: a test frame's neighbour trains
 
 
 def test_a_box_the_laser_misses_is_placed_from_the_image_where_its_feet_meet_the_floor() -> None:

@@ -210,22 +210,42 @@ def score(dets: list[Detections], truths: list[np.ndarray], iou: float = 0.5, th
 THRESHOLDS = (0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.5, 0.6, 0.7)
 
 
+# Frames a fold's test block keeps out of its training on each side: LLVIP's annotated pairs are
+# consecutive video frames, so a test frame's neighbours are near copies of it (SOURCE.md).
+CV_GAP = 2
+
+
 @dataclass
 class CrossValidated:
     f1: float  # F1 of every held-out fold's detections under the choice made without it
     picks: list[tuple[str, float]]  # the (input form, threshold) each fold chose
     in_sample: tuple[str, float, float]  # the best (form, threshold) on all images, and its F1
     folds: int
+    blocks: bool  # each fold a run of consecutive images (else interleaved)
+    gap: int  # images left out of training on each side of a test block
+
+
+def fold_split(n: int, folds: int, k: int, blocks: bool = True, gap: int = CV_GAP) -> tuple[np.ndarray, np.ndarray]:
+    """(train, test) indices of fold ``k`` of ``folds`` over ``n`` images in their order. By blocks,
+    fold k is the k-th run of consecutive images and the ``gap`` images either side of it train
+    nothing; interleaved, fold k is every image i with i % folds == k (which, on video frames,
+    puts a test frame's neighbours in training)."""
+    idx = np.arange(n)
+    if not blocks:
+        return idx[idx % folds != k], idx[idx % folds == k]
+    lo, hi = k * n // folds, (k + 1) * n // folds
+    return idx[(idx < lo - gap) | (idx >= hi + gap)], idx[lo:hi]
 
 
 def cross_validate(dets: dict[str, list[Detections]], truths: list[np.ndarray], folds: int,
-                   thresholds: tuple[float, ...] = THRESHOLDS) -> CrossValidated:
+                   thresholds: tuple[float, ...] = THRESHOLDS, blocks: bool = True,
+                   gap: int = CV_GAP) -> CrossValidated:
     """Choose the input form and operating threshold on k-1 folds, score the fold left out; the F1
     of all held-out detections together is what the choice is worth on images it never saw.
-    ``dets`` holds each form's detections of the same images (scored at any threshold)."""
+    ``dets`` holds each form's detections of the same images (scored at any threshold), the
+    images in their recorded order: by ``blocks`` a fold is a run of consecutive ones."""
     n = len(truths)
     folds = max(2, min(folds, n))
-    fold_of = np.arange(n) % folds  # interleaved: each fold takes images from all over the set
 
     def f1(form: str, th: float, idx: np.ndarray) -> float:
         return score([dets[form][i] for i in idx], [truths[i] for i in idx], threshold=th).f1
@@ -235,7 +255,7 @@ def cross_validate(dets: dict[str, list[Detections]], truths: list[np.ndarray], 
     kept_truths: list[np.ndarray] = []
     picks = []
     for k in range(folds):
-        train, test = np.flatnonzero(fold_of != k), np.flatnonzero(fold_of == k)
+        train, test = fold_split(n, folds, k, blocks, gap)
         form, th = max(choices, key=lambda c: f1(c[0], c[1], train))
         picks.append((form, th))
         for i in test:  # the held-out detections, cut at the chosen threshold
@@ -246,4 +266,4 @@ def cross_validate(dets: dict[str, list[Detections]], truths: list[np.ndarray], 
     everything = np.arange(n)
     best = max(choices, key=lambda c: f1(c[0], c[1], everything))
     return CrossValidated(score(kept, kept_truths, threshold=0.0).f1, picks,
-                          (best[0], best[1], f1(best[0], best[1], everything)), folds)
+                          (best[0], best[1], f1(best[0], best[1], everything)), folds, blocks, gap)

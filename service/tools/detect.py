@@ -149,17 +149,22 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if args.cv and by_form:
         from service.evaluate.dataset import cross_validate
 
-        cv = cross_validate(by_form, [s.boxes for s in paired], args.cv)
+        truths = [s.boxes for s in paired]
+        cv = cross_validate(by_form, truths, args.cv)  # by blocks of consecutive frames: the figure to trust
+        mixed = cross_validate(by_form, truths, args.cv, blocks=False)
         form, th, f1 = cv.in_sample
         picks = [f"{f}@{t}" for f, t in cv.picks]
-        row = {"cross_validated_f1": round(cv.f1, 3), "folds": cv.folds, "in_sample_best": form,
+        row = {"cross_validated_f1": round(cv.f1, 3), "folds": cv.folds, "gap": cv.gap,
+               "interleaved_f1": round(mixed.f1, 3), "in_sample_best": form,
                "in_sample_threshold": th, "in_sample_f1": round(f1, 3), "picks": picks}
         if args.json:
             print(json.dumps(row), flush=True)
         else:
-            print(f"\ninput form and threshold chosen on {cv.folds - 1} of {cv.folds} folds, scored on the one left out: "
-                  f"F1 {cv.f1:.3f}; the best on all images (in-sample): {form} at {th}, F1 {f1:.3f}\n"
-                  f"  each fold chose: {', '.join(picks)}", flush=True)
+            print(f"\ninput form and threshold chosen on {cv.folds - 1} of {cv.folds} blocks of consecutive images "
+                  f"({cv.gap} either side of the block left out not trained on), scored on the block left out: "
+                  f"F1 {cv.f1:.3f} (folds interleaved, neighbouring frames on both sides: {mixed.f1:.3f}); "
+                  f"the best on all images (in-sample): {form} at {th}, F1 {f1:.3f}\n"
+                  f"  each block chose: {', '.join(picks)}", flush=True)
     return 0
 
 
@@ -198,6 +203,7 @@ def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     e.add_argument("--tiles", type=int, default=1, help=TILES_HELP)
     e.add_argument("--tta", choices=["flip"], help=TTA_HELP)
     e.add_argument("--cv", type=int, metavar="K", help="also choose the input form and threshold by K-fold "
-                                                      "cross-validation and score it on the folds left out")
+                                                      "cross-validation, each fold a block of consecutive images "
+                                                      "(in file-name order), and score it on the blocks left out")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_eval)

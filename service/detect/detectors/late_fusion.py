@@ -13,7 +13,11 @@ from service.detect.detectors.detections import Detections
 from service.detect.measurement.boxes import iou_matrix
 
 Merged = tuple[np.ndarray, float, list[str], int, int]
-MATCH_IOU = 0.45  # two views' boxes overlapping this much are one person
+# Two views' boxes overlapping this much are one person. On LLVIP's 33 pairs cross-validated by
+# blocks of consecutive frames (eval --cv 5), 0.3 against 0.45: F1 0.813 against 0.800, every
+# block choosing 0.3 (docs/PERFORMANCE.md); the two views' boxes of one person differ more than
+# one detector's boxes of one person do.
+MATCH_IOU = 0.3
 
 
 def merge(a: Detections, b: Detections, names: tuple[str, str], iou: float = MATCH_IOU) -> list[Merged]:
