@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test check bench eval venv clean
+.PHONY: demo test check bench eval eval-live venv clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -32,12 +32,16 @@ check: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 
-# every benchmark / every evaluation; each writes its JSON to docs/report/ and docs/REPORT.md
+# every benchmark / every evaluation on one clock / the rigs through real processes (on the wall
+# clock: apart, so that make eval takes minutes); each writes its JSON to docs/report/ and docs/REPORT.md
 bench: $(STAMP)
 	$(BIN)/python -m bench.report bench
 
 eval: $(STAMP)
 	$(BIN)/python -m bench.report eval
+
+eval-live: $(STAMP)
+	$(BIN)/python -m bench.report eval-live
 
 clean:
 	rm -rf $(VENV) .pytest_cache

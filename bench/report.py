@@ -6,7 +6,12 @@ and the README's table of the latest run (between its `figures` markers) from th
 
     python -m bench.report bench      # docs/report/bench.jsonl, then REPORT.md
     python -m bench.report eval       # docs/report/eval.jsonl, then REPORT.md
+    python -m bench.report eval-live  # the rigs through real processes: docs/report/eval_live.jsonl
+    python -m bench.report eval llvip rig_tof-radar   # only these runs again, the rest kept
     python -m bench.report write      # REPORT.md from the JSON already there
+
+Each kind's runs and how long each took go in docs/report/<kind>_times.json, so the report says
+how long `make eval` took and which figures came from which target.
 """
 
 from __future__ import annotations
@@ -47,7 +52,7 @@ LLVIP_TRIED_FORMS = ("rgb", "fused:gray:0.3", "late", "late:wbf")
 LLVIP_TRIED: dict[str, tuple[tuple[str, ...], list[str]]] = {
     "flip": (LLVIP_TRIED_FORMS, ["--tta", "flip"]), "tiles": (LLVIP_TRIED_FORMS, ["--tiles", "2"]),
     "flip_tiles": (LLVIP_TRIED_FORMS, ["--tta", "flip", "--tiles", "2"]),
-    "box_matching": (("late", "late:iou=0.3", "late:iou=0.6"), []),
+    "box_matching": (("late", "late:iou=0.45", "late:iou=0.6"), []),
 }
 LLVIP_TRIED_LABELS = {"flip": "mirror image", "tiles": "tiles", "flip_tiles": "mirror image + tiles",
                       "box_matching": "box matching IoU, by the folds"}
@@ -76,29 +81,43 @@ EVAL_RUNS: list[tuple[str, list[str], list[Path]]] = [
     *[(f"rig_{name}", ["eval", "--sim", "--rig", str(RIGS / f"{name}.toml"), "--model", str(MODEL), "--seeds", *RIG_SEEDS,
                        "--seconds", "15", "--speed-from-age", "0", "--json"], [MODEL] if name == "camera-laser" else [])
       for name in RIG_NAMES],
-    # the same scenes through real processes (`fusewatch run`), scored as a subscriber of `people` receives them
+    ("gtrack_in_process", ["eval-gtrack", "--in-process", "--json"], [GTRACK]),
+    ("radar", ["eval-radar", "--json"], [DATA]),
+]
+# `make eval-live`: the same scenes through real processes (`fusewatch run`), scored as a subscriber
+# of `people` receives them; apart from `make eval` since each runs on the wall clock (15 s a seed,
+# ten seeds, four rigs: 12 minutes by themselves)
+EVAL_LIVE_RUNS: list[tuple[str, list[str], list[Path]]] = [
     *[(f"rig_live_{name}", ["eval", "--sim", "--rig", str(RIGS / f"{name}.toml"), "--live", "--model", str(MODEL),
                             "--seeds", *RIG_SEEDS, "--seconds", "15", "--speed-from-age", "0", "--json"],
        [MODEL] if name == "camera-laser" else []) for name in RIG_NAMES],
     ("gtrack", ["eval-gtrack", "--json"], [GTRACK]),
-    ("gtrack_in_process", ["eval-gtrack", "--in-process", "--json"], [GTRACK]),
-    ("radar", ["eval-radar", "--json"], [DATA]),
 ]
 
 
-def run_all(kind: str, runs: list[tuple[str, list[str], list[Path]]]) -> None:
-    OUT.mkdir(parents=True, exist_ok=True)
-    lines = []
-    for i, (name, args, needs) in enumerate(runs, 1):
+def run_all(kind: str, runs: list[tuple[str, list[str], list[Path]]], only: list[str] | None = None,
+            out: Path = OUT) -> None:
+    """Run ``runs`` (or those named in ``only``, keeping the other runs' rows from before) and
+    keep their JSON lines in docs/report/<kind>.jsonl, their times in <kind>_times.json."""
+    out.mkdir(parents=True, exist_ok=True)
+    unknown = sorted(set(only or []) - {name for name, _, _ in runs})
+    if unknown:
+        raise SystemExit(f"bench.report {kind}: no run named {', '.join(unknown)} (runs: "
+                         f"{', '.join(name for name, _, _ in runs)})")
+    chosen = [r for r in runs if only is None or r[0] in only]
+    lines = [x for x in _load(out, kind) if only is not None and x.get("run") not in only]
+    times_path = out / f"{kind}_times.json"
+    times: dict[str, float] = json.loads(times_path.read_text()) if only is not None and times_path.exists() else {}
+    for i, (name, args, needs) in enumerate(chosen, 1):
         missing = [str(p) for p in needs if not p.exists()]
-        print(f"[{i}/{len(runs)}] {name}: fusewatch {' '.join(args)}", file=sys.stderr, flush=True)
+        print(f"[{i}/{len(chosen)}] {name}: fusewatch {' '.join(args)}", file=sys.stderr, flush=True)
         if missing:
             lines.append({"run": name, "skipped": f"not there: {', '.join(missing)}"})
             print(f"    skipped: {missing}", file=sys.stderr, flush=True)
             continue
         t0 = time.monotonic()
         r = subprocess.run([sys.executable, "-m", "service.cli", *args], cwd=ROOT, capture_output=True, text=True)
-        took = round(time.monotonic() - t0, 1)
+        times[name] = took = round(time.monotonic() - t0, 1)
         if r.returncode != 0:
             lines.append({"run": name, "failed": (r.stderr or r.stdout).strip().splitlines()[-1:], "seconds": took})
             print(f"    failed in {took} s", file=sys.stderr, flush=True)
@@ -107,7 +126,8 @@ def run_all(kind: str, runs: list[tuple[str, list[str], list[Path]]]) -> None:
             if line.startswith("{"):
                 lines.append({"run": name, **json.loads(line)})
         print(f"    {took} s", file=sys.stderr, flush=True)
-    (OUT / f"{kind}.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
+    (out / f"{kind}.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
+    times_path.write_text(json.dumps({name: times[name] for name, _, _ in runs if name in times}, indent=1) + "\n")
 
 
 def machine() -> dict[str, Any]:
@@ -203,15 +223,19 @@ def _llvip_rows(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
             out += ["![precision-recall curves](report/pr_llvip.png)", ""]
         cv = next((r for r in rows if r.get("run") == "llvip" and "cross_validated_f1" in r), None)
         if cv:
-            out += [f"Input form and operating threshold chosen by {cv['folds']}-fold cross-validation, scored on the "
-                    f"folds left out: F1 {cv['cross_validated_f1']} (in-sample best: {cv['in_sample_best']} at "
+            out += [f"Input form and operating threshold chosen by {cv['folds']}-fold cross-validation, each fold a "
+                    f"block of consecutive frames ({cv.get('gap', 0)} frames either side of it not trained on), scored "
+                    f"on the block left out: F1 {cv['cross_validated_f1']} (the figure to trust; with the folds "
+                    f"interleaved, a test frame's neighbours in training: {cv.get('interleaved_f1', '–')}; "
+                    f"in-sample best: {cv['in_sample_best']} at "
                     f"{cv['in_sample_threshold']}, F1 {cv['in_sample_f1']}; the folds chose {', '.join(cv['picks'])}).", ""]
         tried = [(name, r) for name in LLVIP_TRIED for r in rows if r.get("run") == f"llvip_{name}" and "cross_validated_f1" in r]
         if tried and cv:
             out += ["Tried for small and dark people (test-time mirror image, a 2x2 grid of tiles, weighted box fusion "
                     "`late:wbf` beside late fusion's probabilistic OR; thermal contrast is normalised per image (CLAHE) in "
                     f"every form), each over {', '.join(LLVIP_TRIED_FORMS)}; and late fusion's box matching (IoU 0.3, "
-                    "0.45, 0.6) chosen by the folds. Each is kept only if the cross-validated F1 rises:", "",
+                    "0.45, 0.6) chosen by the folds. Each is kept only if the F1 cross-validated by blocks of "
+                    "consecutive frames rises:", "",
                     "| variant | cross-validated F1 | in-sample best | better than none |", "| --- | --- | --- | --- |",
                     f"| none | {cv['cross_validated_f1']} | {cv['in_sample_best']} at {cv['in_sample_threshold']}, "
                     f"{cv['in_sample_f1']} | (what runs) |"]
@@ -291,10 +315,10 @@ def _rig_rows(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
                 "together; beside them, the lowest P and R of one scene and the highest speed RMS.", "",
                 *_rig_table(rows, "rig_")]
         if any(r.get("run", "").startswith("rig_live_") for r in rows):
-            out += ["", "Through real processes (`eval --sim --rig --live`: `fusewatch run` on the rig's simulated "
-                    "sensors, every process its own, on this machine's cores), the same seeds, 15 s each from the "
-                    "first people message, scored by the same scoring as a subscriber of `people` receives them "
-                    "(frames the workers skipped are not scored: their people are the ones before):", "",
+            out += ["", "Through real processes (`make eval-live`; `eval --sim --rig --live`: `fusewatch run` on "
+                    "the rig's simulated sensors, every process its own, on this machine's cores), the same seeds, "
+                    "15 s each from the first people message, scored by the same scoring as a subscriber of "
+                    "`people` receives them (frames the workers skipped are not scored: their people are the ones before):", "",
                     *_rig_table(rows, "rig_live_")]
             shares = []
             for name in RIG_NAMES:
@@ -311,7 +335,7 @@ def _rig_rows(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
                     f"{_f(tof['radial_velocity_err_close_mps'], 3)} m/s with someone within 0.6 m; "
                     f"{_f(100 * tof['with_radial_velocity'], 0)} % of the people found have one.", ""]
     for run, how in (("gtrack", "its point clouds replayed as RadarPoints in place of the rig's radar, through real "
-                                "processes, the people as a subscriber receives them"),
+                                "processes, the people as a subscriber receives them (`make eval-live`)"),
                      ("gtrack_in_process", "the same steps fed frame by frame in one process")):
         g = find(rows, run, "count_agreement")
         if g:
@@ -357,8 +381,19 @@ def _terrain_rows(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
     return out
 
 
+def took(out: Path = OUT) -> list[str]:
+    """How long `make eval` and `make eval-live` took: the sum of their runs' times."""
+    said = []
+    for kind, target in (("eval", "make eval"), ("eval_live", "make eval-live")):
+        path = out / f"{kind}_times.json"
+        if path.exists():
+            times = json.loads(path.read_text())
+            said.append(f"`{target}` {sum(times.values()) / 60:.1f} min ({len(times)} runs)")
+    return ["Time on this machine: " + "; ".join(said) + ".", ""] if said else []
+
+
 def eval_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
-    out = ["## Evaluations (`make eval`)", ""]
+    out = ["## Evaluations (`make eval`; the rigs through real processes: `make eval-live`)", "", *took()]
     for section in (_llvip_rows, _people_rows, _radar_laser_rows, _rig_rows, _tracking_rows, _terrain_rows):
         out += section(rows, plots)
     return out + not_run(rows)
@@ -565,7 +600,7 @@ def update_readme(readme: Path, table: list[str]) -> bool:
 
 def write_report(out: Path = OUT, report: Path = REPORT, readme: Path = README) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    bench, evals = _load(out, "bench"), _load(out, "eval")
+    bench, evals = _load(out, "bench"), _load(out, "eval") + _load(out, "eval_live")
     plots = make_plots(out, bench, evals)
     m = machine()
     lines = ["# fusewatch: measured figures", "",
@@ -583,14 +618,15 @@ def write_report(out: Path = OUT, report: Path = REPORT, readme: Path = README) 
         print(f"updated the figures table of {readme}", file=sys.stderr)
 
 
+KINDS = {"bench": BENCH_RUNS, "eval": EVAL_RUNS, "eval_live": EVAL_LIVE_RUNS}
+
+
 def main(argv: list[str]) -> int:
-    what = argv[0] if argv else "write"
-    if what == "bench":
-        run_all("bench", BENCH_RUNS)
-    elif what == "eval":
-        run_all("eval", EVAL_RUNS)
+    what = (argv[0] if argv else "write").replace("-", "_")
+    if what in KINDS:
+        run_all(what, KINDS[what], argv[1:] or None)
     elif what != "write":
-        print("usage: python -m bench.report bench|eval|write", file=sys.stderr)
+        print("usage: python -m bench.report bench|eval|eval-live [RUN ...] | write", file=sys.stderr)
         return 2
     write_report()
     return 0

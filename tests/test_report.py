@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from bench.report import write_report
 
 
@@ -120,3 +122,27 @@ def test_a_long_evaluation_shows_progress_on_a_terminal_and_keeps_stdout_for_its
     assert rows and all("precision" in row for row in rows)
     piped = subprocess.run(cmd, cwd=ROOT, capture_output=True, timeout=300)  # a log or CI: no bar
     assert piped.returncode == 0 and b"scenes" not in piped.stderr
+
+
+def test_named_runs_run_again_and_the_others_rows_and_times_are_kept(tmp_path: Path) -> None:
+    """`python -m bench.report eval llvip`: only the runs named run again; what the others
+    measured stays, and each run's time is kept for the report's time of `make eval`."""
+    from bench.report import run_all, took
+
+    out = tmp_path / "report"
+    fusion = ["bench", "fusion", "--json", "--iterations", "3"]
+    runs = [("a", fusion, [tmp_path / "absent"]), ("b", fusion, [])]
+    run_all("eval", runs, out=out)
+    rows = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]
+    assert rows[0] == {"run": "a", "skipped": f"not there: {tmp_path / 'absent'}"}
+    assert rows[1]["run"] == "b" and rows[1]["stage"] == "fusion"
+    (tmp_path / "absent").write_text("here now")
+    run_all("eval", runs, only=["a"], out=out)
+    again = [json.loads(line) for line in (out / "eval.jsonl").read_text().splitlines()]
+    assert again[0] == rows[1]  # b's row as it was
+    assert again[1]["run"] == "a" and again[1]["stage"] == "fusion"
+    times = json.loads((out / "eval_times.json").read_text())
+    assert list(times) == ["a", "b"] and all(t > 0 for t in times.values())
+    assert took(out)[0].startswith("Time on this machine: `make eval` ") and "(2 runs)" in took(out)[0]
+    with pytest.raises(SystemExit, match="no run named c"):
+        run_all("eval", runs, only=["c"], out=out)
