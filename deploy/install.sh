@@ -29,6 +29,9 @@ tar -C "$SRC" --exclude=./.venv --exclude=./.git --exclude=./build -cf - . | tar
 # an existing configuration is the operator's: never overwritten
 [ -e "$ETC/fusewatch.toml" ] || install -m 0644 "$SRC/deploy/fusewatch.toml" "$ETC/fusewatch.toml"
 install -m 0644 "$SRC/deploy/fusewatch.service" "$ROOT/etc/systemd/system/fusewatch.service"
+# the fleet's server, for the machine beside the fleet's router (not enabled: README, "The fleet's view")
+[ -e "$ETC/fleet.toml" ] || install -m 0644 "$SRC/deploy/fleet.toml" "$ETC/fleet.toml"
+install -m 0644 "$SRC/deploy/fusewatch-fleet.service" "$ROOT/etc/systemd/system/fusewatch-fleet.service"
 install -m 0644 "$SRC/deploy/99-fusewatch.rules" "$ROOT/etc/udev/rules.d/99-fusewatch.rules"
 
 if [ -z "$ROOT" ]; then

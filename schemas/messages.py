@@ -294,6 +294,75 @@ class RobotPose(Message):
     yaw_rad: Float
 
 
+class FleetSighting(Model):
+    """One robot's view of a fleet person: its own track id, where it places them and when."""
+
+    robot: str
+    id: int = Field(ge=0, description="the robot's track id")
+    stamp_ns: int = Field(ge=0)
+
+
+class FleetPerson(Model):
+    """A person of the fleet's view: one id however many robots see them (docs/WIRE.md, Fleet)."""
+
+    id: int = Field(ge=0, description="the fleet's id, stable while any robot keeps seeing them")
+    position_m: Vec2 = Field(description="map frame: the mean of what the robots that see them say")
+    velocity_mps: Vec2 | None = None
+    temperature_c: Float | None = None
+    confidence: Float = Field(ge=0, le=1)
+    seen_by: list[FleetSighting]
+    zones: list[str] = Field(default_factory=list, description="the zones they are in")
+    last_seen_ns: int = Field(ge=0)
+
+
+class FleetRobot(Model):
+    robot: str
+    status: Literal["live", "stale", "gone"] = Field(description="gone: its liveliness token went")
+    last_seen_ns: int = Field(0, ge=0, description="its last people or obstacles message")
+    pose: tuple[Float, Float, Float] | None = Field(None, description="x, y, yaw in the map, when it reports one")
+    people: int = Field(0, ge=0, description="people in its last message")
+    degraded: list[str] = Field(default_factory=list, description="its processes' degraded conditions")
+
+
+class FleetPeople(Message):
+    """The fleet's people now, every robot, and the count of people in each zone."""
+
+    SCHEMA = "FleetPeople/1"
+    people: list[FleetPerson]
+    robots: list[FleetRobot]
+    zones: dict[str, int] = Field(default_factory=dict)
+
+
+class FleetRecord(Model):
+    """One stored sighting: a robot saw fleet person ``fleet_id`` (its track ``id``) there then."""
+
+    stamp_ns: int
+    robot: str
+    id: int
+    fleet_id: int
+    position_m: Vec2
+    velocity_mps: Vec2 | None = None
+    temperature_c: Float | None = None
+
+
+class FleetHistory(Message):
+    """A ``fusewatch/fleet/q/history`` answer: the stored sightings asked for, oldest first."""
+
+    SCHEMA = "FleetHistory/1"
+    records: list[FleetRecord]
+    truncated: bool = Field(False, description="more matched than the limit")
+
+
+class ZoneEvent(Message):
+    """Someone entered or left a zone (``fusewatch/fleet/events``)."""
+
+    SCHEMA = "ZoneEvent/1"
+    zone: str
+    person: int = Field(ge=0, description="the fleet person's id")
+    kind: Literal["entered", "left"]
+    stamp_ns: int = Field(ge=0)
+
+
 class Terrain(Message):
     """Vegetation from visual + far-IR (thresholded region fusion of MNDVI and thermal regions)."""
 
@@ -389,6 +458,9 @@ MESSAGES: dict[str, type[Message]] = {
         People,
         Obstacles,
         RobotPose,
+        FleetPeople,
+        FleetHistory,
+        ZoneEvent,
         Terrain,
         SimTruth,
         Health,

@@ -171,15 +171,25 @@ class Subscription(Generic[M]):
     ``raw`` one (another system's topic: ROS 2) keeps payload and attachment as they came.
     """
 
-    def __init__(self, bus: Bus, keyexpr: str, schema: type[M] | None, depth: int, name: str, raw: bool = False) -> None:
-        self.bus, self.keyexpr, self.schema, self.name, self.raw = bus, keyexpr, schema, name, raw
+    def __init__(self, bus: Bus, keyexpr: str, schema: type[M] | None, depth: int, name: str, raw: bool = False,
+                 liveliness: bool = False) -> None:
+        self.bus, self.keyexpr, self.schema, self.name, self.raw = bus, keyexpr, schema, name, raw or liveliness
         self.ring: deque[tuple[int, str, bytes, bytes | None]] = deque()
         self.depth = depth
-        self._sub = bus.session.declare_subscriber(keyexpr, self._on_sample)
+        if liveliness:  # tokens that exist now, then each that comes or goes
+            self._sub = bus.session.liveliness().declare_subscriber(keyexpr, self._on_token, history=True)
+        else:
+            self._sub = bus.session.declare_subscriber(keyexpr, self._on_sample)
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        self._keep(str(sample.key_expr), ALIVE if sample.kind == zenoh.SampleKind.PUT else GONE, None)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         att = sample.attachment.to_bytes() if self.raw and sample.attachment is not None else None
-        item = (next(self.bus._arrivals), str(sample.key_expr), sample.payload.to_bytes(), att)
+        self._keep(str(sample.key_expr), sample.payload.to_bytes(), att)
+
+    def _keep(self, key: str, payload: bytes, att: bytes | None) -> None:
+        item = (next(self.bus._arrivals), key, payload, att)
         with self.bus._cond:
             if len(self.ring) >= self.depth:
                 self.ring.popleft()
@@ -190,6 +200,10 @@ class Subscription(Generic[M]):
 
     def undeclare(self) -> None:
         self._sub.undeclare()
+
+
+# a liveliness subscription's samples: the token's key, and one of these as the payload
+ALIVE, GONE = b"alive", b"gone"
 
 
 @dataclass
@@ -229,11 +243,14 @@ class Bus:
         return Publisher(self, suffix, schema, lossless=lossless)
 
     def subscribe(self, suffix_or_expr: str, schema: type[M] | None = None, depth: int = 2,
-                  absolute: bool = False, raw: bool = False) -> Subscription[M]:
-        """Subscribe to a key suffix of this robot (or an absolute key expression; ``raw``: bytes
-        of another system's format, handed over undecoded by ``arrivals``)."""
-        expr = suffix_or_expr if absolute else self.key(suffix_or_expr)
-        sub = Subscription(self, expr, schema, depth, suffix_or_expr, raw)
+                  absolute: bool = False, raw: bool = False, robots: str | None = None,
+                  liveliness: bool = False) -> Subscription[M]:
+        """Subscribe to a key suffix of this robot, of the ``robots`` (a key expression of robot
+        names: ``*``, every robot), or to an absolute key expression. ``raw``: bytes of another
+        system's format, handed over undecoded by ``arrivals``; ``liveliness``: the tokens on
+        the expression, each arriving as a raw sample with payload ALIVE or GONE."""
+        expr = suffix_or_expr if absolute else keys.key(robots, suffix_or_expr) if robots else self.key(suffix_or_expr)
+        sub = Subscription(self, expr, schema, depth, suffix_or_expr, raw, liveliness)
         self._subs.append(sub)
         return sub
 

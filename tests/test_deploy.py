@@ -12,15 +12,17 @@ import pytest
 from tests.conftest import ROOT
 
 UNIT = ROOT / "deploy" / "fusewatch.service"
+FLEET_UNIT = ROOT / "deploy" / "fusewatch-fleet.service"
 SYSTEMD_ANALYZE = shutil.which("systemd-analyze")
 
 
 @pytest.mark.skipif(SYSTEMD_ANALYZE is None, reason="Debian's systemd is not installed (.ci/run installs it)")
-def test_the_unit_passes_systemd_analyze_verify(tmp_path: Path) -> None:
+@pytest.mark.parametrize("source", [UNIT, FLEET_UNIT], ids=["robot", "fleet"])
+def test_the_unit_passes_systemd_analyze_verify(tmp_path: Path, source: Path) -> None:
     # verify checks that ExecStart is executable: point it at this checkout's command
     fusewatch = Path(sys.executable).parent / "fusewatch"
-    unit = tmp_path / "fusewatch.service"
-    unit.write_text(UNIT.read_text().replace("/opt/fusewatch/.venv/bin/fusewatch", str(fusewatch)))
+    unit = tmp_path / source.name
+    unit.write_text(source.read_text().replace("/opt/fusewatch/.venv/bin/fusewatch", str(fusewatch)))
     r = subprocess.run([str(SYSTEMD_ANALYZE), "verify", str(unit)], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and r.stderr.strip() == "", r.stderr  # warnings (an unknown key, a bad value) too
 
@@ -32,6 +34,12 @@ def test_the_unit_runs_hardened_with_a_watchdog_and_somewhere_to_write() -> None
     # temporary files: a runtime directory, and TMPDIR pointing there
     assert keys["RuntimeDirectory"] == "fusewatch" and keys["Environment"].endswith("TMPDIR=/run/fusewatch")
     assert keys["StateDirectory"] == "fusewatch"
+
+
+def test_the_fleet_example_configuration_checks_clean() -> None:
+    r = subprocess.run([sys.executable, "-m", "service.cli", "config", "check", str(ROOT / "deploy" / "fleet.toml")],
+                       cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.strip().splitlines()[-1].endswith("fleet.toml: ok"), r.stdout + r.stderr
 
 
 def test_the_example_configuration_checks_clean() -> None:
@@ -55,6 +63,7 @@ def test_install_sh_puts_everything_in_its_place_in_a_throwaway_root(tmp_path: P
     r = install()
     assert r.returncode == 0, r.stderr
     assert (root / "etc/systemd/system/fusewatch.service").read_text() == UNIT.read_text()
+    assert (root / "etc/systemd/system/fusewatch-fleet.service").read_text() == FLEET_UNIT.read_text()
     assert (root / "etc/udev/rules.d/99-fusewatch.rules").is_file() and (root / "var/lib/fusewatch/recordings").is_dir()
     installed = root / "opt/fusewatch/.venv/bin/fusewatch"
     show = subprocess.run([str(installed), "config", "show", "--config", str(root / "etc/fusewatch/fusewatch.toml")],

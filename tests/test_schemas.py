@@ -74,6 +74,19 @@ STRATEGIES = {
     m.Obstacles: st.builds(m.Obstacles, frame=name, obstacles=st.lists(st.builds(
         m.Obstacle, id=st.integers(0, 99), center_m=vec2, radius_m=positive, velocity_mps=st.none() | vec2), max_size=3)),
     m.RobotPose: st.builds(m.RobotPose, frame=name, x_m=finite, y_m=finite, yaw_rad=finite),
+    m.FleetPeople: st.builds(m.FleetPeople, people=st.lists(st.builds(
+        m.FleetPerson, id=st.integers(0, 99), position_m=vec2, velocity_mps=st.none() | vec2,
+        temperature_c=st.none() | finite, confidence=st.floats(0, 1), last_seen_ns=st.integers(0, 2**62),
+        seen_by=st.lists(st.builds(m.FleetSighting, robot=name, id=st.integers(0, 99), stamp_ns=st.integers(0, 2**62)),
+                         max_size=3), zones=st.lists(name, max_size=2)), max_size=3),
+        robots=st.lists(st.builds(m.FleetRobot, robot=name, status=st.sampled_from(["live", "stale", "gone"]),
+                                  pose=st.none() | vec3, degraded=st.lists(name, max_size=2)), max_size=3),
+        zones=st.dictionaries(name, st.integers(0, 99), max_size=2)),
+    m.FleetHistory: st.builds(m.FleetHistory, truncated=st.booleans(), records=st.lists(st.builds(
+        m.FleetRecord, stamp_ns=st.integers(0, 2**62), robot=name, id=st.integers(0, 99), fleet_id=st.integers(0, 99),
+        position_m=vec2, velocity_mps=st.none() | vec2, temperature_c=st.none() | finite), max_size=3)),
+    m.ZoneEvent: st.builds(m.ZoneEvent, zone=name, person=st.integers(0, 99), kind=st.sampled_from(["entered", "left"]),
+                           stamp_ns=st.integers(0, 2**62)),
     m.Terrain: st.builds(m.Terrain, vegetation_fraction=st.floats(0, 1), warm_fraction=st.floats(0, 1),
                          mask_png=st.none() | st.binary(max_size=64), thresholds=st.lists(st.integers(0, 255), max_size=2),
                          sector_passable=st.lists(st.floats(0, 1), max_size=4)),

@@ -7,6 +7,7 @@ from typing import Annotated, Any
 from pydantic import Field, SerializeAsAny, TypeAdapter, field_validator, model_validator
 
 from service.config.base import ConfigModel
+from service.config.fleet import FleetSettings
 from service.config.kinds import SensorSpec, drivers
 from service.config.ros2 import Ros2Settings
 from service.config.sim import SimScene
@@ -49,6 +50,7 @@ class FusewatchConfig(ConfigModel):
     workers: Workers = Field(default_factory=Workers)
     supervisor: SupervisorSettings = Field(default_factory=SupervisorSettings)
     ros2: Ros2Settings = Field(default_factory=Ros2Settings)
+    fleet: FleetSettings = Field(default_factory=FleetSettings)
 
     @field_validator("sensors", mode="before")
     @classmethod
@@ -61,6 +63,8 @@ class FusewatchConfig(ConfigModel):
         check_graph(self)
         check_required_processes(self)
         check_ros_router(self)
+        if self.robot == self.fleet.name:
+            raise ValueError(f"robot: {self.robot!r} is the fleet's name (fleet.name): the fleet publishes under it")
         return self
 
     def worker_sections(self) -> dict[str, tuple[str, WorkerSection]]:

@@ -88,7 +88,8 @@ def run_step(process: Process, step: Step) -> None:
     core = StepCore(process.name, step, bus.counters)
     process.health = core.health
     for inp in step.inputs:
-        bus.subscribe(inp.key, inp.schemas[0] if len(inp.schemas) == 1 else None, depth=inp.depth)
+        bus.subscribe(inp.key, inp.schemas[0] if len(inp.schemas) == 1 else None, depth=inp.depth, robots=inp.robots)
+    others = {inp.key for inp in step.inputs if inp.robots}
     pubs: dict[str, Publisher[Message]] = {o.key: bus.publisher(o.key, o.schema) for o in step.outputs}
     foreign = ForeignTopics(bus, core.join(str(bus.session.info.zid())))
     step.sink = lambda sample: foreign.send([core.checked(sample)])
@@ -100,8 +101,12 @@ def run_step(process: Process, step: Step) -> None:
             for ev in bus.arrivals(timeout=core.wait_s(IDLE_WAIT_S)):
                 if isinstance(ev, RawSample):
                     publish(pubs, core.sample(ev.sub.name, ev.key, ev.payload, ev.attachment))
-                else:
+                elif ev.sub.name not in others:
                     publish(pubs, core.message(ev.sub.name, ev.header, ev.body))
+                else:  # another robot's: its name from the key (fusewatch/<robot>/...), not our own
+                    robot = ev.key.split("/", 2)[1]
+                    if robot != bus.robot:
+                        publish(pubs, core.message(ev.sub.name, ev.header.model_copy(update={"robot": robot}), ev.body))
             publish(pubs, core.tick())
             core.prepare()
     finally:
@@ -118,6 +123,8 @@ class ForeignTopics:
         self.pubs = {k: bus.session.declare_publisher(k, congestion_control=congestion(False)) for k in foreign.publishes}
         for expr in foreign.subscribes:
             bus.subscribe(expr, depth=foreign.depth, absolute=True, raw=True)
+        for expr in foreign.watches:  # every token's coming and going is kept: a deep ring
+            bus.subscribe(expr, depth=10_000, absolute=True, liveliness=True)
         self.tokens = [bus.session.liveliness().declare_token(t) for t in foreign.tokens]
 
     def wanted(self, key: str) -> bool:

@@ -38,6 +38,10 @@ class Input:
     stale_after_s: float = DEFAULT_STALE_AFTER_S
     optional: bool = False  # the step works without it: a configuration where nothing publishes it is no error
     field: str = ""  # the field of the step's configuration section that asks for it (named in errors)
+    # other robots' key, not this robot's: a key expression of robot names (``*``: every robot but
+    # this one); the header's ``robot`` is then the one of the key it came on, which the router's
+    # access control vouches for
+    robots: str | None = None
 
 
 @dataclass(frozen=True)
@@ -70,6 +74,9 @@ class Foreign:
     subscribes: tuple[str, ...] = ()
     tokens: tuple[str, ...] = ()
     depth: int = 2
+    # liveliness key expressions watched: each token that exists, comes or goes arrives at
+    # ``on_sample`` on its key with payload b"alive" or b"gone" (service.bus.ALIVE, GONE)
+    watches: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)

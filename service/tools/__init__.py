@@ -12,7 +12,7 @@ TOOL_MODULES = ["service.tools.record", "service.tools.replay", "service.tools.q
                 "service.tools.certs", "service.tools.devices", "service.tools.export", "service.tools.eval_terrain",
                 "service.tools.unwrap", "service.tools.model",
                 "service.tools.eval_tracking", "service.tools.eval_laser",
-                "service.tools.eval_radar", "service.tools.eval_gtrack"]
+                "service.tools.eval_radar", "service.tools.eval_gtrack", "service.tools.fleet"]
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]

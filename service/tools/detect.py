@@ -113,6 +113,29 @@ def _print_row(row: dict[str, object], as_json: bool) -> None:
     print(json.dumps(row) if as_json else "  ".join(f"{k} {v}" for k, v in row.items()), flush=True)
 
 
+def _print_cross_validation(by_form: dict[str, list[Detections]], truths: list[np.ndarray], folds: int,
+                            as_json: bool) -> None:
+    """The input form and threshold chosen by K folds of consecutive frames, scored on the fold
+    left out, beside the interleaved folds' figure and the in-sample best."""
+    from service.evaluate.dataset import cross_validate
+
+    cv = cross_validate(by_form, truths, folds)  # by blocks of consecutive frames: the figure to trust
+    mixed = cross_validate(by_form, truths, folds, blocks=False)
+    form, th, f1 = cv.in_sample
+    picks = [f"{f}@{t}" for f, t in cv.picks]
+    row = {"cross_validated_f1": round(cv.f1, 3), "folds": cv.folds, "gap": cv.gap,
+           "interleaved_f1": round(mixed.f1, 3), "in_sample_best": form,
+           "in_sample_threshold": th, "in_sample_f1": round(f1, 3), "picks": picks}
+    if as_json:
+        print(json.dumps(row), flush=True)
+    else:
+        print(f"\ninput form and threshold chosen on {cv.folds - 1} of {cv.folds} blocks of consecutive images "
+              f"({cv.gap} either side of the block left out not trained on), scored on the block left out: "
+              f"F1 {cv.f1:.3f} (folds interleaved, neighbouring frames on both sides: {mixed.f1:.3f}); "
+              f"the best on all images (in-sample): {form} at {th}, F1 {f1:.3f}\n"
+              f"  each block chose: {', '.join(picks)}", flush=True)
+
+
 def cmd_eval(args: argparse.Namespace) -> int:
     from service.config.forms import all_forms
     from service.evaluate.dataset import LOW_SCORE, run_input, samples, score
@@ -147,24 +170,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
             print(f"{mode:16s} images {len(use):3d}  P {pr.precision:.3f}  R {pr.recall:.3f}  F1 {pr.f1:.3f}"
                   f"  AP50 {pr.ap:.3f}", flush=True)
     if args.cv and by_form:
-        from service.evaluate.dataset import cross_validate
-
-        truths = [s.boxes for s in paired]
-        cv = cross_validate(by_form, truths, args.cv)  # by blocks of consecutive frames: the figure to trust
-        mixed = cross_validate(by_form, truths, args.cv, blocks=False)
-        form, th, f1 = cv.in_sample
-        picks = [f"{f}@{t}" for f, t in cv.picks]
-        row = {"cross_validated_f1": round(cv.f1, 3), "folds": cv.folds, "gap": cv.gap,
-               "interleaved_f1": round(mixed.f1, 3), "in_sample_best": form,
-               "in_sample_threshold": th, "in_sample_f1": round(f1, 3), "picks": picks}
-        if args.json:
-            print(json.dumps(row), flush=True)
-        else:
-            print(f"\ninput form and threshold chosen on {cv.folds - 1} of {cv.folds} blocks of consecutive images "
-                  f"({cv.gap} either side of the block left out not trained on), scored on the block left out: "
-                  f"F1 {cv.f1:.3f} (folds interleaved, neighbouring frames on both sides: {mixed.f1:.3f}); "
-                  f"the best on all images (in-sample): {form} at {th}, F1 {f1:.3f}\n"
-                  f"  each block chose: {', '.join(picks)}", flush=True)
+        _print_cross_validation(by_form, [s.boxes for s in paired], args.cv, args.json)
     return 0
 
 

@@ -1,0 +1,182 @@
+"""``fusewatch fleet``: the fleet's server as a step. Every robot's ``obstacles`` (its people in
+the map frame) and ``people`` (their temperature, confidence) in; one view of the fleet out on
+``fusewatch/<fleet>/people`` at ``rate_hz``, zone events on ``fusewatch/<fleet>/events``, the
+sightings kept in the database; ``q/people`` (now) and ``q/history`` (stored) answered.
+
+A robot's status comes from its supervisor's liveliness token (gone the moment it goes) and from
+its messages (stale when they stop); its degraded conditions from its processes' health.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from schemas import (
+    FleetHistory,
+    FleetPeople,
+    FleetPerson,
+    FleetRobot,
+    FleetSighting,
+    Header,
+    Health,
+    Message,
+    Obstacles,
+    People,
+    Person,
+    RobotPose,
+    ZoneEvent,
+)
+from service import keys
+from service.bus import GONE
+from service.config.fleet import FleetSettings
+from service.fleet.history import History, Row, parse_query
+from service.fleet.merge import FleetMerger, FleetTrack, Sighting
+from service.fleet.zones import Zones
+from service.runtime.step import Answer, Context, Emit, Foreign, Input, Output, Step
+
+logger = logging.getLogger(__name__)
+
+EVENTS = "events"
+Q_HISTORY = "q/history"
+DEPTH = 8192  # messages of every robot wait in one ring: 50 robots' 30 Hz for several seconds
+PURGE_EVERY_S = 600.0
+
+
+@dataclass
+class RobotState:
+    alive: bool = False
+    last_ns: int = 0
+    people: dict[int, Person] = field(default_factory=dict)  # its last people message, by track id
+    pose: RobotPose | None = None
+    degraded: dict[str, list[str]] = field(default_factory=dict)  # by process
+    unplaced: int = 0  # obstacles messages in its base frame: no map pose, so not in the fleet's view
+
+
+class FleetStep(Step):
+    def __init__(self, fs: FleetSettings, history: History) -> None:
+        super().__init__()
+        self.fs, self.history = fs, history
+        self.inputs = (Input(keys.OBSTACLES, (Obstacles,), depth=DEPTH, robots=fs.robots),
+                       Input(keys.PEOPLE, (People,), depth=DEPTH, robots=fs.robots),
+                       Input(keys.POSE, (RobotPose,), depth=DEPTH, optional=True, robots=fs.robots),
+                       Input(keys.health("*"), (Health,), depth=DEPTH, robots=fs.robots))
+        self.outputs = (Output(keys.PEOPLE, FleetPeople), Output(EVENTS, ZoneEvent))
+        self.rate_hz = fs.rate_hz
+        self.merger = FleetMerger(fs.gate_m, fs.gate_mps, fs.merge_after_s, fs.stale_after_s)
+        self.zones = Zones(fs.zones)
+        self.robots: dict[str, RobotState] = {}
+        self._rows: list[Row] = []
+        self._last_flush_ns = self._last_purge_ns = 0
+        self._now: FleetPeople = FleetPeople(people=[], robots=[])
+
+    def join(self, session_id: str) -> Foreign:
+        return Foreign(watches=(keys.key(self.fs.robots, keys.alive("supervisor")),))
+
+    def on_sample(self, key: str, payload: bytes, attachment: bytes | None, ctx: Context) -> list[Emit]:
+        robot = key.split("/", 2)[1]  # fusewatch/<robot>/alive/supervisor
+        if robot != self.fs.name:
+            self.robots.setdefault(robot, RobotState()).alive = payload != GONE
+        return []
+
+    def on_message(self, key: str, header: Header, body: Message, ctx: Context) -> list[Emit]:
+        r = self.robots.setdefault(header.robot, RobotState())
+        if isinstance(body, People):
+            r.people = {p.id: p for p in body.people}
+            r.last_ns = max(r.last_ns, ctx.now_ns)
+        elif isinstance(body, Obstacles):
+            r.last_ns = max(r.last_ns, ctx.now_ns)
+            if body.frame != "map":
+                r.unplaced += 1
+                return []
+            self._observe(header.robot, r, body, header.stamp_ns)
+        elif isinstance(body, RobotPose):
+            r.pose = body
+        elif isinstance(body, Health):
+            r.degraded[body.process] = body.degraded
+        return []
+
+    def _observe(self, robot: str, r: RobotState, body: Obstacles, stamp_ns: int) -> None:
+        seen = []
+        for o in body.obstacles:
+            p = r.people.get(o.id)
+            v = np.array(o.velocity_mps) if o.velocity_mps is not None else None
+            seen.append(Sighting(robot, o.id, np.array(o.center_m), v, stamp_ns,
+                                 confidence=p.confidence if p else 1.0, temperature_c=p.temperature_c if p else None))
+        self.merger.observe(robot, seen)
+        for s in seen:
+            fid = self.merger.fleet_id(robot, s.id)
+            if fid is None:
+                continue
+            vx, vy = (float(s.velocity[0]), float(s.velocity[1])) if s.velocity is not None else (None, None)
+            self._rows.append((s.stamp_ns, robot, s.id, fid, float(s.xy[0]), float(s.xy[1]), vx, vy, s.temperature_c))
+
+    def on_tick(self, tick: int, ctx: Context) -> list[Emit]:
+        tracks = self.merger.people(ctx.now_ns)
+        ids = [t.id for t in tracks]
+        xy = np.array([t.xy(ctx.now_ns) for t in tracks]).reshape(-1, 2)
+        zones, events = self.zones.look(ids, xy)
+        people = [self._person(t, xy[i], zones.get(t.id, [])) for i, t in enumerate(tracks)]
+        self._now = FleetPeople(people=people, robots=self._robots(ctx.now_ns), zones=self.zones.counts())
+        self.history.add(self._rows, [(ctx.now_ns, z, p, k) for p, z, k in events])
+        self._rows = []
+        self._store(ctx.now_ns)
+        self.info.update(robots=len(self.robots), people=len(people), written=self.history.written,
+                         waiting=len(self.history.pending), dropped=self.history.dropped)
+        out = [Emit(keys.PEOPLE, self._now, ctx.now_ns, frame_id="map")]
+        return out + [Emit(EVENTS, ZoneEvent(zone=z, person=p, kind=k, stamp_ns=ctx.now_ns), ctx.now_ns)  # type: ignore[arg-type]
+                      for p, z, k in events]
+
+    def _store(self, now_ns: int) -> None:
+        """Write the batch when one is due; purge what is older than keep_days now and then."""
+        if now_ns - self._last_flush_ns >= self.fs.batch_s * 1e9:
+            self._last_flush_ns = now_ns
+            error = self.history.flush()
+            if error and "database" not in self.degraded:
+                logger.error("fleet: the database would not take %d sightings (kept in memory, up to %d): %s",
+                             len(self.history.pending), self.history.memory_rows, error)
+            if error:
+                self.info["database_error"] = error
+            self.flag("database", error is not None)
+        if now_ns - self._last_purge_ns >= PURGE_EVERY_S * 1e9:
+            self._last_purge_ns = now_ns
+            self.history.purge(now_ns - int(self.fs.keep_days * 86400e9))
+
+    def _person(self, t: FleetTrack, xy: np.ndarray, zones: list[str]) -> FleetPerson:
+        ms = list(t.members.values())
+        v = t.velocity()
+        warm = [m for m in ms if m.temperature_c is not None]
+        temperature = max(warm, key=lambda m: m.confidence).temperature_c if warm else None
+        miss = float(np.prod([1.0 - m.confidence for m in ms]))
+        return FleetPerson(id=t.id, position_m=(float(xy[0]), float(xy[1])),
+                           velocity_mps=(float(v[0]), float(v[1])) if v is not None else None,
+                           temperature_c=temperature, confidence=1.0 - miss, zones=zones, last_seen_ns=t.last_ns(),
+                           seen_by=[FleetSighting(robot=m.robot, id=m.id, stamp_ns=m.stamp_ns) for m in ms])
+
+    def _robots(self, now_ns: int) -> list[FleetRobot]:
+        out = []
+        for name, r in sorted(self.robots.items()):
+            heard = now_ns - r.last_ns <= self.fs.stale_after_s * 2e9
+            status = "live" if r.alive and heard else "stale" if r.alive or heard else "gone"
+            pose = (r.pose.x_m, r.pose.y_m, r.pose.yaw_rad) if r.pose else None
+            degraded = sorted({d for ds in r.degraded.values() for d in ds} | ({"no-map-pose"} if r.unplaced else set()))
+            out.append(FleetRobot(robot=name, status=status, last_seen_ns=r.last_ns, pose=pose,  # type: ignore[arg-type]
+                                  people=len(r.people), degraded=degraded))
+        return out
+
+    def queries(self) -> Mapping[str, Answer]:
+        return {keys.Q_PEOPLE: self._q_people, Q_HISTORY: self._q_history}
+
+    def _q_people(self, params: str) -> list[Emit]:
+        return [Emit(keys.PEOPLE, self._now, max([p.last_seen_ns for p in self._now.people], default=0), frame_id="map")]
+
+    def _q_history(self, params: str) -> list[Emit]:
+        q = parse_query(params)
+        records, truncated = self.history.sightings(q)
+        return [Emit(Q_HISTORY, FleetHistory(records=records, truncated=truncated), q.until_ns, frame_id="map")]
+
+    def close(self) -> None:
+        self.history.close()

@@ -1,0 +1,69 @@
+"""``fusewatch fleet``: the fleet's server, beside the fleet's router (deploy/fusewatch-fleet.service).
+
+    fusewatch fleet --config /etc/fusewatch/fleet.toml --connect tcp/ROUTER:7446
+    fusewatch fleet --config fleet.toml --export sightings.csv --since -3600
+
+It follows every robot on the router, merges the people they see into one view of the fleet
+(``fusewatch/fleet/people``, ``q/people``), keeps the sightings in its database
+(``q/history?since=…;until=…;robot=…;near=x,y,r;limit=…``) and says who enters and leaves each
+zone (``fusewatch/fleet/events``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sqlite3
+
+from service.arguments import add_bus_args, config_from_args
+from service.errors import ConfigError
+
+
+def cmd_fleet(args: argparse.Namespace) -> int:
+    from service.fleet.history import History, parse_query
+    from service.fleet.step import FleetStep
+    from service.runtime.process import Process
+    from service.runtime.runner import run_step
+
+    cfg = config_from_args(args)
+    fs = cfg.fleet
+    database = args.database or fs.database
+    where = f"{args.config}: fleet.database" if args.config and not args.database else "--database"
+    if "://" in database:
+        raise ConfigError([f"{where}: {database.split('://')[0]}:// is not supported yet: give an SQLite file"])
+    try:
+        history = History(database, fs.memory_rows)
+    except (OSError, sqlite3.Error) as exc:
+        raise ConfigError([f"{where}: {database}: cannot open it: {exc}"]) from None
+    if args.export:
+        q = parse_query(";".join(f"{k}={v}" for k, v in (("since", args.since), ("until", args.until),
+                                                           ("robot", args.robot_filter), ("limit", "200000")) if v))
+        records, truncated = history.sightings(q)
+        with open(args.export, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["time_s", "robot", "track_id", "fleet_id", "x_m", "y_m", "vx_mps", "vy_mps", "temperature_c"])
+            for r in records:
+                v = r.velocity_mps or (None, None)
+                w.writerow([f"{r.stamp_ns / 1e9:.3f}", r.robot, r.id, r.fleet_id, *r.position_m, *v, r.temperature_c])
+        print(f"wrote {len(records)} sightings to {args.export}" + (" (more matched: narrow --since/--until)"
+                                                                    if truncated else ""))
+        return 0
+    fleet_cfg = cfg.model_copy(update={"robot": fs.name})  # it publishes under fusewatch/<fleet>/
+    with Process("fleet", fleet_cfg, args.connect, service=True) as process:
+        print(f"fusewatch fleet: following fusewatch/{fs.robots}/… into {history.path}, publishing fusewatch/{fs.name}/people",
+              flush=True)
+        run_step(process, FleetStep(fs, history))
+    return 0
+
+
+def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("fleet", help="the fleet's server: every robot's people in one map, kept in a database")
+    add_bus_args(p)
+    p.add_argument("--database", help="SQLite file (default: fleet.database)")
+    p.add_argument("--export", metavar="FILE.csv", help="write the stored sightings as CSV and exit")
+    p.add_argument("--since", help="with --export: seconds since the epoch, ISO 8601, or seconds before now (negative)",
+                   default=str(-86400))
+    p.add_argument("--until", help="with --export: as --since (default: now)")
+    p.add_argument("--robot-filter", metavar="NAME", help="with --export: one robot's sightings")
+    p.set_defaults(func=cmd_fleet)
+

@@ -1,0 +1,219 @@
+"""The fleet as one picture (`fusewatch fleet`): every robot's people in one map, a person seen by
+two robots one fleet person, the sightings in SQLite, zones with their events, robots that go."""
+
+from __future__ import annotations
+
+import sqlite3
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+
+from schemas import FleetHistory, FleetPeople, Header, Health, Obstacle, Obstacles, People, Person, ZoneEvent, decode, encode
+from service.fleet.history import History, HistoryQuery, parse_query
+from service.fleet.merge import FleetMerger, Sighting
+from tests.conftest import ROOT, free_endpoint, listening, session, wait_for
+
+S = 1_000_000_000
+
+
+def seen(robot: str, tid: int, x: float, y: float, t_s: float, v: tuple[float, float] | None = (0.5, 0.0)) -> Sighting:
+    return Sighting(robot, tid, np.array([x, y]), np.array(v) if v else None, int(t_s * S))
+
+
+def test_one_person_seen_by_two_robots_is_one_fleet_person_and_two_people_stay_two() -> None:
+    m = FleetMerger(gate_m=0.7, gate_mps=1.0)
+    for k in range(10):
+        t = k * 0.1
+        m.observe("alpha", [seen("alpha", 4, 1.0 + 0.5 * t, 2.0, t), seen("alpha", 5, 1.0, 5.0, t, (0.0, 0.0))])
+        m.observe("bravo", [seen("bravo", 9, 1.1 + 0.5 * t, 2.1, t)])  # alpha's 4, from elsewhere, 14 cm off
+    people = m.people(int(0.95 * S))
+    assert len(people) == 2
+    both = next(p for p in people if len(p.members) == 2)
+    assert set(both.members) == {("alpha", 4), ("bravo", 9)}
+    assert np.allclose(both.xy(int(0.9 * S)), [1.5, 2.05], atol=0.06)
+    # one robot's two tracks are two people however near: it tells them apart
+    m2 = FleetMerger()
+    m2.observe("alpha", [seen("alpha", 1, 0.0, 0.0, 0), seen("alpha", 2, 0.3, 0.0, 0)])
+    assert len(m2.people(0)) == 2
+
+
+def test_two_robots_that_first_disagree_are_merged_once_they_agree_and_ids_stay() -> None:
+    m = FleetMerger(gate_m=0.7, gate_mps=1.0, merge_after_s=0.3)
+    m.observe("alpha", [seen("alpha", 1, 0.0, 0.0, 0)])
+    m.observe("bravo", [seen("bravo", 7, 1.5, 0.0, 0)])  # too far to be the same, yet
+    assert len(m.people(0)) == 2
+    first = m.fleet_id("alpha", 1)
+    for k in range(1, 8):  # bravo's error shrinks: within the gate from 0.1 s on
+        t = k * 0.1
+        m.observe("alpha", [seen("alpha", 1, 0.5 * t, 0.0, t)])
+        m.observe("bravo", [seen("bravo", 7, 0.5 * t + 0.3, 0.0, t)])
+        m.people(int(t * S))
+    assert len(m.people(int(0.7 * S))) == 1 and m.fleet_id("bravo", 7) == first  # into the older id
+    # a track that walks off from the rest of its person leaves it
+    m.observe("bravo", [seen("bravo", 7, 4.0, 0.0, 0.8)])
+    assert m.fleet_id("bravo", 7) != first and len(m.people(int(0.8 * S))) == 2
+    # a robot's track not in its next message is no longer its sighting; stale ones go too
+    m.observe("bravo", [])
+    assert m.fleet_id("bravo", 7) is None
+    assert m.people(int(3 * S)) == []
+
+
+def test_history_keeps_sightings_answers_by_time_robot_and_place_and_survives_a_full_database(tmp_path: Path) -> None:
+    h = History(tmp_path / "fleet.db", memory_rows=3000)
+    rows = [(k * S, "alpha" if k % 2 else "bravo", 1, 1, float(k % 10), 0.0, 0.5, 0.0, 36.5) for k in range(1000)]
+    h.add(rows)
+    assert h.flush() is None and h.written == 1000
+    got, more = h.sightings(HistoryQuery(100 * S, 199 * S, robot="alpha", limit=1000))
+    assert len(got) == 50 and not more and all(r.robot == "alpha" and 100 * S <= r.stamp_ns <= 199 * S for r in got)
+    near, _ = h.sightings(HistoryQuery(0, 1000 * S, near=(3.0, 0.0, 0.5)))
+    assert near and all(r.position_m == (3.0, 0.0) for r in near)
+    few, more = h.sightings(HistoryQuery(0, 1000 * S, limit=10))
+    assert len(few) == 10 and more and [r.stamp_ns for r in few] == sorted(r.stamp_ns for r in few)
+    # full: the batch waits in memory, the oldest beyond the bound are dropped and counted
+    pages = h._db.execute("PRAGMA page_count").fetchone()[0]
+    h._db.execute(f"PRAGMA max_page_count = {pages}")
+    big = [(2000 * S + k, "alpha", 2, 2, 1.0, 1.0, None, None, None) for k in range(4000)]
+    h.add(big)
+    error = h.flush()
+    assert error is not None and "full" in error and str(tmp_path / "fleet.db") in error
+    assert len(h.pending) == 3000 and h.dropped == 1000
+    h._db.execute("PRAGMA max_page_count = 1073741823")
+    assert h.flush() is None and h.written == 4000 and not h.pending
+    assert h.purge(1500 * S) is None
+    assert h.sightings(HistoryQuery(0, 1500 * S))[0] == []
+    h.close()
+
+
+def test_history_parameters_are_read_or_refused_with_a_reason() -> None:
+    now = 10_000 * S
+    q = parse_query("since=-60;robot=alpha;near=1,2,3;limit=5", now)
+    assert q == HistoryQuery(now - 60 * S, now, "alpha", (1.0, 2.0, 3.0), 5)
+    hour = parse_query("since=2026-12-24T10:00:00Z;until=2026-12-24T11:00:00+00:00", now)
+    assert hour.until_ns - hour.since_ns == 3600 * S and hour.since_ns == 1798106400 * S
+    for bad, why in (("since=yesterday", "ISO 8601"), ("near=1,2", "x,y,radius"), ("limit=0", "whole number"),
+                     ("colour=red", "unknown parameter"), ("since=100;until=50", "before since"),
+                     ("near=1,2,-1", "positive")):
+        with pytest.raises(ValueError, match=why):
+            parse_query(bad, now)
+
+
+def test_a_self_crossing_zone_is_one_line_naming_the_file_and_the_zone(tmp_path: Path) -> None:
+    cfg = tmp_path / "fleet.toml"
+    cfg.write_text('[[fleet.zones]]\nname = "dock"\npolygon = [[0, 0], [2, 2], [2, 0], [0, 2]]\n')
+    r = subprocess.run([sys.executable, "-m", "service.cli", "fleet", "--config", str(cfg)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and str(cfg) in lines[0] and "fleet.zones" in lines[0] and "dock" in lines[0], r.stderr
+    assert "Self-intersection" in lines[0]
+    cfg.write_text('[fleet]\ndatabase = "/proc/no-such/fleet.db"\n')  # a database it cannot open
+    r = subprocess.run([sys.executable, "-m", "service.cli", "fleet", "--config", str(cfg)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=60)
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert r.returncode == 2 and len(lines) == 1 and lines[0].startswith(f"{cfg}: fleet.database: /proc/no-such/fleet.db")
+
+
+FLEET_TOML = """\
+[fleet]
+database = "{db}"
+rate_hz = 10
+[[fleet.zones]]
+name = "aisle"
+polygon = [[0, 1], [4, 1], [4, 3], [0, 3]]
+"""
+
+
+class StandIn:
+    """What a robot publishes for the fleet: its supervisor's token, people and obstacles (map)."""
+
+    def __init__(self, z: zenoh.Session, robot: str) -> None:
+        self.z, self.robot, self.seq = z, robot, 0
+        self.token = z.liveliness().declare_token(f"fusewatch/{robot}/alive/supervisor")
+
+    def publish(self, people: list[tuple[int, float, float, float | None]]) -> None:
+        now = time.time_ns()
+        self.seq += 1
+        header = Header(robot=self.robot, source="detect", seq=self.seq, stamp_ns=now)
+        ppl = People(people=[Person(id=i, stamp_ns=now, bbox=None, confidence=0.9, temperature_c=tc) for i, _, _, tc in people])
+        obs = Obstacles(frame="map", obstacles=[Obstacle(id=i, center_m=(x, y), radius_m=0.5, velocity_mps=(0.0, 0.0))
+                                                for i, x, y, _ in people])
+        self.z.put(f"fusewatch/{self.robot}/people", encode(ppl, header))
+        self.z.put(f"fusewatch/{self.robot}/obstacles", encode(obs, header))
+
+
+def _get(z: zenoh.Session, selector: str) -> list[zenoh.Reply]:
+    return list(z.get(selector, timeout=5.0))
+
+
+def test_the_fleet_server_merges_two_robots_keeps_their_history_and_says_who_enters_and_who_goes(tmp_path, spawn) -> None:
+    router = free_endpoint()
+    spawn("router", "--listen", router, name="router")
+    listening(router)
+    cfg = tmp_path / "fleet.toml"
+    cfg.write_text(FLEET_TOML.format(db=tmp_path / "fleet.db"))
+    fleet = spawn("fleet", "--config", str(cfg), "--connect", router, name="fleet")
+    views: list[FleetPeople] = []
+    events: list[ZoneEvent] = []
+    health: list[Health] = []
+    lock = threading.Lock()
+    with session(router) as z:
+
+        def on_view(s: zenoh.Sample) -> None:
+            with lock:
+                views.append(decode(s.payload.to_bytes(), FleetPeople).body)
+
+        z.declare_subscriber("fusewatch/fleet/people", on_view)
+        z.declare_subscriber("fusewatch/fleet/events", lambda s: events.append(decode(s.payload.to_bytes(), ZoneEvent).body))
+        z.declare_subscriber("fusewatch/fleet/health/fleet", lambda s: health.append(decode(s.payload.to_bytes(), Health).body))
+        wait_for(lambda: health, 60, what="the fleet process's health")
+        alpha, bravo = StandIn(z, "alpha"), StandIn(z, "bravo")
+        z.put("fusewatch/alpha/people", b"not a message")  # counted and dropped
+        start = time.monotonic()
+        while time.monotonic() - start < 3.0:  # alpha and bravo both see one person in the aisle, bravo another
+            k = time.monotonic() - start
+            alpha.publish([(3, 1.0 + 0.3 * k, 2.0, 36.2)])
+            bravo.publish([(8, 1.05 + 0.3 * k, 2.1, None), (9, 6.0, 6.0, 35.0)])
+            time.sleep(0.05)
+
+        def merged() -> FleetPeople | None:
+            with lock:
+                v = views[-1] if views else None
+            return v if v and len(v.people) == 2 else None
+
+        view = wait_for(merged, 10, what="two fleet people from three tracks")
+        assert isinstance(view, FleetPeople)
+        shared = next(p for p in view.people if len(p.seen_by) == 2)
+        assert {(s.robot, s.id) for s in shared.seen_by} == {("alpha", 3), ("bravo", 8)}
+        assert shared.temperature_c == pytest.approx(36.2) and shared.zones == ["aisle"] and view.zones == {"aisle": 1}
+        assert {r.robot: r.status for r in view.robots} == {"alpha": "live", "bravo": "live"}
+        assert [(e.zone, e.person, e.kind) for e in events] == [("aisle", shared.id, "entered")]
+        # now, as any robot or dashboard asks
+        now = decode(_get(z, "fusewatch/fleet/q/people")[0].ok.payload.to_bytes(), FleetPeople).body
+        assert len(now.people) == 2
+        # the history: alpha's sightings, each of the fleet person alpha's track is part of
+        time.sleep(1.0)  # a batch written
+        past = decode(_get(z, "fusewatch/fleet/q/history?since=-60;robot=alpha")[0].ok.payload.to_bytes(), FleetHistory).body
+        assert len(past.records) >= 30 and {(r.robot, r.id, r.fleet_id) for r in past.records} == {("alpha", 3, shared.id)}
+        bad = _get(z, "fusewatch/fleet/q/history?near=1,2")[0]
+        assert bad.err is not None and "x,y,radius" in bad.err.payload.to_string()
+        # alpha goes (its token with it): said within 2 s, and its person leaves with it only when bravo stops too
+        alpha.token.undeclare()
+        gone_at = time.monotonic()
+
+        def alpha_gone() -> bool:
+            with lock:
+                v = views[-1]
+            return {r.robot: r.status for r in v.robots}.get("alpha") == "gone"
+
+        wait_for(alpha_gone, 2.5, what="alpha marked gone")
+        assert time.monotonic() - gone_at <= 2.5
+        h = wait_for(lambda: health[-1] if health[-1].decode_errors else None, 5, what="the bad message counted")
+        assert isinstance(h, Health) and sum(h.decode_errors.values()) >= 1 and fleet.popen.poll() is None
+    rows = sqlite3.connect(tmp_path / "fleet.db").execute("SELECT COUNT(*), COUNT(DISTINCT robot) FROM sightings").fetchone()
+    assert rows[0] >= 100 and rows[1] == 2
