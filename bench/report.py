@@ -43,6 +43,7 @@ BENCH_RUNS: list[tuple[str, list[str], list[Path]]] = [
     ("onnx_options", ["bench", "onnx_options", "--json"], [MODEL]),
     ("transport", ["bench", "transport", "--json"], []),
     ("ros2", ["bench", "ros2", "--json"], []),
+    ("fleet", ["bench", "fleet", "--json"], []),
     ("pipeline", ["bench", "pipeline", "--json"], []),
     ("pipeline_model", ["bench", "pipeline", "--model", str(MODEL), "--json"], [MODEL]),
 ]
@@ -195,7 +196,7 @@ def bench_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
                 "(target ≤ 400): " + ", ".join(f"{k} {v}" for k, v in (p.get("pss_by_process_mb") or {}).items()), ""]
         if f"memory_{name}.png" in plots:
             out += [f"![memory per process](report/memory_{name}.png)", ""]
-    for name in ("sim", "onnx_options", "transport", "ros2"):
+    for name in ("sim", "onnx_options", "transport", "ros2", "fleet"):
         r = next((r for r in rows if r.get("run") == name and "skipped" not in r and "failed" not in r), None)
         if r:
             out += [f"`bench {name}`: " + ", ".join(f"{k} {v}" for k, v in r.items() if k not in ("run", "stage")), ""]

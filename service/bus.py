@@ -172,8 +172,9 @@ class Subscription(Generic[M]):
     """
 
     def __init__(self, bus: Bus, keyexpr: str, schema: type[M] | None, depth: int, name: str, raw: bool = False,
-                 liveliness: bool = False) -> None:
+                 liveliness: bool = False, skip: str | None = None) -> None:
         self.bus, self.keyexpr, self.schema, self.name, self.raw = bus, keyexpr, schema, name, raw or liveliness
+        self.skip = skip  # samples on keys under this prefix are not ours to take (our own, on a wildcard)
         self.ring: deque[tuple[int, str, bytes, bytes | None]] = deque()
         self.depth = depth
         if liveliness:  # tokens that exist now, then each that comes or goes
@@ -185,8 +186,11 @@ class Subscription(Generic[M]):
         self._keep(str(sample.key_expr), ALIVE if sample.kind == zenoh.SampleKind.PUT else GONE, None)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        if self.skip is not None and key.startswith(self.skip):
+            return
         att = sample.attachment.to_bytes() if self.raw and sample.attachment is not None else None
-        self._keep(str(sample.key_expr), sample.payload.to_bytes(), att)
+        self._keep(key, sample.payload.to_bytes(), att)
 
     def _keep(self, key: str, payload: bytes, att: bytes | None) -> None:
         item = (next(self.bus._arrivals), key, payload, att)
@@ -250,7 +254,8 @@ class Bus:
         system's format, handed over undecoded by ``arrivals``; ``liveliness``: the tokens on
         the expression, each arriving as a raw sample with payload ALIVE or GONE."""
         expr = suffix_or_expr if absolute else keys.key(robots, suffix_or_expr) if robots else self.key(suffix_or_expr)
-        sub = Subscription(self, expr, schema, depth, suffix_or_expr, raw, liveliness)
+        skip = self.key("") if robots else None  # other robots': our own keys match a wildcard too
+        sub = Subscription(self, expr, schema, depth, suffix_or_expr, raw, liveliness, skip)
         self._subs.append(sub)
         return sub
 

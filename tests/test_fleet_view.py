@@ -214,6 +214,7 @@ def test_the_fleet_server_merges_two_robots_keeps_their_history_and_says_who_ent
         wait_for(alpha_gone, 2.5, what="alpha marked gone")
         assert time.monotonic() - gone_at <= 2.5
         h = wait_for(lambda: health[-1] if health[-1].decode_errors else None, 5, what="the bad message counted")
-        assert isinstance(h, Health) and sum(h.decode_errors.values()) >= 1 and fleet.popen.poll() is None
+        # that one alone (its own FleetPeople, on fusewatch/fleet/people, are not another robot's people)
+        assert isinstance(h, Health) and h.decode_errors == {"people": 1} and fleet.popen.poll() is None
     rows = sqlite3.connect(tmp_path / "fleet.db").execute("SELECT COUNT(*), COUNT(DISTINCT robot) FROM sightings").fetchone()
     assert rows[0] >= 100 and rows[1] == 2

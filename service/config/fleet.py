@@ -55,6 +55,9 @@ class FleetSettings(ConfigModel):
     gate_m: float = Field(0.7, gt=0, le=5, description="two robots' people this near (and as fast) are one person")
     gate_mps: float = Field(1.0, gt=0, le=5, description="... whose velocities differ by at most this")
     merge_after_s: float = Field(0.3, ge=0, le=10, description="two fleet people within the gate this long are one")
+    robot_rate_hz: float = Field(60.0, gt=0, le=1000, description="a robot's people or obstacles beyond this rate "
+                                                                 "are shed (counted): one that floods costs the "
+                                                                 "others nothing")
     stale_after_s: float = Field(1.0, gt=0, le=30, description="a robot's sighting older than this is no longer used")
     zones: list[Zone] = Field(default_factory=list)
 

@@ -8,7 +8,6 @@ again with the next; the overflow is counted, never silent.
 
 from __future__ import annotations
 
-import datetime as dt
 import sqlite3
 import threading
 import time
@@ -17,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from schemas import FleetRecord
+from service.timeparams import when_ns
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS sightings (stamp_ns INTEGER NOT NULL, robot TEXT NOT NULL, id INTEGER NOT NULL,
@@ -42,25 +42,10 @@ class HistoryQuery:
     limit: int = DEFAULT_LIMIT
 
 
-def _time_ns(name: str, value: str, now_ns: int) -> int:
-    """Seconds since the epoch, an ISO 8601 time, or seconds before now (negative)."""
-    try:
-        t = float(value)
-    except ValueError:
-        try:
-            when = dt.datetime.fromisoformat(value)
-        except ValueError:
-            raise ValueError(f"{name}={value!r}: give seconds since the epoch, an ISO 8601 time, "
-                             "or seconds before now (negative)") from None
-        if when.tzinfo is None:
-            when = when.replace(tzinfo=dt.timezone.utc)
-        return int(when.timestamp() * 1e9)
-    return now_ns + int(t * 1e9) if t < 0 else int(t * 1e9)
-
-
 def parse_query(params: str, now_ns: int | None = None) -> HistoryQuery:
-    """``since=…;until=…;robot=…;near=x,y,r;limit=…`` (Zenoh's selector parameters); a bad one
-    is a ValueError saying which and why."""
+    """``since=…;until=…;robot=…;near=x,y,r;limit=…`` (Zenoh's selector parameters; the times as
+    service.timeparams reads them; since defaults to an hour ago); a bad one is a ValueError
+    saying which and why."""
     now_ns = time.time_ns() if now_ns is None else now_ns
     given: dict[str, str] = {}
     for part in filter(None, params.split(";")):
@@ -68,8 +53,11 @@ def parse_query(params: str, now_ns: int | None = None) -> HistoryQuery:
         if name not in ("since", "until", "robot", "near", "limit"):
             raise ValueError(f"unknown parameter {name!r} (since, until, robot, near, limit)")
         given[name] = value
-    since = _time_ns("since", given["since"], now_ns) if "since" in given else now_ns - int(3600e9)
-    until = _time_ns("until", given["until"], now_ns) if "until" in given else now_ns
+    try:
+        since = when_ns(given["since"], now_ns) if "since" in given else now_ns - int(3600e9)
+        until = when_ns(given["until"], now_ns) if "until" in given else now_ns
+    except ValueError as exc:
+        raise ValueError(f"since / until: {exc}") from None
     if until < since:
         raise ValueError(f"until ({given.get('until')}) is before since ({given.get('since')})")
     near = None

@@ -47,6 +47,24 @@ PURGE_EVERY_S = 600.0
 
 
 @dataclass
+class Budget:
+    """A token bucket: ``rate`` messages a second, a second's worth in hand at most."""
+
+    rate: float
+    tokens: float = 0.0
+    last_ns: int = 0
+
+    def take(self, now_ns: int) -> bool:
+        dt = max(0.0, (now_ns - self.last_ns) / 1e9)
+        self.tokens = min(self.rate, self.tokens + dt * self.rate) if self.last_ns else self.rate
+        self.last_ns = max(self.last_ns, now_ns)
+        if self.tokens < 1.0:
+            return False
+        self.tokens -= 1.0
+        return True
+
+
+@dataclass
 class RobotState:
     alive: bool = False
     last_ns: int = 0
@@ -54,6 +72,8 @@ class RobotState:
     pose: RobotPose | None = None
     degraded: dict[str, list[str]] = field(default_factory=dict)  # by process
     unplaced: int = 0  # obstacles messages in its base frame: no map pose, so not in the fleet's view
+    budgets: dict[str, Budget] = field(default_factory=dict)  # by key
+    shed: int = 0  # messages beyond robot_rate_hz, dropped
 
 
 class FleetStep(Step):
@@ -84,6 +104,11 @@ class FleetStep(Step):
 
     def on_message(self, key: str, header: Header, body: Message, ctx: Context) -> list[Emit]:
         r = self.robots.setdefault(header.robot, RobotState())
+        # by the robot's own capture stamps, not by when the step gets to them (a backlog is no flood)
+        budget = r.budgets.setdefault(key, Budget(self.fs.robot_rate_hz))
+        if isinstance(body, (People, Obstacles)) and not budget.take(header.stamp_ns):
+            r.shed += 1
+            return []
         if isinstance(body, People):
             r.people = {p.id: p for p in body.people}
             r.last_ns = max(r.last_ns, ctx.now_ns)
@@ -125,7 +150,9 @@ class FleetStep(Step):
         self._rows = []
         self._store(ctx.now_ns)
         self.info.update(robots=len(self.robots), people=len(people), written=self.history.written,
-                         waiting=len(self.history.pending), dropped=self.history.dropped)
+                         waiting=len(self.history.pending), dropped=self.history.dropped,
+                         shed=sum(r.shed for r in self.robots.values()),
+                         shedding=",".join(sorted(n for n, r in self.robots.items() if r.shed)))
         out = [Emit(keys.PEOPLE, self._now, ctx.now_ns, frame_id="map")]
         return out + [Emit(EVENTS, ZoneEvent(zone=z, person=p, kind=k, stamp_ns=ctx.now_ns), ctx.now_ns)  # type: ignore[arg-type]
                       for p, z, k in events]

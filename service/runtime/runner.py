@@ -103,10 +103,9 @@ def run_step(process: Process, step: Step) -> None:
                     publish(pubs, core.sample(ev.sub.name, ev.key, ev.payload, ev.attachment))
                 elif ev.sub.name not in others:
                     publish(pubs, core.message(ev.sub.name, ev.header, ev.body))
-                else:  # another robot's: its name from the key (fusewatch/<robot>/...), not our own
+                else:  # another robot's (the bus skips our own): its name from the key, fusewatch/<robot>/...
                     robot = ev.key.split("/", 2)[1]
-                    if robot != bus.robot:
-                        publish(pubs, core.message(ev.sub.name, ev.header.model_copy(update={"robot": robot}), ev.body))
+                    publish(pubs, core.message(ev.sub.name, ev.header.model_copy(update={"robot": robot}), ev.body))
             publish(pubs, core.tick())
             core.prepare()
     finally:

@@ -61,8 +61,8 @@ def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     add_bus_args(p)
     p.add_argument("--database", help="SQLite file (default: fleet.database)")
     p.add_argument("--export", metavar="FILE.csv", help="write the stored sightings as CSV and exit")
-    p.add_argument("--since", help="with --export: seconds since the epoch, ISO 8601, or seconds before now (negative)",
-                   default=str(-86400))
+    p.add_argument("--since", help="with --export: ns since the epoch, seconds before now (-86400, -10s) or ISO 8601",
+                   default="-86400")
     p.add_argument("--until", help="with --export: as --since (default: now)")
     p.add_argument("--robot-filter", metavar="NAME", help="with --export: one robot's sightings")
     p.set_defaults(func=cmd_fleet)

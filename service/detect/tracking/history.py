@@ -8,25 +8,19 @@ from collections import deque
 
 from schemas import Header, decode, encode
 from service.runtime import Emit
+from service.timeparams import when_ns
 
 
 def parse_window(parameters: str, now_ns: int | None = None) -> tuple[int, int, int]:
     """``since=..;until=..;limit=..`` -> (since_ns, until_ns, limit).
 
-    since/until are ns since the epoch, or seconds relative to now when negative or suffixed
-    with ``s`` (``since=-10s``: the last ten seconds).
+    since/until as ``service.timeparams.when_ns`` reads them (``since=-10s``: the last ten seconds).
     """
     now = now_ns if now_ns is not None else time.time_ns()
     args = dict(p.split("=", 1) for p in parameters.replace("&", ";").split(";") if "=" in p)
 
     def when(v: str | None, default: int) -> int:
-        if v is None or v == "":
-            return default
-        v = v.strip()
-        if v.endswith("s"):
-            return now + int(float(v[:-1]) * 1e9)
-        x = float(v)
-        return now + int(x * 1e9) if x <= 0 else int(x)
+        return default if v is None or v == "" else when_ns(v, now)
 
     since = when(args.get("since"), 0)
     until = when(args.get("until"), now)

@@ -1,0 +1,198 @@
+"""``bench fleet``: the fleet's server under 50 robots, through three meshed routers.
+
+Fifty light stand-ins (bench/fleet_standin.py, two processes of 25, one on each of two routers)
+publish what robots publish for the fleet, 30 people messages and 30 obstacles messages a second
+each with 0-6 people; one of them floods at ten times that. The fleet process (`fusewatch
+fleet`) is on the third router, with one hour of a robot's sightings already in its database.
+Measured from outside: what reached it of what was sent (its health's counts, by key), what it
+shed, its CPU (user + system, /proc/<pid>/stat) and PSS, the sightings written a second, `q/people`
+and one hour of `q/history` as a client asks them, each router's CPU, and the bytes a robot costs
+(the loopback interface's count: every hop of every link here).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bench.harness import register_measured
+
+ROBOTS = 50
+SECONDS = 30.0
+RATE_HZ = 30.0
+FLOOD = ROBOTS - 1  # the last robot floods
+HOUR_ROBOT = "r999"  # an hour of its sightings is in the database before the run
+SETTLE_S = 6.0  # the measured window starts this long after the stand-ins do
+
+
+def _cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _loopback_bytes() -> int:
+    """Bytes the loopback interface carried (every link here is on it: robots, routers, fleet)."""
+    for line in Path("/proc/net/dev").read_text().splitlines():
+        name, _, rest = line.partition(":")
+        if name.strip() == "lo":
+            return int(rest.split()[0])  # received; on loopback each byte sent is received once
+    return 0
+
+
+def _pss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
+        if line.startswith("Pss:"):
+            return int(line.split()[1]) / 1024
+    return 0.0
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _wait_listening(port: int, timeout: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=0.5):
+                return
+        except OSError:
+            time.sleep(0.1)
+    raise RuntimeError(f"nothing listens on {port} after {timeout} s")
+
+
+def _cli(*args: str) -> subprocess.Popen[bytes]:
+    return subprocess.Popen([sys.executable, "-m", "service.cli", *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+
+
+def _hour_of_sightings(db: Path) -> int:
+    from service.fleet.history import History
+
+    h = History(db)
+    now = time.time_ns()
+    rows = [(now - int(3600e9) + int(k / 30 * 1e9), HOUR_ROBOT, 1 + k % 3, 1, float(k % 17), 2.0, 0.5, 0.0, 36.0)
+            for k in range(int(3600 * 30))]
+    h.add(rows)
+    assert h.flush() is None
+    h.close()
+    return len(rows)
+
+
+@register_measured("fleet")
+def fleet() -> dict[str, Any]:
+    tmp = Path(tempfile.mkdtemp())
+    stored = _hour_of_sightings(tmp / "fleet.db")
+    ports = [_free_port() for _ in range(3)]
+    eps = [f"tcp/127.0.0.1:{p}" for p in ports]
+    routers = [_cli("router", "--listen", eps[0])]
+    _wait_listening(ports[0])
+    routers.append(_cli("router", "--listen", eps[1], "--connect", eps[0]))
+    routers.append(_cli("router", "--listen", eps[2], "--connect", eps[0], "--connect", eps[1]))
+    for p in ports[1:]:
+        _wait_listening(p)
+    cfg = tmp / "fleet.toml"
+    cfg.write_text(f'[zenoh]\nlisten = []\nconnect = ["{eps[0]}"]\n[fleet]\ndatabase = "{tmp / "fleet.db"}"\n')
+    fleet_proc = _cli("fleet", "--config", str(cfg), "--connect", eps[0])
+    try:
+        return _run(fleet_proc, routers, eps, stored)
+    finally:
+        for p in [fleet_proc, *routers]:
+            p.terminate()
+        for p in [fleet_proc, *routers]:
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def _run(fleet_proc: subprocess.Popen[bytes], routers: list[subprocess.Popen[bytes]], eps: list[str],
+         stored: int) -> dict[str, Any]:
+    import zenoh
+
+    from schemas import Health, decode
+    from service.bus import zenoh_config
+
+    health: list[Health] = []
+    with zenoh.open(zenoh_config("client", connect=[eps[0]], multicast=False)) as z:
+        z.declare_subscriber("fusewatch/fleet/health/fleet", lambda s: health.append(decode(s.payload.to_bytes(), Health).body))
+        deadline = time.monotonic() + 60
+        while not health and time.monotonic() < deadline:
+            time.sleep(0.1)
+        if not health:
+            raise RuntimeError("no health from the fleet process within 60 s (try `fusewatch fleet` by hand)")
+        half = ROBOTS // 2
+        standins = [subprocess.Popen([sys.executable, "-m", "bench.fleet_standin", "--connect", eps[1 + k], "--first",
+                                      str(k * half), "--count", str(half), "--rate", str(RATE_HZ), "--seconds", str(SECONDS),
+                                      "--flood", str(FLOOD)], stdout=subprocess.PIPE, text=True) for k in (0, 1)]
+        time.sleep(SETTLE_S)
+        pids = [fleet_proc.pid, *(r.pid for r in routers)]
+        cpu0, lo0, t0 = [_cpu_s(p) for p in pids], _loopback_bytes(), time.monotonic()
+        written0 = int(health[-1].info.get("written", 0))
+        q_people, q_history = _ask(z, SECONDS - SETTLE_S - 3.0)
+        cpu1, lo1, t1 = [_cpu_s(p) for p in pids], _loopback_bytes(), time.monotonic()
+        written1, pss = int(health[-1].info.get("written", 0)), _pss_mb(fleet_proc.pid)
+        people_now = int(health[-1].info.get("people", 0))
+        sent: dict[str, int] = {}
+        for s in standins:
+            out, _ = s.communicate(timeout=SECONDS + 30)
+            sent.update(json.loads(out.strip().splitlines()[-1])["sent"])
+        time.sleep(3.0)  # the last messages in, and counted in a health report
+        final = health[-1]
+    span = t1 - t0
+    flood_sent = sent.pop(f"r{FLOOD:03d}")
+    others = sum(sent.values())
+    received = final.received.get("people", 0) + final.received.get("obstacles", 0)
+    shed = int(final.info.get("shed", 0))
+    return {
+        "robots": ROBOTS, "rate_hz": RATE_HZ, "seconds": SECONDS, "routers": 3,
+        "messages_sent": 2 * (others + flood_sent), "messages_received": received,
+        "lost": 2 * (others + flood_sent) - received,
+        "ring_drops": dict(final.drops), "shed": shed, "shedding": final.info.get("shedding", ""),
+        "flood_sent": 2 * flood_sent, "flood_kept": 2 * flood_sent - shed,
+        "fleet_cpu_core_fraction": round((cpu1[0] - cpu0[0]) / span, 3), "fleet_pss_mb": round(pss, 1),
+        "sightings_written_per_s": round((written1 - written0) / span, 1),
+        "q_people_p50_ms": _pct(q_people, 50), "q_people_p99_ms": _pct(q_people, 99), "q_people_asked": len(q_people),
+        "q_history_hour_p50_ms": _pct(q_history, 50), "q_history_hour_p99_ms": _pct(q_history, 99),
+        "q_history_stored_rows": stored,
+        "router_cpu_core_fraction": [round((b - a) / span, 3) for a, b in zip(cpu0[1:], cpu1[1:])],
+        # every hop counted: robot -> its router -> the fleet's router -> the fleet (and the queries)
+        "loopback_bytes_per_robot_per_s": round((lo1 - lo0) / span / ROBOTS),
+        "fleet_people": people_now,  # the stand-ins' pairs see the same people: about half the tracks
+        "robot_tracks": sum((i // 2) % 7 for i in range(ROBOTS)),
+    }
+
+
+def _ask(z: Any, seconds: float) -> tuple[list[float], list[float]]:
+    """`q/people` ten times a second and one hour of one robot's history every two seconds, as
+    a client on the fleet's router asks them: the time to the last reply of each."""
+    people: list[float] = []
+    history: list[float] = []
+    stop = time.monotonic() + seconds
+    k = 0
+    while time.monotonic() < stop:
+        t = time.monotonic()
+        list(z.get("fusewatch/fleet/q/people", timeout=5.0))
+        people.append((time.monotonic() - t) * 1e3)
+        if k % 20 == 0:
+            t = time.monotonic()
+            list(z.get(f"fusewatch/fleet/q/history?since=-3700;robot={HOUR_ROBOT}", timeout=10.0))
+            history.append((time.monotonic() - t) * 1e3)
+        k += 1
+        time.sleep(max(0.0, t + 0.1 - time.monotonic()))
+    return people, history
+
+
+def _pct(xs: list[float], q: float) -> float | None:
+    return round(float(np.percentile(xs, q)), 2) if xs else None
