@@ -114,3 +114,52 @@ def test_a_tls_fleet_lets_each_robot_speak_only_for_itself(tmp_path, spawn, ros_
         stranger.declare_subscriber("fusewatch/**", lambda smp: got.append(str(smp.key_expr)))
         time.sleep(1.5)
         assert got == [] and [r for r in stranger.get("fusewatch/*/q/people", timeout=1) if r.ok] == []
+
+
+FLEET_TLS = """[zenoh]
+listen = []
+[zenoh.tls]
+ca = "{certs}/ca.crt"
+cert = "{certs}/fleet.crt"
+key = "{certs}/fleet.key"
+[fleet]
+database = "{db}"
+"""
+
+
+def test_the_fleet_server_has_its_own_certificate_and_only_it_speaks_for_the_fleet(tmp_path, spawn) -> None:
+    """`fusewatch fleet` with its own certificate (`router --fleet fleet`) reads a robot and
+    publishes the fleet's people; a robot that writes under fusewatch/fleet/ is not heard."""
+    from schemas import FleetPeople, Obstacle, Obstacles
+
+    certs = tmp_path / "fleet"
+    for args in (["init"], ["issue", "router"], ["issue", "alpha"], ["issue", "fleet"], ["issue", "dash"]):
+        subprocess.run([sys.executable, "-m", "service.cli", "certs", *args, "--dir", str(certs)], cwd=ROOT, check=True,
+                       capture_output=True, timeout=60)
+    router = f"tls/127.0.0.1:{free_port()}"
+    spawn("router", "--listen", router, "--tls", str(certs), "--robot", "alpha", "--fleet", "fleet", "--viewer", "dash",
+          name="router")
+    listening(router)
+    cfg = tmp_path / "fleet.toml"
+    cfg.write_text(FLEET_TLS.format(certs=certs, db=tmp_path / "fleet.db"))
+    spawn("fleet", "--config", str(cfg), "--connect", router, name="fleet")
+    zenoh.init_log_from_env_or("error")
+    views: list[FleetPeople] = []
+    with zenoh.open(client(certs, "alpha", router)) as alpha, zenoh.open(client(certs, "dash", router)) as dash:
+        dash.declare_subscriber("fusewatch/fleet/people", lambda s: views.append(decode(s.payload.to_bytes(), FleetPeople).body))
+        token = alpha.liveliness().declare_token("fusewatch/alpha/alive/supervisor")
+        forged = encode(FleetPeople(people=[], robots=[], zones={"forged": 1}), Header(robot="fleet"))
+
+        def seen_alpha() -> bool:
+            now = time.time_ns()
+            header = Header(robot="alpha", source="detect", stamp_ns=now)
+            alpha.put("fusewatch/alpha/people", encode(People(people=[Person(id=5, stamp_ns=now, bbox=None, confidence=0.8)]),
+                                                       header))
+            alpha.put("fusewatch/alpha/obstacles", encode(Obstacles(frame="map", obstacles=[
+                Obstacle(id=5, center_m=(1.0, 2.0), radius_m=0.5)]), header))
+            alpha.put("fusewatch/fleet/people", forged)  # alpha speaking for the fleet: dropped
+            return any(v.people and v.people[0].seen_by[0].robot == "alpha" for v in views)
+
+        wait_for(seen_alpha, 60, step=0.1, what="alpha's person in the fleet's view, through the TLS router")
+        assert all(v.zones != {"forged": 1} for v in views)
+        token.undeclare()

@@ -4,6 +4,9 @@ access control by certificate name (README, Fleets):
 - a robot publishes, declares queryables and answers only under its own ``fusewatch/<robot>/**``,
   queries ``fusewatch/*/q/**``, and may subscribe to anything of the fleet;
 - a viewer (a dashboard) subscribes and queries, and publishes nothing;
+- the fleet's server (``fusewatch fleet``, its own certificate) is heard as a robot named for the
+  fleet is: it reads every robot and publishes and answers only under ``fusewatch/<fleet>/**``,
+  where no robot may write (a robot writes under its own name only, and none is named so);
 - anyone else is denied (Zenoh denies silently: a denied put is dropped, a denied query unanswered).
 """
 
@@ -23,7 +26,7 @@ READ = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query
 OWN = ["put", "delete", "declare_queryable", "reply", "liveliness_token"]
 
 
-def access_control(robots: list[str], viewers: list[str]) -> dict[str, Any]:
+def access_control(robots: list[str], viewers: list[str], fleets: list[str] | None = None) -> dict[str, Any]:
     rules: list[dict[str, Any]] = [
         {"id": "delivered", "permission": "allow", "flows": ["egress"], "messages": DELIVERED, "key_exprs": [FLEET]},
         {"id": "read", "permission": "allow", "flows": ["ingress"], "messages": READ, "key_exprs": [FLEET]},
@@ -32,11 +35,12 @@ def access_control(robots: list[str], viewers: list[str]) -> dict[str, Any]:
     ]
     subjects: list[dict[str, Any]] = []
     policies: list[dict[str, Any]] = []
-    for r in robots:
-        rules.append({"id": f"own-{r}", "permission": "allow", "flows": ["ingress"], "messages": OWN,
-                      "key_exprs": [f"{keys.ROOT}/{r}/**"]})
-        subjects.append({"id": f"robot-{r}", "cert_common_names": [r]})
-        policies.append({"rules": ["delivered", "read", "query-robots", f"own-{r}"], "subjects": [f"robot-{r}"]})
+    for role, names in (("robot", robots), ("fleet", fleets or [])):
+        for r in names:
+            rules.append({"id": f"own-{r}", "permission": "allow", "flows": ["ingress"], "messages": OWN,
+                          "key_exprs": [f"{keys.ROOT}/{r}/**"]})
+            subjects.append({"id": f"{role}-{r}", "cert_common_names": [r]})
+            policies.append({"rules": ["delivered", "read", "query-robots", f"own-{r}"], "subjects": [f"{role}-{r}"]})
     if viewers:
         subjects.append({"id": "viewers", "cert_common_names": list(viewers)})
         policies.append({"rules": ["delivered", "read", "query-all"], "subjects": ["viewers"]})
@@ -44,7 +48,7 @@ def access_control(robots: list[str], viewers: list[str]) -> dict[str, Any]:
 
 
 def router_config(certs: Path, listen: list[str], robots: list[str], viewers: list[str],
-                  name: str = "router") -> dict[str, Any]:
+                  name: str = "router", fleets: list[str] | None = None) -> dict[str, Any]:
     """The whole router configuration (JSON, which is JSON5: `zenohd -c` reads it too)."""
     return {
         "mode": "router",
@@ -53,5 +57,5 @@ def router_config(certs: Path, listen: list[str], robots: list[str], viewers: li
         "transport": {"link": {"tls": {
             "root_ca_certificate": str(certs / "ca.crt"), "listen_certificate": str(certs / f"{name}.crt"),
             "listen_private_key": str(certs / f"{name}.key"), "enable_mtls": True}}},
-        "access_control": access_control(robots, viewers),
+        "access_control": access_control(robots, viewers, fleets),
     }

@@ -13,6 +13,8 @@ import signal
 import threading
 from pathlib import Path
 
+from service.errors import FusewatchError
+
 DEFAULT_LISTEN = "tcp/0.0.0.0:7446"
 DEFAULT_TLS_LISTEN = "tls/0.0.0.0:7446"
 
@@ -29,7 +31,10 @@ def cmd_router(args: argparse.Namespace) -> int:
     if args.tls:
         from service.fleet.access import router_config
 
-        doc = router_config(Path(args.tls), listen, args.robot or [], args.viewer or [])
+        taken = sorted(set(args.fleet or []) & set(args.robot or []))
+        if taken:
+            raise FusewatchError(f"--fleet {', '.join(taken)}: also given as --robot; the fleet's server has its own name")
+        doc = router_config(Path(args.tls), listen, args.robot or [], args.viewer or [], fleets=args.fleet or [])
         if args.write:
             Path(args.write).write_text(json.dumps(doc, indent=2) + "\n")
             print(f"wrote {args.write}: run it with `zenohd -c {args.write}`")
@@ -56,6 +61,8 @@ def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
                    "with router.crt/key and ca.crt from `fusewatch certs` in CERTS_DIR")
     p.add_argument("--robot", action="append", metavar="NAME", help="with --tls: a robot of the fleet (repeatable)")
     p.add_argument("--viewer", action="append", metavar="NAME", help="with --tls: a viewer's certificate name (repeatable)")
+    p.add_argument("--fleet", action="append", metavar="NAME", help="with --tls: the fleet server's certificate name "
+                                                                   "(`fusewatch fleet`; it publishes under fusewatch/NAME/)")
     p.add_argument("--write", metavar="FILE.json5", help="with --tls: write the configuration for zenohd instead")
     p.set_defaults(func=cmd_router)
 
