@@ -218,3 +218,14 @@ def test_the_fleet_server_merges_two_robots_keeps_their_history_and_says_who_ent
         assert isinstance(h, Health) and h.decode_errors == {"people": 1} and fleet.popen.poll() is None
     rows = sqlite3.connect(tmp_path / "fleet.db").execute("SELECT COUNT(*), COUNT(DISTINCT robot) FROM sightings").fetchone()
     assert rows[0] >= 100 and rows[1] == 2
+
+
+def test_a_robot_at_its_rate_is_never_shed_and_one_at_ten_times_is_held_to_the_budget() -> None:
+    """By the robot's own capture stamps: a backlog read at once is no flood."""
+    from service.fleet.step import Budget
+
+    steady, flood = Budget(60.0), Budget(60.0)
+    kept_steady = sum(steady.take(int(k * S / 30)) for k in range(300))  # 10 s at 30 Hz
+    kept_flood = sum(flood.take(int(k * S / 300)) for k in range(3000))  # 10 s at 300 Hz
+    assert kept_steady == 300
+    assert 600 <= kept_flood <= 660  # 60 a second, and the one second's worth it starts with
