@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 import shutil
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -185,3 +186,57 @@ def test_dashboard_shows_the_terrain_panel_of_the_omni_rig(tmp_path, endpoint, s
         assert page.eval_on_selector_all("#sectors .sector", "s => s.length") == 12
         page.wait_for_function("document.getElementById('terrain').naturalWidth === 1760", timeout=10_000)
         browser.close()
+
+
+def test_the_fleet_view_shows_every_robot_and_one_row_a_person_and_its_history(tmp_path, spawn) -> None:
+    """`fusewatch dash --fleet` on `fusewatch fleet`: two robots that see one person give one row
+    with both robots in it, the zone's count, the robots' status; the slider shows stored sightings."""
+    from playwright.sync_api import sync_playwright
+
+    from schemas import Header, RobotPose, encode
+    from service.bus import free_endpoint
+    from tests.conftest import listening
+    from tests.test_fleet_view import FLEET_TOML, StandIn
+
+    router = free_endpoint()
+    spawn("router", "--listen", router, name="router")
+    listening(router)
+    cfg = tmp_path / "fleet.toml"
+    cfg.write_text(FLEET_TOML.format(db=tmp_path / "fleet.db"))
+    spawn("fleet", "--config", str(cfg), "--connect", router, name="fleet")
+    port = free_port()
+    dash = spawn("dash", "--fleet", "--connect", router, "--port", str(port), name="dash")
+    wait_for(lambda: f"http://127.0.0.1:{port}/fleet" in dash.output(), 20, what="the dashboard to print the fleet's URL")
+    stop = threading.Event()
+    with session(router) as z, sync_playwright() as pw:
+        alpha, bravo = StandIn(z, "alpha"), StandIn(z, "bravo")
+
+        def robots() -> None:
+            while not stop.wait(0.05):
+                alpha.publish([(3, 1.5, 2.0, 36.4)])
+                bravo.publish([(8, 1.55, 2.05, None), (9, 6.0, 6.0, 35.0)])
+                z.put("fusewatch/alpha/pose", encode(RobotPose(x_m=0.0, y_m=0.0, yaw_rad=0.5), Header(robot="alpha")))
+
+        threading.Thread(target=robots, daemon=True).start()
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        page = browser.new_page(viewport={"width": 1400, "height": 900})
+        page.goto(f"http://127.0.0.1:{port}/fleet")
+        try:
+            wait_for(lambda: page.eval_on_selector_all("#people tbody tr.person", "r => r.length") == 2, 30,
+                     what="two fleet people from three tracks")
+            rows = page.eval_on_selector_all("#people tbody tr.person", f"rows => rows.map({CELLS})")
+            assert any("alpha #3" in r and "bravo #8" in r and "36.4 °C" in r and "aisle" in r for r in rows), rows
+            robots_rows = page.eval_on_selector_all("#robots tbody tr.robot", f"rows => rows.map({CELLS})")
+            assert [r.split(" | ")[:2] for r in robots_rows] == [["alpha", "live"], ["bravo", "live"]], robots_rows
+            assert "0.0, 0.0" in robots_rows[0]  # alpha's pose
+            wait_for(lambda: page.eval_on_selector_all("#zones tbody tr.zone", f"rows => rows.map({CELLS})") == ["aisle | 1"],
+                     10, what="the zone's count")
+            time.sleep(2.0)  # a second of sightings stored
+            page.eval_on_selector("#time", "e => { e.value = -1; e.dispatchEvent(new Event('input')); }")
+            said = wait_for(lambda: re.search(r"(\d+) sightings", page.inner_text("#when")), 10, what="the history")
+            assert int(said.group(1)) > 10  # type: ignore[union-attr]
+            page.screenshot(path=str(tmp_path / "fleet.png"))
+            assert (tmp_path / "fleet.png").stat().st_size > 10_000
+        finally:
+            stop.set()
+            browser.close()

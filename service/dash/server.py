@@ -18,12 +18,15 @@ import logging
 import secrets
 import threading
 import time
+from collections.abc import Callable
 from http.cookies import SimpleCookie
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
+from typing import Any
 from urllib.parse import parse_qs, urlparse
 
 from service import keys
+from service.config.fleet import FLEET_NAME
 from service.dash.state import DashState
 from service.runtime.process import Process
 
@@ -57,6 +60,8 @@ class DashHandler(BaseHTTPRequestHandler):
     page: bytes
     stop: threading.Event
     token: str | None = None
+    fleet_page: bytes = b""
+    history: Callable[[str], dict[str, Any]]
 
     def log_message(self, fmt: str, *args: object) -> None:
         logger.debug(fmt, *args)
@@ -68,6 +73,16 @@ class DashHandler(BaseHTTPRequestHandler):
         self.send_header("Cache-Control", "no-store")
         self.end_headers()
         self.wfile.write(body)
+
+    def _fleet_history(self, query: dict[str, list[str]]) -> None:
+        """The fleet's stored sightings (its q/history) for the page's time slider."""
+        params = ";".join(f"{k}={v[0]}" for k, v in query.items() if k in ("since", "until", "robot", "near", "limit"))
+        try:
+            body = self.history(params)
+        except ValueError as exc:
+            self._send(400, "text/plain; charset=utf-8", str(exc).encode())
+            return
+        self._send(200, "application/json", json.dumps(body).encode())
 
     def _image(self, ctype: str, img: bytes | None, key: str) -> None:
         """The image, or 204 with the key it waits for (the page says so instead of a broken image)."""
@@ -109,6 +124,12 @@ class DashHandler(BaseHTTPRequestHandler):
                 self.send_header("Set-Cookie", f"{COOKIE}={self.token}; HttpOnly; SameSite=Strict; Path=/")
             self.end_headers()
             self.wfile.write(self.page)
+        elif url.path == "/fleet":
+            self._send(200, "text/html; charset=utf-8", self.fleet_page)
+        elif url.path == "/api/fleet":
+            self._send(200, "application/json", json.dumps(self.state.fleet_snapshot()).encode())
+        elif url.path == "/api/fleet/history":
+            self._fleet_history(query)
         elif url.path == "/api/state":
             self._send(200, "application/json", json.dumps(self.state.snapshot(robot)).encode())
         elif url.path == "/events":
@@ -139,10 +160,41 @@ class DashHandler(BaseHTTPRequestHandler):
             pass
 
 
-def make_handler(state: DashState, page: bytes, stop: threading.Event,
-                 token: str | None = None) -> type[BaseHTTPRequestHandler]:
-    attrs = {"state": state, "page": page, "stop": stop, "token": token}
+def make_handler(state: DashState, page: bytes, stop: threading.Event, token: str | None = None,
+                 fleet_page: bytes = b"", history: Callable[[str], dict[str, Any]] | None = None
+                 ) -> type[BaseHTTPRequestHandler]:
+    def no_fleet(_params: str) -> dict[str, Any]:
+        raise ValueError("no fleet server to ask")
+
+    attrs = {"state": state, "page": page, "stop": stop, "token": token, "fleet_page": fleet_page,
+             "history": staticmethod(history or no_fleet)}
     return type("Handler", (DashHandler,), attrs)
+
+
+def fleet_history(node: Process, fleet: str) -> Callable[[str], dict[str, Any]]:
+    """Ask the fleet's q/history; its error reply becomes a ValueError (the page's 400)."""
+    from schemas import FleetHistory
+
+    def ask(params: str) -> dict[str, Any]:
+        for _, env in node.bus.get(f"{keys.key(fleet, 'q/history')}?{params}", timeout=5.0):
+            if isinstance(env, str):
+                raise ValueError(env)
+            if isinstance(env.body, FleetHistory):
+                return env.body.model_dump(mode="json")
+        raise ValueError(f"no answer from {keys.key(fleet, 'q/history')} (is `fusewatch fleet` running?)")
+
+    return ask
+
+
+def ask_fleet_zones(node: Process, state: DashState) -> None:
+    """The zones' polygons, from the fleet server's q/config, for the fleet page's map."""
+    from schemas import ConfigSnapshot
+
+    for _, env in node.bus.get(keys.key(state.fleet_name, keys.Q_CONFIG), timeout=1.0):
+        if not isinstance(env, str) and isinstance(env.body, ConfigSnapshot):
+            zones = env.body.config.get("fleet", {}).get("zones", [])
+            with state.lock:
+                state.fleet.zones = {z["name"]: z["polygon"] for z in zones}
 
 
 CONFIG_ASK_S = 5.0  # a robot whose configuration is not known yet is asked this often ...
@@ -169,23 +221,30 @@ def ask_configurations(node: Process, state: DashState, asked: dict[str, float])
                 state.robot(name).graph = graph
 
 
-def run_dash(node: Process, port: int, host: str = "127.0.0.1", token: str | None = None) -> None:
-    state = DashState()
+def run_dash(node: Process, port: int, host: str = "127.0.0.1", token: str | None = None,
+             fleet: str | None = None) -> None:
+    state = DashState(fleet or FLEET_NAME)
     for k in KEYS:
         node.bus.session.declare_subscriber(f"fusewatch/*/{k}", state.on_sample)
     page = resources.files("service.dash").joinpath("index.html").read_bytes()
+    fleet_page = resources.files("service.dash").joinpath("fleet.html").read_bytes()
     token = dashboard_token(host, token)
-    server = ThreadingHTTPServer((host, port), make_handler(state, page, node.stop, token))
+    server = ThreadingHTTPServer((host, port), make_handler(state, page, node.stop, token, fleet_page,
+                                                            fleet_history(node, state.fleet_name)))
     server.daemon_threads = True
     thread = threading.Thread(target=server.serve_forever, name="http", daemon=True)
     thread.start()
     suffix = f"?token={token}" if token else ""
-    print(f"fusewatch dashboard: http://{host}:{server.server_address[1]}/{suffix}", flush=True)
+    print(f"fusewatch dashboard: http://{host}:{server.server_address[1]}/{'fleet' if fleet else ''}{suffix}", flush=True)
     fused_sub = None
     asked: dict[str, float] = {}  # robot -> when its configuration was last asked for
     try:
+        zones_asked = -1e9
         while not node.stop.wait(0.5):
             ask_configurations(node, state, asked)
+            if fleet and time.monotonic() - zones_asked > CONFIG_ASK_S:
+                zones_asked = time.monotonic()
+                ask_fleet_zones(node, state)
             node.info["robots"] = len(state.robots)
             node.info["bad_messages"] = state.bad
             wanted = time.monotonic() - state.fused_wanted < FUSED_IDLE_S

@@ -11,8 +11,20 @@ import cv2
 import numpy as np
 import zenoh
 
-from schemas import FusedFrame, Health, Message, People, RadarTargets, RangeDopplerMap, SchemaError, Terrain, decode
+from schemas import (
+    FleetPeople,
+    FusedFrame,
+    Health,
+    Message,
+    People,
+    RadarTargets,
+    RangeDopplerMap,
+    SchemaError,
+    Terrain,
+    decode,
+)
 from service import keys
+from service.config.fleet import FLEET_NAME
 from service.dash.graph_view import live_graph
 from service.graph import Graph
 
@@ -32,8 +44,18 @@ class RobotState:
     seq: int = 0
 
 
+@dataclass
+class FleetView:
+    """What the fleet's server publishes (`fusewatch fleet`), for the fleet page."""
+
+    people: tuple[int, FleetPeople] | None = None  # (receive time ns, message)
+    zones: dict[str, list[list[float]]] = field(default_factory=dict)  # polygons, from its q/config
+
+
 class DashState:
-    def __init__(self) -> None:
+    def __init__(self, fleet_name: str = FLEET_NAME) -> None:
+        self.fleet_name = fleet_name  # its keys are the fleet's, not a robot's
+        self.fleet = FleetView()
         self.robots: dict[str, RobotState] = {}
         self.lock = threading.Lock()
         self.changed = threading.Condition(self.lock)
@@ -51,6 +73,9 @@ class DashState:
         robot = keys.robot_of(key)
         rest = key.split("/", 2)[2] if key.count("/") >= 2 else ""
         payload = sample.payload.to_bytes()
+        if robot == self.fleet_name:
+            self._on_fleet(payload)
+            return
         with self.lock:
             r = self.robot(robot)
             try:
@@ -75,6 +100,28 @@ class DashState:
                 r.terrain = (time.time_ns(), env.body)
             r.seq += 1
             self.changed.notify_all()
+
+    def _on_fleet(self, payload: bytes) -> None:
+        try:
+            env = decode(payload)
+        except SchemaError:
+            with self.lock:
+                self.bad += 1
+            return
+        if isinstance(env.body, FleetPeople):
+            with self.lock:
+                self.fleet.people = (time.time_ns(), env.body)
+                self.changed.notify_all()
+
+    def fleet_snapshot(self) -> dict[str, Any]:
+        """A JSON-ready view of the fleet: its people, robots, zones (with their polygons)."""
+        now = time.time_ns()
+        with self.lock:
+            out: dict[str, Any] = {"now_ns": now, "fleet": self.fleet_name, "polygons": self.fleet.zones}
+            if self.fleet.people is not None:
+                t, f = self.fleet.people
+                out.update(age_s=(now - t) / 1e9, **f.model_dump(mode="json"))
+        return out
 
     def snapshot(self, robot: str | None) -> dict[str, Any]:
         """A JSON-ready view of one robot (or the first one known)."""

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from schemas import (
+    ConfigSnapshot,
     FleetHistory,
     FleetPeople,
     FleetPerson,
@@ -103,6 +104,10 @@ class FleetStep(Step):
         return []
 
     def on_message(self, key: str, header: Header, body: Message, ctx: Context) -> list[Emit]:
+        if isinstance(body, Health):  # of a robot it knows: a tool's health (status, a dashboard) makes none
+            if header.robot in self.robots:
+                self.robots[header.robot].degraded[body.process] = body.degraded
+            return []
         r = self.robots.setdefault(header.robot, RobotState())
         # by the robot's own capture stamps, not by when the step gets to them (a backlog is no flood)
         budget = r.budgets.setdefault(key, Budget(self.fs.robot_rate_hz))
@@ -120,8 +125,6 @@ class FleetStep(Step):
             self._observe(header.robot, r, body, header.stamp_ns)
         elif isinstance(body, RobotPose):
             r.pose = body
-        elif isinstance(body, Health):
-            r.degraded[body.process] = body.degraded
         return []
 
     def _observe(self, robot: str, r: RobotState, body: Obstacles, stamp_ns: int) -> None:
@@ -195,7 +198,11 @@ class FleetStep(Step):
         return out
 
     def queries(self) -> Mapping[str, Answer]:
-        return {keys.Q_PEOPLE: self._q_people, Q_HISTORY: self._q_history}
+        return {keys.Q_PEOPLE: self._q_people, Q_HISTORY: self._q_history, keys.Q_CONFIG: self._q_config}
+
+    def _q_config(self, params: str) -> list[Emit]:
+        """Its ``[fleet]`` section (the zones' polygons, for a dashboard's map)."""
+        return [Emit(keys.Q_CONFIG, ConfigSnapshot(config={"fleet": self.fs.model_dump(mode="json")}), 0)]
 
     def _q_people(self, params: str) -> list[Emit]:
         return [Emit(keys.PEOPLE, self._now, max([p.last_seen_ns for p in self._now.people], default=0), frame_id="map")]

@@ -12,7 +12,7 @@ def cmd_dash(args: argparse.Namespace) -> int:
     from service.dash.server import run_dash
 
     with tool_process(args, "dash") as node:
-        run_dash(node, args.port, args.host, args.token or os.environ.get("FUSEWATCH_DASH_TOKEN"))
+        run_dash(node, args.port, args.host, args.token or os.environ.get("FUSEWATCH_DASH_TOKEN"), args.fleet)
     return 0
 
 
@@ -24,4 +24,7 @@ def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
                                                        "needs the token)")
     p.add_argument("--token", help="the token requests must carry off loopback (default: $FUSEWATCH_DASH_TOKEN, "
                                    "else a new one, printed in the address)")
+    p.add_argument("--fleet", nargs="?", const="fleet", metavar="NAME",
+                   help="open on the fleet's view (/fleet: the map of every robot and fleet person from "
+                        "`fusewatch fleet`, its zones, a time slider over its history)")
     p.set_defaults(func=cmd_dash)
