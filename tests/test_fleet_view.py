@@ -17,9 +17,66 @@ import zenoh
 from schemas import FleetHistory, FleetPeople, Header, Health, Obstacle, Obstacles, People, Person, ZoneEvent, decode, encode
 from service.fleet.history import History, HistoryQuery, parse_query
 from service.fleet.merge import FleetMerger, Sighting
-from tests.conftest import ROOT, free_endpoint, listening, session, wait_for
+from tests.conftest import ROOT, free_endpoint, free_port, listening, session, wait_for
 
 S = 1_000_000_000
+
+
+def _initdb() -> str | None:
+    """Debian's PostgreSQL server programs (.ci/run installs the package), wherever they are."""
+    import glob
+    import shutil
+
+    return shutil.which("initdb") or next(iter(sorted(glob.glob("/usr/lib/postgresql/*/bin/initdb"), reverse=True)), None)
+
+
+class Postgres:
+    """A real PostgreSQL server of the test's own: its own cluster in a temporary folder, on a free
+    port of loopback, run as the postgres user when the tests run as root (the server refuses root)."""
+
+    def __init__(self) -> None:
+        import os
+        import pwd
+        import tempfile
+
+        from service.bus import free_port
+
+        initdb = _initdb()
+        assert initdb is not None
+        self.bin = Path(initdb).parent
+        self.dir = Path(tempfile.mkdtemp(prefix="fusewatch-pg-", dir="/tmp"))
+        self.port = free_port()
+        self.prefix: list[str] = []
+        if os.geteuid() == 0:
+            pw = pwd.getpwnam("postgres")
+            os.chown(self.dir, pw.pw_uid, pw.pw_gid)
+            self.prefix = ["runuser", "-u", "postgres", "--"]
+        self._run(str(self.bin / "initdb"), "-D", str(self.dir / "data"), "-U", "fusewatch", "--auth=trust", "-E", "UTF8")
+        self.start()
+        self.url = f"postgresql://fusewatch@127.0.0.1:{self.port}/postgres"
+
+    def _run(self, *args: str) -> None:
+        r = subprocess.run([*self.prefix, *args], capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stdout + r.stderr
+
+    def start(self) -> None:
+        self._run(str(self.bin / "pg_ctl"), "-D", str(self.dir / "data"), "-l", str(self.dir / "log"), "-w", "-o",
+                  f"-p {self.port} -k {self.dir} -c listen_addresses=127.0.0.1 -c fsync=off", "start")
+
+    def stop(self) -> None:
+        self._run(str(self.bin / "pg_ctl"), "-D", str(self.dir / "data"), "-m", "fast", "-w", "stop")
+
+
+@pytest.fixture(scope="module")
+def postgres():
+    if _initdb() is None:
+        pytest.skip("Debian's postgresql is not installed (.ci/run installs it)")
+    server = Postgres()
+    yield server
+    try:
+        server.stop()
+    except AssertionError:
+        pass
 
 
 def seen(robot: str, tid: int, x: float, y: float, t_s: float, v: tuple[float, float] | None = (0.5, 0.0)) -> Sighting:
@@ -62,6 +119,36 @@ def test_two_robots_that_first_disagree_are_merged_once_they_agree_and_ids_stay(
     m.observe("bravo", [])
     assert m.fleet_id("bravo", 7) is None
     assert m.people(int(3 * S)) == []
+
+
+def test_postgres_keeps_the_same_history_and_a_lost_connection_loses_nothing(postgres: Postgres) -> None:
+    """The same sightings and queries on a real PostgreSQL server; the server stopped: batches wait
+    in memory (the bound's overflow counted), queries say the database cannot answer; started again,
+    the next batch after the back-off writes everything that waited."""
+    from service.fleet.history import open_history
+    from service.fleet.postgres import PostgresHistory
+
+    h = open_history(postgres.url, memory_rows=3000)
+    assert isinstance(h, PostgresHistory)
+    rows = [(k * S, "alpha" if k % 2 else "bravo", 1, 1, float(k % 10), 0.0, 0.5, 0.0, 36.5) for k in range(1000)]
+    h.add(rows, [(5 * S, "aisle", 1, "entered")])
+    assert h.flush() is None and h.written == 1000
+    got, more = h.sightings(HistoryQuery(100 * S, 199 * S, robot="alpha", limit=1000))
+    assert len(got) == 50 and not more and all(r.robot == "alpha" for r in got)
+    near, _ = h.sightings(HistoryQuery(0, 1000 * S, near=(3.0, 0.0, 0.5)))
+    assert near and all(r.position_m == (3.0, 0.0) for r in near)
+    postgres.stop()
+    h.add([(2000 * S + k, "alpha", 2, 2, 1.0, 1.0, None, None, None) for k in range(4000)])
+    error = h.flush()
+    assert error is not None and "127.0.0.1" in error and len(h.pending) == 3000 and h.dropped == 1000
+    with pytest.raises(ValueError, match="cannot answer"):
+        h.sightings(HistoryQuery(0, 3000 * S))
+    postgres.start()
+    wait_for(lambda: h.flush() is None, 10, step=0.5, what="the batch written once the server is back")
+    assert h.written == 4000 and not h.pending
+    assert len(h.sightings(HistoryQuery(2000 * S, 3000 * S, limit=5000))[0]) == 3000
+    assert h.purge(3000 * S) is None and h.sightings(HistoryQuery(0, 3000 * S))[0] == []
+    h.close()
 
 
 def test_history_keeps_sightings_answers_by_time_robot_and_place_and_survives_a_full_database(tmp_path: Path) -> None:
@@ -117,6 +204,11 @@ def test_a_self_crossing_zone_is_one_line_naming_the_file_and_the_zone(tmp_path:
                        capture_output=True, text=True, timeout=60)
     lines = [line for line in r.stderr.splitlines() if line.strip()]
     assert r.returncode == 2 and len(lines) == 1 and lines[0].startswith(f"{cfg}: fleet.database: /proc/no-such/fleet.db")
+    cfg.write_text(f'[fleet]\ndatabase = "postgresql://fusewatch@127.0.0.1:{free_port()}/fleet"\n')  # nobody there
+    r = subprocess.run([sys.executable, "-m", "service.cli", "fleet", "--config", str(cfg)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=60)
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert r.returncode == 2 and len(lines) == 1 and lines[0].startswith(f"{cfg}: fleet.database: cannot connect"), r.stderr
 
 
 FLEET_TOML = """\

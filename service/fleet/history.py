@@ -77,22 +77,43 @@ def parse_query(params: str, now_ns: int | None = None) -> HistoryQuery:
     return HistoryQuery(since, until, given.get("robot") or None, near, limit)
 
 
+def open_history(database: str, memory_rows: int = 200_000) -> History:
+    """SQLite at a path, or PostgreSQL at a ``postgresql://`` address (service/fleet/postgres.py)."""
+    if database.startswith(("postgresql://", "postgres://")):
+        from service.fleet.postgres import PostgresHistory
+
+        pg: History = PostgresHistory(database, memory_rows)
+        return pg
+    if "://" in database:
+        raise ValueError(f"{database.split('://')[0]}:// is not a database fusewatch knows: give an SQLite file "
+                         "or postgresql://user@host/db")
+    return History(database, memory_rows)
+
+
 class History:
+    """SQLite; the batching, the bound and the queries are every database's (PostgresHistory)."""
+
+    ERRORS: tuple[type[Exception], ...] = (sqlite3.Error,)
+    MARK = "?"  # the driver's placeholder
+
     def __init__(self, path: str | Path, memory_rows: int = 200_000) -> None:
         self.path = str(path)
-        if self.path != ":memory:":
-            Path(self.path).parent.mkdir(parents=True, exist_ok=True)
-        self._db = sqlite3.connect(self.path, check_same_thread=False, timeout=0.5, isolation_level=None)
         self._lock = threading.Lock()  # the step writes, queries come on Zenoh's threads
-        with self._lock:
-            self._db.execute("PRAGMA journal_mode=WAL")
-            self._db.execute("PRAGMA synchronous=NORMAL")  # WAL: a power cut loses the last batch at most
-            self._db.executescript(SCHEMA)
         self.pending: deque[Row] = deque()
         self.pending_events: deque[EventRow] = deque()
         self.memory_rows = memory_rows
         self.dropped = 0  # sightings lost: the database could not take them and memory was full
         self.written = 0
+        self._open()
+
+    def _open(self) -> None:
+        if self.path != ":memory:":
+            Path(self.path).parent.mkdir(parents=True, exist_ok=True)
+        self._db = sqlite3.connect(self.path, check_same_thread=False, timeout=0.5, isolation_level=None)
+        with self._lock:
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute("PRAGMA synchronous=NORMAL")  # WAL: a power cut loses the last batch at most
+            self._db.executescript(SCHEMA)
 
     def add(self, rows: list[Row], events: list[EventRow] | None = None) -> None:
         self.pending.extend(rows)
@@ -109,17 +130,9 @@ class History:
         rows, events = list(self.pending), list(self.pending_events)
         try:
             with self._lock:
-                self._db.execute("BEGIN")
-                try:
-                    self._db.executemany("INSERT INTO sightings VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)", rows)
-                    self._db.executemany("INSERT INTO events VALUES (?, ?, ?, ?)", events)
-                    self._db.execute("COMMIT")
-                except BaseException:
-                    if self._db.in_transaction:  # SQLite ends some itself (a full disk)
-                        self._db.execute("ROLLBACK")
-                    raise
-        except sqlite3.Error as exc:
-            return f"{self.path}: {exc}"
+                self._write(rows, events)
+        except self.ERRORS as exc:
+            return f"{self.where()}: {exc}"
         for _ in rows:
             self.pending.popleft()
         for _ in events:
@@ -127,17 +140,38 @@ class History:
         self.written += len(rows)
         return None
 
+    def where(self) -> str:
+        return self.path
+
+    def _write(self, rows: list[Row], events: list[EventRow]) -> None:
+        self._db.execute("BEGIN")
+        try:
+            self._db.executemany("INSERT INTO sightings VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)", rows)
+            self._db.executemany("INSERT INTO events VALUES (?, ?, ?, ?)", events)
+            self._db.execute("COMMIT")
+        except BaseException:
+            if self._db.in_transaction:  # SQLite ends some itself (a full disk)
+                self._db.execute("ROLLBACK")
+            raise
+
+    def _select(self, sql: str, args: list[object]) -> list[tuple[object, ...]]:
+        return list(self._db.execute(sql, args).fetchall())
+
+    def _delete(self, sql: str, args: list[object]) -> None:
+        self._db.execute(sql, args)
+
     def purge(self, before_ns: int) -> str | None:
         try:
             with self._lock:
-                self._db.execute("DELETE FROM sightings WHERE stamp_ns < ?", (before_ns,))
-                self._db.execute("DELETE FROM events WHERE stamp_ns < ?", (before_ns,))
-        except sqlite3.Error as exc:
-            return f"{self.path}: {exc}"
+                for table in ("sightings", "events"):
+                    self._delete(f"DELETE FROM {table} WHERE stamp_ns < {self.MARK}", [before_ns])
+        except self.ERRORS as exc:
+            return f"{self.where()}: {exc}"
         return None
 
     def sightings(self, q: HistoryQuery) -> tuple[list[FleetRecord], bool]:
-        """The stored sightings ``q`` asks for, oldest first, and whether more matched."""
+        """The stored sightings ``q`` asks for, oldest first, and whether more matched (a
+        database that cannot answer is a ValueError: the asker's reply says so)."""
         sql = "SELECT stamp_ns, robot, id, fleet_id, x, y, vx, vy, temperature_c FROM sightings WHERE stamp_ns >= ? " \
               "AND stamp_ns <= ?"
         args: list[object] = [q.since_ns, q.until_ns]
@@ -150,17 +184,16 @@ class History:
             args += [x - r, x + r, y - r, y + r, x, x, y, y, r * r]
         sql += " ORDER BY stamp_ns LIMIT ?"
         args.append(q.limit + 1)
-        with self._lock:
-            rows = self._db.execute(sql, args).fetchall()
-        out = [FleetRecord(stamp_ns=t, robot=rb, id=i, fleet_id=f, position_m=(x_, y_),
-                           velocity_mps=(vx, vy) if vx is not None and vy is not None else None, temperature_c=tc)
+        try:
+            with self._lock:
+                rows = self._select(sql.replace("?", self.MARK), args)
+        except self.ERRORS as exc:
+            raise ValueError(f"the fleet's database cannot answer now: {exc}") from None
+        out = [FleetRecord(stamp_ns=t, robot=rb, id=i, fleet_id=f, position_m=(x_, y_),  # type: ignore[arg-type]
+                           velocity_mps=(vx, vy) if vx is not None and vy is not None else None,  # type: ignore[arg-type]
+                           temperature_c=tc)  # type: ignore[arg-type]
                for t, rb, i, f, x_, y_, vx, vy, tc in rows[: q.limit]]
         return out, len(rows) > q.limit
-
-    def events(self, since_ns: int, until_ns: int) -> list[EventRow]:
-        with self._lock:
-            return list(self._db.execute("SELECT stamp_ns, zone, person, kind FROM events WHERE stamp_ns BETWEEN ? AND ? "
-                                         "ORDER BY stamp_ns", (since_ns, until_ns)))
 
     def close(self) -> None:
         self.flush()

@@ -20,7 +20,7 @@ from service.errors import ConfigError
 
 
 def cmd_fleet(args: argparse.Namespace) -> int:
-    from service.fleet.history import History, parse_query
+    from service.fleet.history import open_history, parse_query
     from service.fleet.step import FleetStep
     from service.runtime.process import Process
     from service.runtime.runner import run_step
@@ -29,12 +29,15 @@ def cmd_fleet(args: argparse.Namespace) -> int:
     fs = cfg.fleet
     database = args.database or fs.database
     where = f"{args.config}: fleet.database" if args.config and not args.database else "--database"
-    if "://" in database:
-        raise ConfigError([f"{where}: {database.split('://')[0]}:// is not supported yet: give an SQLite file"])
     try:
-        history = History(database, fs.memory_rows)
-    except (OSError, sqlite3.Error) as exc:
+        history = open_history(database, fs.memory_rows)
+    except ImportError:
+        raise ConfigError([f"{where}: PostgreSQL needs psycopg: pip install 'fusewatch[fleet]'"]) from None
+    except (OSError, ValueError, sqlite3.Error) as exc:
         raise ConfigError([f"{where}: {database}: cannot open it: {exc}"]) from None
+    except Exception as exc:  # the PostgreSQL driver's errors (psycopg, an extra)
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ConfigError([f"{where}: cannot connect: {first}"]) from None
     if args.export:
         q = parse_query(";".join(f"{k}={v}" for k, v in (("since", args.since), ("until", args.until),
                                                            ("robot", args.robot_filter), ("limit", "200000")) if v))
@@ -50,7 +53,8 @@ def cmd_fleet(args: argparse.Namespace) -> int:
         return 0
     fleet_cfg = cfg.model_copy(update={"robot": fs.name})  # it publishes under fusewatch/<fleet>/
     with Process("fleet", fleet_cfg, args.connect, service=True) as process:
-        print(f"fusewatch fleet: following fusewatch/{fs.robots}/… into {history.path}, publishing fusewatch/{fs.name}/people",
+        print(f"fusewatch fleet: following fusewatch/{fs.robots}/… into {history.where()}, publishing "
+              f"fusewatch/{fs.name}/people",
               flush=True)
         run_step(process, FleetStep(fs, history))
     return 0
