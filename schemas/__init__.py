@@ -42,6 +42,8 @@ from schemas.messages import (
     ToFFrame,
     TruthPerson,
     ZoneEvent,
+    ZoneMinute,
+    ZoneMinutes,
     message_class,
 )
 
@@ -80,6 +82,8 @@ __all__ = [
     "ToFFrame",
     "TruthPerson",
     "ZoneEvent",
+    "ZoneMinute",
+    "ZoneMinutes",
     "decode",
     "encode",
     "message_class",

@@ -353,6 +353,19 @@ class FleetHistory(Message):
     truncated: bool = Field(False, description="more matched than the limit")
 
 
+class ZoneMinute(Model):
+    minute_ns: int = Field(ge=0, description="the minute's start, ns since the epoch")
+    zone: str
+    people: int = Field(ge=0, description="fleet people in the zone at any time in that minute")
+
+
+class ZoneMinutes(Message):
+    """A ``fusewatch/fleet/q/zones`` answer: people per zone per minute, oldest first."""
+
+    SCHEMA = "ZoneMinutes/1"
+    minutes: list[ZoneMinute]
+
+
 class ZoneEvent(Message):
     """Someone entered or left a zone (``fusewatch/fleet/events``)."""
 
@@ -461,6 +474,7 @@ MESSAGES: dict[str, type[Message]] = {
         FleetPeople,
         FleetHistory,
         ZoneEvent,
+        ZoneMinutes,
         Terrain,
         SimTruth,
         Health,

@@ -14,7 +14,20 @@ import numpy as np
 import pytest
 import zenoh
 
-from schemas import FleetHistory, FleetPeople, Header, Health, Obstacle, Obstacles, People, Person, ZoneEvent, decode, encode
+from schemas import (
+    FleetHistory,
+    FleetPeople,
+    Header,
+    Health,
+    Obstacle,
+    Obstacles,
+    People,
+    Person,
+    ZoneEvent,
+    ZoneMinutes,
+    decode,
+    encode,
+)
 from service.fleet.history import History, HistoryQuery, parse_query
 from service.fleet.merge import FleetMerger, Sighting
 from tests.conftest import ROOT, free_endpoint, free_port, listening, session, wait_for
@@ -292,6 +305,8 @@ def test_the_fleet_server_merges_two_robots_keeps_their_history_and_says_who_ent
         time.sleep(1.0)  # a batch written
         past = decode(_get(z, "fusewatch/fleet/q/history?since=-60;robot=alpha")[0].ok.payload.to_bytes(), FleetHistory).body
         assert len(past.records) >= 30 and {(r.robot, r.id, r.fleet_id) for r in past.records} == {("alpha", 3, shared.id)}
+        minutes = decode(_get(z, "fusewatch/fleet/q/zones?since=-120")[0].ok.payload.to_bytes(), ZoneMinutes).body
+        assert [(m.zone, m.people) for m in minutes.minutes][-1:] == [("aisle", 1)]  # this minute, so far
         bad = _get(z, "fusewatch/fleet/q/history?near=1,2")[0]
         assert bad.err is not None and "x,y,radius" in bad.err.payload.to_string()
         # alpha goes (its token with it): said within 2 s, and its person leaves with it only when bravo stops too
@@ -321,3 +336,19 @@ def test_a_robot_at_its_rate_is_never_shed_and_one_at_ten_times_is_held_to_the_b
     kept_flood = sum(flood.take(int(k * S / 300)) for k in range(3000))  # 10 s at 300 Hz
     assert kept_steady == 300
     assert 600 <= kept_flood <= 660  # 60 a second, and the one second's worth it starts with
+
+
+def test_people_per_zone_per_minute_are_counted_once_each_and_kept(tmp_path: Path) -> None:
+    from service.config.fleet import FleetSettings, Zone
+    from service.fleet.step import MINUTE_NS, FleetStep
+
+    history = History(tmp_path / "fleet.db")
+    step = FleetStep(FleetSettings(zones=[Zone(name="aisle", polygon=[(0, 0), (1, 0), (1, 1)]),
+                                          Zone(name="dock", polygon=[(5, 5), (6, 5), (6, 6)])]), history)
+    m0 = 1000 * MINUTE_NS
+    assert step._count_minute(m0 + 1, {1: ["aisle"], 2: ["aisle", "dock"]}) == []
+    assert step._count_minute(m0 + 2 * S, {1: ["aisle"], 3: ["aisle"]}) == []  # 1 again: counted once
+    done = step._count_minute(m0 + MINUTE_NS, {})
+    assert done == [(m0, "aisle", 3), (m0, "dock", 1)]
+    history.add([], minutes=done)
+    assert history.flush() is None and history.zone_minutes(m0, m0) == done

@@ -85,6 +85,8 @@ STRATEGIES = {
     m.FleetHistory: st.builds(m.FleetHistory, truncated=st.booleans(), records=st.lists(st.builds(
         m.FleetRecord, stamp_ns=st.integers(0, 2**62), robot=name, id=st.integers(0, 99), fleet_id=st.integers(0, 99),
         position_m=vec2, velocity_mps=st.none() | vec2, temperature_c=st.none() | finite), max_size=3)),
+    m.ZoneMinutes: st.builds(m.ZoneMinutes, minutes=st.lists(st.builds(
+        m.ZoneMinute, minute_ns=st.integers(0, 2**62), zone=name, people=st.integers(0, 999)), max_size=3)),
     m.ZoneEvent: st.builds(m.ZoneEvent, zone=name, person=st.integers(0, 99), kind=st.sampled_from(["entered", "left"]),
                            stamp_ns=st.integers(0, 2**62)),
     m.Terrain: st.builds(m.Terrain, vegetation_fraction=st.floats(0, 1), warm_fraction=st.floats(0, 1),

@@ -26,9 +26,12 @@ CREATE INDEX IF NOT EXISTS sightings_robot_time ON sightings (robot, stamp_ns);
 CREATE TABLE IF NOT EXISTS events (stamp_ns INTEGER NOT NULL, zone TEXT NOT NULL, person INTEGER NOT NULL,
     kind TEXT NOT NULL);
 CREATE INDEX IF NOT EXISTS events_time ON events (stamp_ns);
+CREATE TABLE IF NOT EXISTS zone_minutes (minute_ns INTEGER NOT NULL, zone TEXT NOT NULL, people INTEGER NOT NULL);
+CREATE INDEX IF NOT EXISTS zone_minutes_time ON zone_minutes (minute_ns);
 """
 Row = tuple[int, str, int, int, float, float, float | None, float | None, float | None]
 EventRow = tuple[int, str, int, str]
+MinuteRow = tuple[int, str, int]  # (minute's start ns, zone, people)
 DEFAULT_LIMIT = 10_000
 MAX_LIMIT = 200_000
 
@@ -101,6 +104,7 @@ class History:
         self._lock = threading.Lock()  # the step writes, queries come on Zenoh's threads
         self.pending: deque[Row] = deque()
         self.pending_events: deque[EventRow] = deque()
+        self.pending_minutes: deque[MinuteRow] = deque()
         self.memory_rows = memory_rows
         self.dropped = 0  # sightings lost: the database could not take them and memory was full
         self.written = 0
@@ -115,9 +119,10 @@ class History:
             self._db.execute("PRAGMA synchronous=NORMAL")  # WAL: a power cut loses the last batch at most
             self._db.executescript(SCHEMA)
 
-    def add(self, rows: list[Row], events: list[EventRow] | None = None) -> None:
+    def add(self, rows: list[Row], events: list[EventRow] | None = None, minutes: list[MinuteRow] | None = None) -> None:
         self.pending.extend(rows)
         self.pending_events.extend(events or [])
+        self.pending_minutes.extend(minutes or [])
         over = len(self.pending) - self.memory_rows
         for _ in range(max(0, over)):
             self.pending.popleft()
@@ -125,29 +130,32 @@ class History:
 
     def flush(self) -> str | None:
         """Write what waits, in one transaction; the error, if the database would not take it."""
-        if not self.pending and not self.pending_events:
+        if not self.pending and not self.pending_events and not self.pending_minutes:
             return None
-        rows, events = list(self.pending), list(self.pending_events)
+        rows, events, minutes = list(self.pending), list(self.pending_events), list(self.pending_minutes)
         try:
             with self._lock:
-                self._write(rows, events)
+                self._write(rows, events, minutes)
         except self.ERRORS as exc:
             return f"{self.where()}: {exc}"
         for _ in rows:
             self.pending.popleft()
         for _ in events:
             self.pending_events.popleft()
+        for _ in minutes:
+            self.pending_minutes.popleft()
         self.written += len(rows)
         return None
 
     def where(self) -> str:
         return self.path
 
-    def _write(self, rows: list[Row], events: list[EventRow]) -> None:
+    def _write(self, rows: list[Row], events: list[EventRow], minutes: list[MinuteRow]) -> None:
         self._db.execute("BEGIN")
         try:
             self._db.executemany("INSERT INTO sightings VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)", rows)
             self._db.executemany("INSERT INTO events VALUES (?, ?, ?, ?)", events)
+            self._db.executemany("INSERT INTO zone_minutes VALUES (?, ?, ?)", minutes)
             self._db.execute("COMMIT")
         except BaseException:
             if self._db.in_transaction:  # SQLite ends some itself (a full disk)
@@ -163,8 +171,8 @@ class History:
     def purge(self, before_ns: int) -> str | None:
         try:
             with self._lock:
-                for table in ("sightings", "events"):
-                    self._delete(f"DELETE FROM {table} WHERE stamp_ns < {self.MARK}", [before_ns])
+                for table, column in (("sightings", "stamp_ns"), ("events", "stamp_ns"), ("zone_minutes", "minute_ns")):
+                    self._delete(f"DELETE FROM {table} WHERE {column} < {self.MARK}", [before_ns])
         except self.ERRORS as exc:
             return f"{self.where()}: {exc}"
         return None
@@ -194,6 +202,16 @@ class History:
                            temperature_c=tc)  # type: ignore[arg-type]
                for t, rb, i, f, x_, y_, vx, vy, tc in rows[: q.limit]]
         return out, len(rows) > q.limit
+
+    def zone_minutes(self, since_ns: int, until_ns: int) -> list[MinuteRow]:
+        """People per zone per minute stored for minutes starting in [since, until], oldest first."""
+        sql = f"SELECT minute_ns, zone, people FROM zone_minutes WHERE minute_ns >= {self.MARK} AND minute_ns <= " \
+              f"{self.MARK} ORDER BY minute_ns, zone"
+        try:
+            with self._lock:
+                return [(int(t), str(z), int(n)) for t, z, n in self._select(sql, [since_ns, until_ns])]  # type: ignore[call-overload]
+        except self.ERRORS as exc:
+            raise ValueError(f"the fleet's database cannot answer now: {exc}") from None
 
     def close(self) -> None:
         self.flush()

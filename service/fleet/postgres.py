@@ -14,7 +14,7 @@ import time
 
 import psycopg
 
-from service.fleet.history import SCHEMA, EventRow, History, Row
+from service.fleet.history import SCHEMA, EventRow, History, MinuteRow, Row
 
 BACKOFF_S = (1.0, 30.0)  # first retry, longest wait between retries
 PG_SCHEMA = SCHEMA.replace("INTEGER", "BIGINT").replace("REAL", "DOUBLE PRECISION")
@@ -67,7 +67,7 @@ class PostgresHistory(History):
             self._conn.close()
             self._conn = None
 
-    def _write(self, rows: list[Row], events: list[EventRow]) -> None:
+    def _write(self, rows: list[Row], events: list[EventRow], minutes: list[MinuteRow]) -> None:
         conn = self._ready()
         try:
             with conn.transaction(), conn.cursor() as cur:
@@ -77,6 +77,9 @@ class PostgresHistory(History):
                 with cur.copy("COPY events FROM STDIN") as copy:
                     for event in events:
                         copy.write_row(event)
+                with cur.copy("COPY zone_minutes FROM STDIN") as copy:
+                    for minute in minutes:
+                        copy.write_row(minute)
         except psycopg.Error as exc:
             self._lost(exc)
             raise

@@ -30,6 +30,8 @@ from schemas import (
     Person,
     RobotPose,
     ZoneEvent,
+    ZoneMinute,
+    ZoneMinutes,
 )
 from service import keys
 from service.bus import GONE
@@ -43,6 +45,8 @@ logger = logging.getLogger(__name__)
 
 EVENTS = "events"
 Q_HISTORY = "q/history"
+Q_ZONES = "q/zones"
+MINUTE_NS = 60_000_000_000
 DEPTH = 8192  # messages of every robot wait in one ring: 50 robots' 30 Hz for several seconds
 PURGE_EVERY_S = 600.0
 
@@ -93,6 +97,8 @@ class FleetStep(Step):
         self._rows: list[Row] = []
         self._last_flush_ns = self._last_purge_ns = 0
         self._now: FleetPeople = FleetPeople(people=[], robots=[])
+        self._minute = 0  # the minute being counted (its start, ns) ...
+        self._in_minute: dict[str, set[int]] = {}  # ... and who was in each zone during it
 
     def join(self, session_id: str) -> Foreign:
         return Foreign(watches=(keys.key(self.fs.robots, keys.alive("supervisor")),))
@@ -149,7 +155,7 @@ class FleetStep(Step):
         zones, events = self.zones.look(ids, xy)
         people = [self._person(t, xy[i], zones.get(t.id, [])) for i, t in enumerate(tracks)]
         self._now = FleetPeople(people=people, robots=self._robots(ctx.now_ns), zones=self.zones.counts())
-        self.history.add(self._rows, [(ctx.now_ns, z, p, k) for p, z, k in events])
+        self.history.add(self._rows, [(ctx.now_ns, z, p, k) for p, z, k in events], self._count_minute(ctx.now_ns, zones))
         self._rows = []
         self._store(ctx.now_ns)
         self.info.update(robots=len(self.robots), people=len(people), written=self.history.written,
@@ -159,6 +165,19 @@ class FleetStep(Step):
         out = [Emit(keys.PEOPLE, self._now, ctx.now_ns, frame_id="map")]
         return out + [Emit(EVENTS, ZoneEvent(zone=z, person=p, kind=k, stamp_ns=ctx.now_ns), ctx.now_ns)  # type: ignore[arg-type]
                       for p, z, k in events]
+
+    def _count_minute(self, now_ns: int, zones: dict[int, list[str]]) -> list[tuple[int, str, int]]:
+        """Who is in each zone this minute; the minute's counts once the next one starts."""
+        minute = now_ns - now_ns % MINUTE_NS
+        done: list[tuple[int, str, int]] = []
+        if minute != self._minute:
+            if self._minute:
+                done = [(self._minute, z, len(self._in_minute.get(z, set()))) for z in self.zones.names]
+            self._minute, self._in_minute = minute, {}
+        for person, names in zones.items():
+            for z in names:
+                self._in_minute.setdefault(z, set()).add(person)
+        return done
 
     def _store(self, now_ns: int) -> None:
         """Write the batch when one is due; purge what is older than keep_days now and then."""
@@ -198,7 +217,18 @@ class FleetStep(Step):
         return out
 
     def queries(self) -> Mapping[str, Answer]:
-        return {keys.Q_PEOPLE: self._q_people, Q_HISTORY: self._q_history, keys.Q_CONFIG: self._q_config}
+        return {keys.Q_PEOPLE: self._q_people, Q_HISTORY: self._q_history, Q_ZONES: self._q_zones,
+                keys.Q_CONFIG: self._q_config}
+
+    def _q_zones(self, params: str) -> list[Emit]:
+        """People per zone per minute (``since=…;until=…``, the last hour by default), the minute
+        under way included."""
+        q = parse_query(params)
+        rows = self.history.zone_minutes(q.since_ns, q.until_ns)
+        if q.since_ns <= self._minute <= q.until_ns:
+            rows += [(self._minute, z, len(self._in_minute.get(z, set()))) for z in self.zones.names]
+        minutes = [ZoneMinute(minute_ns=t, zone=z, people=n) for t, z, n in rows]
+        return [Emit(Q_ZONES, ZoneMinutes(minutes=minutes), q.until_ns)]
 
     def _q_config(self, params: str) -> list[Emit]:
         """Its ``[fleet]`` section (the zones' polygons, for a dashboard's map)."""

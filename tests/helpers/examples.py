@@ -38,6 +38,7 @@ def examples() -> list[m.Message]:
                       robots=[m.FleetRobot(robot="r1", status="live", pose=(3.0, -1.5, 0.4))], zones={"dock": 1}),
         m.FleetHistory(records=[m.FleetRecord(stamp_ns=5, robot="r1", id=4, fleet_id=1, position_m=(2, 0))]),
         m.ZoneEvent(zone="dock", person=1, kind="entered", stamp_ns=5),
+        m.ZoneMinutes(minutes=[m.ZoneMinute(minute_ns=60_000_000_000, zone="dock", people=3)]),
         m.Terrain(vegetation_fraction=0.2, warm_fraction=0.1, mask_png=b"\x89PNG", sector_passable=[1.0, 0.5],
                   sector_bearing_deg=[90.0, 270.0], panorama=True),
         m.SimTruth(people=[m.TruthPerson(id=1, distance_m=2, position_m=(2, 0, 1), temperature_c=34, velocity_mps=(1, 0),
