@@ -352,3 +352,28 @@ def test_people_per_zone_per_minute_are_counted_once_each_and_kept(tmp_path: Pat
     assert done == [(m0, "aisle", 3), (m0, "dock", 1)]
     history.add([], minutes=done)
     assert history.flush() is None and history.zone_minutes(m0, m0) == done
+
+
+def test_the_history_exports_as_csv_and_parquet_for_analysis(tmp_path: Path) -> None:
+    import csv
+
+    import pyarrow.parquet as pq
+
+    now = time.time_ns()
+    h = History(tmp_path / "fleet.db")
+    h.add([(now - k * S, "alpha" if k % 2 else "bravo", 3, 1, 1.5, 2.0, 0.5, None, 36.5 if k % 2 else None)
+           for k in range(1, 101)])
+    assert h.flush() is None
+    h.close()
+    cfg = tmp_path / "fleet.toml"
+    cfg.write_text(f'[fleet]\ndatabase = "{tmp_path / "fleet.db"}"\n')
+    for name in ("s.csv", "s.parquet"):
+        r = subprocess.run([sys.executable, "-m", "service.cli", "fleet", "--config", str(cfg), "--export",
+                            str(tmp_path / name), "--since", str(now - 60 * S - S // 2), "--robot-filter", "alpha"],
+                           cwd=ROOT, capture_output=True, text=True, timeout=60)
+        assert r.returncode == 0 and "wrote 30 sightings" in r.stdout, r.stdout + r.stderr  # alpha's of that minute
+    rows = list(csv.DictReader((tmp_path / "s.csv").open()))
+    table = pq.read_table(tmp_path / "s.parquet").to_pylist()
+    assert len(rows) == len(table) == 30 and {r["robot"] for r in rows} == {"alpha"}
+    assert table[0]["temperature_c"] == 36.5 and table[0]["vy_mps"] is None and float(rows[0]["x_m"]) == 1.5
+    assert abs(table[-1]["time_s"] - now / 1e9) < 61

@@ -14,13 +14,45 @@ from __future__ import annotations
 import argparse
 import csv
 import sqlite3
+from typing import TYPE_CHECKING
 
 from service.arguments import add_bus_args, config_from_args
 from service.errors import ConfigError
 
+if TYPE_CHECKING:
+    from service.fleet.history import History
+
+
+COLUMNS = ["time_s", "robot", "track_id", "fleet_id", "x_m", "y_m", "vx_mps", "vy_mps", "temperature_c"]
+
+
+def export(history: History, args: argparse.Namespace) -> int:
+    """The stored sightings asked for, as CSV, or as Parquet (pyarrow) when the file says so."""
+    from service.fleet.history import MAX_LIMIT, parse_query
+
+    given = (("since", args.since), ("until", args.until), ("robot", args.robot_filter), ("limit", str(MAX_LIMIT)))
+    q = parse_query(";".join(f"{k}={v}" for k, v in given if v))
+    records, truncated = history.sightings(q)
+    rows = [[r.stamp_ns / 1e9, r.robot, r.id, r.fleet_id, *r.position_m, *(r.velocity_mps or (None, None)), r.temperature_c]
+            for r in records]
+    if args.export.endswith(".parquet"):
+        try:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+        except ImportError:
+            raise ConfigError([f"--export {args.export}: Parquet needs pyarrow: pip install 'fusewatch[fleet]'"]) from None
+        pq.write_table(pa.table({c: [row[i] for row in rows] for i, c in enumerate(COLUMNS)}), args.export)
+    else:
+        with open(args.export, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(COLUMNS)
+            w.writerows([f"{row[0]:.3f}", *row[1:]] for row in rows)
+    print(f"wrote {len(records)} sightings to {args.export}" + (" (more matched: narrow --since/--until)" if truncated else ""))
+    return 0
+
 
 def cmd_fleet(args: argparse.Namespace) -> int:
-    from service.fleet.history import open_history, parse_query
+    from service.fleet.history import open_history
     from service.fleet.step import FleetStep
     from service.runtime.process import Process
     from service.runtime.runner import run_step
@@ -39,18 +71,7 @@ def cmd_fleet(args: argparse.Namespace) -> int:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise ConfigError([f"{where}: cannot connect: {first}"]) from None
     if args.export:
-        q = parse_query(";".join(f"{k}={v}" for k, v in (("since", args.since), ("until", args.until),
-                                                           ("robot", args.robot_filter), ("limit", "200000")) if v))
-        records, truncated = history.sightings(q)
-        with open(args.export, "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(["time_s", "robot", "track_id", "fleet_id", "x_m", "y_m", "vx_mps", "vy_mps", "temperature_c"])
-            for r in records:
-                v = r.velocity_mps or (None, None)
-                w.writerow([f"{r.stamp_ns / 1e9:.3f}", r.robot, r.id, r.fleet_id, *r.position_m, *v, r.temperature_c])
-        print(f"wrote {len(records)} sightings to {args.export}" + (" (more matched: narrow --since/--until)"
-                                                                    if truncated else ""))
-        return 0
+        return export(history, args)
     fleet_cfg = cfg.model_copy(update={"robot": fs.name})  # it publishes under fusewatch/<fleet>/
     with Process("fleet", fleet_cfg, args.connect, service=True) as process:
         print(f"fusewatch fleet: following fusewatch/{fs.robots}/… into {history.where()}, publishing "
@@ -63,8 +84,9 @@ def cmd_fleet(args: argparse.Namespace) -> int:
 def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("fleet", help="the fleet's server: every robot's people in one map, kept in a database")
     add_bus_args(p)
-    p.add_argument("--database", help="SQLite file (default: fleet.database)")
-    p.add_argument("--export", metavar="FILE.csv", help="write the stored sightings as CSV and exit")
+    p.add_argument("--database", help="an SQLite file or postgresql://… (default: fleet.database)")
+    p.add_argument("--export", metavar="FILE.csv|FILE.parquet",
+                   help="write the stored sightings as CSV (or Parquet: FILE.parquet) and exit")
     p.add_argument("--since", help="with --export: ns since the epoch, seconds before now (-86400, -10s) or ISO 8601",
                    default="-86400")
     p.add_argument("--until", help="with --export: as --since (default: now)")
