@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from bench.harness import register_measured
+from service.runtime.children import start_fusewatch
 
 ROBOTS = 50
 SECONDS = 30.0
@@ -73,8 +74,7 @@ def _wait_listening(port: int, timeout: float = 30.0) -> None:
 
 
 def _cli(*args: str) -> subprocess.Popen[bytes]:
-    return subprocess.Popen([sys.executable, "-m", "service.cli", *args], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
+    return start_fusewatch(*args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
 def _hour_of_sightings(db: Path) -> int:

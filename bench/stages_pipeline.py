@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -20,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.harness import register_measured
+from service.runtime.children import start_fusewatch
 
 DURATION_S = float(os.environ.get("FUSEWATCH_BENCH_PIPELINE_S", "20"))
 # TOML added to the run's configuration, to measure a setting beside the default (the placements
@@ -49,9 +49,8 @@ def _start_service() -> tuple[subprocess.Popen[bytes], str]:
     cfg = Path(tempfile.mkdtemp()) / "bench.toml"
     cfg.write_text(f'robot = "bench"\n[zenoh]\nlisten = ["{ep}"]\n' + EXTRA_CONFIG)
     model = os.environ.get("FUSEWATCH_BENCH_MODEL")  # `fusewatch bench pipeline --model M.onnx`
-    proc = subprocess.Popen([sys.executable, "-m", "service.cli", "run", "--config", str(cfg),
-                             *(["--model", model] if model else [])],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    proc = start_fusewatch("run", "--config", str(cfg), *(["--model", model] if model else []),
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     return proc, ep
 
 

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -22,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.harness import register_measured
+from service.runtime.children import start_fusewatch
 
 RATE_HZ, WARMUP_S, DURATION_S = 30.0, 6.0, 20.0
 CONFIG = """robot = "bench"
@@ -117,9 +117,8 @@ def _measure(markers_hz: float) -> dict:
 
     our_stamp, ros_stamp = _stamp_readers()
     with zenoh.open(zenoh_config("peer", listen=[ep])) as z:
-        proc = subprocess.Popen([sys.executable, "-m", "service.cli", "node", "ros2", "--config", str(cfg),
-                                 "--connect", ep], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                start_new_session=True)
+        proc = start_fusewatch("node", "ros2", "--config", str(cfg), "--connect", ep, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL)
         try:
             z.declare_subscriber("fusewatch/bench/people", keep("fusewatch", our_stamp))
             h = types.type_hash(types.DETECTIONS)

@@ -224,3 +224,38 @@ def test_start_up_errors_are_one_line_and_exit_2(tmp_path, endpoint, spawn) -> N
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 2 and len(lines) == 1, r.stderr
     assert f"cannot listen on {endpoint}: in use" in lines[0] and "--listen" in lines[0]
+
+
+def _descendants(pid: int) -> set[int]:
+    out: set[int] = set()
+    todo = [pid]
+    while todo:
+        p = todo.pop()
+        for task in Path(f"/proc/{p}/task").glob("*"):
+            try:
+                kids = [int(k) for k in (task / "children").read_text().split()]
+            except OSError:
+                continue
+            out.update(kids)
+            todo += kids
+    return out
+
+
+def test_a_service_a_tool_started_ends_when_the_tool_is_killed(spawn) -> None:
+    """`eval --live` starts `fusewatch run`; the tool SIGKILLed (a timeout's end), the service and
+    every process of it stop within seconds instead of running on with no parent."""
+    from tests.conftest import alive
+
+    tool = spawn("eval", "--sim", "--rig", str(ROOT / "deploy" / "rigs" / "radar-only.toml"), "--live", "--seeds", "1",
+                 "--seconds", "120", name="eval")
+
+    def service() -> set[int]:  # the supervisor and its children, once they run
+        procs = _descendants(tool.popen.pid)
+        return procs if len(procs) >= 3 else set()
+
+    procs = wait_for(service, 60, step=0.2, what="the service eval --live starts, with its children")
+    assert isinstance(procs, set)
+    time.sleep(2.0)  # every child up
+    procs = _descendants(tool.popen.pid)
+    os.kill(tool.popen.pid, signal.SIGKILL)  # the tool alone: the kernel tells its child
+    wait_for(lambda: not [p for p in procs if alive(p)], 20, step=0.2, what="every process of the service to end")

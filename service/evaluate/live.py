@@ -9,7 +9,6 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -27,6 +26,7 @@ from service.config import FusewatchConfig, load_config
 from service.errors import FusewatchError
 from service.evaluate.rig_run import score_frames, truth_view
 from service.evaluate.scoring import Score
+from service.runtime.children import start_fusewatch
 
 M = TypeVar("M", bound=Message)
 ROOT = Path(__file__).resolve().parents[2]
@@ -74,8 +74,7 @@ class Service:
         self.log = workdir / "run.log"
         path = write_config(cfg, workdir / "rig.toml")
         with open(self.log, "wb") as out:
-            self.popen = subprocess.Popen([sys.executable, "-m", "service.cli", "run", "--config", str(path)], cwd=ROOT,
-                                          stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+            self.popen = start_fusewatch("run", "--config", str(path), stdout=out, stderr=subprocess.STDOUT)
 
     def session(self) -> zenoh.Session:
         from service.bus import zenoh_config

@@ -5,20 +5,18 @@ from __future__ import annotations
 import argparse
 import signal
 import subprocess
-import sys
 import time
 
 from service.arguments import add_bus_args, config_from_args
+from service.runtime.children import start_fusewatch
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-
     cfg = config_from_args(args)
     endpoint = cfg.zenoh.listen[0]
-    base = [sys.executable, "-m", "service.cli"]
     common = (["--config", args.config] if args.config else []) + (["--robot", args.robot] if args.robot else [])
-    run = subprocess.Popen(base + ["run", *common])
-    dash = subprocess.Popen(base + ["dash", "--port", str(args.port), "--connect", endpoint, *common])
+    run = start_fusewatch("run", *common)
+    dash = start_fusewatch("dash", "--port", str(args.port), "--connect", endpoint, *common)
     r = cfg.robot
     print(f"""
 fusewatch demo: robot {r!r} on the simulated scene ({cfg.sim.scenario}, seed {cfg.sim.seed})

@@ -1,0 +1,34 @@
+"""A command of fusewatch that a tool starts (`eval --live`, `bench pipeline`, `demo`, the fleet's
+bench): it must not outlive the tool. In its own session (so a Ctrl-C at the tool's terminal is
+the tool's to handle, and the tool stops it in order), with a parent-death signal: if the tool
+dies, by any signal, SIGKILL included, the kernel sends the child SIGTERM, and the supervisor
+stops the rest as on any SIGTERM. (After `make eval` was stopped by a timeout, the service its
+`eval --live` had started ran on with no parent for 18 minutes.)
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _die_with(parent: int) -> None:
+    """In the child, before exec: SIGTERM when the parent goes (and at once if it went already)."""
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    if os.getppid() != parent:
+        os._exit(1)
+
+
+def start_fusewatch(*args: str, **popen: Any) -> subprocess.Popen[Any]:
+    """``fusewatch ARGS`` (this interpreter, this checkout), ended when the caller is."""
+    parent = os.getpid()
+    return subprocess.Popen([sys.executable, "-m", "service.cli", *args], cwd=popen.pop("cwd", ROOT),
+                            start_new_session=True, preexec_fn=lambda: _die_with(parent), **popen)
