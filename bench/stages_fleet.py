@@ -151,27 +151,28 @@ def _run(fleet_proc: subprocess.Popen[bytes], routers: list[subprocess.Popen[byt
         time.sleep(3.0)  # the last messages in, and counted in a health report
         final = health[-1]
     span = t1 - t0
+    return {"robots": ROBOTS, "rate_hz": RATE_HZ, "seconds": SECONDS, "routers": 3, **_delivery(sent, final),
+            "fleet_cpu_core_fraction": round((cpu1[0] - cpu0[0]) / span, 3), "fleet_pss_mb": round(pss, 1),
+            "sightings_written_per_s": round((written1 - written0) / span, 1),
+            "q_people_p50_ms": _pct(q_people, 50), "q_people_p99_ms": _pct(q_people, 99), "q_people_asked": len(q_people),
+            "q_history_hour_p50_ms": _pct(q_history, 50), "q_history_hour_p99_ms": _pct(q_history, 99),
+            "q_history_stored_rows": stored,
+            "router_cpu_core_fraction": [round((b - a) / span, 3) for a, b in zip(cpu0[1:], cpu1[1:])],
+            # every hop counted: robot -> its router -> the fleet's router -> the fleet (and the queries)
+            "loopback_bytes_per_robot_per_s": round((lo1 - lo0) / span / ROBOTS),
+            "fleet_people": people_now,  # the stand-ins' pairs see the same people: about half the tracks
+            "robot_tracks": sum((i // 2) % 7 for i in range(ROBOTS))}
+
+
+def _delivery(sent: dict[str, int], final: Any) -> dict[str, Any]:
+    """What reached the fleet of what the stand-ins sent (people and obstacles each), what it shed."""
     flood_sent = sent.pop(f"r{FLOOD:03d}")
-    others = sum(sent.values())
+    total = 2 * (sum(sent.values()) + flood_sent)
     received = final.received.get("people", 0) + final.received.get("obstacles", 0)
     shed = int(final.info.get("shed", 0))
-    return {
-        "robots": ROBOTS, "rate_hz": RATE_HZ, "seconds": SECONDS, "routers": 3,
-        "messages_sent": 2 * (others + flood_sent), "messages_received": received,
-        "lost": 2 * (others + flood_sent) - received,
-        "ring_drops": dict(final.drops), "shed": shed, "shedding": final.info.get("shedding", ""),
-        "flood_sent": 2 * flood_sent, "flood_kept": 2 * flood_sent - shed,
-        "fleet_cpu_core_fraction": round((cpu1[0] - cpu0[0]) / span, 3), "fleet_pss_mb": round(pss, 1),
-        "sightings_written_per_s": round((written1 - written0) / span, 1),
-        "q_people_p50_ms": _pct(q_people, 50), "q_people_p99_ms": _pct(q_people, 99), "q_people_asked": len(q_people),
-        "q_history_hour_p50_ms": _pct(q_history, 50), "q_history_hour_p99_ms": _pct(q_history, 99),
-        "q_history_stored_rows": stored,
-        "router_cpu_core_fraction": [round((b - a) / span, 3) for a, b in zip(cpu0[1:], cpu1[1:])],
-        # every hop counted: robot -> its router -> the fleet's router -> the fleet (and the queries)
-        "loopback_bytes_per_robot_per_s": round((lo1 - lo0) / span / ROBOTS),
-        "fleet_people": people_now,  # the stand-ins' pairs see the same people: about half the tracks
-        "robot_tracks": sum((i // 2) % 7 for i in range(ROBOTS)),
-    }
+    return {"messages_sent": total, "messages_received": received, "lost": total - received,
+            "ring_drops": dict(final.drops), "shed": shed, "shedding": final.info.get("shedding", ""),
+            "flood_sent": 2 * flood_sent, "flood_kept": 2 * flood_sent - shed}
 
 
 def _ask(z: Any, seconds: float) -> tuple[list[float], list[float]]:
