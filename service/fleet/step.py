@@ -189,6 +189,8 @@ class FleetStep(Step):
                              len(self.history.pending), self.history.memory_rows, error)
             if error:
                 self.info["database_error"] = error
+            else:
+                self.info.pop("database_error", None)
             self.flag("database", error is not None)
         if now_ns - self._last_purge_ns >= PURGE_EVERY_S * 1e9:
             self._last_purge_ns = now_ns
