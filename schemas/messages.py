@@ -281,6 +281,8 @@ class Obstacles(Message):
     SCHEMA = "Obstacles/1"
     frame: str = "base"
     obstacles: list[Obstacle]
+    robot_pose: tuple[Float, Float, Float] | None = Field(
+        None, description="x, y, yaw of the robot in the map frame, when known (its localisation, or map_pose)")
 
 
 class RobotPose(Message):

@@ -83,7 +83,7 @@ def test_three_robots_through_a_router(tmp_path, spawn) -> None:
         if (robot, t) not in obstacles or not ppl.people:
             continue
         obs = obstacles[(robot, t)]
-        assert obs.frame == "map"
+        assert obs.frame == "map" and obs.robot_pose == pytest.approx(POSES[robot])  # where the robot stands
         x0, y0, yaw = POSES[robot]
         for p in ppl.people:
             if p.position_m is None:

@@ -237,8 +237,8 @@ polygon = [[0, 1], [4, 1], [4, 3], [0, 3]]
 class StandIn:
     """What a robot publishes for the fleet: its supervisor's token, people and obstacles (map)."""
 
-    def __init__(self, z: zenoh.Session, robot: str) -> None:
-        self.z, self.robot, self.seq = z, robot, 0
+    def __init__(self, z: zenoh.Session, robot: str, pose: tuple[float, float, float] | None = None) -> None:
+        self.z, self.robot, self.seq, self.pose = z, robot, 0, pose
         self.token = z.liveliness().declare_token(f"fusewatch/{robot}/alive/supervisor")
 
     def publish(self, people: list[tuple[int, float, float, float | None]]) -> None:
@@ -247,7 +247,7 @@ class StandIn:
         header = Header(robot=self.robot, source="detect", seq=self.seq, stamp_ns=now)
         ppl = People(people=[Person(id=i, stamp_ns=now, bbox=None, confidence=0.9, temperature_c=tc) for i, _, _, tc in people])
         obs = Obstacles(frame="map", obstacles=[Obstacle(id=i, center_m=(x, y), radius_m=0.5, velocity_mps=(0.0, 0.0))
-                                                for i, x, y, _ in people])
+                                                for i, x, y, _ in people], robot_pose=self.pose)
         self.z.put(f"fusewatch/{self.robot}/people", encode(ppl, header))
         self.z.put(f"fusewatch/{self.robot}/obstacles", encode(obs, header))
 
@@ -277,7 +277,7 @@ def test_the_fleet_server_merges_two_robots_keeps_their_history_and_says_who_ent
         z.declare_subscriber("fusewatch/fleet/events", lambda s: events.append(decode(s.payload.to_bytes(), ZoneEvent).body))
         z.declare_subscriber("fusewatch/fleet/health/fleet", lambda s: health.append(decode(s.payload.to_bytes(), Health).body))
         wait_for(lambda: health, 60, what="the fleet process's health")
-        alpha, bravo = StandIn(z, "alpha"), StandIn(z, "bravo")
+        alpha, bravo = StandIn(z, "alpha"), StandIn(z, "bravo", pose=(4.0, 0.0, 1.57))  # bravo by its map_pose
         z.put("fusewatch/alpha/people", b"not a message")  # counted and dropped
         start = time.monotonic()
         while time.monotonic() - start < 3.0:  # alpha and bravo both see one person in the aisle, bravo another
@@ -297,6 +297,7 @@ def test_the_fleet_server_merges_two_robots_keeps_their_history_and_says_who_ent
         assert {(s.robot, s.id) for s in shared.seen_by} == {("alpha", 3), ("bravo", 8)}
         assert shared.temperature_c == pytest.approx(36.2) and shared.zones == ["aisle"] and view.zones == {"aisle": 1}
         assert {r.robot: r.status for r in view.robots} == {"alpha": "live", "bravo": "live"}
+        assert {r.robot: r.pose for r in view.robots} == {"alpha": None, "bravo": (4.0, 0.0, 1.57)}
         assert [(e.zone, e.person, e.kind) for e in events] == [("aisle", shared.id, "entered")]
         # now, as any robot or dashboard asks
         now = decode(_get(z, "fusewatch/fleet/q/people")[0].ok.payload.to_bytes(), FleetPeople).body

@@ -72,7 +72,8 @@ STRATEGIES = {
                                  velocity_resolution_mps=positive),
     m.People: st.builds(m.People, people=st.lists(person, max_size=4)),
     m.Obstacles: st.builds(m.Obstacles, frame=name, obstacles=st.lists(st.builds(
-        m.Obstacle, id=st.integers(0, 99), center_m=vec2, radius_m=positive, velocity_mps=st.none() | vec2), max_size=3)),
+        m.Obstacle, id=st.integers(0, 99), center_m=vec2, radius_m=positive, velocity_mps=st.none() | vec2), max_size=3),
+        robot_pose=st.none() | vec3),
     m.RobotPose: st.builds(m.RobotPose, frame=name, x_m=finite, y_m=finite, yaw_rad=finite),
     m.FleetPeople: st.builds(m.FleetPeople, people=st.lists(st.builds(
         m.FleetPerson, id=st.integers(0, 99), position_m=vec2, velocity_mps=st.none() | vec2,

@@ -106,7 +106,8 @@ def obstacles(people: People, dc: DetectWorker, live: RobotPose | None = None) -
         v = p.velocity_mps
         out.append(Obstacle(id=p.id, center_m=(ox + c * x - s * y, oy + s * x + c * y), radius_m=dc.safety_radius_m,
                             velocity_mps=(c * v[0] - s * v[1], s * v[0] + c * v[1]) if v else None))
-    return Obstacles(frame="map" if pose else "base", obstacles=out)
+    return Obstacles(frame="map" if pose else "base", obstacles=out,
+                     robot_pose=(pose.x_m, pose.y_m, pose.yaw_rad) if pose else None)
 
 
 @worker("detect")

@@ -74,7 +74,8 @@ class RobotState:
     alive: bool = False
     last_ns: int = 0
     people: dict[int, Person] = field(default_factory=dict)  # its last people message, by track id
-    pose: RobotPose | None = None
+    pose: RobotPose | None = None  # its live pose, from its localisation (the `pose` key)
+    placed_at: tuple[float, float, float] | None = None  # else where its obstacles say it is
     degraded: dict[str, list[str]] = field(default_factory=dict)  # by process
     unplaced: int = 0  # obstacles messages in its base frame: no map pose, so not in the fleet's view
     budgets: dict[str, Budget] = field(default_factory=dict)  # by key
@@ -125,6 +126,8 @@ class FleetStep(Step):
             r.last_ns = max(r.last_ns, ctx.now_ns)
         elif isinstance(body, Obstacles):
             r.last_ns = max(r.last_ns, ctx.now_ns)
+            if body.robot_pose is not None and r.pose is None:  # its map_pose (a live pose comes on `pose`)
+                r.placed_at = body.robot_pose
             if body.frame != "map":
                 r.unplaced += 1
                 return []
@@ -212,7 +215,7 @@ class FleetStep(Step):
         for name, r in sorted(self.robots.items()):
             heard = now_ns - r.last_ns <= self.fs.stale_after_s * 2e9
             status = "live" if r.alive and heard else "stale" if r.alive or heard else "gone"
-            pose = (r.pose.x_m, r.pose.y_m, r.pose.yaw_rad) if r.pose else None
+            pose = (r.pose.x_m, r.pose.y_m, r.pose.yaw_rad) if r.pose else r.placed_at
             degraded = sorted({d for ds in r.degraded.values() for d in ds} | ({"no-map-pose"} if r.unplaced else set()))
             out.append(FleetRobot(robot=name, status=status, last_seen_ns=r.last_ns, pose=pose,  # type: ignore[arg-type]
                                   people=len(r.people), degraded=degraded))
