@@ -96,10 +96,35 @@ EVAL_LIVE_RUNS: list[tuple[str, list[str], list[Path]]] = [
 ]
 
 
+# `make eval`'s runs are on one simulated clock each, so two at a time (one a core) measure the same
+# as one at a time, in about half the time; benchmarks and the live rigs measure time, so run alone
+PARALLEL = {"bench": 1, "eval": 2, "eval_live": 1}
+
+
+def _one(i: int, n: int, name: str, args: list[str], needs: list[Path]) -> tuple[list[dict[str, Any]], float | None]:
+    """One run's JSON lines (or why it was skipped or failed) and how long it took."""
+    missing = [str(p) for p in needs if not p.exists()]
+    print(f"[{i}/{n}] {name}: fusewatch {' '.join(args)}", file=sys.stderr, flush=True)
+    if missing:
+        print(f"    {name} skipped: {missing}", file=sys.stderr, flush=True)
+        return [{"run": name, "skipped": f"not there: {', '.join(missing)}"}], None
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, "-m", "service.cli", *args], cwd=ROOT, capture_output=True, text=True)
+    took = round(time.monotonic() - t0, 1)
+    if r.returncode != 0:
+        print(f"    {name} failed in {took} s", file=sys.stderr, flush=True)
+        return [{"run": name, "failed": (r.stderr or r.stdout).strip().splitlines()[-1:], "seconds": took}], took
+    print(f"    {name}: {took} s", file=sys.stderr, flush=True)
+    return [{"run": name, **json.loads(line)} for line in r.stdout.splitlines() if line.startswith("{")], took
+
+
 def run_all(kind: str, runs: list[tuple[str, list[str], list[Path]]], only: list[str] | None = None,
             out: Path = OUT) -> None:
     """Run ``runs`` (or those named in ``only``, keeping the other runs' rows from before) and
-    keep their JSON lines in docs/report/<kind>.jsonl, their times in <kind>_times.json."""
+    keep their JSON lines in docs/report/<kind>.jsonl, their times in <kind>_times.json (and the
+    whole target's, ``wall``)."""
+    from concurrent.futures import ThreadPoolExecutor
+
     out.mkdir(parents=True, exist_ok=True)
     unknown = sorted(set(only or []) - {name for name, _, _ in runs})
     if unknown:
@@ -109,26 +134,18 @@ def run_all(kind: str, runs: list[tuple[str, list[str], list[Path]]], only: list
     lines = [x for x in _load(out, kind) if only is not None and x.get("run") not in only]
     times_path = out / f"{kind}_times.json"
     times: dict[str, float] = json.loads(times_path.read_text()) if only is not None and times_path.exists() else {}
-    for i, (name, args, needs) in enumerate(chosen, 1):
-        missing = [str(p) for p in needs if not p.exists()]
-        print(f"[{i}/{len(chosen)}] {name}: fusewatch {' '.join(args)}", file=sys.stderr, flush=True)
-        if missing:
-            lines.append({"run": name, "skipped": f"not there: {', '.join(missing)}"})
-            print(f"    skipped: {missing}", file=sys.stderr, flush=True)
-            continue
-        t0 = time.monotonic()
-        r = subprocess.run([sys.executable, "-m", "service.cli", *args], cwd=ROOT, capture_output=True, text=True)
-        times[name] = took = round(time.monotonic() - t0, 1)
-        if r.returncode != 0:
-            lines.append({"run": name, "failed": (r.stderr or r.stdout).strip().splitlines()[-1:], "seconds": took})
-            print(f"    failed in {took} s", file=sys.stderr, flush=True)
-            continue
-        for line in r.stdout.splitlines():
-            if line.startswith("{"):
-                lines.append({"run": name, **json.loads(line)})
-        print(f"    {took} s", file=sys.stderr, flush=True)
+    t0 = time.monotonic()
+    with ThreadPoolExecutor(PARALLEL.get(kind, 1)) as pool:
+        results = list(pool.map(lambda item: _one(item[0], len(chosen), *item[1]), enumerate(chosen, 1)))
+    for (name, _, _), (rows, took) in zip(chosen, results):
+        lines += rows
+        if took is not None:
+            times[name] = took
     (out / f"{kind}.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
-    times_path.write_text(json.dumps({name: times[name] for name, _, _ in runs if name in times}, indent=1) + "\n")
+    kept = {name: times[name] for name, _, _ in runs if name in times}
+    if only is None:
+        kept["wall"] = round(time.monotonic() - t0, 1)
+    times_path.write_text(json.dumps(kept, indent=1) + "\n")
 
 
 def machine() -> dict[str, Any]:
@@ -389,7 +406,9 @@ def took(out: Path = OUT) -> list[str]:
         path = out / f"{kind}_times.json"
         if path.exists():
             times = json.loads(path.read_text())
-            said.append(f"`{target}` {sum(times.values()) / 60:.1f} min ({len(times)} runs)")
+            wall = times.pop("wall", None)
+            said.append(f"`{target}` {wall / 60:.1f} min" if wall is not None else f"`{target}`")
+            said[-1] += f" ({len(times)} runs, {sum(times.values()) / 60:.1f} min of runs)"
     return ["Time on this machine: " + "; ".join(said) + ".", ""] if said else []
 
 

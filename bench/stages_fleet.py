@@ -2,7 +2,8 @@
 
 Fifty light stand-ins (bench/fleet_standin.py, two processes of 25, one on each of two routers)
 publish what robots publish for the fleet, 30 people messages and 30 obstacles messages a second
-each with 0-6 people; one of them floods at ten times that. The fleet process (`fusewatch
+each with 0-6 people; one of them floods at ten times that. Two whole robots (`fusewatch run` on
+the simulated scene, at 10 Hz) are among them. The fleet process (`fusewatch
 fleet`) is on the third router, with one hour of a robot's sightings already in its database.
 Measured from outside: what reached it of what was sent (its health's counts, by key), what it
 shed, its CPU (user + system, /proc/<pid>/stat) and PSS, the sightings written a second, `q/people`
@@ -32,6 +33,30 @@ SECONDS = 30.0
 RATE_HZ = 30.0
 FLOOD = ROBOTS - 1  # the last robot floods
 HOUR_ROBOT = "r999"  # an hour of its sightings is in the database before the run
+# Two whole robots among the stand-ins: `fusewatch run` on the simulated scene (RGB-D and thermal
+# at 10 Hz, so that two fit on this machine beside everything else), each at its map_pose
+FULL = """robot = "{robot}"
+[zenoh]
+listen = ["tcp/127.0.0.1:{port}"]
+[[sensors]]
+name = "rgbd0"
+kind = "sim_rgbd"
+rate_hz = 10
+[[sensors]]
+name = "thermal0"
+kind = "sim_thermal"
+rate_hz = 8.7
+[workers.radar]
+enabled = false
+[workers.detect]
+laser = ""
+radar_targets = false
+[workers.detect.map_pose]
+x_m = {x}
+y_m = -30.0
+yaw_rad = 1.57
+"""
+FULL_ROBOTS = ("full0", "full1")
 SETTLE_S = 6.0  # the measured window starts this long after the stand-ins do
 
 
@@ -105,69 +130,93 @@ def fleet() -> dict[str, Any]:
     cfg = tmp / "fleet.toml"
     cfg.write_text(f'[zenoh]\nlisten = []\nconnect = ["{eps[0]}"]\n[fleet]\ndatabase = "{tmp / "fleet.db"}"\n')
     fleet_proc = _cli("fleet", "--config", str(cfg), "--connect", eps[0])
+    full = []
+    for k, name in enumerate(FULL_ROBOTS):
+        (tmp / f"{name}.toml").write_text(FULL.format(robot=name, port=_free_port(), x=10.0 * k))
+        full.append(_cli("run", "--config", str(tmp / f"{name}.toml"), "--connect", eps[1 + k]))
     try:
-        return _run(fleet_proc, routers, eps, stored)
+        return _run(fleet_proc, routers, eps, stored, full)
     finally:
-        for p in [fleet_proc, *routers]:
+        for p in [*full, fleet_proc, *routers]:
             p.terminate()
-        for p in [fleet_proc, *routers]:
+        for p in [*full, fleet_proc, *routers]:
             try:
                 p.wait(10)
             except subprocess.TimeoutExpired:
                 p.kill()
 
 
+def _standins(eps: list[str]) -> list[subprocess.Popen[str]]:
+    half = ROBOTS // 2
+    return [subprocess.Popen([sys.executable, "-m", "bench.fleet_standin", "--connect", eps[1 + k], "--first",
+                              str(k * half), "--count", str(half), "--rate", str(RATE_HZ), "--seconds", str(SECONDS),
+                              "--flood", str(FLOOD)], stdout=subprocess.PIPE, text=True) for k in (0, 1)]
+
+
+def _window(z: Any, fleet_proc: subprocess.Popen[bytes], routers: list[subprocess.Popen[bytes]],
+            health: list[Any]) -> dict[str, Any]:
+    """The measured window: CPU, bytes, writes and the queries' times while the robots publish."""
+    pids = [fleet_proc.pid, *(r.pid for r in routers)]
+    cpu0, lo0, t0 = [_cpu_s(p) for p in pids], _loopback_bytes(), time.monotonic()
+    written0 = int(health[-1].info.get("written", 0))
+    q_people, q_history = _ask(z, SECONDS - SETTLE_S - 3.0)
+    cpu1, lo1, span = [_cpu_s(p) for p in pids], _loopback_bytes(), time.monotonic() - t0
+    info = health[-1].info
+    return {"fleet_cpu_core_fraction": round((cpu1[0] - cpu0[0]) / span, 3), "fleet_pss_mb": round(_pss_mb(fleet_proc.pid), 1),
+            "sightings_written_per_s": round((int(info.get("written", 0)) - written0) / span, 1),
+            "q_people_p50_ms": _pct(q_people, 50), "q_people_p99_ms": _pct(q_people, 99), "q_people_asked": len(q_people),
+            "q_history_hour_p50_ms": _pct(q_history, 50), "q_history_hour_p99_ms": _pct(q_history, 99),
+            "router_cpu_core_fraction": [round((b - a) / span, 3) for a, b in zip(cpu0[1:], cpu1[1:])],
+            # every hop counted: robot -> its router -> the fleet's router -> the fleet (and the queries)
+            "loopback_bytes_per_robot_per_s": round((lo1 - lo0) / span / ROBOTS),
+            # the stand-ins' pairs see the same people (half their tracks), the whole robots their own scenes
+            "fleet_people": int(info.get("people", 0)), "standin_tracks": sum((i // 2) % 7 for i in range(ROBOTS)),
+            "full_robots_in_view": int(info.get("robots", 0)) - ROBOTS}
+
+
 def _run(fleet_proc: subprocess.Popen[bytes], routers: list[subprocess.Popen[bytes]], eps: list[str],
-         stored: int) -> dict[str, Any]:
+         stored: int, full: list[subprocess.Popen[bytes]]) -> dict[str, Any]:
     import zenoh
 
     from schemas import Health, decode
     from service.bus import zenoh_config
 
     health: list[Health] = []
+    detect: dict[str, Health] = {}  # the whole robots' detect workers: what they published
+
+    def on_detect(s: zenoh.Sample) -> None:
+        detect[str(s.key_expr).split("/")[1]] = decode(s.payload.to_bytes(), Health).body
+
     with zenoh.open(zenoh_config("client", connect=[eps[0]], multicast=False)) as z:
         z.declare_subscriber("fusewatch/fleet/health/fleet", lambda s: health.append(decode(s.payload.to_bytes(), Health).body))
+        z.declare_subscriber("fusewatch/full*/health/detect", on_detect)
         deadline = time.monotonic() + 60
         while not health and time.monotonic() < deadline:
             time.sleep(0.1)
         if not health:
             raise RuntimeError("no health from the fleet process within 60 s (try `fusewatch fleet` by hand)")
-        half = ROBOTS // 2
-        standins = [subprocess.Popen([sys.executable, "-m", "bench.fleet_standin", "--connect", eps[1 + k], "--first",
-                                      str(k * half), "--count", str(half), "--rate", str(RATE_HZ), "--seconds", str(SECONDS),
-                                      "--flood", str(FLOOD)], stdout=subprocess.PIPE, text=True) for k in (0, 1)]
+        standins = _standins(eps)
         time.sleep(SETTLE_S)
-        pids = [fleet_proc.pid, *(r.pid for r in routers)]
-        cpu0, lo0, t0 = [_cpu_s(p) for p in pids], _loopback_bytes(), time.monotonic()
-        written0 = int(health[-1].info.get("written", 0))
-        q_people, q_history = _ask(z, SECONDS - SETTLE_S - 3.0)
-        cpu1, lo1, t1 = [_cpu_s(p) for p in pids], _loopback_bytes(), time.monotonic()
-        written1, pss = int(health[-1].info.get("written", 0)), _pss_mb(fleet_proc.pid)
-        people_now = int(health[-1].info.get("people", 0))
+        window = _window(z, fleet_proc, routers, health)
         sent: dict[str, int] = {}
         for s in standins:
             out, _ = s.communicate(timeout=SECONDS + 30)
             sent.update(json.loads(out.strip().splitlines()[-1])["sent"])
+        for p in full:  # their last health says all they published
+            p.terminate()
+            p.wait(20)
         time.sleep(3.0)  # the last messages in, and counted in a health report
+        published = {name: h.published.get("people", 0) + h.published.get("obstacles", 0) for name, h in detect.items()}
         final = health[-1]
-    span = t1 - t0
-    return {"robots": ROBOTS, "rate_hz": RATE_HZ, "seconds": SECONDS, "routers": 3, **_delivery(sent, final),
-            "fleet_cpu_core_fraction": round((cpu1[0] - cpu0[0]) / span, 3), "fleet_pss_mb": round(pss, 1),
-            "sightings_written_per_s": round((written1 - written0) / span, 1),
-            "q_people_p50_ms": _pct(q_people, 50), "q_people_p99_ms": _pct(q_people, 99), "q_people_asked": len(q_people),
-            "q_history_hour_p50_ms": _pct(q_history, 50), "q_history_hour_p99_ms": _pct(q_history, 99),
-            "q_history_stored_rows": stored,
-            "router_cpu_core_fraction": [round((b - a) / span, 3) for a, b in zip(cpu0[1:], cpu1[1:])],
-            # every hop counted: robot -> its router -> the fleet's router -> the fleet (and the queries)
-            "loopback_bytes_per_robot_per_s": round((lo1 - lo0) / span / ROBOTS),
-            "fleet_people": people_now,  # the stand-ins' pairs see the same people: about half the tracks
-            "robot_tracks": sum((i // 2) % 7 for i in range(ROBOTS))}
+    return {"robots": ROBOTS, "rate_hz": RATE_HZ, "seconds": SECONDS, "routers": 3, **_delivery(sent, final, published),
+            "full_robots": len(full), "full_robots_published": published, "q_history_stored_rows": stored, **window}
 
 
-def _delivery(sent: dict[str, int], final: Any) -> dict[str, Any]:
-    """What reached the fleet of what the stand-ins sent (people and obstacles each), what it shed."""
+def _delivery(sent: dict[str, int], final: Any, published: dict[str, int]) -> dict[str, Any]:
+    """What reached the fleet of what the stand-ins sent (people and obstacles each) and the whole
+    robots published, what it shed."""
     flood_sent = sent.pop(f"r{FLOOD:03d}")
-    total = 2 * (sum(sent.values()) + flood_sent)
+    total = 2 * (sum(sent.values()) + flood_sent) + sum(published.values())
     received = final.received.get("people", 0) + final.received.get("obstacles", 0)
     shed = int(final.info.get("shed", 0))
     return {"messages_sent": total, "messages_received": received, "lost": total - received,

@@ -143,6 +143,6 @@ def test_named_runs_run_again_and_the_others_rows_and_times_are_kept(tmp_path: P
     assert again[1]["run"] == "a" and again[1]["stage"] == "fusion"
     times = json.loads((out / "eval_times.json").read_text())
     assert list(times) == ["a", "b"] and all(t > 0 for t in times.values())
-    assert took(out)[0].startswith("Time on this machine: `make eval` ") and "(2 runs)" in took(out)[0]
+    assert took(out)[0].startswith("Time on this machine: `make eval` ") and "(2 runs, " in took(out)[0]
     with pytest.raises(SystemExit, match="no run named c"):
         run_all("eval", runs, only=["c"], out=out)
