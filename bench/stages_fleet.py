@@ -56,7 +56,9 @@ x_m = {x}
 y_m = -30.0
 yaw_rad = 1.57
 """
-FULL_ROBOTS = ("full0", "full1")
+# how many (FUSEWATCH_BENCH_FLEET_FULL): on two cores, two whole robots beside everything else
+# saturate the machine, and the fleet's own figures are then the machine's
+FULL_ROBOTS = tuple(f"full{k}" for k in range(int(os.environ.get("FUSEWATCH_BENCH_FLEET_FULL", "2"))))
 SETTLE_S = 6.0  # the measured window starts this long after the stand-ins do
 
 
@@ -133,7 +135,9 @@ def fleet() -> dict[str, Any]:
     full = []
     for k, name in enumerate(FULL_ROBOTS):
         (tmp / f"{name}.toml").write_text(FULL.format(robot=name, port=_free_port(), x=10.0 * k))
-        full.append(_cli("run", "--config", str(tmp / f"{name}.toml"), "--connect", eps[1 + k]))
+        # on the fleet's own router: a `fusewatch run` robot on another router of the mesh is not
+        # heard across it (its token is, its data and queryables are not; docs/PERFORMANCE.md)
+        full.append(_cli("run", "--config", str(tmp / f"{name}.toml"), "--connect", eps[0]))
     try:
         return _run(fleet_proc, routers, eps, stored, full)
     finally:
@@ -187,14 +191,20 @@ def _run(fleet_proc: subprocess.Popen[bytes], routers: list[subprocess.Popen[byt
     def on_detect(s: zenoh.Sample) -> None:
         detect[str(s.key_expr).split("/")[1]] = decode(s.payload.to_bytes(), Health).body
 
-    with zenoh.open(zenoh_config("client", connect=[eps[0]], multicast=False)) as z:
+    # a peer, as the fleet process is: a robot's processes are peers that link to the peers they
+    # hear of, and a client of the router alone missed the whole robots' health
+    with zenoh.open(zenoh_config("peer", listen=["tcp/127.0.0.1:0"], connect=[eps[0]], multicast=False)) as z:
         z.declare_subscriber("fusewatch/fleet/health/fleet", lambda s: health.append(decode(s.payload.to_bytes(), Health).body))
-        z.declare_subscriber("fusewatch/full*/health/detect", on_detect)
+        z.declare_subscriber("fusewatch/full$*/health/detect", on_detect)
         deadline = time.monotonic() + 60
         while not health and time.monotonic() < deadline:
             time.sleep(0.1)
         if not health:
             raise RuntimeError("no health from the fleet process within 60 s (try `fusewatch fleet` by hand)")
+        deadline = time.monotonic() + 90  # the whole robots up and finding people before the crowd comes
+        while time.monotonic() < deadline and not (len(detect) == len(full) and
+                                                   all(h.published.get("people", 0) for h in detect.values())):
+            time.sleep(0.2)
         standins = _standins(eps)
         time.sleep(SETTLE_S)
         window = _window(z, fleet_proc, routers, health)
