@@ -36,15 +36,16 @@ def run_scene(scenario: str, frames: int, seed: int | None = None, score: Score 
 
 
 def _default_scene(seed: int) -> Score:
-    return run_scene("default", 900, seed=seed)
+    return run_scene("default", 600, seed=seed)
 
 
 @pytest.fixture(scope="module")
 def default_scene() -> Score:
-    """Two seeded scenes of four walkers who cross, pass behind one another and pause, 30 s each,
-    side by side (independent scenes; CI has two cores). Each of seeds 1-4 alone passes every
-    bound below (P 0.976-0.992, R 0.967-0.992, heading 0.061-0.069 rad, speed RMS 0.085-0.096 m/s);
-    `make eval` pools more."""
+    """Two seeded scenes of four walkers who cross, pass behind one another and pause, 20 s each
+    (as `make eval`'s people_sim), side by side (independent scenes; CI has two cores). Seeds 1, 2
+    pooled: P / R 0.982 / 0.987, heading 0.061 rad, speed RMS 0.089 m/s, 0.80 switches per 100
+    track-s; seeds 3, 4: 0.976 / 0.975, 0.064, 0.090, 0 (30 s scenes each alone: P 0.976-0.992,
+    R 0.967-0.992, heading 0.061-0.069, speed 0.085-0.096)."""
     s = Score()
     with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
         for part in pool.map(_default_scene, (1, 2)):
@@ -69,7 +70,7 @@ def test_speed_and_heading_follow_the_walkers(default_scene) -> None:
 
 def test_ids_stay_stable_when_people_cross(default_scene) -> None:
     s = default_scene.summary()
-    assert s["track_seconds"] > 150  # two scenes of four walkers: about 94 track-seconds each
+    assert s["track_seconds"] > 100  # two scenes of four walkers: about 60 track-seconds each
     assert s["id_switches_per_100_track_s"] <= 1.0, s
 
 
