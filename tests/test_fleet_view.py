@@ -256,6 +256,7 @@ def _get(z: zenoh.Session, selector: str) -> list[zenoh.Reply]:
     return list(z.get(selector, timeout=5.0))
 
 
+@pytest.mark.exclusive
 def test_the_fleet_server_merges_two_robots_keeps_their_history_and_says_who_enters_and_who_goes(tmp_path, spawn) -> None:
     router = free_endpoint()
     spawn("router", "--listen", router, name="router")

@@ -83,6 +83,7 @@ def _health_of():  # type: ignore[no-untyped-def]
     return latest, on_health
 
 
+@pytest.mark.exclusive
 def test_a_stopped_child_is_killed_and_restarted_and_its_liveliness_token_comes_back(tmp_path, endpoint, spawn) -> None:
     cfg = write_config(tmp_path / "c.toml", endpoint, robot="stall1", extra=ONLY_LASER + "[supervisor]\nstall_after_s = 2\n")
     spawn("run", "--config", str(cfg), name="run")

@@ -7,12 +7,15 @@ import signal
 import socket
 import time
 
+import pytest
+
 from schemas import Health, decode
 from tests.conftest import alive, session, wait_for, write_config
 
 EXPECTED = {"rgbd0", "thermal0", "radar0", "laser0", "fusion", "radar", "detect", "supervisor"}
 
 
+@pytest.mark.exclusive
 def test_run_restarts_a_killed_child_and_stops_everything_on_sigterm(tmp_path, endpoint, spawn) -> None:
     cfg = write_config(tmp_path / "c.toml", endpoint, robot="sup")
     notify = tmp_path / "notify.sock"
@@ -60,6 +63,7 @@ def test_run_restarts_a_killed_child_and_stops_everything_on_sigterm(tmp_path, e
     sock.close()
 
 
+@pytest.mark.exclusive
 def test_restart_happened_within_two_seconds(tmp_path, endpoint, spawn) -> None:
     """A killed child is running again within 2 s: the new process's own health says when it
     started (its uptime when heard, on the same host's clock), which is after it was spawned."""
