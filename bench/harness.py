@@ -8,6 +8,7 @@ import pkgutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -24,6 +25,26 @@ class Stage:
     iterations: int
     warmup: int
     description: str
+
+
+def cpu_s(pid: int) -> float:
+    """User + system CPU seconds process ``pid`` has used (/proc/<pid>/stat)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def memory_mb(pids: list[int], field: str) -> float:
+    """Sum of a /proc/<pid>/smaps_rollup field: Rss counts shared libraries once per process,
+    Pss shares them out, so the Pss total is what the processes use together."""
+    total = 0
+    for pid in pids:
+        try:
+            for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
+                if line.startswith(field + ":"):
+                    total += int(line.split()[1])
+        except (FileNotFoundError, PermissionError):
+            pass
+    return round(total / 1024, 1)
 
 
 REGISTRY: dict[str, Stage] = {}

@@ -25,7 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from bench.harness import register_measured
+from bench.harness import cpu_s, memory_mb, register_measured
+from service.bus import free_port
 from service.runtime.children import start_fusewatch
 
 ROBOTS = 50
@@ -62,11 +63,6 @@ FULL_ROBOTS = tuple(f"full{k}" for k in range(int(os.environ.get("FUSEWATCH_BENC
 SETTLE_S = 6.0  # the measured window starts this long after the stand-ins do
 
 
-def _cpu_s(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def _loopback_bytes() -> int:
     """Bytes the loopback interface carried (every link here is on it: robots, routers, fleet)."""
     for line in Path("/proc/net/dev").read_text().splitlines():
@@ -74,19 +70,6 @@ def _loopback_bytes() -> int:
         if name.strip() == "lo":
             return int(rest.split()[0])  # received; on loopback each byte sent is received once
     return 0
-
-
-def _pss_mb(pid: int) -> float:
-    for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
-        if line.startswith("Pss:"):
-            return int(line.split()[1]) / 1024
-    return 0.0
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _wait_listening(port: int, timeout: float = 30.0) -> None:
@@ -121,7 +104,7 @@ def _hour_of_sightings(db: Path) -> int:
 def fleet() -> dict[str, Any]:
     tmp = Path(tempfile.mkdtemp())
     stored = _hour_of_sightings(tmp / "fleet.db")
-    ports = [_free_port() for _ in range(3)]
+    ports = [free_port() for _ in range(3)]
     eps = [f"tcp/127.0.0.1:{p}" for p in ports]
     routers = [_cli("router", "--listen", eps[0])]
     _wait_listening(ports[0])
@@ -134,7 +117,7 @@ def fleet() -> dict[str, Any]:
     fleet_proc = _cli("fleet", "--config", str(cfg), "--connect", eps[0])
     full = []
     for k, name in enumerate(FULL_ROBOTS):
-        (tmp / f"{name}.toml").write_text(FULL.format(robot=name, port=_free_port(), x=10.0 * k))
+        (tmp / f"{name}.toml").write_text(FULL.format(robot=name, port=free_port(), x=10.0 * k))
         # on the fleet's own router: a `fusewatch run` robot on another router of the mesh is not
         # heard across it (its token is, its data and queryables are not; docs/PERFORMANCE.md)
         full.append(_cli("run", "--config", str(tmp / f"{name}.toml"), "--connect", eps[0]))
@@ -161,12 +144,12 @@ def _window(z: Any, fleet_proc: subprocess.Popen[bytes], routers: list[subproces
             health: list[Any]) -> dict[str, Any]:
     """The measured window: CPU, bytes, writes and the queries' times while the robots publish."""
     pids = [fleet_proc.pid, *(r.pid for r in routers)]
-    cpu0, lo0, t0 = [_cpu_s(p) for p in pids], _loopback_bytes(), time.monotonic()
+    cpu0, lo0, t0 = [cpu_s(p) for p in pids], _loopback_bytes(), time.monotonic()
     written0 = int(health[-1].info.get("written", 0))
     q_people, q_history = _ask(z, SECONDS - SETTLE_S - 3.0)
-    cpu1, lo1, span = [_cpu_s(p) for p in pids], _loopback_bytes(), time.monotonic() - t0
+    cpu1, lo1, span = [cpu_s(p) for p in pids], _loopback_bytes(), time.monotonic() - t0
     info = health[-1].info
-    return {"fleet_cpu_core_fraction": round((cpu1[0] - cpu0[0]) / span, 3), "fleet_pss_mb": round(_pss_mb(fleet_proc.pid), 1),
+    return {"fleet_cpu_core_fraction": round((cpu1[0] - cpu0[0]) / span, 3), "fleet_pss_mb": memory_mb([fleet_proc.pid], "Pss"),
             "sightings_written_per_s": round((int(info.get("written", 0)) - written0) / span, 1),
             "q_people_p50_ms": _pct(q_people, 50), "q_people_p99_ms": _pct(q_people, 99), "q_people_asked": len(q_people),
             "q_history_hour_p50_ms": _pct(q_history, 50), "q_history_hour_p99_ms": _pct(q_history, 99),

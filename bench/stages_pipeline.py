@@ -18,27 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.harness import register_measured
+from bench.harness import memory_mb, register_measured
 from service.runtime.children import start_fusewatch
 
 DURATION_S = float(os.environ.get("FUSEWATCH_BENCH_PIPELINE_S", "20"))
 # TOML added to the run's configuration, to measure a setting beside the default (the placements
 # in service/placement.py were compared so: FUSEWATCH_BENCH_EXTRA='[supervisor]\ncpus = "off"')
 EXTRA_CONFIG = os.environ.get("FUSEWATCH_BENCH_EXTRA", "")
-
-
-def _memory_mb(pids: list[int], field: str) -> float:
-    """Sum of a /proc/<pid>/smaps_rollup field: Rss counts shared libraries once per process,
-    Pss shares them out, so the Pss total is what the processes use together."""
-    total = 0
-    for pid in pids:
-        try:
-            for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
-                if line.startswith(field + ":"):
-                    total += int(line.split()[1])
-        except (FileNotFoundError, PermissionError):
-            pass
-    return round(total / 1024, 1)
 
 
 def _start_service() -> tuple[subprocess.Popen[bytes], str]:
@@ -61,11 +47,11 @@ def _memory(health: dict, service_pid: int) -> dict:
     parents = {int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1]) for pid in pids
                if Path(f"/proc/{pid}/stat").exists()}
     pids = sorted(set(pids) | (parents - {os.getpid(), service_pid}) | {service_pid})
-    rss, pss = _memory_mb(pids, "Rss"), _memory_mb(pids, "Pss")
+    rss, pss = memory_mb(pids, "Rss"), memory_mb(pids, "Pss")
     names: dict[int, list[str]] = {}  # the simulated sensors share one process
     for name, h in sorted(health.items()):
         names.setdefault(h.pid, []).append(name)
-    by_process = {"+".join(ns): _memory_mb([pid], "Pss") for pid, ns in names.items()}
+    by_process = {"+".join(ns): memory_mb([pid], "Pss") for pid, ns in names.items()}
     by_process["zygote"] = round(pss - sum(by_process.values()), 1)
     return {"rss_total_mb": rss, "pss_total_mb": pss, "pss_by_process_mb": by_process, "processes": len(pids)}
 

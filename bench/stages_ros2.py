@@ -11,7 +11,6 @@ user + system time over the run (/proc/<pid>/stat), as a share of one core.
 
 from __future__ import annotations
 
-import os
 import subprocess
 import tempfile
 import threading
@@ -20,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.harness import register_measured
+from bench.harness import cpu_s, register_measured
 from service.runtime.children import start_fusewatch
 
 RATE_HZ, WARMUP_S, DURATION_S = 30.0, 6.0, 20.0
@@ -33,11 +32,6 @@ router = []
 [ros2.topics.markers]
 rate_hz = {markers_hz}
 """
-
-
-def _cpu_s(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _people(stamp_ns: int, k: int) -> tuple[object, object]:
@@ -74,14 +68,14 @@ def _publish(bus: object, proc: subprocess.Popen[bytes], measuring: threading.Ev
     while time.monotonic() < t_end:
         if cpu0 is None and time.monotonic() > t_end - DURATION_S:
             measuring.set()
-            cpu0, t0 = _cpu_s(proc.pid), time.monotonic()
+            cpu0, t0 = cpu_s(proc.pid), time.monotonic()
         stamp = time.time_ns()
         p, o = _people(stamp, k)
         people.put(p, stamp)
         obstacles.put(o, stamp)
         k += 1
         time.sleep(max(0.0, (1.0 / RATE_HZ) - (time.time_ns() - stamp) / 1e9))
-    cpu = (_cpu_s(proc.pid) - (cpu0 or 0.0)) / (time.monotonic() - t0)
+    cpu = (cpu_s(proc.pid) - (cpu0 or 0.0)) / (time.monotonic() - t0)
     measuring.clear()
     return cpu
 

@@ -9,7 +9,6 @@ image). Each message carries its send time; both processes read the same host cl
 from __future__ import annotations
 
 import json
-import socket
 import subprocess
 import sys
 import time
@@ -17,16 +16,11 @@ import time
 import numpy as np
 
 from bench.harness import register_measured
+from service.bus import free_port
 
 SIZES = {"people_1k": 1_000, "laser_10k": 10_000, "rgbd_1.5M": 1_536_000, "fused_3.7M": 3_686_000}
 MESSAGES = 60  # per size
 RATE_HZ = 30.0
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def subscribe(endpoint: str, total: int) -> None:
@@ -60,7 +54,7 @@ def transport() -> dict:
 
     from service.bus import zenoh_config
 
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     total = MESSAGES * len(SIZES)
     sub = subprocess.Popen([sys.executable, "-c", f"from bench.stages_transport import subscribe; "
                             f"subscribe({endpoint!r}, {total})"], stdout=subprocess.PIPE, text=True)
