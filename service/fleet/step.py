@@ -117,8 +117,7 @@ class FleetStep(Step):
             return []
         r = self.robots.setdefault(header.robot, RobotState())
         # by the robot's own capture stamps, not by when the step gets to them (a backlog is no flood)
-        budget = r.budgets.setdefault(key, Budget(self.fs.robot_rate_hz))
-        if isinstance(body, (People, Obstacles)) and not budget.take(header.stamp_ns):
+        if isinstance(body, (People, Obstacles)) and not self._budget(r, key).take(header.stamp_ns):
             r.shed += 1
             return []
         if isinstance(body, People):
@@ -135,6 +134,9 @@ class FleetStep(Step):
         elif isinstance(body, RobotPose):
             r.pose = body
         return []
+
+    def _budget(self, r: RobotState, key: str) -> Budget:
+        return r.budgets.setdefault(key, Budget(self.fs.robot_rate_hz))
 
     def _observe(self, robot: str, r: RobotState, body: Obstacles, stamp_ns: int) -> None:
         seen = []
