@@ -43,6 +43,7 @@ def same_people(a: People, b: People) -> bool:
     return True
 
 
+@pytest.mark.exclusive  # which thermal frame pairs with which RGB-D frame is timing: beside another test, 87 of 97 matched
 def test_a_recording_stands_in_for_the_rgbd_and_thermal_cameras(tmp_path: Path, endpoint: str, spawn) -> None:
     live_cfg = write_config(tmp_path / "live.toml", endpoint, robot="live", extra=PIPELINE + (
         "[[sensors]]\nname = \"rgbd0\"\nkind = \"sim_rgbd\"\nrate_hz = 15\n"
