@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test check bench eval eval-live venv clean
+.PHONY: demo test check arm64-wheels bench eval eval-live venv clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -31,6 +31,11 @@ test: $(STAMP) check
 check: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/mypy
+
+# every dependency as arm64 wheels for JetPack 6's, Pi OS bookworm's and trixie's Pythons (needs
+# PyPI; CI runs it before the tests: .ci/run)
+arm64-wheels: $(STAMP)
+	UV=$(BIN)/uv .ci/arm64-wheels
 
 # every benchmark / every evaluation on one clock / the rigs through real processes (on the wall
 # clock: apart, so that make eval takes minutes); each writes its JSON to docs/report/ and docs/REPORT.md
