@@ -10,7 +10,7 @@ from typing import Literal
 from service.config.supervisor import SupervisorSettings
 from service.errors import EXIT_CANNOT_START
 
-STABLE_AFTER_S = 30.0  # a child that ran this long starts again from the first back-off
+STABLE_AFTER_S = 30.0  # a child that ran this long starts again from the first back-off, out of a crash loop
 
 State = Literal["running", "waiting", "failed", "finished"]
 
@@ -20,7 +20,7 @@ class Child:
     """The supervisor's record of one child process (times are the supervisor's monotonic clock)."""
 
     name: str
-    required: bool = True
+    required: bool = False
     state: State = "waiting"
     started: float = 0.0
     pid: int | None = None
@@ -29,6 +29,7 @@ class Child:
     backoff_s: float = 0.0
     restarts: deque[float] = field(default_factory=deque)  # when it was restarted, within the window
     restarts_total: int = 0
+    crashloop: bool = False  # restarted max_restarts times within the window: the long back-off, until stable
     last_exit: int | None = None
     why: str = ""  # the last thing that happened to it, for health and the journal
 
@@ -62,20 +63,26 @@ class RestartPolicy:
             c.state, c.why = "failed", f"could not start (exit {code}): see its error above; not restarted"
             return c.state
         ran = now - c.started
-        if ran > STABLE_AFTER_S or c.backoff_s == 0.0:
+        if ran > STABLE_AFTER_S:
+            c.backoff_s, c.crashloop = self.s.backoff_first_s, False
+        elif c.backoff_s == 0.0:
             c.backoff_s = self.s.backoff_first_s
         while c.restarts and now - c.restarts[0] > self.s.restart_window_s:
             c.restarts.popleft()
         if len(c.restarts) >= self.s.max_restarts:
-            c.state = "failed"
-            c.why = (f"exited with {code}; {len(c.restarts)} restarts within {self.s.restart_window_s:.0f} s already: "
-                     "failed, not restarted")
-            return c.state
+            if c.required:
+                c.state = "failed"
+                c.why = (f"exited with {code}; {len(c.restarts)} restarts within {self.s.restart_window_s:.0f} s "
+                         "already: failed, not restarted (required: the service stops for systemd to restart it)")
+                return c.state
+            c.crashloop, c.backoff_s = True, max(c.backoff_s, self.s.backoff_max_s)
         c.restarts.append(now)
         c.restarts_total += 1
         c.state, c.next_start = "waiting", now + c.backoff_s
-        c.why = f"exited with {code} after {ran:.1f} s; restarting in {c.backoff_s:.1f} s"
-        c.backoff_s = min(c.backoff_s * 2, self.s.backoff_max_s)
+        loop = f"crash loop ({self.s.max_restarts}+ restarts within {self.s.restart_window_s:.0f} s): " \
+            if c.crashloop else ""
+        c.why = f"{loop}exited with {code} after {ran:.1f} s; restarting in {c.backoff_s:.1f} s"
+        c.backoff_s = min(c.backoff_s * 2, self.s.crashloop_max_s if c.crashloop else self.s.backoff_max_s)
         return c.state
 
     def due(self, c: Child, now: float) -> bool:

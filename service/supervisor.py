@@ -72,6 +72,10 @@ def child_main(name: str, ov: Overrides, connect: list[str], epoch_ns: int, cpus
     sys.exit(code)
 
 
+def _trouble(c: Child) -> str:
+    return "failed" if c.state == "failed" else "crashloop" if c.crashloop else "down"
+
+
 class Supervisor:
     def __init__(self, cfg: FusewatchConfig, ov: Overrides, connect: list[str] | None) -> None:
         self.cfg, self.connect = cfg, connect
@@ -89,7 +93,7 @@ class Supervisor:
         self.cpus = placement(cfg)
         pin(self.cpus.get("supervisor"))
         self.args = {name: (name, child_ov, endpoints, epoch, self.cpus.get(name)) for name in groups}
-        required = set(cfg.processes() if cfg.supervisor.required is None else cfg.supervisor.required)
+        required = set(cfg.supervisor.required)
         self.children = [Child(name, required=bool(required & {name, *members})) for name, members in groups.items()]
         # health comes from each process by its own name, also from one that shares a child
         self.child_of = {m: c for c in self.children for m in groups[c.name]}
@@ -152,9 +156,12 @@ class Supervisor:
                 info[f"pid.{c.name}"] = c.pid
             if c.name in self.cpus:
                 info[f"cpus.{c.name}"] = ",".join(map(str, self.cpus[c.name]))
-        degraded = sorted(f"{c.name}-{'failed' if c.state == 'failed' else 'down'}" for c in self.children
-                          if c.state in ("waiting", "failed"))
-        last = next((f"{c.name}: {c.why}" for c in self.children if c.state == "failed"), None)
+            if c.state == "waiting":
+                info[f"next_start_s.{c.name}"] = round(max(c.next_start - time.monotonic(), 0.0), 1)
+            info[f"crashloop.{c.name}"] = int(c.crashloop)
+        degraded = sorted(f"{c.name}-{_trouble(c)}" for c in self.children if c.state in ("waiting", "failed"))
+        last = next((f"{c.name}: {c.why}" for c in self.children if c.state == "failed"),
+                    next((f"{c.name}: {c.why}" for c in self.children if c.crashloop), None))
         return Health(process="supervisor", pid=os.getpid(), uptime_s=time.monotonic() - self.started,
                       status="degraded" if degraded else "ok", degraded=degraded, info=info, last_error=last)
 

@@ -28,19 +28,40 @@ def policy(**settings: object) -> RestartPolicy:
     return RestartPolicy(SupervisorSettings.model_validate(settings))
 
 
-def test_a_crashing_child_backs_off_then_fails_after_too_many_restarts_in_the_window() -> None:
-    p = policy(backoff_first_s=0.5, backoff_max_s=2.0, max_restarts=3, restart_window_s=60)
-    c = Child("laser0")
+def _crash(p: RestartPolicy, c: Child, times: list[float]) -> list[float]:
+    """Start and crash ``c`` at each time (it runs 0.5 s): the back-off after each crash."""
     backoffs = []
-    for t in (0.0, 1.0, 2.0):
+    for t in times:
         p.started(c, 100, t)
-        assert p.exited(c, -9, t + 0.5) == "waiting"
+        p.exited(c, -9, t + 0.5)
         backoffs.append(round(c.next_start - (t + 0.5), 3))
-        assert not p.due(c, t + 0.5) and p.due(c, c.next_start)
-    assert backoffs == [0.5, 1.0, 2.0]
+    return backoffs
+
+
+def test_a_crashing_required_child_backs_off_then_fails_after_too_many_restarts_in_the_window() -> None:
+    p = policy(backoff_first_s=0.5, backoff_max_s=2.0, max_restarts=3, restart_window_s=60)
+    c = Child("laser0", required=True)
+    assert _crash(p, c, [0.0, 1.0, 2.0]) == [0.5, 1.0, 2.0] and c.state == "waiting"
+    assert not p.due(c, c.next_start - 0.01) and p.due(c, c.next_start)
     p.started(c, 101, 3.0)
-    assert p.exited(c, 1, 3.5) == "failed" and "3 restarts within 60 s" in c.why
+    assert p.exited(c, 1, 3.5) == "failed" and "3 restarts within 60 s" in c.why and "required" in c.why
     assert c.restarts_total == 3 and not p.due(c, 1e9)
+
+
+def test_a_crash_loop_is_never_given_up_its_back_off_grows_to_the_cap_and_a_stable_run_ends_it() -> None:
+    p = policy(backoff_first_s=0.5, backoff_max_s=2.0, crashloop_max_s=20.0, max_restarts=3, restart_window_s=60)
+    c = Child("sim")  # not required (the default): a crash loop costs its own data only
+    t, backoffs = 0.0, []
+    for _ in range(8):
+        backoffs += _crash(p, c, [t])
+        assert c.state == "waiting" and p.due(c, c.next_start)
+        t = c.next_start
+    # three short back-offs, then the crash loop's from backoff_max_s, doubling to its cap
+    assert backoffs == [0.5, 1.0, 2.0, 2.0, 4.0, 8.0, 16.0, 20.0] and c.crashloop
+    assert "crash loop (3+ restarts within 60 s)" in c.why and c.restarts_total == 8
+    p.started(c, 102, t)
+    assert p.exited(c, -9, t + 31.0) == "waiting" and not c.crashloop  # ran 31 s: stable
+    assert c.next_start == pytest.approx(t + 31.5)
 
 
 def test_restarts_outside_the_window_are_forgotten_and_a_stable_child_starts_from_the_first_back_off() -> None:
@@ -104,9 +125,10 @@ def test_a_stopped_child_is_killed_and_restarted_and_its_liveliness_token_comes_
         assert "fusewatch/stall1/alive/laser0" in alive
 
 
-def test_too_many_crashes_fail_a_process_that_is_not_required_and_the_rest_goes_on(tmp_path, endpoint, spawn) -> None:
+def test_a_process_that_keeps_crashing_is_in_a_crash_loop_said_in_health_and_comes_back_the_rest_going_on(
+        tmp_path, endpoint, spawn) -> None:
     extra = ONLY_LASER + ("[[sensors]]\nname = \"thermal0\"\nkind = \"sim_thermal\"\n"
-                          "[supervisor]\nmax_restarts = 1\nrequired = [\"thermal0\"]\n"
+                          "[supervisor]\nmax_restarts = 1\nbackoff_max_s = 3\n"
                           "[sim]\none_process = false\n")  # laser0 crashes alone
     cfg = write_config(tmp_path / "c.toml", endpoint, robot="crash1", extra=extra)
     run = spawn("run", "--config", str(cfg), name="run")
@@ -114,17 +136,22 @@ def test_too_many_crashes_fail_a_process_that_is_not_required_and_the_rest_goes_
     with session(endpoint) as s:
         s.declare_subscriber("fusewatch/crash1/health/*", on_health)
         killed: list[int] = []
-        for _ in range(2):  # the first crash is restarted; the second is one too many within the window
+        for _ in range(2):  # the first crash is restarted at once; the second is one too many within the window
             wait_for(lambda: latest.get("laser0") and latest["laser0"].alive and latest["laser0"].pid not in killed,
                      30, what="health from a laser0 not yet killed")
             killed.append(latest["laser0"].pid)
             os.kill(killed[-1], signal.SIGKILL)
-        wait_for(lambda: "laser0-failed" in latest["supervisor"].degraded, 10, what="laser0 marked failed")
+        wait_for(lambda: "laser0-crashloop" in latest["supervisor"].degraded, 10, what="laser0 said in a crash loop")
         sup = latest["supervisor"]
-        assert sup.info["state.laser0"] == "failed" and "restarts within" in (sup.last_error or "")
+        assert sup.info["state.laser0"] == "waiting" and sup.info["crashloop.laser0"] == 1
+        assert 1.0 < float(sup.info["next_start_s.laser0"]) <= 3.0  # the long back-off, from backoff_max_s
+        assert "crash loop" in (sup.last_error or "")
         assert sup.info["state.thermal0"] == "running" and run.popen.poll() is None
         alive = {str(r.ok.key_expr) for r in s.liveliness().get("fusewatch/crash1/alive/*", timeout=2) if r.ok}
         assert "fusewatch/crash1/alive/laser0" not in alive and "fusewatch/crash1/alive/thermal0" in alive
+        # never given up: it comes back by itself after the back-off
+        wait_for(lambda: latest["laser0"].alive and latest["laser0"].pid not in killed, 15, what="laser0 back")
+        assert run.popen.poll() is None and sup.info["restarts.laser0"] >= 1
 
 
 def test_when_the_zygote_children_come_from_dies_the_supervisor_stops_everything_and_exits_1(
@@ -186,7 +213,8 @@ def test_a_child_that_cannot_start_is_not_restarted_and_a_required_one_stops_the
     cubes = tmp_path / "cubes.bin"
     _cube_files(tmp_path, 1)
     cubes.write_bytes(b"\0" * 100)  # there, readable, and less than one frame
-    cfg = write_config(tmp_path / "c.toml", endpoint, robot="bad1", extra=ONLY_LASER + _cube_sensor(cubes, True))
+    cfg = write_config(tmp_path / "c.toml", endpoint, robot="bad1",
+                       extra=ONLY_LASER + _cube_sensor(cubes, True) + "[supervisor]\nrequired = [\"cube0\"]\n")
     t0 = time.monotonic()
     r = subprocess.run([sys.executable, "-m", "service.cli", "run", "--config", str(cfg)], cwd=ROOT,
                        capture_output=True, text=True, timeout=60)
