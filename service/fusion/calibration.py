@@ -18,6 +18,7 @@ import datetime as dt
 import hashlib
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -104,11 +105,21 @@ def _radiometric(p: Path, doc: dict[str, Any]) -> dict[str, Radiometric]:
 
 
 def write_calibration(path: str | Path, doc: dict[str, Any]) -> Path:
+    """The whole file or none of it, after a kill or a power loss: written beside, flushed to the
+    disk, renamed over the old one (atomic), and the rename itself flushed with the folder."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     tmp = p.with_suffix(p.suffix + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+    with tmp.open("w", encoding="utf-8") as f:
+        f.write(json.dumps(doc, indent=2) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
     tmp.replace(p)  # atomic: a worker never reads half a file
+    folder = os.open(p.parent, os.O_RDONLY)
+    try:
+        os.fsync(folder)
+    finally:
+        os.close(folder)
     return p
 
 
