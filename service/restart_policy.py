@@ -10,6 +10,7 @@ from typing import Literal
 from service.config.supervisor import SupervisorSettings
 from service.errors import EXIT_CANNOT_START
 
+STOPPED_AFTER_S = 1.0  # stopped by a signal (state T) this long: it cannot answer, so as good as stalled
 STABLE_AFTER_S = 30.0  # a child that ran this long starts again from the first back-off, out of a crash loop
 
 State = Literal["running", "waiting", "failed", "finished"]
@@ -29,6 +30,7 @@ class Child:
     backoff_s: float = 0.0
     restarts: deque[float] = field(default_factory=deque)  # when it was restarted, within the window
     restarts_total: int = 0
+    stopped_since: float | None = None  # when it was first seen stopped by a signal (SIGSTOP)
     crashloop: bool = False  # restarted max_restarts times within the window: the long back-off, until stable
     last_exit: int | None = None
     why: str = ""  # the last thing that happened to it, for health and the journal
@@ -39,7 +41,7 @@ class RestartPolicy:
         self.s = settings
 
     def started(self, c: Child, pid: int, now: float) -> None:
-        c.state, c.pid, c.started, c.last_heard = "running", pid, now, None
+        c.state, c.pid, c.started, c.last_heard, c.stopped_since = "running", pid, now, None, None
 
     def heard(self, c: Child, pid: int, now: float) -> None:
         if c.state == "running" and pid == c.pid:
@@ -52,6 +54,16 @@ class RestartPolicy:
         if c.last_heard is None:
             return now - c.started > self.s.start_grace_s
         return now - c.last_heard > self.s.stall_after_s
+
+    def stopped(self, c: Child, is_stopped: bool, now: float) -> bool:
+        """A running child the kernel says is stopped (SIGSTOP: state T) will not report health
+        until continued: after STOPPED_AFTER_S it is handled as stalled, not after stall_after_s."""
+        if c.state != "running" or not is_stopped:
+            c.stopped_since = None
+            return False
+        if c.stopped_since is None:
+            c.stopped_since = now
+        return now - c.stopped_since > STOPPED_AFTER_S
 
     def exited(self, c: Child, code: int, now: float) -> State:
         """A child's process ended with ``code`` (negative: killed by that signal): what next."""

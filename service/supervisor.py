@@ -72,6 +72,15 @@ def child_main(name: str, ov: Overrides, connect: list[str], epoch_ns: int, cpus
     sys.exit(code)
 
 
+def _stopped_by_signal(pid: int | None) -> bool:
+    """The kernel's word that ``pid`` is stopped (state T; a debugger's tracing stop, t, is not)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] == "T"
+    except (OSError, IndexError):
+        return False
+
+
 def _trouble(c: Child) -> str:
     return "failed" if c.state == "failed" else "crashloop" if c.crashloop else "down"
 
@@ -122,7 +131,12 @@ class Supervisor:
             return
         code = proc.exitcode
         if code is None:
-            if self.policy.stalled(c, now):
+            if self.policy.stopped(c, _stopped_by_signal(proc.pid), now):
+                logger.error("%s (pid %s) is stopped by a signal (SIGSTOP): killing it", c.name, proc.pid)
+                proc.kill()
+                c.stopped_since = None
+                c.last_heard = now
+            elif self.policy.stalled(c, now):
                 quiet = now - (c.last_heard if c.last_heard is not None else c.started)
                 logger.error("%s (pid %s) has not reported health for %.1f s: stopped responding; killing it",
                              c.name, proc.pid, quiet)

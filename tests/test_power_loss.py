@@ -17,6 +17,7 @@ from pathlib import Path
 from mcap.reader import make_reader
 
 from service.fusion.calibration import load_calibration
+from service.runtime.children import descendants
 from tests.conftest import ROOT, alive, session, wait_for, write_config
 
 # a calibration writer that never stops: each version a bigger file, so a kill lands mid-write
@@ -27,23 +28,6 @@ for i in range(10**9):
     update_calibration(sys.argv[1], "sim", "radiometric", {"celsius_per_count": 0.01, "celsius_offset": float(i),
                        "samples": list(range(20000 + i % 7 * 3000))}, key="thermal0")
 """
-
-
-def tree(root: int) -> list[int]:
-    """``root`` and every process below it, from /proc."""
-    parent: dict[int, int] = {}
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                parent[int(d.name)] = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            except (OSError, ValueError, IndexError):
-                pass
-    out, todo = [], [root]
-    while todo:
-        pid = todo.pop()
-        out.append(pid)
-        todo.extend(p for p, pp in parent.items() if pp == pid)
-    return out
 
 
 def seekable(path: Path) -> int:
@@ -67,7 +51,7 @@ def test_power_loss_leaves_calibration_whole_recordings_recoverable_and_the_serv
     writer = subprocess.Popen([sys.executable, "-c", WRITER, str(calib)], cwd=ROOT, start_new_session=True)
     wait_for(lambda: len(list(tmp_path.glob("rec-*.mcap"))) >= 3 and calib.exists(), 30, what="files rotating")
     time.sleep(random.Random(7).uniform(0.2, 1.2))
-    victims = [p for root in (run.popen.pid, rec.popen.pid, writer.pid) for p in tree(root)]
+    victims = [p for root in (run.popen.pid, rec.popen.pid, writer.pid) for p in descendants(root)]
     for pid in victims:  # as near to at once as user space can
         os.kill(pid, signal.SIGKILL)
     writer.wait()

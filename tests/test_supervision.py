@@ -18,6 +18,7 @@ from schemas import Health, decode
 from service.config.supervisor import SupervisorSettings
 from service.errors import EXIT_CANNOT_START
 from service.restart_policy import Child, RestartPolicy
+from service.runtime.children import descendants
 from tests.conftest import ROOT, session, wait_for, write_config
 
 ONLY_LASER = ("[workers.fusion]\nenabled = false\n[workers.radar]\nenabled = false\n[workers.detect]\nenabled = false\n"
@@ -93,6 +94,16 @@ def test_a_child_is_stalled_when_its_health_goes_quiet_or_never_comes() -> None:
     assert p.stalled(c, 14.1)
 
 
+def test_a_child_stopped_by_a_signal_is_as_stalled_after_a_second_not_after_the_stall_limit() -> None:
+    p = policy(stall_after_s=3.0)
+    c = Child("detect")
+    p.started(c, 100, 0.0)
+    p.heard(c, 100, 0.5)
+    assert not p.stopped(c, True, 1.0) and not p.stopped(c, True, 1.9) and p.stopped(c, True, 2.1)
+    assert not p.stopped(c, False, 2.2) and not p.stopped(c, True, 2.3)  # continued meanwhile: counts afresh
+    assert not p.stalled(c, 2.3)  # its health is 1.8 s old: the stall limit alone would wait to 3.5 s
+
+
 def _health_of():  # type: ignore[no-untyped-def]
     """The latest Health of each process, and the subscriber callback that keeps it."""
     latest: dict[str, Health] = {}
@@ -118,7 +129,7 @@ def test_a_stopped_child_is_killed_and_restarted_and_its_liveliness_token_comes_
         os.kill(victim, signal.SIGSTOP)  # alive to the kernel, silent on the bus
         stopped = time.monotonic()
         wait_for(lambda: latest["laser0"].pid != victim, 10, what="a new laser0 after the stall")
-        assert time.monotonic() - stopped < 2.0 + 1.0 + 3.0  # stall limit, health period, restart
+        assert time.monotonic() - stopped < 1.0 + 0.5 + 3.0  # seen stopped (state T) for 1 s, a pass, restart
         wait_for(lambda: latest["supervisor"].info.get("restarts.laser0") == 1, 3, what="the restart counted")
         wait_for(lambda: _gone(victim), 5, what="the stalled process gone")
         alive = {str(r.ok.key_expr) for r in s.liveliness().get("fusewatch/stall1/alive/*", timeout=2) if r.ok}
@@ -256,20 +267,23 @@ def test_start_up_errors_are_one_line_and_exit_2(tmp_path, endpoint, spawn) -> N
 
 
 def _descendants(pid: int) -> set[int]:
-    out: set[int] = set()
-    todo = [pid]
-    while todo:
-        p = todo.pop()
-        for task in Path(f"/proc/{p}/task").glob("*"):
-            try:
-                kids = [int(k) for k in (task / "children").read_text().split()]
-            except OSError:
-                continue
-            out.update(kids)
-            todo += kids
+    return set(descendants(pid)) - {pid}
+
+
+def _described(pids: list[int]) -> list[str]:
+    """Each process as ps would show it: pid, state, command line (for a failure's message)."""
+    out = []
+    for p in pids:
+        try:
+            state = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[0]
+            cmd = Path(f"/proc/{p}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")[:120]
+        except OSError:
+            continue
+        out.append(f"{p} {state} {cmd}")
     return out
 
 
+@pytest.mark.exclusive  # 20 s for a whole service to stop: beside another test's service, once not enough
 def test_a_service_a_tool_started_ends_when_the_tool_is_killed(spawn) -> None:
     """`eval --live` starts `fusewatch run`; the tool SIGKILLed (a timeout's end), the service and
     every process of it stop within seconds instead of running on with no parent."""
@@ -287,4 +301,7 @@ def test_a_service_a_tool_started_ends_when_the_tool_is_killed(spawn) -> None:
     time.sleep(2.0)  # every child up
     procs = _descendants(tool.popen.pid)
     os.kill(tool.popen.pid, signal.SIGKILL)  # the tool alone: the kernel tells its child
-    wait_for(lambda: not [p for p in procs if alive(p)], 20, step=0.2, what="every process of the service to end")
+    try:
+        wait_for(lambda: not [p for p in procs if alive(p)], 20, step=0.2, what="every process of the service to end")
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}; still running: {_described([p for p in procs if alive(p)])}") from None

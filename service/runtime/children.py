@@ -32,3 +32,20 @@ def start_fusewatch(*args: str, **popen: Any) -> subprocess.Popen[Any]:
     parent = os.getpid()
     return subprocess.Popen([sys.executable, "-m", "service.cli", *args], cwd=popen.pop("cwd", ROOT),
                             start_new_session=True, preexec_fn=lambda: _die_with(parent), **popen)
+
+
+def descendants(root: int) -> list[int]:
+    """``root`` and every process below it now, from /proc (what must be gone after a stop)."""
+    parent: dict[int, int] = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                parent[int(d.name)] = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                pass  # gone while we looked
+    out, todo = [], [root]
+    while todo:
+        pid = todo.pop()
+        out.append(pid)
+        todo.extend(p for p, pp in parent.items() if pp == pid)
+    return out
