@@ -117,12 +117,17 @@ def client_config(cfg: FusewatchConfig, connect: list[str] | None = None) -> zen
 
 
 def supervisor_config(cfg: FusewatchConfig, connect: list[str] | None = None) -> zenoh.Config:
-    """The robot's hub. On a TLS fleet it is a router: it routes for its children, so that the
-    robot crosses the fleet on its one authenticated link."""
+    """The robot's hub. When it joins a fleet (it connects out to a router or another robot, or
+    the fleet is TLS) a peer hub becomes a router: it routes for its children, so that the robot
+    crosses the fleet on its one link, and a client of the fleet's router (a dashboard, the fleet's
+    server) hears the children's people. (As a peer it did not: only peers that reached the
+    children directly did.)"""
+    out = (connect or []) + cfg.zenoh.connect
+    joins = cfg.zenoh.tls is not None or (cfg.zenoh.mode == "peer" and bool(out))
     return zenoh_config(
-        "router" if cfg.zenoh.tls is not None else cfg.zenoh.mode,
+        "router" if joins else cfg.zenoh.mode,
         listen=cfg.zenoh.listen,
-        connect=(connect or []) + cfg.zenoh.connect,
+        connect=out,
         multicast=cfg.zenoh.multicast_scouting,
         tls=cfg.zenoh.tls,
     )
