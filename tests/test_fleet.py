@@ -124,6 +124,27 @@ def test_a_robot_comes_back_by_itself_when_the_router_restarts(tmp_path, spawn) 
     assert robot.popen.poll() is None
 
 
+def test_a_client_of_the_fleets_router_hears_the_people_of_a_robot_that_connects_to_it(tmp_path, spawn) -> None:
+    """A dashboard or the fleet's server in client mode: the robot's hub routes its children's
+    people onto its link to the router (as a peer hub it did not: the client heard nothing)."""
+    import zenoh
+
+    from service.bus import zenoh_config
+
+    router = f"tcp/127.0.0.1:{free_port()}"
+    spawn("router", "--listen", router, name="router")
+    listening(router)
+    cfg = tmp_path / "alpha.toml"
+    cfg.write_text(LIGHT.format(robot="alpha", port=free_port(), x=0.0, y=0.0, yaw=0.0))
+    spawn("run", "--config", str(cfg), "--connect", router, name="alpha")
+    heard: list[int] = []
+    with zenoh.open(zenoh_config("client", connect=[router])) as client:
+        client.declare_subscriber("fusewatch/alpha/people", lambda s: heard.append(1))
+        wait_for(lambda: len(heard) > 10, 60, what="alpha's people at a client of the router")
+        replies = [r for r in client.get("fusewatch/alpha/q/people", timeout=5) if r.ok]
+    assert replies, "alpha's q/people unanswered through the router"
+
+
 @pytest.mark.exclusive
 def test_ten_robots_across_two_meshed_routers_answer_one_query_within_a_second(spawn) -> None:
     """Each robot here is the process that answers its people queries (the detect worker, alone);
