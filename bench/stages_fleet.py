@@ -118,9 +118,9 @@ def fleet() -> dict[str, Any]:
     full = []
     for k, name in enumerate(FULL_ROBOTS):
         (tmp / f"{name}.toml").write_text(FULL.format(robot=name, port=free_port(), x=10.0 * k))
-        # on the fleet's own router: a `fusewatch run` robot on another router of the mesh is not
-        # heard across it (its token is, its data and queryables are not; docs/PERFORMANCE.md)
-        full.append(_cli("run", "--config", str(tmp / f"{name}.toml"), "--connect", eps[0]))
+        # on the other routers of the mesh than the fleet's: heard across it since the robot's hub
+        # is a router when it joins a fleet (docs/PERFORMANCE.md)
+        full.append(_cli("run", "--config", str(tmp / f"{name}.toml"), "--connect", eps[1 + k % 2]))
     try:
         return _run(fleet_proc, routers, eps, stored, full)
     finally:
