@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test check arm64-wheels bench eval eval-live venv clean
+.PHONY: demo test check arm64-wheels arm64-check chaos bench eval eval-live venv clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -36,6 +36,16 @@ check: $(STAMP)
 # PyPI; CI runs it before the tests: .ci/run)
 arm64-wheels: $(STAMP)
 	UV=$(BIN)/uv .ci/arm64-wheels
+
+# long checks, not in CI (the tests run a short version of chaos): ten minutes of faults; the
+# install on an arm64 Debian root under qemu (as root). Each writes its JSON to docs/report/.
+chaos: $(STAMP)
+	$(BIN)/python -m bench.chaos --out docs/report/chaos.json
+	$(BIN)/python -m bench.report write
+
+arm64-check: $(STAMP)
+	bench/arm64-check.sh
+	$(BIN)/python -m bench.report write
 
 # every benchmark / every evaluation on one clock / the rigs through real processes (on the wall
 # clock: apart, so that make eval takes minutes); each writes its JSON to docs/report/ and docs/REPORT.md

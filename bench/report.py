@@ -631,11 +631,39 @@ def write_report(out: Path = OUT, report: Path = REPORT, readme: Path = README) 
              f"- git revision: {m['git']}", ""]
     lines += bench_section(bench, plots) if bench else ["## Benchmarks", "", "Not run yet: `make bench`.", ""]
     lines += eval_section(evals, plots) if evals else ["## Evaluations", "", "Not run yet: `make eval`.", ""]
+    lines += long_checks(out)
     report.write_text("\n".join(lines) + "\n")
     print(f"wrote {report}", file=sys.stderr)
     table = headline(bench, evals)
     if table and update_readme(readme, table):
         print(f"updated the figures table of {readme}", file=sys.stderr)
+
+
+def long_checks(out: Path = OUT) -> list[str]:
+    """`make chaos` and `make arm64-check`, from the JSON each leaves in docs/report/."""
+    lines = ["## Long checks (`make chaos`, `make arm64-check`; not in CI)", ""]
+    chaos, arm = out / "chaos.json", out / "arm64.json"
+    if chaos.exists():
+        c = json.loads(chaos.read_text())
+        kinds = ", ".join(f"{n} {k}" for k, n in c["by_kind"].items())
+        lines += [f"- chaos, {c['seconds'] / 60:.0f} min, seed {c['seed']}: {c['faults']} faults ({kinds}); people in "
+                  f"{100 * c['people_seconds_share']:.1f} % of the seconds on the robot (target ≥ 97 %), worst gap "
+                  f"{c['worst_gap_s']:.1f} s; through the router {100 * c['fleet_people_seconds_share']:.1f} % "
+                  f"(it was down {c['router_down_s']:.0f} s); given up on: {', '.join(c['gave_up']) or 'none'}; "
+                  f"crash loops: {', '.join(c['crashloops']) or 'none'}; SIGTERM: exit {c['exit']} in "
+                  f"{c['stop_s']:.1f} s, {c['left_running']} processes left"]
+    else:
+        lines += ["- chaos: not run yet (`make chaos`)"]
+    if arm.exists():
+        a = json.loads(arm.read_text())
+        lines += [f"- arm64 ({a['arch']}, Debian bookworm's Python {a['python']} under qemu-user-static): "
+                  f"deploy/install.sh {a['install_s']} s, `fusewatch doctor` exit {a['doctor_exit']}, "
+                  f"{a['people_messages']} people messages in {a['run_s']} s of `fusewatch run` (emulated: "
+                  f"slow, so a count, not a rate); {a['total_s']} s in all (debootstrap {a['debootstrap_s']} s, "
+                  "0 when its root was kept)"]
+    else:
+        lines += ["- arm64: not run yet (`make arm64-check`, as root)"]
+    return [*lines, ""]
 
 
 KINDS = {"bench": BENCH_RUNS, "eval": EVAL_RUNS, "eval_live": EVAL_LIVE_RUNS}
