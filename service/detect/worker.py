@@ -24,6 +24,7 @@ from service.detect.tracking.history import PeopleHistory, parse_window
 from service.runtime import Answer, Context, Emit, Step
 from service.runtime.step import Input
 
+MAX_LATENCY_S = 60.0  # beyond it (or below 0) a frame crossed a step of the wall clock: not a latency
 logger = logging.getLogger(__name__)
 OPTIONAL_SOURCES = ("radar", "laser")  # used when they are fresh; the frame's thermal is checked per frame
 
@@ -74,7 +75,9 @@ class DetectStep(Step):
         ctx.observe("detect", t.detect_s)
         ctx.observe("attributes", t.attributes_s)
         ctx.observe("track", t.track_s)
-        ctx.observe("capture_to_people", (time.time_ns() - header.stamp_ns) / 1e9)
+        latency_s = (time.time_ns() - header.stamp_ns) / 1e9
+        if 0.0 <= latency_s < MAX_LATENCY_S:  # a frame in flight across a clock step is not a latency
+            ctx.observe("capture_to_people", latency_s)
         self.info["people"] = len(people.people)
         out = Emit(keys.PEOPLE, people, header.stamp_ns, header.frame_id, header.stages)
         self.history.add(out)

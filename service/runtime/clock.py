@@ -1,7 +1,10 @@
-"""Time in the runner: when an input has gone quiet, and when a periodic step's next tick is due.
+"""Time in the runner: when an input has gone quiet, when a periodic step's next tick is due, and
+when the wall clock was stepped.
 
-Both take the current time as an argument, so the runner (host clock) and the test node (a
-clock the test moves) share them.
+Each takes the current time as an argument, so the runner (host clocks) and the test node (a
+clock the test moves) share them. Cadence and staleness run on the monotonic clock; capture
+stamps are wall-clock (NTP steps it: a robot's clock set an hour back must not stop a sensor for
+an hour, nor an hour forward count an hour of frames as dropped).
 """
 
 from __future__ import annotations
@@ -58,3 +61,27 @@ class Ticker:
         self.tick += 1
         self.next_ns += self.period_ns
         return out
+
+
+CLOCK_STEP_S = 0.5  # the wall clock moved this much more (or less) than the monotonic one: a step
+
+
+class ClockSteps:
+    """Steps of the wall clock against the monotonic one (NTP, an operator's `date -s`): each is
+    counted and its size kept once, for health; slews of NTP (microseconds a second) are not."""
+
+    def __init__(self, wall_ns: int, mono_ns: int) -> None:
+        self._offset = wall_ns - mono_ns
+        self.count = 0
+        self.last_s = 0.0
+
+    def check(self, wall_ns: int, mono_ns: int) -> float | None:
+        """The size of a step since the last check (seconds, negative: back), or None."""
+        offset = wall_ns - mono_ns
+        step = (offset - self._offset) / 1e9
+        self._offset = offset
+        if abs(step) < CLOCK_STEP_S:
+            return None
+        self.count += 1
+        self.last_s = step
+        return step

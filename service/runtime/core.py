@@ -15,7 +15,7 @@ import cv2
 
 from schemas import Header, Health, Message
 from service.counters import Counters
-from service.runtime.clock import Staleness, Ticker
+from service.runtime.clock import ClockSteps, Staleness, Ticker
 from service.runtime.health import HealthReport
 from service.runtime.step import Context, Emit, Foreign, Input, Sample, Step
 
@@ -34,11 +34,20 @@ class StepCore:
         self.inputs: dict[str, Input] = {i.key: i for i in step.inputs}
         self.outputs = {o.key: o for o in step.outputs}
         self.staleness = Staleness({i.source: i.stale_after_s for i in step.inputs if i.source}, monotonic())
-        self.ticker = Ticker(step.rate_hz, wall_ns()) if step.rate_hz else None
+        # the cadence on the monotonic clock; each tick's stamp is its wall-clock time
+        self.ticker = Ticker(step.rate_hz, self._mono_ns()) if step.rate_hz else None
+        self.clock_steps = ClockSteps(wall_ns(), self._mono_ns())
         self.wanted: Callable[[str], bool] = lambda _key: True
         self.foreign = Foreign()
         self._warned: set[str] = set()
         self._ticked = False
+
+    def _mono_ns(self) -> int:
+        return round(self.monotonic() * 1e9)
+
+    def _wall_of(self, mono_ns: int) -> int:
+        """The wall-clock time of a moment on the monotonic clock (a tick's, due or next)."""
+        return self.wall_ns() - (self._mono_ns() - mono_ns)
 
     def join(self, session_id: str) -> Foreign:
         """The step's foreign topics, once its session's id is known."""
@@ -106,15 +115,15 @@ class StepCore:
             return 0.0
         if self.ticker is None:
             return cap_s
-        return min(cap_s, self.ticker.wait_s(self.wall_ns()))
+        return min(cap_s, self.ticker.wait_s(self._mono_ns()))
 
     def tick(self) -> list[Emit]:
         """The periodic call, when one is due; the device poll, for a polling step."""
         out: list[Emit] = []
         if self.ticker is not None:
-            due = self.ticker.due(self.wall_ns())
+            due = self.ticker.due(self._mono_ns())
             if due is not None:
-                ctx = self.context(tick_ns=due[1])
+                ctx = self.context(tick_ns=self._wall_of(due[1]))
                 out += self._done(ctx, self.step.on_tick(due[0], ctx))
                 self._ticked = True
         if self.step.polls:
@@ -126,7 +135,7 @@ class StepCore:
         """After a tick's messages are published: the step's work ahead for the next tick."""
         if self._ticked and self.ticker is not None:
             self._ticked = False
-            ctx = self.context(tick_ns=self.ticker.next_ns)
+            ctx = self.context(tick_ns=self._wall_of(self.ticker.next_ns))
             self.step.prepare(self.ticker.tick, ctx)
             self.report.observe(ctx.timings)
 
@@ -136,4 +145,11 @@ class StepCore:
 
     def health(self, alive: bool = True) -> Health:
         drops = {"capture": self.ticker.skipped} if self.ticker is not None and self.ticker.skipped else None
-        return self.report.health(alive, self.degraded(), self.step.info, self.step.decode_errors, drops)
+        step = self.clock_steps.check(self.wall_ns(), self._mono_ns())
+        if step is not None:
+            logger.warning("%s: the wall clock was stepped %+.1f s (capture stamps follow it; cadence, staleness "
+                           "and restarts run on the monotonic clock)", self.name, step)
+        info = dict(self.step.info)
+        if self.clock_steps.count:
+            info.update({"clock_steps": self.clock_steps.count, "clock_step_last_s": round(self.clock_steps.last_s, 3)})
+        return self.report.health(alive, self.degraded(), info, self.step.decode_errors, drops)
