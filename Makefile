@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test check arm64-wheels arm64-check chaos bench eval eval-live venv clean
+.PHONY: demo test check arm64-wheels arm64-check chaos soak bench eval eval-live venv clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -37,10 +37,14 @@ check: $(STAMP)
 arm64-wheels: $(STAMP)
 	UV=$(BIN)/uv .ci/arm64-wheels
 
-# long checks, not in CI (the tests run a short version of chaos): ten minutes of faults; the
-# install on an arm64 Debian root under qemu (as root). Each writes its JSON to docs/report/.
+# long checks, not in CI (the tests run short versions of chaos and soak): ten minutes of faults;
+# an hour with YOLOX-Nano; the install on an arm64 Debian root under qemu (as root). Each writes its JSON to docs/report/.
 chaos: $(STAMP)
 	$(BIN)/python -m bench.chaos --out docs/report/chaos.json
+	$(BIN)/python -m bench.report write
+
+soak: $(STAMP)
+	$(BIN)/python -m bench.soak --out docs/report/soak.json
 	$(BIN)/python -m bench.report write
 
 arm64-check: $(STAMP)

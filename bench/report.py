@@ -639,10 +639,29 @@ def write_report(out: Path = OUT, report: Path = REPORT, readme: Path = README) 
         print(f"updated the figures table of {readme}", file=sys.stderr)
 
 
+def _soak_lines(path: Path) -> list[str]:
+    if not path.exists():
+        return ["- soak: not run yet (`make soak`)"]
+    s = json.loads(path.read_text())
+    first, last = s["people_p99_ms_first_last"]
+    lines = [f"- soak, {s['minutes']:.0f} min, {s['samples']} samples: PSS slope per process (target ≤ 2 MB/h; after "
+             f"the first fifth) and first → last counts; people p99 {first} ms in the first sixth, {last} ms in the "
+             f"last (within 10 %: {s['p99_within_10pc']}); {s['files']} rotated files, "
+             f"{len(s['files_not_opening'])} not opening in mcap's seeking reader; exit {s['exit']}", "",
+             "| process | PSS first → last (MB) | slope (MB/h) | fds | threads | sockets |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for name, p in s["processes"].items():
+        pair = {k: "{} → {}".format(*p[f"{k}_first_last"]) for k in ("fds", "threads", "sockets")}
+        lines.append(f"| {name} | {p['pss_first_mb']} → {p['pss_last_mb']} | {p['pss_slope_mb_per_h']} | {pair['fds']} "
+                     f"| {pair['threads']} | {pair['sockets']} |")
+    return [*lines, ""]
+
+
 def long_checks(out: Path = OUT) -> list[str]:
     """`make chaos` and `make arm64-check`, from the JSON each leaves in docs/report/."""
-    lines = ["## Long checks (`make chaos`, `make arm64-check`; not in CI)", ""]
+    lines = ["## Long checks (`make chaos`, `make soak`, `make arm64-check`; not in CI)", ""]
     chaos, arm = out / "chaos.json", out / "arm64.json"
+    lines += _soak_lines(out / "soak.json")
     if chaos.exists():
         c = json.loads(chaos.read_text())
         kinds = ", ".join(f"{n} {k}" for k, n in c["by_kind"].items())

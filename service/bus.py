@@ -32,6 +32,9 @@ logger = logging.getLogger(__name__)
 M = TypeVar("M", bound=Message)
 
 
+RETRY = {"period_init_ms": 500, "period_max_ms": 2000, "period_increase_factor": 2}
+
+
 def zenoh_config(
     mode: str = "peer",
     listen: list[str] | None = None,
@@ -57,6 +60,9 @@ def zenoh_config(
         conf.insert_json5("connect/endpoints", json.dumps(connect))
         # Keep trying: a child may start a moment before the supervisor's listener is up.
         conf.insert_json5("connect/timeout_ms", json.dumps(-1 if mode == "peer" else 10000))
+        # A link lost (Wi-Fi, a router's restart) is tried again every 0.5 s doubling to 2 s, not
+        # Zenoh's 1 to 4 s: a robot is heard again within about 2 s of its link's return.
+        conf.insert_json5("connect/retry", json.dumps(RETRY))
     return conf
 
 
