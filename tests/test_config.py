@@ -74,6 +74,7 @@ def test_a_good_file_checks_ok(tmp_path) -> None:
      "workers.detect.laser: reads raw/laser/radar0, but radar0 is a radar sensor (it publishes raw/radar/radar0)"),
     ('[workers.detect]\nspeed_accel_sigma = 0\n', "workers.detect.flow_sigma_px: flow_sigma_px needs speed_accel_sigma"),
     ('[supervisor]\nrequired = ["nobody"]\n', "supervisor.required: names ['nobody']"),
+    ('[supervisor]\nprofile = "pi3"\n', "supervisor.profile: Input should be 'pi4', 'pi5' or 'jetson'"),
     ('[workers.radar.azimuth_noise]\nmin_rad = 0.2\n', "workers.radar.azimuth_noise: "),
     ('[sim\nseed = 1\n', "(syntax)"),
     ('[ros2]\ndomain_id = -1\n', "ros2.domain_id: Input should be greater than or equal to 0"),  # "ros2" is a kind too
@@ -94,6 +95,19 @@ def test_a_ros_topics_table_changes_only_what_it_names() -> None:
 
     topics = FusewatchConfig.model_validate({"ros2": {"topics": {"markers": {"rate_hz": 30}}}}).ros2.topics
     assert (topics.markers.name, topics.markers.rate_hz, topics.markers.reliability) == ("people/markers", 30, "reliable")
+
+
+def test_a_profile_sets_what_the_file_leaves_unsaid_and_the_file_wins(tmp_path) -> None:
+    p = tmp_path / "pi.toml"
+    p.write_text('[supervisor]\nprofile = "pi4"\n')
+    d = load_config(p).workers.detect
+    assert (d.input_size, d.threads, d.max_rate_hz) == (320, 3, 10.0)
+    p.write_text('[supervisor]\nprofile = "pi4"\n[workers.detect]\ninput_size = 416\n')
+    d = load_config(p).workers.detect
+    assert (d.input_size, d.threads) == (416, 3)  # the file's own value, the profile's for the rest
+    p.write_text('[supervisor]\nprofile = "jetson"\n')
+    assert load_config(p).workers.detect.providers[0] == "TensorrtExecutionProvider"
+    assert load_config(None).workers.detect.max_rate_hz is None  # no profile: every frame
 
 
 def test_robot_override_from_the_command_line() -> None:

@@ -222,3 +222,16 @@ def test_a_step_that_fails_on_a_message_loses_only_that_message() -> None:
     assert picky.health().decode_errors["in"] == 1 and "nobody to look at" in (picky.health().last_error or "")
     someone = People(people=[Person(id=1, stamp_ns=1, bbox=(0, 0, 1, 1), confidence=0.5)])
     assert [e.body for e in picky.feed("in", someone)] == [someone]
+
+
+def test_max_rate_hz_looks_at_frames_a_period_apart_by_their_stamps_and_counts_the_rest() -> None:
+    cfg = config()
+    cfg = cfg.model_copy(update={"workers": cfg.workers.model_copy(update={
+        "detect": cfg.workers.detect.model_copy(update={"max_rate_hz": 10.0})})})
+    detect = node("detect", cfg)
+    frame = SimChain(SimScene(seed=3)).frame(30).fused
+    t0 = int(START_S * 1e9)
+    out = [detect.feed(keys.fused("rgbd0"), frame, stamp_ns=t0 + round(k * 1e9 / 30)) for k in range(30)]
+    looked = [k for k, emits in enumerate(out) if any(e.key == keys.PEOPLE for e in emits)]
+    assert looked == list(range(0, 30, 3))  # 30 Hz frames at most 10 a second: every third
+    assert detect.health().info["rate_skipped"] == 20

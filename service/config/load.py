@@ -11,6 +11,7 @@ from pydantic import ValidationError
 
 from service.config.kinds import drivers
 from service.config.models import FusewatchConfig
+from service.config.profiles import with_profile
 from service.errors import ConfigError
 
 CROSS_FIELD = re.compile(r"^([A-Za-z_][\w.\[\]]*): (.*)$", re.S)
@@ -75,7 +76,7 @@ def load_config(path: str | Path | None, overrides: dict[str, Any] | None = None
         if value is not None:
             data[key] = value
     try:
-        return FusewatchConfig.model_validate(data)
+        return FusewatchConfig.model_validate(with_profile(data))
     except ValidationError as exc:
         raise ConfigError(problems_of(where, exc)) from None
 

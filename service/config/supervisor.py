@@ -32,6 +32,8 @@ class SupervisorSettings(ConfigModel):
     required: list[str] = Field(
         default_factory=list, description="processes whose crash loop or failure at start stops the supervisor "
                                           "(exit 1, for systemd to restart everything); default none")
+    profile: Literal["pi4", "pi5", "jetson"] | None = Field(
+        None, description="settings for the computer it runs on (service/config/profiles.py), under the file's own")
     cpus: Literal["auto", "off"] | dict[str, list[int]] = Field(
         "auto", description="CPUs per process ('*': every process not named), e.g. {detect = [3], '*' = [0, 1, 2]}; "
                             "auto: with an ONNX detector, the frame path (fusion, detect) has the last core to "

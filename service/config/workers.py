@@ -207,6 +207,9 @@ class DetectWorker(WorkerSection):
     nms_iou: float = Field(0.45, gt=0, le=1)
     threads: int | None = Field(None, ge=1, le=16, description="onnxruntime intra-op threads; default: one per CPU "
                                                                "the detect process may use")
+    max_rate_hz: float | None = Field(None, gt=0, le=120, description="look at most this many frames a second "
+                                      "(by their capture stamps; the rest skipped, info.rate_skipped): a slow "
+                                      "computer's cap; default: every frame it keeps up with")
     providers: list[str] = Field(default_factory=lambda: ["CPUExecutionProvider"],
                                  description="onnxruntime execution providers, best first (a Jetson: "
                                              "TensorrtExecutionProvider, CUDAExecutionProvider); ones this "

@@ -42,6 +42,8 @@ class DetectStep(Step):
         self.radar: RadarTargets | None = None
         self.scan: LaserScan | None = None
         self.pose: RobotPose | None = None  # the robot's, from its localisation; else the configured map_pose
+        self._last_frame_ns: int | None = None  # the capture stamp of the last frame looked at (max_rate_hz)
+        self.skipped = 0
         rgb = self.pipeline.rgb if isinstance(self.pipeline, ImagePeople) else None
         if rgb is not None and isinstance(rgb.impl, OnnxDetector):  # which execution provider runs, and why
             self.info["provider"] = rgb.impl.provider
@@ -64,11 +66,24 @@ class DetectStep(Step):
             self.scan = body
             return []
         assert isinstance(body, FusedFrame)
+        if self._too_soon(header.stamp_ns):
+            return []
         stale = (["thermal"] if body.thermal_c is None else []) + [s for s in OPTIONAL_SOURCES if s in ctx.stale]
         self.flag("thermal-stale", body.thermal_c is None)
         people = self.pipeline.people(body, header.stamp_ns, None if "radar" in stale else self.radar, stale,
                                       None if "laser" in stale else self.scan)
         return self._publish(people, header, ctx)
+
+    def _too_soon(self, stamp_ns: int) -> bool:
+        """With ``max_rate_hz``, a frame captured sooner than a period after the last one looked at
+        is skipped (counted): the tracker follows on the frames' own stamps."""
+        rate = self.dc.max_rate_hz
+        if rate is None or self._last_frame_ns is None or stamp_ns - self._last_frame_ns >= 1e9 / rate - 1e6:
+            self._last_frame_ns = stamp_ns
+            return False
+        self.skipped += 1
+        self.info["rate_skipped"] = self.skipped
+        return True
 
     def _publish(self, people: People, header: Header, ctx: Context) -> list[Emit]:
         t = self.pipeline.times

@@ -1,0 +1,39 @@
+"""``[supervisor] profile``: settings for the computer the service runs on, put under the
+configuration's own (a value the file sets wins). What each sets, and the figure that chose it, is
+in the README ("Profiles"); figures measured on this project's x86 machine are scaled to the
+target's cores there, and say so."""
+
+from __future__ import annotations
+
+from typing import Any
+
+JETSON_PROVIDERS = ["TensorrtExecutionProvider", "CUDAExecutionProvider", "CPUExecutionProvider"]
+
+PROFILES: dict[str, dict[str, Any]] = {
+    # 4 Cortex-A72: the model on three cores, one left to the drivers, fusion and radar; the
+    # smaller input (0.59x the work of 416) at most 10 frames a second (the thermal camera's ~9 Hz)
+    "pi4": {"workers": {"detect": {"input_size": 320, "threads": 3, "max_rate_hz": 10.0}}},
+    # 4 Cortex-A76 (2-3x a Pi 4's core): the default input, 15 frames a second
+    "pi5": {"workers": {"detect": {"input_size": 416, "threads": 3, "max_rate_hz": 15.0}}},
+    # the model on the GPU (NVIDIA's onnxruntime-gpu wheel), two CPU threads for what falls back
+    "jetson": {"workers": {"detect": {"input_size": 416, "threads": 2, "providers": JETSON_PROVIDERS}}},
+}
+
+
+def under(defaults: dict[str, Any], data: dict[str, Any]) -> dict[str, Any]:
+    """``data`` with ``defaults`` filled in wherever it says nothing (tables merged key by key)."""
+    out = dict(defaults)
+    for key, value in data.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = under(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def with_profile(data: dict[str, Any]) -> dict[str, Any]:
+    """The configuration's data with its profile's settings under it (an unknown profile is left
+    for validation to name)."""
+    sup = data.get("supervisor")
+    name = sup.get("profile") if isinstance(sup, dict) else None
+    return under(PROFILES[name], data) if isinstance(name, str) and name in PROFILES else data
