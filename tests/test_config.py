@@ -101,10 +101,10 @@ def test_a_profile_sets_what_the_file_leaves_unsaid_and_the_file_wins(tmp_path) 
     p = tmp_path / "pi.toml"
     p.write_text('[supervisor]\nprofile = "pi4"\n')
     d = load_config(p).workers.detect
-    assert (d.input_size, d.threads, d.max_rate_hz) == (320, 3, 10.0)
-    p.write_text('[supervisor]\nprofile = "pi4"\n[workers.detect]\ninput_size = 416\n')
+    assert (d.threads, d.max_rate_hz) == (3, 9.0)
+    p.write_text('[supervisor]\nprofile = "pi4"\n[workers.detect]\nmax_rate_hz = 5\n')
     d = load_config(p).workers.detect
-    assert (d.input_size, d.threads) == (416, 3)  # the file's own value, the profile's for the rest
+    assert (d.threads, d.max_rate_hz) == (3, 5.0)  # the file's own value, the profile's for the rest
     p.write_text('[supervisor]\nprofile = "jetson"\n')
     assert load_config(p).workers.detect.providers[0] == "TensorrtExecutionProvider"
     assert load_config(None).workers.detect.max_rate_hz is None  # no profile: every frame

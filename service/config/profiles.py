@@ -10,13 +10,13 @@ from typing import Any
 JETSON_PROVIDERS = ["TensorrtExecutionProvider", "CUDAExecutionProvider", "CPUExecutionProvider"]
 
 PROFILES: dict[str, dict[str, Any]] = {
-    # 4 Cortex-A72: the model on three cores, one left to the drivers, fusion and radar; the
-    # smaller input (0.59x the work of 416) at most 10 frames a second (the thermal camera's ~9 Hz)
-    "pi4": {"workers": {"detect": {"input_size": 320, "threads": 3, "max_rate_hz": 10.0}}},
-    # 4 Cortex-A76 (2-3x a Pi 4's core): the default input, 15 frames a second
-    "pi5": {"workers": {"detect": {"input_size": 416, "threads": 3, "max_rate_hz": 15.0}}},
+    # 4 Cortex-A72: the model on three cores, one left to the drivers, fusion and radar; at most
+    # 9 frames a second, the thermal camera's rate (a person's temperature needs its frame anyway)
+    "pi4": {"workers": {"detect": {"threads": 3, "max_rate_hz": 9.0}}},
+    # 4 Cortex-A76 (2-3x a Pi 4's core): 15 frames a second
+    "pi5": {"workers": {"detect": {"threads": 3, "max_rate_hz": 15.0}}},
     # the model on the GPU (NVIDIA's onnxruntime-gpu wheel), two CPU threads for what falls back
-    "jetson": {"workers": {"detect": {"input_size": 416, "threads": 2, "providers": JETSON_PROVIDERS}}},
+    "jetson": {"workers": {"detect": {"threads": 2, "providers": JETSON_PROVIDERS}}},
 }
 
 
