@@ -1,7 +1,7 @@
 """``[supervisor] profile``: settings for the computer the service runs on, put under the
 configuration's own (a value the file sets wins). What each sets, and the figure that chose it, is
-in the README ("Profiles"); figures measured on this project's x86 machine are scaled to the
-target's cores there, and say so."""
+in the README ("Profiles"): this machine's figures and the target's core count; none was measured
+on a Pi or a Jetson."""
 
 from __future__ import annotations
 
