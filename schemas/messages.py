@@ -7,6 +7,7 @@ z forward); published positions use the robot base frame (x forward, y left, z u
 from __future__ import annotations
 
 import functools
+import math
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -26,6 +27,9 @@ AnyImage = Annotated[np.ndarray, ArraySpec(("uint8", "float32"), (2, 3))]
 AdcCube = Annotated[np.ndarray, ArraySpec(("complex64", "float32"), (3,))]
 F32Vector = Annotated[np.ndarray, ArraySpec(("float32",), (1,))]
 F32Points = Annotated[np.ndarray, ArraySpec(("float32",), (2,))]
+I64Vector = Annotated[np.ndarray, ArraySpec(("int64",), (1,))]
+F64Vector = Annotated[np.ndarray, ArraySpec(("float64",), (1,))]
+F64Points = Annotated[np.ndarray, ArraySpec(("float64",), (2,))]
 
 
 def vec3(v: Any) -> Vec3:
@@ -348,11 +352,54 @@ class FleetRecord(Model):
 
 
 class FleetHistory(Message):
-    """A ``fusewatch/fleet/q/history`` answer: the stored sightings asked for, oldest first."""
+    """A ``fusewatch/fleet/q/history`` answer: the stored sightings asked for, oldest first, by
+    column (an hour of one robot is 100,000 sightings: as records, 70 ms to make and 95 ms to
+    read; as arrays, a few). ``records()`` gives them one by one."""
 
-    SCHEMA = "FleetHistory/1"
-    records: list[FleetRecord]
+    SCHEMA = "FleetHistory/2"
+    stamp_ns: I64Vector = Field(description="int64 [N], ns since the epoch")
+    robots: list[str] = Field(default_factory=list, description="the robots named in ``robot``, once each")
+    robot: I64Vector = Field(description="int64 [N], each sighting's robot as an index into ``robots``")
+    id: I64Vector = Field(description="int64 [N], the robot's track id")
+    fleet_id: I64Vector = Field(description="int64 [N]")
+    position_m: F64Points = Field(description="float64 [N, 2], the map frame")
+    velocity_mps: F64Points = Field(description="float64 [N, 2], NaN where unknown")
+    temperature_c: F64Vector = Field(description="float64 [N], NaN where unknown")
     truncated: bool = Field(False, description="more matched than the limit")
+
+    @model_validator(mode="after")
+    def _columns(self) -> FleetHistory:
+        n = self.stamp_ns.shape[0]
+        for name in ("robot", "id", "fleet_id", "position_m", "velocity_mps", "temperature_c"):
+            col = getattr(self, name)
+            if col.shape[0] != n or (col.ndim == 2 and col.shape[1] != 2):
+                raise ValueError(f"{name} has shape {list(col.shape)} for {n} sightings")
+        if n and (self.robot.min() < 0 or self.robot.max() >= len(self.robots)):
+            raise ValueError(f"robot indexes reach outside the {len(self.robots)} robots named")
+        return self
+
+    @classmethod
+    def of(cls, rows: list[tuple[Any, ...]], truncated: bool = False) -> FleetHistory:
+        """From rows of (stamp_ns, robot, id, fleet_id, x, y, vx, vy, temperature_c), None where unknown."""
+        robots = sorted({r[1] for r in rows})
+        index = {name: i for i, name in enumerate(robots)}
+        num = np.array([[np.nan if v is None else v for v in r[4:9]] for r in rows], np.float64).reshape(-1, 5)
+        return cls(stamp_ns=np.array([r[0] for r in rows], np.int64), robots=robots,
+                   robot=np.array([index[r[1]] for r in rows], np.int64), id=np.array([r[2] for r in rows], np.int64),
+                   fleet_id=np.array([r[3] for r in rows], np.int64), position_m=num[:, 0:2].copy(),
+                   velocity_mps=num[:, 2:4].copy(), temperature_c=num[:, 4].copy(), truncated=truncated)
+
+    def records(self) -> list[FleetRecord]:
+        """The sightings one by one (for a few: for many, read the columns)."""
+        out = []
+        for k in range(self.stamp_ns.shape[0]):
+            v, t = self.velocity_mps[k], float(self.temperature_c[k])
+            x, y = (float(c) for c in self.position_m[k])
+            out.append(FleetRecord(stamp_ns=int(self.stamp_ns[k]), robot=self.robots[int(self.robot[k])],
+                                   id=int(self.id[k]), fleet_id=int(self.fleet_id[k]), position_m=(x, y),
+                                   velocity_mps=None if np.isnan(v).any() else (float(v[0]), float(v[1])),
+                                   temperature_c=None if math.isnan(t) else t))
+        return out
 
 
 class ZoneMinute(Model):

@@ -9,6 +9,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ import zenoh
 from schemas import (
     FleetHistory,
     FleetPeople,
+    FleetRecord,
     Header,
     Health,
     Obstacle,
@@ -34,6 +36,12 @@ from tests.conftest import ROOT, free_endpoint, free_port, listening, session, w
 
 S = 1_000_000_000
 
+
+
+def found(h: Any, q: HistoryQuery) -> tuple[list[FleetRecord], bool]:
+    """A history's answer one sighting at a time (the wire's FleetHistory is by column)."""
+    answer = h.sightings(q)
+    return answer.records(), answer.truncated
 
 def _initdb() -> str | None:
     """Debian's PostgreSQL server programs (.ci/run installs the package), wherever they are."""
@@ -146,21 +154,21 @@ def test_postgres_keeps_the_same_history_and_a_lost_connection_loses_nothing(pos
     rows = [(k * S, "alpha" if k % 2 else "bravo", 1, 1, float(k % 10), 0.0, 0.5, 0.0, 36.5) for k in range(1000)]
     h.add(rows, [(5 * S, "aisle", 1, "entered")])
     assert h.flush() is None and h.written == 1000
-    got, more = h.sightings(HistoryQuery(100 * S, 199 * S, robot="alpha", limit=1000))
+    got, more = found(h, HistoryQuery(100 * S, 199 * S, robot="alpha", limit=1000))
     assert len(got) == 50 and not more and all(r.robot == "alpha" for r in got)
-    near, _ = h.sightings(HistoryQuery(0, 1000 * S, near=(3.0, 0.0, 0.5)))
+    near, _ = found(h, HistoryQuery(0, 1000 * S, near=(3.0, 0.0, 0.5)))
     assert near and all(r.position_m == (3.0, 0.0) for r in near)
     postgres.stop()
     h.add([(2000 * S + k, "alpha", 2, 2, 1.0, 1.0, None, None, None) for k in range(4000)])
     error = h.flush()
     assert error is not None and "127.0.0.1" in error and len(h.pending) == 3000 and h.dropped == 1000
     with pytest.raises(ValueError, match="cannot answer"):
-        h.sightings(HistoryQuery(0, 3000 * S))
+        found(h, HistoryQuery(0, 3000 * S))
     postgres.start()
     wait_for(lambda: h.flush() is None, 10, step=0.5, what="the batch written once the server is back")
     assert h.written == 4000 and not h.pending
-    assert len(h.sightings(HistoryQuery(2000 * S, 3000 * S, limit=5000))[0]) == 3000
-    assert h.purge(3000 * S) is None and h.sightings(HistoryQuery(0, 3000 * S))[0] == []
+    assert len(found(h, HistoryQuery(2000 * S, 3000 * S, limit=5000))[0]) == 3000
+    assert h.purge(3000 * S) is None and found(h, HistoryQuery(0, 3000 * S))[0] == []
     h.close()
 
 
@@ -169,11 +177,11 @@ def test_history_keeps_sightings_answers_by_time_robot_and_place_and_survives_a_
     rows = [(k * S, "alpha" if k % 2 else "bravo", 1, 1, float(k % 10), 0.0, 0.5, 0.0, 36.5) for k in range(1000)]
     h.add(rows)
     assert h.flush() is None and h.written == 1000
-    got, more = h.sightings(HistoryQuery(100 * S, 199 * S, robot="alpha", limit=1000))
+    got, more = found(h, HistoryQuery(100 * S, 199 * S, robot="alpha", limit=1000))
     assert len(got) == 50 and not more and all(r.robot == "alpha" and 100 * S <= r.stamp_ns <= 199 * S for r in got)
-    near, _ = h.sightings(HistoryQuery(0, 1000 * S, near=(3.0, 0.0, 0.5)))
+    near, _ = found(h, HistoryQuery(0, 1000 * S, near=(3.0, 0.0, 0.5)))
     assert near and all(r.position_m == (3.0, 0.0) for r in near)
-    few, more = h.sightings(HistoryQuery(0, 1000 * S, limit=10))
+    few, more = found(h, HistoryQuery(0, 1000 * S, limit=10))
     assert len(few) == 10 and more and [r.stamp_ns for r in few] == sorted(r.stamp_ns for r in few)
     # full: the batch waits in memory, the oldest beyond the bound are dropped and counted
     pages = h._db.execute("PRAGMA page_count").fetchone()[0]
@@ -186,7 +194,7 @@ def test_history_keeps_sightings_answers_by_time_robot_and_place_and_survives_a_
     h._db.execute("PRAGMA max_page_count = 1073741823")
     assert h.flush() is None and h.written == 4000 and not h.pending
     assert h.purge(1500 * S) is None
-    assert h.sightings(HistoryQuery(0, 1500 * S))[0] == []
+    assert found(h, HistoryQuery(0, 1500 * S))[0] == []
     h.close()
 
 
@@ -306,7 +314,7 @@ def test_the_fleet_server_merges_two_robots_keeps_their_history_and_says_who_ent
         # the history: alpha's sightings, each of the fleet person alpha's track is part of
         time.sleep(1.0)  # a batch written
         past = decode(_get(z, "fusewatch/fleet/q/history?since=-60;robot=alpha")[0].ok.payload.to_bytes(), FleetHistory).body
-        assert len(past.records) >= 30 and {(r.robot, r.id, r.fleet_id) for r in past.records} == {("alpha", 3, shared.id)}
+        assert len(past.records()) >= 30 and {(r.robot, r.id, r.fleet_id) for r in past.records()} == {("alpha", 3, shared.id)}
         minutes = decode(_get(z, "fusewatch/fleet/q/zones?since=-120")[0].ok.payload.to_bytes(), ZoneMinutes).body
         assert [(m.zone, m.people) for m in minutes.minutes][-1:] == [("aisle", 1)]  # this minute, so far
         bad = _get(z, "fusewatch/fleet/q/history?near=1,2")[0]

@@ -83,9 +83,9 @@ STRATEGIES = {
         robots=st.lists(st.builds(m.FleetRobot, robot=name, status=st.sampled_from(["live", "stale", "gone"]),
                                   pose=st.none() | vec3, degraded=st.lists(name, max_size=2)), max_size=3),
         zones=st.dictionaries(name, st.integers(0, 99), max_size=2)),
-    m.FleetHistory: st.builds(m.FleetHistory, truncated=st.booleans(), records=st.lists(st.builds(
-        m.FleetRecord, stamp_ns=st.integers(0, 2**62), robot=name, id=st.integers(0, 99), fleet_id=st.integers(0, 99),
-        position_m=vec2, velocity_mps=st.none() | vec2, temperature_c=st.none() | finite), max_size=3)),
+    m.FleetHistory: st.builds(m.FleetHistory.of, truncated=st.booleans(), rows=st.lists(st.tuples(
+        st.integers(0, 2**62), name, st.integers(0, 99), st.integers(0, 99), finite, finite, st.none() | finite,
+        st.none() | finite, st.none() | finite), max_size=3)),
     m.ZoneMinutes: st.builds(m.ZoneMinutes, minutes=st.lists(st.builds(
         m.ZoneMinute, minute_ns=st.integers(0, 2**62), zone=name, people=st.integers(0, 999)), max_size=3)),
     m.ZoneEvent: st.builds(m.ZoneEvent, zone=name, person=st.integers(0, 99), kind=st.sampled_from(["entered", "left"]),
@@ -118,7 +118,8 @@ def test_every_message_has_a_strategy() -> None:
 
 def _equal(a: object, b: object) -> bool:
     if isinstance(a, np.ndarray):
-        return isinstance(b, np.ndarray) and a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b)
+        return isinstance(b, np.ndarray) and a.dtype == b.dtype and a.shape == b.shape and \
+            np.array_equal(a, b, equal_nan=a.dtype.kind in "fc")  # NaN: unknown, on both sides
     if isinstance(a, (list, tuple)):
         return isinstance(b, (list, tuple)) and len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b))
     if isinstance(a, dict):

@@ -179,8 +179,9 @@ def fleet_history(node: Process, fleet: str) -> Callable[[str], dict[str, Any]]:
         for _, env in node.bus.get(f"{keys.key(fleet, 'q/history')}?{params}", timeout=5.0):
             if isinstance(env, str):
                 raise ValueError(env)
-            if isinstance(env.body, FleetHistory):
-                return env.body.model_dump(mode="json")
+            if isinstance(env.body, FleetHistory):  # the page reads records (the wire has columns)
+                return {"records": [r.model_dump(mode="json") for r in env.body.records()],
+                        "truncated": env.body.truncated}
         raise ValueError(f"no answer from {keys.key(fleet, 'q/history')} (is `fusewatch fleet` running?)")
 
     return ask

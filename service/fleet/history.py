@@ -15,7 +15,7 @@ from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
-from schemas import FleetRecord
+from schemas import FleetHistory
 from service.timeparams import when_ns
 
 SCHEMA = """
@@ -177,8 +177,8 @@ class History:
             return f"{self.where()}: {exc}"
         return None
 
-    def sightings(self, q: HistoryQuery) -> tuple[list[FleetRecord], bool]:
-        """The stored sightings ``q`` asks for, oldest first, and whether more matched (a
+    def sightings(self, q: HistoryQuery) -> FleetHistory:
+        """The stored sightings ``q`` asks for, oldest first, saying whether more matched (a
         database that cannot answer is a ValueError: the asker's reply says so)."""
         sql = "SELECT stamp_ns, robot, id, fleet_id, x, y, vx, vy, temperature_c FROM sightings WHERE stamp_ns >= ? " \
               "AND stamp_ns <= ?"
@@ -197,11 +197,7 @@ class History:
                 rows = self._select(sql.replace("?", self.MARK), args)
         except self.ERRORS as exc:
             raise ValueError(f"the fleet's database cannot answer now: {exc}") from None
-        out = [FleetRecord(stamp_ns=t, robot=rb, id=i, fleet_id=f, position_m=(x_, y_),  # type: ignore[arg-type]
-                           velocity_mps=(vx, vy) if vx is not None and vy is not None else None,  # type: ignore[arg-type]
-                           temperature_c=tc)  # type: ignore[arg-type]
-               for t, rb, i, f, x_, y_, vx, vy, tc in rows[: q.limit]]
-        return out, len(rows) > q.limit
+        return FleetHistory.of([tuple(r) for r in rows[: q.limit]], len(rows) > q.limit)
 
     def zone_minutes(self, since_ns: int, until_ns: int) -> list[MinuteRow]:
         """People per zone per minute stored for minutes starting in [since, until], oldest first."""

@@ -17,7 +17,6 @@ import numpy as np
 
 from schemas import (
     ConfigSnapshot,
-    FleetHistory,
     FleetPeople,
     FleetPerson,
     FleetRobot,
@@ -246,8 +245,7 @@ class FleetStep(Step):
 
     def _q_history(self, params: str) -> list[Emit]:
         q = parse_query(params)
-        records, truncated = self.history.sightings(q)
-        return [Emit(Q_HISTORY, FleetHistory(records=records, truncated=truncated), q.until_ns, frame_id="map")]
+        return [Emit(Q_HISTORY, self.history.sightings(q), q.until_ns, frame_id="map")]
 
     def close(self) -> None:
         self.history.close()

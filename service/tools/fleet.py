@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import csv
 import sqlite3
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from service.arguments import add_bus_args, config_from_args
 from service.errors import ConfigError
@@ -26,15 +26,23 @@ if TYPE_CHECKING:
 COLUMNS = ["time_s", "robot", "track_id", "fleet_id", "x_m", "y_m", "vx_mps", "vy_mps", "temperature_c"]
 
 
+def _known(col: Any) -> list[float | None]:
+    """A column with NaN where unknown, as values and None (an empty CSV cell, a Parquet null)."""
+    return [None if v != v else v for v in col.tolist()]
+
+
 def export(history: History, args: argparse.Namespace) -> int:
     """The stored sightings asked for, as CSV, or as Parquet (pyarrow) when the file says so."""
     from service.fleet.history import MAX_LIMIT, parse_query
 
     given = (("since", args.since), ("until", args.until), ("robot", args.robot_filter), ("limit", str(MAX_LIMIT)))
     q = parse_query(";".join(f"{k}={v}" for k, v in given if v))
-    records, truncated = history.sightings(q)
-    rows = [[r.stamp_ns / 1e9, r.robot, r.id, r.fleet_id, *r.position_m, *(r.velocity_mps or (None, None)), r.temperature_c]
-            for r in records]
+    h = history.sightings(q)
+    columns = {"time_s": (h.stamp_ns / 1e9).tolist(), "robot": [h.robots[i] for i in h.robot.tolist()],
+               "track_id": h.id.tolist(), "fleet_id": h.fleet_id.tolist(), "x_m": h.position_m[:, 0].tolist(),
+               "y_m": h.position_m[:, 1].tolist(), "vx_mps": _known(h.velocity_mps[:, 0]),
+               "vy_mps": _known(h.velocity_mps[:, 1]), "temperature_c": _known(h.temperature_c)}
+    rows = [list(r) for r in zip(*(columns[c] for c in COLUMNS))]
     if args.export.endswith(".parquet"):
         try:
             import pyarrow as pa
@@ -47,7 +55,7 @@ def export(history: History, args: argparse.Namespace) -> int:
             w = csv.writer(f)
             w.writerow(COLUMNS)
             w.writerows([f"{row[0]:.3f}", *row[1:]] for row in rows)
-    print(f"wrote {len(records)} sightings to {args.export}" + (" (more matched: narrow --since/--until)" if truncated else ""))
+    print(f"wrote {len(rows)} sightings to {args.export}" + (" (more matched: narrow --since/--until)" if h.truncated else ""))
     return 0
 
 

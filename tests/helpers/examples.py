@@ -36,7 +36,7 @@ def examples() -> list[m.Message]:
         m.FleetPeople(people=[m.FleetPerson(id=1, position_m=(2, 0), confidence=0.9, last_seen_ns=5,
                                             seen_by=[m.FleetSighting(robot="r1", id=4, stamp_ns=5)], zones=["dock"])],
                       robots=[m.FleetRobot(robot="r1", status="live", pose=(3.0, -1.5, 0.4))], zones={"dock": 1}),
-        m.FleetHistory(records=[m.FleetRecord(stamp_ns=5, robot="r1", id=4, fleet_id=1, position_m=(2, 0))]),
+        m.FleetHistory.of([(5, "r1", 4, 1, 2.0, 0.0, None, None, 36.5), (7, "r2", 1, 1, 2.1, 0.1, 0.5, 0.0, None)]),
         m.ZoneEvent(zone="dock", person=1, kind="entered", stamp_ns=5),
         m.ZoneMinutes(minutes=[m.ZoneMinute(minute_ns=60_000_000_000, zone="dock", people=3)]),
         m.Terrain(vegetation_fraction=0.2, warm_fraction=0.1, mask_png=b"\x89PNG", sector_passable=[1.0, 0.5],
