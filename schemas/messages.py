@@ -381,12 +381,13 @@ class FleetHistory(Message):
     @classmethod
     def of(cls, rows: list[tuple[Any, ...]], truncated: bool = False) -> FleetHistory:
         """From rows of (stamp_ns, robot, id, fleet_id, x, y, vx, vy, temperature_c), None where unknown."""
-        robots = sorted({r[1] for r in rows})
-        index = {name: i for i, name in enumerate(robots)}
-        num = np.array([[np.nan if v is None else v for v in r[4:9]] for r in rows], np.float64).reshape(-1, 5)
-        return cls(stamp_ns=np.array([r[0] for r in rows], np.int64), robots=robots,
-                   robot=np.array([index[r[1]] for r in rows], np.int64), id=np.array([r[2] for r in rows], np.int64),
-                   fleet_id=np.array([r[3] for r in rows], np.int64), position_m=num[:, 0:2].copy(),
+        table = np.array(rows, dtype=object).reshape(-1, 9)
+        robots, robot = np.unique(table[:, 1].astype(str), return_inverse=True)
+        num = table[:, 4:9]
+        num = np.where(num == None, np.nan, num).astype(np.float64)  # noqa: E711 - elementwise: unknown is NaN
+        ints = table[:, [0, 2, 3]].astype(np.int64)
+        return cls(stamp_ns=ints[:, 0].copy(), robots=[str(r) for r in robots], robot=robot.astype(np.int64).reshape(-1),
+                   id=ints[:, 1].copy(), fleet_id=ints[:, 2].copy(), position_m=num[:, 0:2].copy(),
                    velocity_mps=num[:, 2:4].copy(), temperature_c=num[:, 4].copy(), truncated=truncated)
 
     def records(self) -> list[FleetRecord]:
