@@ -1,7 +1,8 @@
 """``make chaos`` (``python -m bench.chaos [--seconds 600] [--seed 1] [--every 5,20]``): the default rig on
-the simulated scene for ten minutes, and every 5-20 s (seeded) one fault: a random child SIGKILLed
-or SIGSTOPped, the router it reports to killed and started again, or a burst of malformed payloads
-on the keys the workers read. Measured from outside, by a subscriber on the robot's own endpoint
+the simulated scene for ten minutes, its laser a SICK LMS emulated on a pseudo-terminal, and every
+5-20 s (seeded) one fault: a random child SIGKILLed or SIGSTOPped, the router it reports to killed
+and started again, the laser unplugged and plugged back 1-4 s later, or a burst of malformed
+payloads on the keys the workers read. Measured from outside, by a subscriber on the robot's own endpoint
 (what a planner on the robot sees) and one through the router (what the fleet sees): the share of
 seconds with a people message, the worst gap, every process the supervisor gave up on (it should
 give up on none: a crash loop is retried), and, after a SIGTERM at the end, every process of the
@@ -15,6 +16,7 @@ import os
 import random
 import signal
 import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -29,7 +31,26 @@ from service.bus import free_endpoint, zenoh_config
 from service.runtime.children import descendants, start_fusewatch
 
 ROBOT = "chaos"
-FAULTS = ("sigkill", "sigstop", "router", "garbage")
+FAULTS = ("sigkill", "sigstop", "router", "unplug", "garbage")
+# the default rig, its laser a SICK LMS on a pseudo-terminal (the emulator scans the same scene)
+CONFIG = """robot = "{robot}"
+[sim]
+epoch_ns = {epoch}
+[[sensors]]
+name = "rgbd0"
+kind = "sim_rgbd"
+[[sensors]]
+name = "thermal0"
+kind = "sim_thermal"
+[[sensors]]
+name = "radar0"
+kind = "sim_radar"
+[[sensors]]
+name = "laser0"
+kind = "sick_lms"
+port = "{port}"
+baud = 500000
+"""
 GARBAGE_KEYS = (keys.raw("rgbd", "rgbd0"), keys.raw("thermal", "thermal0"), keys.fused("rgbd0"), keys.RADAR_TARGETS)
 
 
@@ -42,6 +63,8 @@ class Seen:
     supervisor: Health | None = None
     gave_up: set[str] = field(default_factory=set)
     crashloops: set[str] = field(default_factory=set)
+    laser_unplugged: bool = False  # the laser driver's health says its scanner is gone ...
+    laser_unplugs_said: int = 0  # ... and how many times it began to
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def on_health(self, sample: Any) -> None:
@@ -49,6 +72,11 @@ class Seen:
             h = decode(sample.payload.to_bytes(), Health).body
         except Exception:  # noqa: BLE001 - not ours to judge here: the service counts its own
             return
+        if h.process == "laser0":
+            gone = "scanner-unplugged" in h.degraded
+            with self.lock:
+                self.laser_unplugs_said += gone and not self.laser_unplugged
+                self.laser_unplugged = gone
         if h.process != "supervisor":
             return
         with self.lock:
@@ -73,13 +101,31 @@ def coverage(times: list[float], start: float, end: float) -> tuple[float, float
     return len(hit & set(range(seconds))) / seconds, max(gaps)
 
 
+def emulated_laser(folder: Path, epoch_ns: int) -> Any:
+    """A SICK LMS (180°, 0.5°) on a pseudo-terminal in ``folder``, scanning the simulated scene."""
+    import numpy as np
+
+    from drivers.sick.emulator import SickEmulator
+    from drivers.sim.frames import laser_scan
+    from drivers.sim.scene import build_scene
+    from service.config import SimScene
+
+    scene, rng = build_scene(SimScene()), np.random.default_rng(0)
+    angles = np.radians(np.arange(-90, 90.01, 0.5))
+    return SickEmulator(folder / "lms", lambda: laser_scan(scene, (time.time_ns() - epoch_ns) / 1e9, rng, angles=angles))
+
+
 class Chaos:
-    def __init__(self, seed: int) -> None:
+    def __init__(self, seed: int, folder: Path) -> None:
         self.rng = random.Random(seed)
         self.router_ep, self.robot_ep = free_endpoint(), free_endpoint()
+        epoch = time.time_ns()
+        self.laser = emulated_laser(folder, epoch)
+        cfg = folder / "chaos.toml"
+        cfg.write_text(CONFIG.format(robot=ROBOT, epoch=epoch, port=folder / "lms"))
         self.router = start_fusewatch("router", "--listen", self.router_ep, stdout=sys.stderr)
-        self.service = start_fusewatch("run", "--robot", ROBOT, "--listen", self.robot_ep, "--connect", self.router_ep,
-                                       stdout=sys.stderr, stderr=sys.stderr)
+        self.service = start_fusewatch("run", "--config", str(cfg), "--listen", self.robot_ep, "--connect",
+                                       self.router_ep, stdout=sys.stderr, stderr=sys.stderr)
         self.events: list[dict[str, Any]] = []
         self.router_down_s = 0.0
 
@@ -97,6 +143,11 @@ class Chaos:
             self.router = start_fusewatch("router", "--listen", self.router_ep, stdout=sys.stderr)
             self.router_down_s += time.monotonic() - down
             self.events.append({"t": round(t, 1), "fault": kind})
+        elif kind == "unplug":
+            self.laser.disconnect()
+            time.sleep(self.rng.uniform(1.0, 4.0))
+            self.laser.reconnect()
+            self.events.append({"t": round(t, 1), "fault": kind, "process": "laser0"})
         elif kind == "garbage":
             for _ in range(200):
                 key = keys.key(ROBOT, self.rng.choice(GARBAGE_KEYS))
@@ -118,6 +169,7 @@ class Chaos:
         for p in left:
             os.kill(p, signal.SIGKILL)
         self.router.kill()
+        self.laser.close()
         return {"exit": code, "stop_s": round(took, 2), "left_running": len(left)}
 
 
@@ -135,12 +187,17 @@ def _sessions(c: Chaos, seen: Seen) -> tuple[zenoh.Session, zenoh.Session]:
     people = keys.key(ROBOT, keys.PEOPLE)
     local.declare_subscriber(people, lambda s: seen.local.append(time.monotonic()))
     fleet.declare_subscriber(people, lambda s: seen.fleet.append(time.monotonic()))
-    local.declare_subscriber(keys.key(ROBOT, keys.health("supervisor")), seen.on_health)
+    local.declare_subscriber(keys.key(ROBOT, keys.health("*")), seen.on_health)
     return local, fleet
 
 
 def run(seconds: float, seed: int, every_s: tuple[float, float] = (5.0, 20.0)) -> dict[str, Any]:
-    c, seen = Chaos(seed), Seen()
+    with tempfile.TemporaryDirectory(prefix="fusewatch-chaos-") as tmp:
+        return _run(seconds, seed, every_s, Chaos(seed, Path(tmp)))
+
+
+def _run(seconds: float, seed: int, every_s: tuple[float, float], c: Chaos) -> dict[str, Any]:
+    seen = Seen()
     time.sleep(1.0)  # the router first: the sessions below connect to it
     local, fleet = _sessions(c, seen)
     try:
@@ -173,7 +230,8 @@ def _result(seconds: float, seed: int, seen: Seen, c: Chaos, span: tuple[float, 
             "people_seconds_share": round(share, 4), "worst_gap_s": round(gap, 2),
             "fleet_people_seconds_share": round(fleet_share, 4), "fleet_worst_gap_s": round(fleet_gap, 2),
             "router_down_s": round(c.router_down_s, 1), "gave_up": sorted(seen.gave_up),
-            "crashloops": sorted(seen.crashloops), "restarts": restarts, **stopped, "events": c.events}
+            "crashloops": sorted(seen.crashloops), "restarts": restarts, "laser_unplugs_said": seen.laser_unplugs_said,
+            "laser_back_at_end": not seen.laser_unplugged, **stopped, "events": c.events}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -10,7 +10,6 @@ from typing import Literal
 from service.config.supervisor import SupervisorSettings
 from service.errors import EXIT_CANNOT_START
 
-STOPPED_AFTER_S = 1.0  # stopped by a signal (state T) this long: it cannot answer, so as good as stalled
 STABLE_AFTER_S = 30.0  # a child that ran this long starts again from the first back-off, out of a crash loop
 
 State = Literal["running", "waiting", "failed", "finished"]
@@ -57,13 +56,13 @@ class RestartPolicy:
 
     def stopped(self, c: Child, is_stopped: bool, now: float) -> bool:
         """A running child the kernel says is stopped (SIGSTOP: state T) will not report health
-        until continued: after STOPPED_AFTER_S it is handled as stalled, not after stall_after_s."""
+        until continued: after ``stopped_after_s`` it is handled as stalled, not after stall_after_s."""
         if c.state != "running" or not is_stopped:
             c.stopped_since = None
             return False
         if c.stopped_since is None:
             c.stopped_since = now
-        return now - c.stopped_since > STOPPED_AFTER_S
+        return now - c.stopped_since > self.s.stopped_after_s
 
     def exited(self, c: Child, code: int, now: float) -> State:
         """A child's process ended with ``code`` (negative: killed by that signal): what next."""

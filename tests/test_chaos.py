@@ -1,5 +1,6 @@
-"""The short version of `make chaos`: the default rig for 45 s with a fault every 3-6 s (a child
-SIGKILLed or SIGSTOPped, the router killed and started again, a burst of malformed payloads),
+"""The short version of `make chaos`: the default rig (its laser a SICK LMS emulated on a
+pseudo-terminal) for 45 s with a fault every 3-6 s (a child SIGKILLed or SIGSTOPped, the router
+killed and started again, the laser unplugged and plugged back, a burst of malformed payloads),
 measured from outside as bench/chaos.py measures the ten minutes."""
 
 from __future__ import annotations
@@ -24,3 +25,5 @@ def test_people_keep_coming_through_faults_nothing_is_given_up_and_nothing_outli
     # run's target, 97 %, is for a fault every 12.5 s)
     assert out["people_seconds_share"] >= 0.9 and out["worst_gap_s"] < 5.0, out
     assert out["fleet_people_seconds_share"] >= 0.7, out  # back through the router after each restart
+    if out["by_kind"]["unplug"]:
+        assert out["laser_unplugs_said"] >= 1, out  # health said the scanner was gone

@@ -126,7 +126,7 @@ def test_without_calibration_and_with_a_stalled_camera_it_says_so(tmp_path, endp
                         robot="stall", extra="[sim]\none_process = false\n"  # a sensor process to stop
                                              # ... that the supervisor leaves stopped while this looks (its
                                              # stall detection, tested in test_supervision, would restart it)
-                                             "[supervisor]\nstall_after_s = 60\n"
+                                             "[supervisor]\nstall_after_s = 60\nstopped_after_s = 60\n"
                                              "[workers.radar]\nenabled = false\n[workers.detect]\ndetector = \"late\"\n"
                                              "laser = \"\"\nradar_targets = false\n"
                                              "[[sensors]]\nname = \"rgbd0\"\nkind = \"sim_rgbd\"\nrate_hz = 10\n"

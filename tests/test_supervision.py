@@ -95,7 +95,7 @@ def test_a_child_is_stalled_when_its_health_goes_quiet_or_never_comes() -> None:
 
 
 def test_a_child_stopped_by_a_signal_is_as_stalled_after_a_second_not_after_the_stall_limit() -> None:
-    p = policy(stall_after_s=3.0)
+    p = policy(stall_after_s=3.0, stopped_after_s=1.0)
     c = Child("detect")
     p.started(c, 100, 0.0)
     p.heard(c, 100, 0.5)

@@ -19,7 +19,8 @@ class SupervisorSettings(ConfigModel):
     stops the service the same way). A child that exits
     0 on its own (a recording played to its end) is finished, not restarted. A child whose health
     has not been heard for ``stall_after_s`` (``start_grace_s`` after it starts) has stopped
-    responding: it is killed and restarted.
+    responding, as has one the kernel says is stopped by a signal for ``stopped_after_s``: it is
+    killed and restarted.
     """
 
     backoff_first_s: float = Field(0.2, gt=0, le=60)
@@ -28,6 +29,8 @@ class SupervisorSettings(ConfigModel):
     restart_window_s: float = Field(60.0, gt=0, le=86400)
     crashloop_max_s: float = Field(300.0, gt=0, le=86400, description="the crash loop's back-off cap")
     stall_after_s: float = Field(3.0, ge=1.5, le=600, description="no health for this long: killed and restarted")
+    stopped_after_s: float = Field(1.0, ge=0.5, le=600, description="stopped by a signal (SIGSTOP: state T in /proc) "
+                                                                   "this long: killed and restarted")
     start_grace_s: float = Field(60.0, gt=0, le=600, description="how long a new child may take to report health")
     required: list[str] = Field(
         default_factory=list, description="processes whose crash loop or failure at start stops the supervisor "
