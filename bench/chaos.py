@@ -63,8 +63,8 @@ class Seen:
     supervisor: Health | None = None
     gave_up: set[str] = field(default_factory=set)
     crashloops: set[str] = field(default_factory=set)
-    laser_unplugged: bool = False  # the laser driver's health says its scanner is gone ...
-    laser_unplugs_said: int = 0  # ... and how many times it began to
+    laser_unplugged: bool = True  # the laser driver's health says its scanner is gone (till first seen) ...
+    laser_unplugs_said: int = 0  # ... and how many times it began to, once it had been there
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def on_health(self, sample: Any) -> None:
