@@ -41,6 +41,7 @@ class Namespace:
         n = os.getpid() % 200 + 20
         self.name, self.here_if, self.there_if = f"fw{n}", f"fw{n}h", f"fw{n}n"
         self.here, self.there = f"10.77.{n}.1", f"10.77.{n}.2"
+        self.delete()  # what a run killed before its clean-up left
         sh("ip", "netns", "add", self.name)
         sh("ip", "link", "add", self.here_if, "type", "veth", "peer", "name", self.there_if)
         sh("ip", "link", "set", self.there_if, "netns", self.name)
