@@ -3,9 +3,9 @@ default rig with YOLOX-Nano for an hour beside a recorder rotating its files eve
 Sampled from outside each minute, per process (by its name, so a restarted one is followed on):
 PSS (the kernel's count), open file descriptors, threads and sockets (a Zenoh session's links are
 sockets). At the end: each process's PSS slope by a least-squares fit after the first fifth
-(start-up: caches filling) in MB per hour, the other counts first against last, people latency
-p99 as a subscriber sees it in the first and the last sixth, and every rotated file opened in
-mcap's seeking reader. One JSON line (docs/REPORT.md); the tests run a short version."""
+(start-up: caches filling) in MB per hour, the other counts first against last, people rate and
+latency p99 as a subscriber sees them in the first and the last sixth, and every rotated file
+opened in mcap's seeking reader. One JSON line (docs/REPORT.md); the tests run a short version."""
 
 from __future__ import annotations
 
@@ -84,6 +84,10 @@ class Latencies:
         with self.lock:
             self.seen.append((time.monotonic(), latency))
 
+    def rate_hz(self, start: float, end: float) -> float:
+        with self.lock:
+            return round(sum(1 for t, _ in self.seen if start <= t < end) / max(end - start, 1e-9), 2)
+
     def p99(self, start: float, end: float) -> float | None:
         with self.lock:
             window = [ms for t, ms in self.seen if start <= t < end]
@@ -136,15 +140,16 @@ def _measure(minutes: float, sample_s: float, model: str | None, folder: Path) -
         _sample(service, recorder, start, samples)
         sixth = (end - start) / 6
         p99 = (people.p99(start, start + sixth), people.p99(end - sixth, end))
+        rates = (people.rate_hz(start, start + sixth), people.rate_hz(end - sixth, end))
     recorder.send_signal(signal.SIGINT)  # the recorder closes its last file on SIGINT or SIGTERM
     service.send_signal(signal.SIGTERM)
     recorder.wait(30)
     service.wait(30)
-    return _summary(minutes, samples, p99, every_file_opens(folder), service.returncode)
+    return _summary(minutes, samples, p99, rates, every_file_opens(folder), service.returncode)
 
 
 def _summary(minutes: float, samples: list[dict[str, Any]], p99: tuple[float | None, float | None],
-             files: tuple[int, list[str]], code: int | None) -> dict[str, Any]:
+             rates: tuple[float, float], files: tuple[int, list[str]], code: int | None) -> dict[str, Any]:
     names = sorted(set.intersection(*(set(s["processes"]) for s in samples))) if samples else []
     per: dict[str, Any] = {}
     for name in names:
@@ -158,6 +163,7 @@ def _summary(minutes: float, samples: list[dict[str, Any]], p99: tuple[float | N
     return {"bench": "soak", "minutes": minutes, "samples": len(samples), "processes": per,
             "pss_growing": growing, "people_p99_ms_first_last": [first, last],
             "p99_within_10pc": None if first is None or last is None else last <= first * 1.10,
+            "people_rate_hz_first_last": list(rates), "rate_kept": rates[1] >= 0.9 * rates[0],
             "files": files[0], "files_not_opening": files[1], "exit": code}
 
 
@@ -174,7 +180,8 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps(out))
     if args.out:
         Path(args.out).write_text(json.dumps(out) + "\n")
-    return 0 if not out["pss_growing"] and not out["files_not_opening"] and out["p99_within_10pc"] else 1
+    ok = not out["pss_growing"] and not out["files_not_opening"] and out["p99_within_10pc"] and out["rate_kept"]
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":

@@ -27,3 +27,4 @@ def test_a_short_soak_samples_every_process_and_every_rotated_file_opens() -> No
         assert last <= first + 4, (name, p)  # nothing opened and left open
         assert p["pss_last_mb"] < 1.5 * p["pss_first_mb"] + 20, (name, p)
     assert all(v is not None for v in out["people_p99_ms_first_last"]), out
+    assert out["rate_kept"], out["people_rate_hz_first_last"]  # people as often at the end as at the start

@@ -536,3 +536,20 @@ def test_a_reading_of_speed_across_the_line_of_sight_steadies_the_published_velo
         places[with_flow] = track.kf.position.copy()
     assert errors[True] < 0.5 * errors[False], errors  # across the line of sight
     assert places[True] == pytest.approx(places[False], abs=1e-12)
+
+
+def test_a_reading_that_is_not_finite_is_not_taken_and_the_filter_goes_on() -> None:
+    """A NaN flow (its spread NaN) once left a track's velocity NaN for good, and every frame that
+    track was in failed to publish (found by a one-hour soak)."""
+    from service.detect.tracking.kalman import GroundKalman
+
+    k = GroundKalman(np.array([2.0, 1.0]), 0.1)
+    k.update(np.array([2.1, 1.0]), 0.1)
+    before = k.x.copy()
+    k.update_radial(np.array([0.0, 1.0]), 0.5, float("nan"))
+    k.update_radial(np.array([0.0, 1.0]), float("nan"), 0.2)
+    k.update(np.array([float("nan"), 1.0]), 0.1)
+    assert np.array_equal(k.x, before) and k.rejected == 3
+    k.predict(0.1)
+    k.update_radial(np.array([0.0, 1.0]), 0.5, 0.2)
+    assert np.isfinite(k.x).all() and k.velocity[1] > 0  # and takes the next good one

@@ -48,7 +48,7 @@ class TorsoFlow:
         assert self.cfg.flow_sigma_px is not None
         k = f.intrinsics
         for m, du, spread in zip(ms, shifts, spreads):
-            if m.position_m is None or not np.isfinite(du):
+            if m.position_m is None or not np.isfinite(du) or not np.isfinite(spread):  # a NaN spread: no flow
                 continue
             now = box_bearing(m.box, k, self.pose)
             before = box_bearing(m.box - np.array([du, 0.0, 0.0, 0.0]), k, self.pose)

@@ -65,6 +65,7 @@ class GroundKalman:
         self.x[:2] = xy
         self.P = np.diag([pos_sigma**2, pos_sigma**2] + [UNKNOWN_VELOCITY_VAR] * (n - 2))
         self.accel_sigma, self.jerk_sigma = accel_sigma, jerk_sigma
+        self.rejected = 0  # readings not taken because they made the state not finite
 
     def forget_velocity(self) -> None:
         """The velocity (and acceleration) unknown again, as at birth: someone who may walk off at
@@ -111,8 +112,7 @@ class GroundKalman:
         s_inv = np.array([[c, -b], [-b, a]]) / det
         y = np.asarray(xy, float) - self.x[:2]
         gain = self.P[:, :2] @ s_inv  # P H^T S^-1
-        self.x = self.x + gain @ y
-        self.P = self.P - gain @ self.P[:2, :]
+        self._take(self.x + gain @ y, self.P - gain @ self.P[:2, :])
 
     def update_radial(self, u: np.ndarray, radial_mps: float, sigma: float, robust_chi2: float | None = None) -> None:
         """A reading of the velocity along unit vector ``u``: a Doppler one (``u`` from the radar to the
@@ -130,8 +130,16 @@ class GroundKalman:
             sigma *= huber_scale(y * y / (hph + sigma * sigma), robust_chi2)
         s = hph + sigma * sigma
         gain = ph / s
-        self.x = self.x + gain * y
-        self.P = self.P - np.outer(gain, ph)
+        self._take(self.x + gain * y, self.P - np.outer(gain, ph))
+
+    def _take(self, x: np.ndarray, p: np.ndarray) -> None:
+        """The updated state, unless a reading made it not finite (a NaN flow or Doppler): then
+        the reading is not taken. (One such reading left a track's velocity NaN for good, and
+        every frame the track was in failed to publish: found by a one-hour soak.)"""
+        if np.isfinite(x).all() and np.isfinite(p).all():
+            self.x, self.P = x, p
+        else:
+            self.rejected += 1
 
     def mahalanobis(self, xy: np.ndarray, pos_sigma: float, axis: np.ndarray | None = None,
                     across_sigma: float | None = None) -> float:

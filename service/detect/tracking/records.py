@@ -35,6 +35,8 @@ class PeopleRecords:
         m = t.last
         assert m is not None
         vel = t.velocity_at(stamp_ns)
+        if vel is not None and not np.isfinite(vel).all():
+            vel = None  # never a NaN on the wire: no velocity is said instead
         speed = float(np.hypot(*vel)) if vel is not None else None
         return Person(
             id=t.id, stamp_ns=stamp_ns, bbox=box4(t.box) if boxes else None, confidence=float(min(max(m.score, 0.0), 1.0)),
