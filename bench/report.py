@@ -644,9 +644,10 @@ def _soak_lines(path: Path) -> list[str]:
         return ["- soak: not run yet (`make soak`)"]
     s = json.loads(path.read_text())
     first, last = s["people_p99_ms_first_last"]
-    r0, r1 = s.get("people_rate_hz_first_last", (None, None))
+    rates = s.get("people_rate_hz_first_last")
+    rate = f"people {rates[0]} → {rates[1]} messages/s and " if rates else "people "
     lines = [f"- soak, {s['minutes']:.0f} min, {s['samples']} samples: PSS slope per process (target ≤ 2 MB/h; after "
-             f"the first fifth) and first → last counts; people {r0} → {r1} messages/s and p99 {first} → {last} ms, "
+             f"the first fifth) and first → last counts; {rate}p99 {first} → {last} ms, "
              f"first sixth → last (within 10 %: {s['p99_within_10pc']}); {s['files']} rotated files, "
              f"{len(s['files_not_opening'])} not opening in mcap's seeking reader; exit {s['exit']}", "",
              "| process | PSS first → last (MB) | slope (MB/h) | fds | threads | sockets |",
