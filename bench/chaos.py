@@ -28,7 +28,7 @@ import zenoh
 from schemas import Health, decode
 from service import keys
 from service.bus import free_endpoint, zenoh_config
-from service.runtime.children import descendants, start_fusewatch
+from service.runtime.children import descendants, process_state, start_fusewatch
 
 ROBOT = "chaos"
 FAULTS = ("sigkill", "sigstop", "router", "unplug", "garbage")
@@ -165,20 +165,12 @@ class Chaos:
             code = None
         took = time.monotonic() - t0
         time.sleep(0.5)
-        left = [p for p in tree if _running(p)]
+        left = [p for p in tree if process_state(p) not in (None, "Z")]
         for p in left:
             os.kill(p, signal.SIGKILL)
         self.router.kill()
         self.laser.close()
         return {"exit": code, "stop_s": round(took, 2), "left_running": len(left)}
-
-
-def _running(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
 
 
 def _sessions(c: Chaos, seen: Seen) -> tuple[zenoh.Session, zenoh.Session]:

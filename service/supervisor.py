@@ -29,6 +29,7 @@ from service.errors import EXIT_CANNOT_START, ConfigError, FusewatchError
 from service.placement import pin, placement
 from service.queries import serve_config_and_health
 from service.restart_policy import Child, RestartPolicy
+from service.runtime.children import process_state
 from service.runtime.process import setup_process
 from service.runtime.runner import run_process
 from service.sdnotify import Notifier
@@ -70,15 +71,6 @@ def child_main(name: str, ov: Overrides, connect: list[str], epoch_ns: int, cpus
         print(f"fusewatch {name}: {exc}", file=sys.stderr, flush=True)
         code = EXIT_CANNOT_START
     sys.exit(code)
-
-
-def _stopped_by_signal(pid: int | None) -> bool:
-    """The kernel's word that ``pid`` is stopped (state T; a debugger's tracing stop, t, is not)."""
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] == "T"
-    except (OSError, IndexError):
-        return False
 
 
 def _trouble(c: Child) -> str:
@@ -131,7 +123,7 @@ class Supervisor:
             return
         code = proc.exitcode
         if code is None:
-            if self.policy.stopped(c, _stopped_by_signal(proc.pid), now):
+            if self.policy.stopped(c, process_state(proc.pid) == "T", now):  # T: SIGSTOP (t, a debugger's, is not)
                 logger.error("%s (pid %s) is stopped by a signal (SIGSTOP): killing it", c.name, proc.pid)
                 proc.kill()
                 c.stopped_since = None

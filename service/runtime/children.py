@@ -34,15 +34,31 @@ def start_fusewatch(*args: str, **popen: Any) -> subprocess.Popen[Any]:
                             start_new_session=True, preexec_fn=lambda: _die_with(parent), **popen)
 
 
+def stat_fields(pid: int | None) -> list[str] | None:
+    """The fields of /proc/<pid>/stat after the command's name (state first, then the parent's
+    pid, ...); None when there is no such process."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return fields or None
+
+
+def process_state(pid: int | None) -> str | None:
+    """The kernel's one-letter state of ``pid`` (R, S, T stopped by a signal, Z a zombie ...)."""
+    fields = stat_fields(pid)
+    return fields[0] if fields else None
+
+
 def descendants(root: int) -> list[int]:
     """``root`` and every process below it now, from /proc (what must be gone after a stop)."""
     parent: dict[int, int] = {}
     for d in Path("/proc").iterdir():
         if d.name.isdigit():
-            try:
-                parent[int(d.name)] = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            except (OSError, ValueError, IndexError):
-                pass  # gone while we looked
+            fields = stat_fields(int(d.name))
+            if fields is not None and len(fields) > 1 and fields[1].isdigit():
+                parent[int(d.name)] = int(fields[1])
     out, todo = [], [root]
     while todo:
         pid = todo.pop()
