@@ -59,6 +59,9 @@ class Intrinsics(Model):
     cy: Float
 
 
+ZERO_CELSIUS_K = 273.15  # a radiometric camera's counts are kelvin: °C = counts * kelvin_per_count - 273.15
+
+
 class ThermalFrame(Message):
     """Raw counts of a thermal camera and the linear radiometric model that turns them into °C."""
 
@@ -69,6 +72,11 @@ class ThermalFrame(Message):
 
     def celsius(self) -> np.ndarray:
         return self.counts.astype(np.float32) * np.float32(self.celsius_per_count) + np.float32(self.celsius_offset)
+
+    @classmethod
+    def kelvin(cls, counts: np.ndarray, kelvin_per_count: float) -> ThermalFrame:
+        """Counts of a camera that reports kelvin itself (a Lepton's TLinear, an InfiRay's 1/64 K)."""
+        return cls(counts=counts, celsius_per_count=kelvin_per_count, celsius_offset=-ZERO_CELSIUS_K)
 
 
 class KinectDepthModel(Model):

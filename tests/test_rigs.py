@@ -236,6 +236,28 @@ def test_the_thermal_rgbd_rig_with_a_seek_compact_pro_on_usb(tmp_path: Path) -> 
     assert any(q.temperature_c is not None and "thermal0" in q.sources for q in seen)
 
 
+@pytest.mark.exclusive
+@pytest.mark.parametrize("kind", ["lepton", "infiray"])
+def test_the_thermal_rgbd_rig_with_a_uvc_thermal_camera(kind: str) -> None:
+    """The rig with its thermal camera a FLIR Lepton 3.5 on PureThermal (160x120, 8.7 Hz) or an
+    InfiRay P2 Pro (256x192, 25 Hz): the emulated camera behind the real driver showing the
+    simulated scene at its own resolution through the simulator's thermal camera (the
+    calibration is the simulator's rig at that size), with the camera's own radiometry: no
+    radiometric calibration. Measured (seed 7, 10 s): Lepton P / R 0.991 / 0.908, InfiRay 0.991
+    / 0.990; distance 1.0 cm, temperature 0.04 / 0.02 °C. The Lepton's recall is its flat-field
+    corrections: here one every 5 s (a real one's is every 3 min), each 0.4 s in which the
+    camera shows nothing new, so the rig (which finds people in the thermal image) misses them."""
+    spec: dict[str, object] = {"kind": kind, "emulate": True}
+    if kind == "lepton":
+        spec["emulate_ffc_every_s"] = 5.0
+    s = live(replace_sensors(shipped("thermal-rgbd"), {"thermal0": spec}), 7, 10.0, simulated_only=False)
+    assert s["precision"] >= 0.92 and s["recall"] >= (0.85 if kind == "lepton" else 0.92)
+    assert s["distance_median_err_m"] <= 0.05
+    assert s["temperature_median_err_c"] <= 0.5  # the camera's own kelvin, through the registration
+    seen = [q for _, p, _ in s["frames"] for q in p.people]
+    assert sum(q.temperature_c is not None and "thermal0" in q.sources for q in seen) >= 0.9 * len(seen)
+
+
 @requires_model()
 @pytest.mark.exclusive
 def test_the_camera_laser_rig_with_a_sick_lms_on_its_serial_port(tmp_path: Path) -> None:

@@ -8,14 +8,12 @@ reported as uncalibrated.
 
 from __future__ import annotations
 
-import itertools
 import logging
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
-import cv2
 import numpy as np
 from pydantic import Field
 
@@ -85,22 +83,9 @@ def radiometric_model(spec: SeekThermal, cfg: FusewatchConfig) -> tuple[float, f
 
 def simulated_scene(cfg: FusewatchConfig, model: Model) -> Callable[[], np.ndarray]:
     """What an emulated camera sees: the simulated scene's temperatures now, at the model's size."""
-    from drivers.sim.frames import make_cache, thermal_frame, thermal_message
-    from drivers.sim.render import thermal_view
-    from drivers.sim.scene import build_scene, scene_epoch_ns
+    from drivers.sim.thermal_source import scene_celsius
 
-    scene = build_scene(cfg.sim)
-    cache = make_cache(thermal_view(), scene, color=False, temp=True)
-    epoch = scene_epoch_ns(cfg.sim)
-    count = itertools.count()
-
-    def now_c() -> np.ndarray:
-        counts, _ = thermal_frame(scene, cache, (time.time_ns() - epoch) / 1e9, next(count))
-        celsius = thermal_message(counts).celsius()
-        w, h = model.size
-        return celsius if celsius.shape == (h, w) else cv2.resize(celsius, (w, h), interpolation=cv2.INTER_AREA)
-
-    return now_c
+    return scene_celsius(cfg, model.size)
 
 
 def usb_backend() -> Any:

@@ -16,7 +16,7 @@ from drivers.sim.body import TORSO_RADIUS, leg_points, torso_center
 from drivers.sim.render import Background, Layers, View, background, draw_people
 from drivers.sim.scene import PersonState, Scene
 from schemas import SimTruth, ThermalFrame, TruthPerson
-from schemas.messages import KinectDepthModel, vec3
+from schemas.messages import ZERO_CELSIUS_K, KinectDepthModel, vec3
 
 NOISE_BANK = 6
 KINECT = KinectDepthModel()  # the simulated Kinect's depth model, published with its frames
@@ -95,12 +95,12 @@ def rgbd_frame(scene: Scene, cache: ViewCache, t: float, k: int,
 
 
 CENTIKELVIN = 0.01  # the simulated camera's radiometric model: °C = counts * 0.01 - 273.15
-KELVIN_OFFSET_C = -273.15
+KELVIN_OFFSET_C = -ZERO_CELSIUS_K
 
 
 def thermal_message(counts: np.ndarray) -> ThermalFrame:
     """Raw counts as the ThermalFrame the simulated camera publishes (its model: centikelvin)."""
-    return ThermalFrame(counts=counts, celsius_per_count=CENTIKELVIN, celsius_offset=KELVIN_OFFSET_C)
+    return ThermalFrame.kelvin(counts, CENTIKELVIN)
 
 
 def thermal_frame(scene: Scene, cache: ViewCache, t: float, k: int) -> tuple[np.ndarray, np.ndarray]:

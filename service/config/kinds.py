@@ -85,6 +85,12 @@ class SensorSpec(ConfigModel):
         simulator's true calibration applies to it)."""
         return False
 
+    @property
+    def image_size(self) -> tuple[int, int] | None:
+        """A camera's (w, h) when the driver knows it before the first frame: an emulated camera
+        shows the simulator's rig at its own resolution. None: not known, or the simulator's own."""
+        return None
+
     def make_step(self, cfg: FusewatchConfig) -> Step:
         """The driver's step for this sensor."""
         raise NotImplementedError(f"driver kind {self.kind!r} has no step")

@@ -30,8 +30,14 @@ class Fuser:
         self.registrar: Registrar | None = None
         self.skews_ms: deque[float] = deque(maxlen=SKEW_WINDOW)
 
-    def add_thermal(self, stamp_ns: int, frame: ThermalFrame) -> None:
+    def add_thermal(self, stamp_ns: int, frame: ThermalFrame) -> bool:
+        """Keep the frame for pairing; False (not kept) when it is not the calibrated camera's size:
+        registering it with another camera's model would put temperatures in the wrong places."""
+        m = self.model
+        if m is not None and frame.counts.shape != (m.thermal_height, m.thermal_width):
+            return False
         self.buffer.add(stamp_ns, frame.celsius())
+        return True
 
     def fuse(self, stamp_ns: int, frame: RGBDFrame, timings: dict[str, float]) -> FusedFrame:
         t0 = time.perf_counter()

@@ -12,7 +12,7 @@ with p in pixels (x right, y down), c_th the thermal image centre and d in metre
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from functools import cached_property
 
 import numpy as np
@@ -69,6 +69,12 @@ class ThermalModel:
     @cached_property
     def _inverse(self) -> np.ndarray:
         return np.linalg.inv(self.linear())
+
+    def at_size(self, width: int, height: int) -> ThermalModel:
+        """The same camera at another resolution (the same field of view): its pixels are
+        width / thermal_width of these, so the magnification onto RGB grows by the inverse."""
+        scale = self.thermal_width / width
+        return replace(self, magnification=self.magnification * scale, thermal_width=width, thermal_height=height)
 
     def to_dict(self) -> dict[str, float]:
         return {k: float(v) for k, v in asdict(self).items()}

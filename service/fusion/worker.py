@@ -25,7 +25,10 @@ def resolve_calibration(cfg: FusewatchConfig) -> CalibrationFile | None:
     if fc.calibration:
         return load_calibration(fc.calibration)
     if fc.uses_sim_rig(cfg):
-        return CalibrationFile(version="sim-truth", thermal=SIM_RIG, doc={"thermal": SIM_RIG.to_dict()})
+        thermal = cfg.sensor(fc.thermal)
+        size = thermal.image_size if thermal is not None else None
+        model = SIM_RIG.at_size(*size) if size is not None else SIM_RIG  # an emulated camera at its own size
+        return CalibrationFile(version="sim-truth", thermal=model, doc={"thermal": model.to_dict()})
     return None
 
 
@@ -42,7 +45,15 @@ class FusionStep(Step):
 
     def on_message(self, key: str, header: Header, body: Message, ctx: Context) -> list[Emit]:
         if isinstance(body, ThermalFrame):
-            self.fuser.add_thermal(header.stamp_ns, body)
+            kept = self.fuser.add_thermal(header.stamp_ns, body)
+            if not kept:  # counted and said: a camera swapped without a new calibration
+                self.decode_errors["thermal-size"] = self.decode_errors.get("thermal-size", 0) + 1
+                h, w = body.counts.shape
+                model = self.fuser.model
+                assert model is not None
+                self.info["thermal_size_problem"] = (f"thermal frames are {w}x{h}, the calibration is for "
+                                                     f"{model.thermal_width}x{model.thermal_height}: calibrate this camera")
+            self.flag("thermal-size-mismatch", not kept)
             return []
         assert isinstance(body, RGBDFrame)
         fused = self.fuser.fuse(header.stamp_ns, body, ctx.timings)

@@ -1,0 +1,1 @@
+"""FLIR Lepton 2.5 / 3.5 on a PureThermal board (USB UVC)."""
