@@ -16,6 +16,7 @@ import ctypes
 import errno
 import fcntl
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
@@ -133,18 +134,34 @@ def _read(p: Path) -> str:
         return ""
 
 
-def video_node(vid: int, pid: int, serial: str | None = None, root: Path = SYS_VIDEO) -> str | None:
-    """The capture node (/dev/videoN) of the first camera with these USB ids (and serial), from
-    sysfs: a UVC camera's node links to its USB interface, whose parent is the device. A camera
-    has a second node for metadata (index 1): not the one that streams."""
-    for node in sorted(root.glob("video*"), key=lambda p: int(p.name[5:]) if p.name[5:].isdigit() else 1 << 30):
-        if _read(node / "index") not in ("", "0"):
+@dataclass(frozen=True)
+class CaptureNode:
+    node: str  # /dev/videoN
+    vid: int | None  # the USB ids of the camera behind it (None: not a USB camera)
+    pid: int | None
+    serial: str
+    name: str
+
+
+def capture_nodes(root: Path = SYS_VIDEO) -> list[CaptureNode]:
+    """The cameras' capture nodes, from sysfs, in node order. A UVC camera's node links to its
+    USB interface, whose parent is the device; its second node (index 1) carries metadata and is
+    left out."""
+    out = []
+    for d in sorted(root.glob("video*"), key=lambda p: int(p.name[5:]) if p.name[5:].isdigit() else 1 << 30):
+        if _read(d / "index") not in ("", "0"):
             continue
-        usb = (node / "device").resolve().parent
-        if _read(usb / "idVendor") == f"{vid:04x}" and _read(usb / "idProduct") == f"{pid:04x}" \
-                and (serial is None or _read(usb / "serial") == serial):
-            return f"/dev/{node.name}"
-    return None
+        usb = (d / "device").resolve().parent
+        vid, pid = _read(usb / "idVendor"), _read(usb / "idProduct")
+        out.append(CaptureNode(f"/dev/{d.name}", int(vid, 16) if vid else None, int(pid, 16) if pid else None,
+                               _read(usb / "serial"), _read(d / "name")))
+    return out
+
+
+def video_node(vid: int, pid: int, serial: str | None = None, root: Path = SYS_VIDEO) -> str | None:
+    """The capture node of the first camera with these USB ids (and serial)."""
+    return next((c.node for c in capture_nodes(root)
+                 if (c.vid, c.pid) == (vid, pid) and (serial is None or c.serial == serial)), None)
 
 
 def frame_problem(raw: np.ndarray, expected: int) -> str | None:

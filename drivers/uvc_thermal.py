@@ -33,11 +33,11 @@ class UvcThermal(SensorSpec):
         """The capture node to open now: the configured one, else the one with the camera's USB ids."""
         if self.device:
             return self.device
-        for vid, pid in self.usb_ids:
+        for vid, pid in self.video_ids:
             found = video_node(vid, pid, self.serial)
             if found is not None:
                 return found
-        ids = ", ".join(f"{v:04x}:{p:04x}" for v, p in self.usb_ids)
+        ids = ", ".join(f"{v:04x}:{p:04x}" for v, p in self.video_ids)
         raise DeviceFault("usb-unplugged", f"no {self.product} ({ids}) among the cameras; `fusewatch devices` lists "
                                            "what is plugged in")
 

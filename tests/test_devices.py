@@ -20,6 +20,9 @@ def test_the_udev_rules_in_deploy_are_exactly_the_devices_the_drivers_take() -> 
     assert 'ATTRS{idVendor}=="289d", ATTRS{idProduct}=="0011"' in rules  # the Seek Compact Pro
     assert 'ATTRS{idVendor}=="289d", MODE' not in rules  # not every device of the vendor
     assert 'SYMLINK+="fusewatch/rplidar-$env{ID_USB_INTERFACE_NUM}"' in rules
+    # a UVC thermal camera is read through its video node: the video group, and a stable name
+    assert 'SUBSYSTEM=="video4linux", ATTRS{idVendor}=="1e4e", ATTRS{idProduct}=="0100", ATTR{index}=="0", ' \
+           'SYMLINK+="fusewatch/lepton", MODE="0660", GROUP="video"' in rules
 
 
 def test_devices_found_get_their_driver_and_a_block_that_is_a_valid_configuration(tmp_path: Path) -> None:
@@ -36,9 +39,12 @@ def test_devices_found_get_their_driver_and_a_block_that_is_a_valid_configuratio
         Device("serial", "/dev/ttyACM1", 0x0451, 0xBEF3, fields={"interface": "3"}),
         Device("serial", "/dev/ttyACM0", 0x0451, 0xBEF3, fields={"interface": "0"}),
         Device("video", "/dev/video0", description="UVC Camera"),
+        Device("video", "/dev/video2", 0x1E4E, 0x0100, "PT2-1", "PureThermal (fw:v1.3.0)"),
+        Device("video", "/dev/video4", 0x0BDA, 0x5830, "", "USB Camera"),
     ]
     devices = identify(found)
-    assert [d.kind for d in devices] == ["seek", "kinect", "kinect", None, "rplidar", "ti_mmwave", "ti_mmwave", "camera"]
+    assert [d.kind for d in devices] == ["seek", "kinect", "kinect", None, "rplidar", "ti_mmwave", "ti_mmwave", "camera",
+                                           "lepton", "infiray"]
     block = sensors_block(devices)
     doc = tomllib.loads(block)
     sensors = {s["name"]: s for s in doc["sensors"]}
@@ -47,11 +53,13 @@ def test_devices_found_get_their_driver_and_a_block_that_is_a_valid_configuratio
     assert sensors["rgbd1"] == {"name": "rgbd1", "kind": "camera", "source": "/dev/video0"}
     assert sensors["laser0"]["port"].endswith("CP2102-if00-port0")
     assert sensors["radar0"]["cli_port"] == "/dev/ttyACM0" and sensors["radar0"]["data_port"] == "/dev/ttyACM1"
-    assert len(doc["sensors"]) == 5  # the Kinect's motor is part of the Kinect
+    assert sensors["thermal1"] == {"name": "thermal1", "kind": "lepton", "serial": "PT2-1"}  # found by its ids, not its node
+    assert sensors["thermal2"]["kind"] == "infiray" and "# 0bda:5830 is the id of a Realtek UVC bridge" in block
+    assert len(doc["sensors"]) == 7  # the Kinect's motor is part of the Kinect
     cfg = FusewatchConfig.model_validate({"sensors": doc["sensors"], "workers": {"fusion": {"enabled": False},
                                                                                   "radar": {"enabled": False},
                                                                                   "detect": {"enabled": False}}})
-    assert [s.kind for s in cfg.sensors] == ["seek", "kinect", "rplidar", "ti_mmwave", "camera"]
+    assert [s.kind for s in cfg.sensors] == ["seek", "kinect", "rplidar", "ti_mmwave", "camera", "lepton", "infiray"]
 
 
 def test_fusewatch_devices_runs_on_this_machine() -> None:

@@ -29,7 +29,9 @@ class Infiray(UvcThermal):
     """An InfiRay P2 Pro or Topdon TC001 (256x192, 25 Hz) on USB."""
 
     product: ClassVar[str] = "InfiRay P2 Pro / Topdon TC001"
-    usb_ids: ClassVar[UsbIds] = {(VENDOR_ID, PRODUCT_ID): {}}
+    video_ids: ClassVar[UsbIds] = {(VENDOR_ID, PRODUCT_ID): {}}
+    id_note: ClassVar[str] = ("0bda:5830 is the id of a Realtek UVC bridge that some webcams use too: the driver "
+                              "checks for the 256x384 radiometric frame")
 
     kind: Literal["infiray"] = "infiray"
     model: Literal["p2pro", "tc001"] = "p2pro"

@@ -52,7 +52,7 @@ class Lepton(UvcThermal):
     """A FLIR Lepton 3.5 (160x120) or 2.5 (80x60) on a PureThermal USB board."""
 
     product: ClassVar[str] = "PureThermal board"
-    usb_ids: ClassVar[UsbIds] = {(VENDOR_ID, PRODUCT_ID): {}}
+    video_ids: ClassVar[UsbIds] = {(VENDOR_ID, PRODUCT_ID): {}}
 
     kind: Literal["lepton"] = "lepton"
     model: Literal["3.5", "2.5"] = "3.5"

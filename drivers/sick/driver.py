@@ -46,6 +46,7 @@ class SickLMS(SensorSpec):
 
     # the scanner has no USB of its own: the RS-232/422 adapters it is usually on (FTDI, Prolific)
     serial_ids: ClassVar[UsbIds] = {(0x0403, 0x6001): {}, (0x067B, 0x2303): {}}
+    id_note: ClassVar[str] = "an RS-232/422 adapter: a SICK scanner is the usual thing on it; check before you use it"
 
     kind: Literal["sick_lms"] = "sick_lms"
     port: str = Field(description="serial port, e.g. /dev/ttyUSB0 or /dev/fusewatch/lms")

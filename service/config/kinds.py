@@ -48,13 +48,17 @@ UsbIds = dict[tuple[int, int], dict[str, str]]  # (vendor, product) -> fields th
 class SensorSpec(ConfigModel):
     """What every sensor in ``[[sensors]]`` has; each driver kind adds its own fields.
 
-    A driver for a device on USB names it in ``usb_ids`` (a device it opens through libusb) or
-    ``serial_ids`` (a USB serial adapter it talks through): ``fusewatch devices`` and the udev
-    rules in deploy/ come from these.
+    A driver for a device on USB names it in ``usb_ids`` (a device it opens through libusb),
+    ``serial_ids`` (a USB serial adapter it talks through) or ``video_ids`` (a UVC camera it
+    reads through /dev/videoN): ``fusewatch devices`` and the udev rules in deploy/ come from
+    these. ``id_note`` is said beside a device found by its ids when the ids alone cannot be
+    trusted (an adapter or bridge that other devices use too).
     """
 
     usb_ids: ClassVar[UsbIds] = {}
     serial_ids: ClassVar[UsbIds] = {}
+    video_ids: ClassVar[UsbIds] = {}
+    id_note: ClassVar[str] = ""
     simulated: ClassVar[bool] = False  # renders the simulated scene: may share the one 'sim' process
     message: ClassVar[type[Message] | None] = None  # what its key carries; None: its sensor class's first message
 

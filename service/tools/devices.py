@@ -9,10 +9,10 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from drivers.uvc import SYS_VIDEO, capture_nodes
 from service.config.kinds import drivers
 
 SYS_USB = Path("/sys/bus/usb/devices")
-SYS_VIDEO = Path("/sys/class/video4linux")
 BY_ID = Path("/dev/serial/by-id")
 SERIAL_LINK = "fusewatch/{kind}-$env{{ID_USB_INTERFACE_NUM}}"  # what the udev rules name a driver's port
 
@@ -66,18 +66,16 @@ def serial_ports() -> list[Device]:
 
 
 def video_devices(root: Path = SYS_VIDEO) -> list[Device]:
-    return [Device("video", f"/dev/{d.name}", description=_read(d / "name"))
-            for d in sorted(root.glob("video*")) if root.is_dir() and _read(d / "index") in ("", "0")]
+    return [Device("video", c.node, c.vid, c.pid, c.serial, c.name) for c in capture_nodes(root)]
 
 
 def identify(found: Iterable[Device]) -> list[Device]:
     """Which driver kind takes each device (None: none does)."""
-    usb = {ids: (k.kind, f) for k in drivers().values() for ids, f in k.spec.usb_ids.items()}
-    ser = {ids: (k.kind, f) for k in drivers().values() for ids, f in k.spec.serial_ids.items()}
+    tables = {bus: {ids: (k.kind, f) for k in drivers().values() for ids, f in getattr(k.spec, f"{bus}_ids").items()}
+              for bus in ("usb", "serial", "video")}
     out = []
     for d in found:
-        table = usb if d.bus == "usb" else ser if d.bus == "serial" else {}
-        hit = table.get((d.vid or 0, d.pid or 0))
+        hit = tables[d.bus].get((d.vid or 0, d.pid or 0))
         if hit is not None:
             d.kind, implied = hit[0], dict(hit[1])
             d.fields = {**d.fields, **implied}
@@ -85,10 +83,6 @@ def identify(found: Iterable[Device]) -> list[Device]:
             d.kind = "camera"
         out.append(d)
     return out
-
-
-CLASS_OF = {"seek": "thermal", "kinect": "rgbd", "realsense": "rgbd", "camera": "rgbd", "rplidar": "laser",
-            "sick_lms": "laser", "ti_mmwave": "radar"}
 
 
 def sensors_block(devices: list[Device]) -> str:
@@ -99,7 +93,8 @@ def sensors_block(devices: list[Device]) -> str:
     for d in devices:
         if d.kind is None or d.fields.get("part") or (d.kind == "ti_mmwave" and d is not ti_ports[0]):
             continue
-        cls = CLASS_OF.get(d.kind, d.kind)
+        kind = drivers()[d.kind]
+        cls = kind.sensor or d.kind
         name = f"{cls}{counts.get(cls, 0)}"
         counts[cls] = counts.get(cls, 0) + 1
         lines += ["[[sensors]]", f'name = "{name}"', f'kind = "{d.kind}"']
@@ -109,12 +104,12 @@ def sensors_block(devices: list[Device]) -> str:
             lines += [f'cli_port = "{ports[0].path}"', f'data_port = "{ports[-1].path}"']
         elif d.bus == "serial":
             lines.append(f'port = "{d.path}"')
-        elif d.bus == "video":
-            lines.append(f'source = "{d.path}"')
-        elif d.serial and d.kind == "seek":
+        elif d.bus == "video" and not kind.spec.video_ids:
+            lines.append(f'source = "{d.path}"')  # a colour camera: its node (a UVC thermal driver finds its own)
+        elif d.serial and "serial" in kind.spec.model_fields:
             lines.append(f'serial = "{d.serial}"')
-        if d.kind == "sick_lms":
-            lines.append("# an RS-232/422 adapter: a SICK scanner is the usual thing on it; check before you use it")
+        if kind.spec.id_note:
+            lines.append(f"# {kind.spec.id_note}")
         lines.append("")
     return "\n".join(lines)
 
@@ -130,6 +125,10 @@ def udev_rules() -> str:
             lines.append(f"# {k.kind}{part}")
             lines.append(f'SUBSYSTEM=="usb", ATTRS{{idVendor}}=="{vid:04x}", ATTRS{{idProduct}}=="{pid:04x}", '
                          'MODE="0660", GROUP="plugdev"')
+        for (vid, pid), _ in sorted(k.spec.video_ids.items()):
+            lines.append(f"# {k.kind}: /dev/fusewatch/{k.kind}")
+            lines.append(f'SUBSYSTEM=="video4linux", ATTRS{{idVendor}}=="{vid:04x}", ATTRS{{idProduct}}=="{pid:04x}", '
+                         f'ATTR{{index}}=="0", SYMLINK+="fusewatch/{k.kind}", MODE="0660", GROUP="video"')
         for (vid, pid), _ in sorted(k.spec.serial_ids.items()):
             lines.append(f"# {k.kind}: /dev/{SERIAL_LINK.format(kind=k.kind).replace('$env{ID_USB_INTERFACE_NUM}', 'NN')}")
             lines.append(f'SUBSYSTEM=="tty", ATTRS{{idVendor}}=="{vid:04x}", ATTRS{{idProduct}}=="{pid:04x}", '
