@@ -237,23 +237,36 @@ def test_the_thermal_rgbd_rig_with_a_seek_compact_pro_on_usb(tmp_path: Path) -> 
 
 
 @pytest.mark.exclusive
-@pytest.mark.parametrize("kind", ["lepton", "infiray"])
-def test_the_thermal_rgbd_rig_with_a_uvc_thermal_camera(kind: str) -> None:
-    """The rig with its thermal camera a FLIR Lepton 3.5 on PureThermal (160x120, 8.7 Hz) or an
-    InfiRay P2 Pro (256x192, 25 Hz): the emulated camera behind the real driver showing the
-    simulated scene at its own resolution through the simulator's thermal camera (the
-    calibration is the simulator's rig at that size), with the camera's own radiometry: no
-    radiometric calibration. Measured (seed 7, 10 s): Lepton P / R 0.991 / 0.908, InfiRay 0.991
-    / 0.990; distance 1.0 cm, temperature 0.04 / 0.02 °C. The Lepton's recall is its flat-field
-    corrections: here one every 5 s (a real one's is every 3 min), each 0.4 s in which the
-    camera shows nothing new, so the rig (which finds people in the thermal image) misses them."""
+@pytest.mark.parametrize("kind", ["lepton", "infiray", "mlx90640"])
+def test_the_thermal_rgbd_rig_with_another_thermal_camera(kind: str) -> None:
+    """The rig with its thermal camera a FLIR Lepton 3.5 on PureThermal (160x120, 8.7 Hz), an
+    InfiRay P2 Pro (256x192, 25 Hz) or an MLX90640 on I2C (32x24, 16 subpages a second): the
+    emulated camera behind the real driver, showing the simulated scene at its own resolution
+    through the simulator's thermal camera (the calibration is the simulator's rig at that
+    size), with the camera's own radiometry: no radiometric calibration. Measured (seed 7, 10 s;
+    docs/PERFORMANCE.md, "Other thermal cameras"): Lepton P / R 0.989-0.991 / 0.908-0.943,
+    InfiRay 0.991-0.994 / 0.968-0.990, temperature 0.04 / 0.02 °C. The Lepton's recall is its flat-field corrections: here
+    one every 5 s (a real one's is every 3 min), each 0.4 s in which it shows nothing new, and
+    the rig finds people in the thermal image. The MLX90640's pixel is bigger than a face: its
+    warmest pixel on a person blends them with the room (temperature 3.8 °C low), and the
+    thermal detector finds 0.75 / 0.71 of them; with the colour detector 0.995-0.996 / 0.914-0.951
+    (three runs), every one with a temperature."""
     spec: dict[str, object] = {"kind": kind, "emulate": True}
     if kind == "lepton":
         spec["emulate_ffc_every_s"] = 5.0
-    s = live(replace_sensors(shipped("thermal-rgbd"), {"thermal0": spec}), 7, 10.0, simulated_only=False)
-    assert s["precision"] >= 0.92 and s["recall"] >= (0.85 if kind == "lepton" else 0.92)
+    cfg = replace_sensors(shipped("thermal-rgbd"), {"thermal0": spec})
+    if kind == "mlx90640":
+        if not MODEL.is_file():
+            pytest.skip(f"the colour detector's model is not at {MODEL}")
+        spec["rate_hz"] = 16.0
+        cfg = replace_sensors(shipped("thermal-rgbd"), {"thermal0": spec})
+        cfg.workers.detect.detector, cfg.workers.detect.model = "onnx", str(MODEL)
+    s = live(cfg, 7, 10.0, simulated_only=False)
+    # the colour detector's recall with the MLX90640 is the detector's (0.914-0.951 in three runs)
+    assert s["precision"] >= 0.92 and s["recall"] >= {"lepton": 0.85, "mlx90640": 0.88}.get(kind, 0.92)
     assert s["distance_median_err_m"] <= 0.05
-    assert s["temperature_median_err_c"] <= 0.5  # the camera's own kelvin, through the registration
+    # the camera's own kelvin through the registration; the MLX90640's blends people with the room
+    assert s["temperature_median_err_c"] <= (5.0 if kind == "mlx90640" else 0.5)
     seen = [q for _, p, _ in s["frames"] for q in p.people]
     assert sum(q.temperature_c is not None and "thermal0" in q.sources for q in seen) >= 0.9 * len(seen)
 
