@@ -119,6 +119,10 @@ def mm_to_m(depth: np.ndarray) -> np.ndarray:
     return d
 
 
+CAMERA_DETECTIONS = ("people the camera's own detector found in this frame (an OAK's on-device network): float32 "
+                     "[N, 5] x, y, w, h (colour pixels), score; absent when the camera has none")
+
+
 class RGBDFrame(Message):
     """Colour (BGR8) and depth registered to it, as mm or as Kinect raw 11-bit values. A colour
     camera with no depth (a UVC or IP camera) sends no depth at all: ``depth`` is None."""
@@ -130,6 +134,7 @@ class RGBDFrame(Message):
     depth_encoding: Literal["mm", "kinect_raw"] = "mm"
     kinect_model: KinectDepthModel | None = None
     intrinsics: Intrinsics
+    detections: F32Points | None = Field(default=None, description=CAMERA_DETECTIONS)
 
     @model_validator(mode="after")
     def _registered(self) -> RGBDFrame:
@@ -215,6 +220,7 @@ class FusedFrame(Message):
                                                                     "(the last column neighbours the first)")
     thermal_stamp_ns: int = 0
     skew_ns: int = Field(default=0, description="thermal capture minus RGB-D capture")
+    detections: F32Points | None = Field(default=None, description=CAMERA_DETECTIONS)
 
     @model_validator(mode="after")
     def _registered(self) -> FusedFrame:

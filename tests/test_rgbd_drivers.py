@@ -104,7 +104,9 @@ def test_people_on_the_real_kinect_frame_through_fusion_and_detection() -> None:
 
 
 @pytest.mark.parametrize(("kind", "module", "hint"), [("kinect", "freenect", "python3-freenect"),
-                                                      ("realsense", "pyrealsense2", "fusewatch[realsense]")])
+                                                      ("realsense", "pyrealsense2", "fusewatch[realsense]"),
+                                                      ("oak", "depthai", "fusewatch[oak]"),
+                                                      ("orbbec", "pyorbbecsdk", "fusewatch[orbbec]")])
 def test_a_driver_without_its_library_says_what_to_install(tmp_path: Path, kind: str, module: str, hint: str) -> None:
     if importlib.util.find_spec(module) is not None:
         pytest.skip(f"{module} is installed here")

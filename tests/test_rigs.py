@@ -271,6 +271,32 @@ def test_the_thermal_rgbd_rig_with_another_thermal_camera(kind: str) -> None:
     assert sum(q.temperature_c is not None and "thermal0" in q.sources for q in seen) >= 0.9 * len(seen)
 
 
+@pytest.mark.exclusive
+@pytest.mark.parametrize("kind", ["orbbec", "oak"])
+def test_the_thermal_rgbd_rig_with_an_sdk_rgbd_camera(kind: str) -> None:
+    """The rig with its RGB-D camera an Orbbec or an OAK-D, emulated behind the real driver and
+    showing the simulated scene through the simulator's RGB-D camera (its truth published with
+    its frames, so the run is scored as the simulated camera's). The OAK's people come from its
+    own detector (``detector = "camera"``, the boxes sent with each frame): here the YOLOX model
+    run in the emulated camera, as an OAK runs its network on its own chip; the Orbbec's are
+    found in the thermal image, as the rig's are. Measured (seed 7, 10 s): Orbbec P / R 0.990 /
+    0.981, distance 1.3 cm, temperature 0.02 °C; OAK with its own detector 0.994-0.999 /
+    0.917-0.945 (two runs; at 0.5, its default threshold, 0.996 / 0.893)."""
+    spec: dict[str, object] = {"kind": kind, "emulate": True}
+    if kind == "oak":
+        if not MODEL.is_file():
+            pytest.skip(f"the model is not at {MODEL}")
+        spec["detector_model"], spec["detector_threshold"] = str(MODEL), 0.3  # the host detector's threshold
+    cfg = replace_sensors(shipped("thermal-rgbd"), {"rgbd0": spec})
+    if kind == "oak":
+        cfg.workers.detect.detector = "camera"
+    s = live(cfg, 7, 10.0, simulated_only=False)
+    assert s["precision"] >= 0.92 and s["recall"] >= (0.88 if kind == "oak" else 0.92)
+    assert s["distance_median_err_m"] <= 0.05 and s["temperature_median_err_c"] <= 0.5
+    seen = [q for _, p, _ in s["frames"] for q in p.people]
+    assert seen and all("rgbd0" in q.sources for q in seen if kind == "oak")
+
+
 @requires_model()
 @pytest.mark.exclusive
 def test_the_camera_laser_rig_with_a_sick_lms_on_its_serial_port(tmp_path: Path) -> None:

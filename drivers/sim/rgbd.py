@@ -9,8 +9,9 @@ import numpy as np
 from pydantic import Field
 
 from drivers.sim import rig
-from drivers.sim.frames import KINECT, make_cache, person_ids, rgbd_frame, truth, unoccluded_pixels
+from drivers.sim.frames import KINECT, make_cache, rgbd_frame, unoccluded_pixels
 from drivers.sim.render import rgb_view, thermal_view, tof_view
+from drivers.sim.rgbd_source import scene_truth
 from drivers.sim.sensor import SimSensor, SimSensorStep
 from schemas import RGBDFrame, SimTruth
 from service import keys
@@ -56,6 +57,4 @@ class SimRGBDStep(SimSensorStep):
         return out
 
     def truth(self, t: float, ids: np.ndarray) -> SimTruth:
-        states = self.scene.people(t)
-        other = {name: person_ids(self.scene, view, states, t) for name, view in self.views.items()}
-        return truth(self.scene, t, ids, other["thermal"], other["tof"], unoccluded_pixels(self.scene, self.cache, t))
+        return scene_truth(self.scene, self.views, unoccluded_pixels(self.scene, self.cache, t), t, ids)

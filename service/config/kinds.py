@@ -90,6 +90,12 @@ class SensorSpec(ConfigModel):
         return False
 
     @property
+    def emulates(self) -> str | None:
+        """The simulated sensor kind whose view (and truth) an emulated device shows: a run with it
+        in that sensor's place is scored as that sensor's would be. None: not one."""
+        return None
+
+    @property
     def image_size(self) -> tuple[int, int] | None:
         """A camera's (w, h) when the driver knows it before the first frame: an emulated camera
         shows the simulator's rig at its own resolution. None: not known, or the simulator's own."""

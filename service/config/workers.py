@@ -185,10 +185,11 @@ class MapPose(ConfigModel):
 
 
 class DetectWorker(WorkerSection):
-    detector: Literal["thermal", "onnx", "hog", "late", "depth", "radar"] = Field(
+    detector: Literal["thermal", "onnx", "hog", "late", "depth", "radar", "camera"] = Field(
         "thermal", description="thermal, onnx, hog or late (on the fused frame); depth: upright person-sized clusters "
-                               "in front of the background (no weights; the tof-radar rig); or radar: people from "
-                               "radar/targets alone (the radar-only rig: no camera, no boxes)")
+                               "in front of the background (no weights; the tof-radar rig); radar: people from "
+                               "radar/targets alone (the radar-only rig: no camera, no boxes); or camera: the boxes "
+                               "the RGB-D camera's own detector sent with each frame (an OAK's on-device network)")
     frames: str | None = Field(None, description="which fused/<id> to read (default: workers.fusion.rgbd; the "
                                                  "tof-radar rig: the ToF sensor's name)")
     model: str | None = Field(None, description="ONNX model path (YOLOX, YOLOv5, YOLOv8)")

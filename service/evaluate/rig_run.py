@@ -39,7 +39,7 @@ def truth_view(cfg: FusewatchConfig) -> tuple[str, TruthView]:
     """The sensor that publishes the truth a rig is scored against, and how."""
     for tv in TRUTH_VIEWS:
         for s in cfg.sensors:
-            if s.enabled and s.kind == tv.kind:
+            if s.enabled and tv.kind in (s.kind, s.emulates):
                 return s.name, tv
     raise FusewatchError(f"no simulated {', '.join(t.kind for t in TRUTH_VIEWS)} sensor in the configuration: "
                          "a rig is scored on the simulated scene's truth")

@@ -54,7 +54,7 @@ class Fuser:
         unified = unify(self.form, frame.color, thermal_rgb, depth)
         t2 = time.perf_counter()
         timings.update(register=t1 - t0, unify=t2 - t1, fuse_total=t2 - t0)
-        return FusedFrame(color=frame.color, depth_m=depth, thermal_c=thermal_rgb, unified=unified,
+        return FusedFrame(color=frame.color, depth_m=depth, thermal_c=thermal_rgb, unified=unified, detections=frame.detections,
                           unified_form=str(self.form), intrinsics=frame.intrinsics,
                           calibration_version=self.calib.version if self.calib else "",
                           thermal_stamp_ns=pairing.stamp_ns if pairing else 0, skew_ns=pairing.skew_ns if pairing else 0)

@@ -1,7 +1,8 @@
 """The configured detector on one fused frame: person candidates, each with its warm region.
 
 ``thermal``, ``onnx`` / ``hog`` (on the colour or unified image, or on tiles of a panorama),
-``late`` (both, merged by box and score) or ``depth`` (upright person-sized clusters). A warm
+``late`` (both, merged by box and score), ``depth`` (upright person-sized clusters) or
+``camera`` (the boxes the camera's own network sent with the frame). A warm
 region that holds two or more tracked people is cut into one per person (split.py), so the
 tracker's prediction of where people are comes in.
 """
@@ -51,6 +52,10 @@ class ConfiguredDetector:
     def __call__(self, f: FusedFrame, stamp_ns: int, warm_c: float | None = None) -> list[Candidate]:
         """This frame's candidates (``warm_c``: the frame's warm threshold)."""
         thermal_det, regions, exact = Detections.empty(), list[np.ndarray](), list[bool]()
+        if self.cfg.detector == "camera":  # the camera's own network: its boxes came with the frame
+            boxes = f.detections if f.detections is not None else np.zeros((0, 5), np.float32)
+            keep = boxes[:, 4] >= self.cfg.score_threshold
+            return [Candidate(b[:4].astype(float), float(b[4]), [self.rgb_name]) for b in boxes[keep]]
         if self.depth is not None:
             if f.depth_m is None:
                 return []

@@ -1,0 +1,1 @@
+"""Luxonis OAK-D through depthai (the optional extra [oak])."""

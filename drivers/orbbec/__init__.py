@@ -1,0 +1,1 @@
+"""Orbbec Astra / Femto / Gemini through pyorbbecsdk (the optional extra [orbbec])."""
