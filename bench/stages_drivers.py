@@ -50,7 +50,7 @@ def infiray_frame():
 def mlx90640_subpage():
     """One MLX90640 subpage's temperatures from its RAM and EEPROM calibration (numpy), beside
     Adafruit's per-pixel Python loop on the same RAM (library_loop_ms)."""
-    from drivers.mlx90640.calibration import _Extraction, subpage_celsius
+    from drivers.mlx90640.calibration import library_extraction, subpage_celsius
     from drivers.mlx90640.emulator import Mlx90640Emulator
     from drivers.mlx90640.i2c import read_words
     from drivers.mlx90640.protocol import ADDRESS, CONTROL, RAM
@@ -58,7 +58,7 @@ def mlx90640_subpage():
     emu = Mlx90640Emulator(lambda: _uniform((32, 24), 30.0))
     time.sleep(0.6)  # a subpage measured at the factory 2 Hz
     ram, control = read_words(emu, ADDRESS, RAM, 832), int(read_words(emu, ADDRESS, CONTROL, 1)[0])
-    lib = _Extraction(emu, ADDRESS)
+    lib = library_extraction(emu, ADDRESS)
     frame = [int(x) for x in ram] + [control, 0]
 
     def library_loop_ms() -> float:

@@ -36,6 +36,8 @@ install -m 0644 "$SRC/deploy/99-fusewatch.rules" "$ROOT/etc/udev/rules.d/99-fuse
 
 if [ -z "$ROOT" ]; then
     id fusewatch >/dev/null 2>&1 || useradd --system --home-dir "$VAR" --groups video,dialout,plugdev fusewatch
+    # an MLX90640 on the header: /dev/i2c-N is group i2c where the OS has one (Raspberry Pi OS, JetPack)
+    if getent group i2c >/dev/null; then usermod -aG i2c fusewatch; fi
     chown -R fusewatch: "$VAR"
     udevadm control --reload || true
     systemctl daemon-reload

@@ -1,7 +1,7 @@
 """An emulated SDK RGB-D camera: what an OAK or an Orbbec driver's camera object hands the step,
-made from the simulated scene, at the camera's rate, with the faults a USB camera shows (a
-stall, unplug and replug). ``detector`` stands in for a camera's on-device network: here run on
-the host (an OAK runs its network on its own chip)."""
+made from the simulated scene, at the camera's rate, with the faults a USB camera shows (torn
+frames, a stall, unplug and replug). ``detector`` stands in for a camera's on-device network:
+here run on the host (an OAK runs its network on its own chip)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drivers.device import DeviceFault
-from drivers.rgbd_sdk import WAIT_S, RgbdCapture
+from drivers.rgbd_sdk import WAIT_S, BadFrame, RgbdCapture
 from drivers.sim import rig
 from drivers.sim.rgbd_source import SimRgbdSource
 from schemas.messages import Intrinsics
@@ -22,6 +22,7 @@ from schemas.messages import Intrinsics
 class RgbdFaults:
     stalled_until: float = 0.0  # enumerated, sending nothing
     unplugged: bool = False
+    torn_frames: int = 0  # the next N frames are torn (counted and dropped by the step)
 
 
 class EmulatedRgbd:
@@ -48,6 +49,9 @@ class EmulatedRgbd:
             return None
         time.sleep(max(0.0, self.next_frame - now))
         self.next_frame = max(self.next_frame + self.period_s, time.monotonic())
+        if self.faults.torn_frames > 0:
+            self.faults.torn_frames -= 1
+            raise BadFrame("short-frame", "a torn frame (emulated)")
         c = self.source.capture()
         boxes = self.detector(c.color) if self.detector is not None else None
         return RgbdCapture(c.color, c.depth_mm, boxes, lambda: self.source.truth(c))

@@ -27,6 +27,15 @@ from service.runtime import Context, Emit, Output, Step
 WAIT_S = 0.1  # a poll returns within this even when the camera sends nothing
 
 
+class BadFrame(Exception):
+    """A frame that cannot be used (torn, or in a format not handled): counted by ``kind`` and
+    dropped; the camera stays open."""
+
+    def __init__(self, kind: str, message: str) -> None:
+        super().__init__(message)
+        self.kind = kind
+
+
 @dataclass
 class RgbdCapture:
     color: np.ndarray  # BGR8 [H, W, 3]
@@ -39,7 +48,8 @@ class RgbdCamera(Protocol):
     intrinsics: Intrinsics
 
     def frames(self) -> RgbdCapture | None:
-        """The next aligned pair, or None when none came within about WAIT_S. Raises DeviceFault."""
+        """The next aligned pair, or None when none came within about WAIT_S. Raises DeviceFault
+        (the camera is gone or stuck) or BadFrame (this frame only)."""
 
     def close(self) -> None:
         """Stop it; never raises."""
@@ -79,8 +89,16 @@ class SdkRgbdStep(Step):
         self.link: DeviceLink[RgbdCamera] = DeviceLink(self, spec.name, "camera", open_camera, lambda c: c.close())
         self.info.update(frames=0, detections=0)
 
+    def _frames(self, camera: RgbdCamera) -> RgbdCapture | None:
+        try:
+            return camera.frames()
+        except BadFrame as bad:
+            self.decode_errors[bad.kind] = self.decode_errors.get(bad.kind, 0) + 1
+            self.info["frame_problem"] = str(bad)
+            return None
+
     def poll(self, ctx: Context) -> list[Emit]:
-        got = self.link.read(lambda c: c.frames())
+        got = self.link.read(self._frames)
         if got is None or got[1] is None:
             return []
         camera, cap = got[0], got[1]

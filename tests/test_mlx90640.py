@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from drivers.mlx90640.calibration import _Extraction, read_calibration, subpage_celsius
+from drivers.mlx90640.calibration import library_extraction, read_calibration, subpage_celsius
 from drivers.mlx90640.driver import Mlx90640, Mlx90640Step
 from drivers.mlx90640.emulator import BROKEN_PIXEL, NOISE_K, Mlx90640Emulator
 from drivers.mlx90640.i2c import read_words
@@ -66,7 +66,7 @@ def test_the_vectorised_equations_are_the_librarys_own(word: int, value: int) ->
     emu = Mlx90640Emulator(scene)
     emu.eeprom[word] = value
     cal = read_calibration(emu, ADDRESS)
-    lib = _Extraction(emu, ADDRESS)
+    lib = library_extraction(emu, ADDRESS)
     for _ in range(2):
         deadline = time.monotonic() + 3
         while not read_words(emu, ADDRESS, STATUS, 1)[0] & 8 and time.monotonic() < deadline:

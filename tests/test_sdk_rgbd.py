@@ -60,7 +60,7 @@ def test_orbbec_colour_in_each_format_and_depth_in_its_units_become_bgr_and_mm()
 
 
 @pytest.mark.parametrize("spec", [Oak(name="rgbd0"), Orbbec(name="rgbd0")], ids=["oak", "orbbec"])
-def test_an_sdk_camera_stalled_or_unplugged_is_said_within_a_second_and_comes_back(spec: Oak | Orbbec) -> None:
+def test_an_sdk_cameras_torn_frames_are_dropped_and_a_stall_or_unplug_said_within_a_second(spec: Oak | Orbbec) -> None:
     emu = EmulatedRgbd(SimRgbdSource(config()), rate_hz=30)
     step = SdkRgbdStep(spec, emu.open)
     frames = polls_for(step, 0.5)
@@ -68,6 +68,8 @@ def test_an_sdk_camera_stalled_or_unplugged_is_said_within_a_second_and_comes_ba
     f = frames[-1].body
     assert isinstance(f, RGBDFrame) and f.depth is not None and f.depth.shape == f.color.shape[:2]
     assert f.intrinsics == emu.intrinsics and f.detections is None
+    emu.faults.torn_frames = 2
+    assert polls_for(step, 0.3) and step.decode_errors["short-frame"] == 2 and emu.opens == 1  # dropped, not reopened
 
     emu.faults.stalled_until = time.monotonic() + 2.5
     t0 = time.monotonic()

@@ -8,36 +8,55 @@ frame read waits for the sensor with no time limit (a stalled sensor hangs it), 
 raises from math.sqrt where this gives NaN for the driver to count, and this is 7x faster
 (0.13 against 0.95 ms a subpage here).
 
-Only this module imports the library (the optional extra ``[mlx90640]``).
+Only this module imports the library (the optional extra ``[mlx90640]``), and only when a
+sensor is opened: the driver registry imports every driver module, with or without the extra.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-from adafruit_mlx90640 import MLX90640  # type: ignore[import-untyped]
-from adafruit_mlx90640 import OPENAIR_TA_SHIFT as OPENAIR_TA_SHIFT
-from adafruit_mlx90640 import SCALEALPHA as SCALEALPHA
 
 from drivers.mlx90640.i2c import I2CBus
 from drivers.mlx90640.protocol import PIXELS, signed
 from schemas.messages import ZERO_CELSIUS_K
 
 EMISSIVITY = 0.95  # skin and clothing (the library's default as well)
+# The datasheet's constants, as the library has them: alpha's scale, and the reflected
+# temperature in open air, this much under the sensor's own.
+SCALEALPHA = 0.000001
+OPENAIR_TA_SHIFT = 8.0
 
 
-class _Extraction(MLX90640):  # type: ignore[misc]
-    """The library's EEPROM extraction with its lists on the instance: it keeps them on the class,
-    so reopening a sensor would add its faulty pixels again (and fail at five)."""
+@functools.cache
+def _extraction_class() -> Any:
+    from drivers.mlx90640.driver import INSTALL
+    from drivers.optional import load
 
-    def __init__(self, bus: I2CBus, address: int) -> None:
-        self.brokenPixels: list[int] = []
-        self.outlierPixels: list[int] = []
-        self.alpha, self.offset, self.kta, self.kv = ([0] * PIXELS for _ in range(4))
-        self.ksTo, self.ct = [0.0] * 5, [0.0] * 5
-        self.cpAlpha, self.cpOffset, self.ilChessC = [0.0, 0.0], [0.0, 0.0], [0.0] * 3
-        super().__init__(bus, address)
+    library = load("adafruit_mlx90640", "mlx90640", INSTALL)
+
+    class Extraction(library.MLX90640):  # type: ignore[misc, name-defined]
+        """The library's EEPROM extraction with its lists on the instance: it keeps them on the
+        class, so reopening a sensor would add its faulty pixels again (and fail at five)."""
+
+        def __init__(self, bus: I2CBus, address: int) -> None:
+            self.brokenPixels: list[int] = []
+            self.outlierPixels: list[int] = []
+            self.alpha, self.offset, self.kta, self.kv = ([0] * PIXELS for _ in range(4))
+            self.ksTo, self.ct = [0.0] * 5, [0.0] * 5
+            self.cpAlpha, self.cpOffset, self.ilChessC = [0.0, 0.0], [0.0, 0.0], [0.0] * 3
+            super().__init__(bus, address)
+
+    assert library.SCALEALPHA == SCALEALPHA and library.OPENAIR_TA_SHIFT == OPENAIR_TA_SHIFT
+    return Extraction
+
+
+def library_extraction(bus: I2CBus, address: int) -> Any:
+    """Adafruit's MLX90640 object on BUS: its EEPROM read and its parameters extracted."""
+    return _extraction_class()(bus, address)
 
 
 @dataclass(frozen=True)
@@ -74,7 +93,7 @@ class Calibration:
 def read_calibration(bus: I2CBus, address: int) -> Calibration:
     """Read the EEPROM over BUS and extract its parameters (raises what the bus raises, or
     RuntimeError for an EEPROM the library rejects: more than four faulty pixels, adjacent ones)."""
-    p = _Extraction(bus, address)
+    p = library_extraction(bus, address)
     bad = np.zeros(PIXELS, bool)
     bad[list(p.brokenPixels) + list(p.outlierPixels)] = True
     return Calibration(

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 from drivers.device import DeviceFault
 from drivers.orbbec.convert import color_bgr, depth_mm
-from drivers.rgbd_sdk import WAIT_S, RgbdCapture
+from drivers.rgbd_sdk import WAIT_S, BadFrame, RgbdCapture
 from schemas.messages import Intrinsics
 
 if TYPE_CHECKING:
@@ -63,7 +63,8 @@ class OrbbecCamera:
         bgr = color_bgr(color.get_data(), color.get_format().name, color.get_width(), color.get_height())
         mm = depth_mm(depth.get_data(), depth.get_width(), depth.get_height(), float(depth.get_depth_scale()))
         if bgr is None or mm is None or bgr.shape[:2] != mm.shape:
-            raise DeviceFault("short-frame", "Orbbec: a frame that is not its size (or a colour format not handled)")
+            raise BadFrame("short-frame", f"Orbbec: a {color.get_format().name} frame that is not its size, or a format "
+                                          "not handled")
         return RgbdCapture(bgr, mm)
 
     def close(self) -> None:
