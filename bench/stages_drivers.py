@@ -50,9 +50,9 @@ def infiray_frame():
 def mlx90640_subpage():
     """One MLX90640 subpage's temperatures from its RAM and EEPROM calibration (numpy), beside
     Adafruit's per-pixel Python loop on the same RAM (library_loop_ms)."""
+    from drivers.i2c_bus import read_words
     from drivers.mlx90640.calibration import library_extraction, subpage_celsius
     from drivers.mlx90640.emulator import Mlx90640Emulator
-    from drivers.mlx90640.i2c import read_words
     from drivers.mlx90640.protocol import ADDRESS, CONTROL, RAM
 
     emu = Mlx90640Emulator(lambda: _uniform((32, 24), 30.0))

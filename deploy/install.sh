@@ -4,15 +4,18 @@
 # udev rules. Run from a clone:   sudo deploy/install.sh
 # --root DIR installs into DIR instead of / (a throwaway root, an image being built): nothing
 # is then asked of systemd, udev or the user database (and the venv's own paths name DIR).
+# --extras oak,mlx90640 installs those extras too (the README's sensor table names each).
 set -eu
 ROOT=""
 PYTHON=python3
+EXTRAS=""
 while [ $# -gt 0 ]; do
     case "$1" in
         --root) ROOT="${2:?--root needs a directory}"; shift 2 ;;
         --python) PYTHON="${2:?--python needs an interpreter}"; shift 2 ;;
-        -h|--help) sed -n '2,7p' "$0"; exit 0 ;;
-        *) echo "install.sh: unknown argument $1 (use --root DIR, --python PY)" >&2; exit 2 ;;
+        --extras) EXTRAS="[${2:?--extras needs a list, e.g. oak,mlx90640}]"; shift 2 ;;
+        -h|--help) sed -n '2,8p' "$0"; exit 0 ;;
+        *) echo "install.sh: unknown argument $1 (use --root DIR, --python PY, --extras A,B)" >&2; exit 2 ;;
     esac
 done
 SRC=$(cd "$(dirname "$0")/.." && pwd)
@@ -25,7 +28,7 @@ install -d "$OPT" "$ETC" "$VAR/recordings" "$ROOT/etc/systemd/system" "$ROOT/etc
 COPY=$(mktemp -d)
 trap 'rm -rf "$COPY"' EXIT
 tar -C "$SRC" --exclude=./.venv --exclude=./.git --exclude=./build -cf - . | tar -C "$COPY" -xf -
-"$OPT/.venv/bin/pip" install --quiet "$COPY"
+"$OPT/.venv/bin/pip" install --quiet "$COPY$EXTRAS"
 # an existing configuration is the operator's: never overwritten
 [ -e "$ETC/fusewatch.toml" ] || install -m 0644 "$SRC/deploy/fusewatch.toml" "$ETC/fusewatch.toml"
 install -m 0644 "$SRC/deploy/fusewatch.service" "$ROOT/etc/systemd/system/fusewatch.service"

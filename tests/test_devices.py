@@ -65,3 +65,23 @@ def test_devices_found_get_their_driver_and_a_block_that_is_a_valid_configuratio
 def test_fusewatch_devices_runs_on_this_machine() -> None:
     r = subprocess.run([sys.executable, "-m", "service.cli", "devices"], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and r.stdout.strip()
+
+
+def test_an_i2c_sensor_is_found_at_its_address_when_asked_and_gets_its_block(tmp_path: Path) -> None:
+    """``--i2c`` probes each bus for the addresses the I2C drivers name: here bus 1 holds an
+    (emulated) MLX90640 at 0x33, bus 3 nothing that answers."""
+    from drivers.mlx90640.emulator import Mlx90640Emulator, uniform_scene
+    from service.tools.devices import i2c_devices
+
+    for n in (1, 3):
+        (tmp_path / f"i2c-{n}").mkdir()
+    sensor = Mlx90640Emulator(uniform_scene(25.0))
+    nothing = Mlx90640Emulator(uniform_scene(25.0))
+    nothing.unplug()
+    found = identify(i2c_devices(lambda n: sensor if n == 1 else nothing, root=tmp_path))
+    assert [(d.path, d.kind) for d in found] == [("/dev/i2c-1", "mlx90640")]
+    doc = tomllib.loads(sensors_block(found))
+    assert doc["sensors"] == [{"name": "thermal0", "kind": "mlx90640", "bus": 1}]
+    FusewatchConfig.model_validate({"sensors": doc["sensors"], "workers": {"fusion": {"enabled": False},
+                                                                           "radar": {"enabled": False},
+                                                                           "detect": {"enabled": False}}})

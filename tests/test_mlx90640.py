@@ -10,10 +10,10 @@ import time
 import numpy as np
 import pytest
 
+from drivers.i2c_bus import read_words
 from drivers.mlx90640.calibration import library_extraction, read_calibration, subpage_celsius
 from drivers.mlx90640.driver import Mlx90640, Mlx90640Step
 from drivers.mlx90640.emulator import BROKEN_PIXEL, NOISE_K, Mlx90640Emulator
-from drivers.mlx90640.i2c import read_words
 from drivers.mlx90640.protocol import ADDRESS, CONTROL, RAM, REFRESH_HZ, STATUS
 from schemas import ThermalFrame
 from service.config.load import ConfigError, load_config

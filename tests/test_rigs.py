@@ -268,7 +268,9 @@ def test_the_thermal_rgbd_rig_with_another_thermal_camera(kind: str) -> None:
     # the camera's own kelvin through the registration; the MLX90640's blends people with the room
     assert s["temperature_median_err_c"] <= (5.0 if kind == "mlx90640" else 0.5)
     seen = [q for _, p, _ in s["frames"] for q in p.people]
-    assert sum(q.temperature_c is not None and "thermal0" in q.sources for q in seen) >= 0.9 * len(seen)
+    # each with a temperature, found in the thermal image (the colour detector's people name the camera)
+    found_by = "rgbd0" if kind == "mlx90640" else "thermal0"
+    assert sum(q.temperature_c is not None and found_by in q.sources for q in seen) >= 0.9 * len(seen)
 
 
 @pytest.mark.exclusive

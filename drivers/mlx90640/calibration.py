@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from drivers.mlx90640.i2c import I2CBus
+from drivers.i2c_bus import I2CBus
 from drivers.mlx90640.protocol import PIXELS, signed
 from schemas.messages import ZERO_CELSIUS_K
 

@@ -14,13 +14,13 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import Field, field_validator
 
 from drivers.device import DeviceFault, DeviceLink
-from drivers.mlx90640.i2c import I2CBus, LinuxI2C, read_words, write_word
+from drivers.i2c_bus import I2CBus, LinuxI2C, read_words, write_word
 from drivers.mlx90640.protocol import (
     ADDRESS,
     CHESS,
@@ -56,6 +56,8 @@ MIN_VALID = 0.9  # share of a subpage's good pixels that must have a temperature
 @driver(sensor="thermal")
 class Mlx90640(SensorSpec):
     """A Melexis MLX90640 32x24 thermal array on I2C (the Pi header's bus 1)."""
+
+    i2c_addresses: ClassVar[dict[int, dict[str, str]]] = {ADDRESS: {}}
 
     kind: Literal["mlx90640"] = "mlx90640"
     bus: int = Field(1, ge=0, description="the I2C bus: /dev/i2c-N (the Pi header's pins 3 and 5 are bus 1)")

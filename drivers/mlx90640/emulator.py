@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drivers.mlx90640.i2c import bus_fault
+from drivers.i2c_bus import bus_fault
 from drivers.mlx90640.protocol import (
     ADDRESS,
     CHESS,

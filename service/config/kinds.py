@@ -51,13 +51,15 @@ class SensorSpec(ConfigModel):
     A driver for a device on USB names it in ``usb_ids`` (a device it opens through libusb),
     ``serial_ids`` (a USB serial adapter it talks through) or ``video_ids`` (a UVC camera it
     reads through /dev/videoN): ``fusewatch devices`` and the udev rules in deploy/ come from
-    these. ``id_note`` is said beside a device found by its ids when the ids alone cannot be
+    these. A driver for a device on I2C names its addresses in ``i2c_addresses`` (``fusewatch
+    devices --i2c`` probes them). ``id_note`` is said beside a device found by its ids when the ids alone cannot be
     trusted (an adapter or bridge that other devices use too).
     """
 
     usb_ids: ClassVar[UsbIds] = {}
     serial_ids: ClassVar[UsbIds] = {}
     video_ids: ClassVar[UsbIds] = {}
+    i2c_addresses: ClassVar[dict[int, dict[str, str]]] = {}
     id_note: ClassVar[str] = ""
     simulated: ClassVar[bool] = False  # renders the simulated scene: may share the one 'sim' process
     message: ClassVar[type[Message] | None] = None  # what its key carries; None: its sensor class's first message

@@ -1,25 +1,30 @@
-"""``fusewatch devices``: the USB devices, serial ports and cameras present, which driver takes
+"""``fusewatch devices``: the USB devices, serial ports and cameras present (and with ``--i2c`` the
+I2C sensors that answer at their addresses), which driver takes
 each, and a ``[[sensors]]`` block to paste; ``--udev`` prints the udev rules for every device a
 driver takes (deploy/99-fusewatch.rules is that output)."""
 
 from __future__ import annotations
 
 import argparse
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
+from drivers.device import DeviceFault
+from drivers.i2c_bus import I2CBus, LinuxI2C, answers
 from drivers.uvc import SYS_VIDEO, capture_nodes
 from service.config.kinds import drivers
 
 SYS_USB = Path("/sys/bus/usb/devices")
 BY_ID = Path("/dev/serial/by-id")
+SYS_I2C = Path("/sys/class/i2c-dev")
 SERIAL_LINK = "fusewatch/{kind}-$env{{ID_USB_INTERFACE_NUM}}"  # what the udev rules name a driver's port
 
 
 @dataclass
 class Device:
-    bus: str  # usb | serial | video
+    bus: str  # usb | serial | video | i2c
     path: str  # device node, or bus-port for a USB device
     vid: int | None = None
     pid: int | None = None
@@ -69,13 +74,33 @@ def video_devices(root: Path = SYS_VIDEO) -> list[Device]:
     return [Device("video", c.node, c.vid, c.pid, c.serial, c.name) for c in capture_nodes(root)]
 
 
+def i2c_devices(open_bus: Callable[[int], I2CBus] = LinuxI2C, root: Path = SYS_I2C) -> list[Device]:
+    """Every address a driver names, probed on every I2C bus. Asked for (``--i2c``), not done
+    by default: a read may upset a device that is not what the address usually holds."""
+    addresses = {a: (k.kind, f) for k in drivers().values() for a, f in k.spec.i2c_addresses.items()}
+    out = []
+    for n in sorted(int(p.name[4:]) for p in root.glob("i2c-*") if p.name[4:].isdigit()) if addresses else []:
+        try:
+            bus = open_bus(n)
+        except DeviceFault:
+            continue  # no permission, or gone: `doctor` says which
+        for address, (kind, fields) in sorted(addresses.items()):
+            if answers(bus, address):
+                out.append(Device("i2c", f"/dev/i2c-{n}", description=f"a device at 0x{address:02x}", kind=kind,
+                                  fields={"bus": str(n), **fields}))
+        close: Any = getattr(bus, "close", None)
+        if close is not None:
+            close()
+    return out
+
+
 def identify(found: Iterable[Device]) -> list[Device]:
     """Which driver kind takes each device (None: none does)."""
     tables = {bus: {ids: (k.kind, f) for k in drivers().values() for ids, f in getattr(k.spec, f"{bus}_ids").items()}
               for bus in ("usb", "serial", "video")}
     out = []
     for d in found:
-        hit = tables[d.bus].get((d.vid or 0, d.pid or 0))
+        hit = tables[d.bus].get((d.vid or 0, d.pid or 0)) if d.bus in tables else None
         if hit is not None:
             d.kind, implied = hit[0], dict(hit[1])
             d.fields = {**d.fields, **implied}
@@ -98,12 +123,14 @@ def sensors_block(devices: list[Device]) -> str:
         name = f"{cls}{counts.get(cls, 0)}"
         counts[cls] = counts.get(cls, 0) + 1
         lines += ["[[sensors]]", f'name = "{name}"', f'kind = "{d.kind}"']
-        lines += [f'{k} = "{v}"' for k, v in d.fields.items() if k not in ("interface", "part")]
+        lines += [f'{k} = "{v}"' for k, v in d.fields.items() if k not in ("interface", "part", "bus")]
         if d.kind == "ti_mmwave":
             ports = sorted(ti_ports, key=lambda p: p.fields.get("interface", ""))
             lines += [f'cli_port = "{ports[0].path}"', f'data_port = "{ports[-1].path}"']
         elif d.bus == "serial":
             lines.append(f'port = "{d.path}"')
+        elif d.bus == "i2c":
+            lines.append(f"bus = {d.fields['bus']}")
         elif d.bus == "video" and not kind.spec.video_ids:
             lines.append(f'source = "{d.path}"')  # a colour camera: its node (a UVC thermal driver finds its own)
         elif d.serial and "serial" in kind.spec.model_fields:
@@ -147,7 +174,7 @@ def cmd_devices(args: argparse.Namespace) -> int:
     if args.udev:
         print(udev_rules(), end="")
         return 0
-    found = identify([*usb_devices(), *serial_ports(), *video_devices()])
+    found = identify([*usb_devices(), *serial_ports(), *video_devices(), *(i2c_devices() if args.i2c else [])])
     print(table(found) if found else "no USB devices, serial ports or cameras found")
     block = sensors_block(found)
     print("\n# paste into the configuration:\n" + block if block else "\nno device here that a fusewatch driver takes")
@@ -158,4 +185,6 @@ def add_command(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     p = sub.add_parser("devices", help="USB devices, serial ports and cameras present, the driver for each, "
                                        "and a [[sensors]] block")
     p.add_argument("--udev", action="store_true", help="print the udev rules for every device a driver takes")
+    p.add_argument("--i2c", action="store_true", help="also probe the I2C buses for the addresses the I2C drivers "
+                                                      "name (a one-byte read at each: the MLX90640's 0x33)")
     p.set_defaults(func=cmd_devices)

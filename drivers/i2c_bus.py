@@ -1,6 +1,7 @@
-"""The I2C bus as the MLX90640 driver uses it: the interface of CircuitPython's busio.I2C (which
-Adafruit's library talks through), on Linux's i2c-dev by smbus2, with every bus failure a
-DeviceFault; and the register reads and writes of the sensor's 16-bit big-endian words."""
+"""I2C buses as the I2C drivers (the MLX90640) and `fusewatch devices --i2c` use them: the
+interface of CircuitPython's busio.I2C (which Adafruit's libraries talk through), on Linux's
+i2c-dev by smbus2, with every bus failure a DeviceFault; reads and writes of 16-bit big-endian
+word registers; and a probe for a device at an address."""
 
 from __future__ import annotations
 
@@ -104,3 +105,12 @@ def read_words(bus: I2CBus, address: int, register: int, count: int) -> np.ndarr
 
 def write_word(bus: I2CBus, address: int, register: int, value: int) -> None:
     bus.writeto(address, bytes([register >> 8, register & 0xFF, (value >> 8) & 0xFF, value & 0xFF]))
+
+
+def answers(bus: I2CBus, address: int) -> bool:
+    """Whether a device acknowledges ADDRESS (a one-byte read, as i2cdetect -r does)."""
+    try:
+        bus.readfrom_into(address, bytearray(1))
+    except (DeviceFault, OSError):
+        return False
+    return True
