@@ -81,6 +81,13 @@ def read_command(camera: UvcCamera, command: Command) -> int:
     return unpack(camera.get_control(command.unit, command.selector, command.size))
 
 
+def ffc_status_name(status: int) -> str:
+    try:
+        return FfcStatus(status).name.lower()
+    except ValueError:
+        return f"unknown ({status})"
+
+
 class LeptonStep(UvcThermalStep):
     def __init__(self, spec: Lepton, open_camera: Callable[[], UvcCamera]) -> None:
         model = MODELS[spec.model]
@@ -117,7 +124,7 @@ class LeptonStep(UvcThermalStep):
                 self.info["ffc"] = int(self.info["ffc"]) + 1
             self.in_ffc = busy
             self.flag("flat-field-correction", busy)  # the camera is blind for a moment: said, not hidden
-            self.info["ffc_status"] = FfcStatus(status).name.lower() if status in FfcStatus._value2member_map_ else status
+            self.info["ffc_status"] = ffc_status_name(status)
         if self.in_ffc:
             self.info["ffc_frames"] = int(self.info["ffc_frames"]) + 1
         return not self.in_ffc

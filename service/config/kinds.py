@@ -52,8 +52,8 @@ class SensorSpec(ConfigModel):
     ``serial_ids`` (a USB serial adapter it talks through) or ``video_ids`` (a UVC camera it
     reads through /dev/videoN): ``fusewatch devices`` and the udev rules in deploy/ come from
     these. A driver for a device on I2C names its addresses in ``i2c_addresses`` (``fusewatch
-    devices --i2c`` probes them). ``id_note`` is said beside a device found by its ids when the ids alone cannot be
-    trusted (an adapter or bridge that other devices use too).
+    devices --i2c`` probes them). ``id_note`` is said beside a device found by its ids when the
+    ids alone cannot be trusted (an adapter or bridge that other devices use too).
     """
 
     usb_ids: ClassVar[UsbIds] = {}

@@ -1,7 +1,7 @@
-"""``fusewatch devices``: the USB devices, serial ports and cameras present (and with ``--i2c`` the
-I2C sensors that answer at their addresses), which driver takes
-each, and a ``[[sensors]]`` block to paste; ``--udev`` prints the udev rules for every device a
-driver takes (deploy/99-fusewatch.rules is that output)."""
+"""``fusewatch devices``: the USB devices, serial ports and cameras present (and with ``--i2c``
+the I2C sensors that answer at their addresses), which driver takes each, and a ``[[sensors]]``
+block to paste; ``--udev`` prints the udev rules for every device a driver takes
+(deploy/99-fusewatch.rules is that output)."""
 
 from __future__ import annotations
 
