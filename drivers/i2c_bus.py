@@ -6,7 +6,7 @@ word registers; and a probe for a device at an address."""
 from __future__ import annotations
 
 import errno
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -105,6 +105,13 @@ def read_words(bus: I2CBus, address: int, register: int, count: int) -> np.ndarr
 
 def write_word(bus: I2CBus, address: int, register: int, value: int) -> None:
     bus.writeto(address, bytes([register >> 8, register & 0xFF, (value >> 8) & 0xFF, value & 0xFF]))
+
+
+def close_bus(bus: I2CBus) -> None:
+    """Release a bus: LinuxI2C's file; an emulated bus has nothing to release."""
+    close: Any = getattr(bus, "close", None)
+    if close is not None:
+        close()
 
 
 def answers(bus: I2CBus, address: int) -> bool:

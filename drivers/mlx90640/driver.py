@@ -14,13 +14,13 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ClassVar, Literal
+from typing import TYPE_CHECKING, ClassVar, Literal
 
 import numpy as np
 from pydantic import Field, field_validator
 
 from drivers.device import DeviceFault, DeviceLink
-from drivers.i2c_bus import I2CBus, LinuxI2C, read_words, write_word
+from drivers.i2c_bus import I2CBus, LinuxI2C, close_bus, read_words, write_word
 from drivers.mlx90640.protocol import (
     ADDRESS,
     CHESS,
@@ -108,9 +108,7 @@ class Sensor:
 
 
 def _close(sensor: Sensor) -> None:
-    close: Any = getattr(sensor.bus, "close", None)
-    if close is not None:
-        close()
+    close_bus(sensor.bus)
 
 
 def fill_bad(image: np.ndarray, bad: np.ndarray) -> np.ndarray:
@@ -142,9 +140,19 @@ class Mlx90640Step(Step):
         self.info.update(subpages=0, images=0)
 
     def _open(self) -> Sensor:
+        bus = self.open_bus()
+        try:
+            sensor = self._set_up(bus)
+        except Exception:  # any failure: the bus is closed before the link tries again
+            close_bus(bus)
+            raise
+        self.image[:], self.seen = np.nan, [False, False]
+        self.info.update(faulty_pixels=int(sensor.cal.bad.sum()), control=f"0x{sensor.control:04x}")
+        return sensor
+
+    def _set_up(self, bus: I2CBus) -> Sensor:
         from drivers.mlx90640.calibration import read_calibration
 
-        bus = self.open_bus()
         try:
             cal = read_calibration(bus, self.spec.address)
         except ValueError as exc:  # adafruit_bus_device's probe: nothing at the address
@@ -154,8 +162,6 @@ class Mlx90640Step(Step):
         control = with_refresh(int(read_words(bus, self.spec.address, CONTROL, 1)[0]), self.spec.rate_hz) | CHESS | 1
         write_word(bus, self.spec.address, CONTROL, control)
         write_word(bus, self.spec.address, STATUS, CLEAR_NEW_DATA)
-        self.image[:], self.seen = np.nan, [False, False]
-        self.info.update(faulty_pixels=int(cal.bad.sum()), control=f"0x{control:04x}")
         return Sensor(bus, cal, control)
 
     def _subpage(self, sensor: Sensor) -> tuple[int, np.ndarray] | None:

@@ -9,10 +9,9 @@ import argparse
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 from drivers.device import DeviceFault
-from drivers.i2c_bus import I2CBus, LinuxI2C, answers
+from drivers.i2c_bus import I2CBus, LinuxI2C, answers, close_bus
 from drivers.uvc import SYS_VIDEO, capture_nodes
 from service.config.kinds import drivers
 
@@ -88,9 +87,7 @@ def i2c_devices(open_bus: Callable[[int], I2CBus] = LinuxI2C, root: Path = SYS_I
             if answers(bus, address):
                 out.append(Device("i2c", f"/dev/i2c-{n}", description=f"a device at 0x{address:02x}", kind=kind,
                                   fields={"bus": str(n), **fields}))
-        close: Any = getattr(bus, "close", None)
-        if close is not None:
-            close()
+        close_bus(bus)
     return out
 
 
