@@ -17,7 +17,7 @@ from drivers.mlx90640.emulator import BROKEN_PIXEL, NOISE_K, Mlx90640Emulator
 from drivers.mlx90640.protocol import ADDRESS, CONTROL, RAM, REFRESH_HZ, STATUS
 from schemas import ThermalFrame
 from service.config.load import ConfigError, load_config
-from service.runtime import Context, Emit
+from tests.helpers.steps import polls_for, until_flag
 
 
 def scene() -> np.ndarray:
@@ -26,19 +26,6 @@ def scene() -> np.ndarray:
     return s
 
 
-def polls_for(step: Mlx90640Step, seconds: float) -> list[Emit]:
-    out: list[Emit] = []
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        out += step.poll(Context(now_ns=time.time_ns()))
-    return out
-
-
-def until(step: Mlx90640Step, flag: str, within_s: float) -> float:
-    t0 = time.monotonic()
-    while flag not in step.degraded and time.monotonic() - t0 < within_s:
-        step.poll(Context(now_ns=time.time_ns()))
-    return time.monotonic() - t0
 
 
 def test_the_eeprom_calibration_gives_the_scene_back_with_both_subpages_merged() -> None:
@@ -93,12 +80,12 @@ def test_a_garbled_read_is_dropped_a_stalled_sensor_said_and_an_unplugged_one_wa
     assert step.decode_errors["bad-frame"] == 2
 
     emu.faults.stalled = True  # answers, measures nothing: said within its silence (1 s at 16 Hz)
-    assert until(step, "no-frames", 2.0) <= 1.2
+    assert until_flag(step, "no-frames", 2.0) <= 1.2
     emu.faults.stalled = False
     assert polls_for(step, 5.0) and "no-frames" not in step.degraded
 
     emu.unplug()
-    assert until(step, "sensor-unplugged", 2.0) <= 1.0 and step.decode_errors["sensor-unplugged"] >= 1
+    assert until_flag(step, "sensor-unplugged", 2.0) <= 1.0 and step.decode_errors["sensor-unplugged"] >= 1
     emu.replug()  # a power cycle: back at its factory 2 Hz until the driver sets it again
     assert polls_for(step, 6.0) and not step.degraded
     assert REFRESH_HZ[(emu.control >> 7) & 7] == 16.0 and step.info["faulty_pixels"] == 1  # not counted twice

@@ -18,16 +18,8 @@ from drivers.rgbd_emulator import EmulatedRgbd
 from drivers.rgbd_sdk import SdkRgbdStep
 from drivers.sim.rgbd_source import SimRgbdSource
 from schemas import RGBDFrame
-from service.runtime import Context, Emit
-from tests.helpers.steps import config
-
-
-def polls_for(step: SdkRgbdStep, seconds: float) -> list[Emit]:
-    out: list[Emit] = []
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        out += step.poll(Context(now_ns=time.time_ns()))
-    return out
+from service.runtime import Context
+from tests.helpers.steps import config, polls_for
 
 
 def test_an_oaks_detections_become_person_boxes_in_colour_pixels() -> None:

@@ -21,6 +21,7 @@ from service.recording import Recorder
 from service.runtime import Context, Emit
 from tests.conftest import ROOT, session, write_config
 from tests.helpers.people_truth import PeopleAndTruth, score
+from tests.helpers.steps import polls_for
 
 
 def uniform_scene(model: Model, celsius: float) -> np.ndarray:
@@ -35,13 +36,6 @@ def frames(step: SeekStep, count: int, timeout: float = 10.0) -> list[Emit]:
         out += step.poll(Context(now_ns=time.time_ns()))
     return out
 
-
-def polls_for(step: SeekStep, seconds: float) -> list[Emit]:
-    out: list[Emit] = []
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        out += step.poll(Context(now_ns=time.time_ns()))
-    return out
 
 
 @pytest.mark.parametrize("model", [COMPACT, COMPACT_PRO], ids=lambda m: m.name)

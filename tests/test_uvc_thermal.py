@@ -18,31 +18,15 @@ from drivers.lepton.driver import Lepton, LeptonStep
 from drivers.lepton.emulator import LeptonEmulator
 from drivers.lepton.protocol import MODELS, RAD_TLINEAR_ENABLE, RAD_TLINEAR_RESOLUTION
 from drivers.uvc import V4l2Camera, video_node
-from drivers.uvc_thermal import UvcThermalStep
 from schemas import ThermalFrame
 from service import keys
-from service.runtime import Context, Emit
-from tests.helpers.steps import START_S, config, node
+from tests.helpers.steps import START_S, config, node, polls_for, until_flag
 
 
 def uniform(size: tuple[int, int], celsius: float) -> np.ndarray:
     return np.full((size[1], size[0]), celsius, np.float32)
 
 
-def polls_for(step: UvcThermalStep, seconds: float) -> list[Emit]:
-    out: list[Emit] = []
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        out += step.poll(Context(now_ns=time.time_ns()))
-    return out
-
-
-def until(step: UvcThermalStep, flag: str, within_s: float = 2.0) -> float:
-    """Seconds until the step says FLAG in health."""
-    t0 = time.monotonic()
-    while flag not in step.degraded and time.monotonic() - t0 < within_s:
-        step.poll(Context(now_ns=time.time_ns()))
-    return time.monotonic() - t0
 
 
 @pytest.mark.parametrize("model", ["3.5", "2.5"])
@@ -94,11 +78,11 @@ def test_uvc_faults_are_counted_and_said_within_a_second_and_the_camera_comes_ba
     assert step.decode_errors["short-frame"] == 3 and "expected 38400" in str(step.info["frame_problem"])
 
     emu.faults.stalled_until = time.monotonic() + 3.0  # still enumerated, sending nothing
-    assert until(step, "camera-unplugged") <= 1.0 and step.decode_errors["usb-timeout"] >= 1
+    assert until_flag(step, "camera-unplugged") <= 1.0 and step.decode_errors["usb-timeout"] >= 1
     assert polls_for(step, 5.0) and not step.degraded  # reopened once it sends again
 
     emu.unplug()
-    assert until(step, "camera-unplugged") <= 1.0 and step.decode_errors["usb-unplugged"] >= 1
+    assert until_flag(step, "camera-unplugged") <= 1.0 and step.decode_errors["usb-unplugged"] >= 1
     assert not polls_for(step, 1.0)
     opens = emu.opens
     emu.replug()

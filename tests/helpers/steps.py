@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import time
+
 from service.config import FusewatchConfig, SimScene
 from service.config.kinds import build_step
-from service.runtime import Emit
+from service.runtime import Context, Emit, Step
 from service.runtime.testnode import START_S, TestNode
 
 
@@ -22,3 +24,20 @@ def node(name: str, cfg: FusewatchConfig) -> TestNode:
 def only(emits: list[Emit], key: str) -> Emit:
     (e,) = [e for e in emits if e.key == key]
     return e
+
+
+def polls_for(step: Step, seconds: float) -> list[Emit]:
+    """What a polling step (a driver) publishes in SECONDS of polls on the wall clock."""
+    out: list[Emit] = []
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        out += step.poll(Context(now_ns=time.time_ns()))
+    return out
+
+
+def until_flag(step: Step, flag: str, within_s: float = 2.0) -> float:
+    """Seconds of polls until the step says FLAG in health (WITHIN_S at most)."""
+    t0 = time.monotonic()
+    while flag not in step.degraded and time.monotonic() - t0 < within_s:
+        step.poll(Context(now_ns=time.time_ns()))
+    return time.monotonic() - t0
