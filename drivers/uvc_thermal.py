@@ -29,6 +29,10 @@ class UvcThermal(SensorSpec):
     serial: str | None = Field(None, description="USB serial number, when several such cameras are plugged in")
     emulate: bool = Field(False, description="an emulated camera that shows the simulated scene: no camera needed")
 
+    @property
+    def shows_sim_rig(self) -> bool:
+        return self.emulate  # the emulated camera shows the simulator's thermal view at its own size
+
     def node(self) -> str:
         """The capture node to open now: the configured one, else the one with the camera's USB ids."""
         if self.device:

@@ -37,10 +37,6 @@ class Infiray(UvcThermal):
     model: Literal["p2pro", "tc001"] = "p2pro"
 
     @property
-    def shows_sim_rig(self) -> bool:
-        return self.emulate
-
-    @property
     def image_size(self) -> tuple[int, int]:
         return SIZE
 

@@ -59,10 +59,6 @@ class Lepton(UvcThermal):
     emulate_ffc_every_s: float = Field(180.0, gt=0.5, description="the emulated camera's automatic FFC period")
 
     @property
-    def shows_sim_rig(self) -> bool:
-        return self.emulate
-
-    @property
     def image_size(self) -> tuple[int, int]:
         return MODELS[self.model].size
 
