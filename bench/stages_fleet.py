@@ -213,6 +213,9 @@ def _delivery(sent: dict[str, int], final: Any, published: dict[str, int]) -> di
     received = final.received.get("people", 0) + final.received.get("obstacles", 0)
     shed = int(final.info.get("shed", 0))
     return {"messages_sent": total, "messages_received": received, "lost": total - received,
+            # ... and by each robot's sequence numbers, which says whose (the whole robots' last
+            # messages, after their last health report, are in neither count)
+            "lost_by_sequence": int(final.info.get("lost", 0)), "losing": final.info.get("losing", ""),
             "ring_drops": dict(final.drops), "shed": shed, "shedding": final.info.get("shedding", ""),
             "flood_sent": 2 * flood_sent, "flood_kept": 2 * flood_sent - shed}
 

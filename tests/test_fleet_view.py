@@ -294,6 +294,8 @@ def test_the_fleet_server_merges_two_robots_keeps_their_history_and_says_who_ent
             alpha.publish([(3, 1.0 + 0.3 * k, 2.0, 36.2)])
             bravo.publish([(8, 1.05 + 0.3 * k, 2.1, None), (9, 6.0, 6.0, 35.0)])
             time.sleep(0.05)
+        bravo.seq += 3  # three of bravo's people and obstacles messages lost on the way: counted by their numbers
+        bravo.publish([(8, 1.05 + 0.3 * k, 2.1, None), (9, 6.0, 6.0, 35.0)])
 
         def merged() -> FleetPeople | None:
             with lock:
@@ -333,8 +335,18 @@ def test_the_fleet_server_merges_two_robots_keeps_their_history_and_says_who_ent
         h = wait_for(lambda: health[-1] if health[-1].decode_errors else None, 5, what="the bad message counted")
         # that one alone (its own FleetPeople, on fusewatch/fleet/people, are not another robot's people)
         assert isinstance(h, Health) and h.decode_errors == {"people": 1} and fleet.popen.poll() is None
+        assert (h.info["lost"], h.info["losing"]) == (6, "bravo")
     rows = sqlite3.connect(tmp_path / "fleet.db").execute("SELECT COUNT(*), COUNT(DISTINCT robot) FROM sightings").fetchone()
     assert rows[0] >= 100 and rows[1] == 2
+
+
+def test_messages_lost_on_the_way_are_counted_by_each_keys_sequence_numbers() -> None:
+    from service.fleet.step import sequence_gap
+
+    last: dict[str, int] = {}
+    gaps = [sequence_gap(last, key, seq) for key, seq in
+            [("people", 1), ("people", 2), ("obstacles", 1), ("people", 5), ("obstacles", 2), ("people", 1)]]
+    assert gaps == [0, 0, 0, 2, 0, 0]  # 3 and 4 lost; numbering from 1 again is a robot started afresh
 
 
 def test_a_robot_at_its_rate_is_never_shed_and_one_at_ten_times_is_held_to_the_budget() -> None:

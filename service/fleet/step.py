@@ -79,6 +79,15 @@ class RobotState:
     unplaced: int = 0  # obstacles messages in its base frame: no map pose, so not in the fleet's view
     budgets: dict[str, Budget] = field(default_factory=dict)  # by key
     shed: int = 0  # messages beyond robot_rate_hz, dropped
+    seqs: dict[str, int] = field(default_factory=dict)  # the last sequence number of each of its keys
+    lost: int = 0  # its messages that never came: the gaps in their sequence numbers
+
+
+def sequence_gap(last: dict[str, int], key: str, seq: int) -> int:
+    """How many messages on ``key`` of one robot never came before this one (each publisher
+    numbers its messages; a lower number than the last is a publisher started afresh)."""
+    prev, last[key] = last.get(key), seq
+    return seq - prev - 1 if prev is not None and seq > prev else 0
 
 
 class FleetStep(Step):
@@ -115,6 +124,7 @@ class FleetStep(Step):
                 self.robots[header.robot].degraded[body.process] = body.degraded
             return []
         r = self.robots.setdefault(header.robot, RobotState())
+        r.lost += sequence_gap(r.seqs, key, header.seq)
         # by the robot's own capture stamps, not by when the step gets to them (a backlog is no flood)
         if isinstance(body, (People, Obstacles)) and not self._budget(r, key).take(header.stamp_ns):
             r.shed += 1
@@ -165,7 +175,9 @@ class FleetStep(Step):
         self.info.update(robots=len(self.robots), people=len(people), written=self.history.written,
                          waiting=len(self.history.pending), dropped=self.history.dropped,
                          shed=sum(r.shed for r in self.robots.values()),
-                         shedding=",".join(sorted(n for n, r in self.robots.items() if r.shed)))
+                         shedding=",".join(sorted(n for n, r in self.robots.items() if r.shed)),
+                         lost=sum(r.lost for r in self.robots.values()),
+                         losing=",".join(sorted(n for n, r in self.robots.items() if r.lost)))
         out = [Emit(keys.PEOPLE, self._now, ctx.now_ns, frame_id="map")]
         return out + [Emit(EVENTS, ZoneEvent(zone=z, person=p, kind=k, stamp_ns=ctx.now_ns), ctx.now_ns)  # type: ignore[arg-type]
                       for p, z, k in events]
