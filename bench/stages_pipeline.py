@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.harness import memory_mb, register_measured
+from bench.harness import cpu_s, memory_mb, register_measured
 from service.runtime.children import start_fusewatch
 
 DURATION_S = float(os.environ.get("FUSEWATCH_BENCH_PIPELINE_S", "20"))
@@ -97,15 +97,54 @@ def pipeline() -> dict:
             z.declare_subscriber("fusewatch/bench/health/*", on_health)
             time.sleep(12)  # start-up: imports, first frames, tracks
             start_health = {k: v.model_copy() for k, v in health.items()}
+            pids = _pids(start_health, proc.pid)
+            cpu0, t0 = _cpu(pids), time.monotonic()
             measuring.set()
             time.sleep(DURATION_S)
             measuring.clear()
+            cpu = _core_percent(pids, cpu0, _cpu(pids), time.monotonic() - t0)
             end = dict(health)
             memory = _memory(end, proc.pid)
     finally:
         os.killpg(proc.pid, signal.SIGTERM)
         proc.wait(10)
-    return _summary(lat, from_driver, gaps, start_health, end, memory)
+    return {**_summary(lat, from_driver, gaps, start_health, end, memory), **cpu, **_stages(end)}
+
+
+def _pids(health: dict, service_pid: int) -> dict[int, str]:
+    """Every process of the service by pid, named by what runs in it (the simulated sensors share one)."""
+    names: dict[int, list[str]] = {service_pid: []}
+    for name, h in sorted(health.items()):
+        names.setdefault(h.pid, []).append(name)
+    return {pid: "+".join(ns) or "supervisor" for pid, ns in names.items()}
+
+
+def _cpu(pids: dict[int, str]) -> dict[int, float]:
+    out = {}
+    for pid in pids:
+        try:
+            out[pid] = cpu_s(pid)
+        except OSError:  # gone (restarted): not counted
+            pass
+    return out
+
+
+def _core_percent(pids: dict[int, str], before: dict[int, float], after: dict[int, float], span_s: float) -> dict:
+    """Each process's CPU over the window as a per cent of one core, and the service's beyond
+    the simulated sensors (which a robot does not run)."""
+    from service.config import FusewatchConfig
+
+    by = {pids[p]: round(100 * (after[p] - before[p]) / span_s, 1) for p in before if p in after}
+    sensors = {s.name for s in FusewatchConfig().sensors}
+    sim = sum(v for k, v in by.items() if set(k.split("+")) <= sensors)
+    return {"core_percent_by_process": by, "core_percent_total": round(sum(by.values()), 1),
+            "core_percent_beyond_sim": round(sum(by.values()) - sim, 1), "core_percent_beyond_sim_target": 30.0}
+
+
+def _stages(health: dict) -> dict:
+    """Where a worker's time goes: each stage it times (p50 ms, from its health)."""
+    return {"stage_p50_ms": {name: {k: round(v.p50_ms, 3) for k, v in h.latency_ms.items()}
+                             for name, h in sorted(health.items()) if h.latency_ms}}
 
 
 def _summary(lat: list[float], from_driver: list[float], gaps: dict[str, list[float]],

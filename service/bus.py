@@ -41,14 +41,21 @@ def zenoh_config(
     connect: list[str] | None = None,
     multicast: bool = False,
     tls: TlsSettings | None = None,
+    shm_pool_mb: float | None = None,
 ) -> zenoh.Config:
     """A session's configuration. With ``tls`` (a fleet), the session presents its certificate on
     tls/ links, and a peer does not connect by itself to the routers it hears of: the robot's
     traffic crosses the fleet through its supervisor's one authenticated link, where the fleet
-    router's access control sees it."""
+    router's access control sees it. ``shm_pool_mb``: the shared-memory pool large messages go
+    through to local readers (ZenohSettings.shm_pool_mb; None: Zenoh's default)."""
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(multicast))
+    if shm_pool_mb is not None:
+        shm = "transport/shared_memory/transport_optimization"
+        conf.insert_json5(f"{shm}/enabled", json.dumps(shm_pool_mb > 0))
+        if shm_pool_mb > 0:
+            conf.insert_json5(f"{shm}/pool_size", json.dumps(int(shm_pool_mb * 2**20)))
     if tls is not None:
         conf.insert_json5("transport/link/tls", json.dumps({
             "root_ca_certificate": tls.ca, "connect_certificate": tls.cert, "connect_private_key": tls.key,
@@ -119,7 +126,7 @@ def client_config(cfg: FusewatchConfig, connect: list[str] | None = None) -> zen
         # a viewer or tool on the fleet: a client goes only through the router it is given
         return zenoh_config("client", connect=endpoints, multicast=False, tls=tls)
     return zenoh_config("peer", listen=["tcp/127.0.0.1:0"], connect=endpoints, multicast=cfg.zenoh.multicast_scouting,
-                        tls=tls)
+                        tls=tls, shm_pool_mb=cfg.zenoh.shm_pool_mb)
 
 
 def supervisor_config(cfg: FusewatchConfig, connect: list[str] | None = None) -> zenoh.Config:
@@ -136,6 +143,7 @@ def supervisor_config(cfg: FusewatchConfig, connect: list[str] | None = None) ->
         connect=out,
         multicast=cfg.zenoh.multicast_scouting,
         tls=cfg.zenoh.tls,
+        shm_pool_mb=cfg.zenoh.shm_pool_mb,
     )
 
 

@@ -30,3 +30,9 @@ class ZenohSettings(ConfigModel):
     connect: list[str] = Field(default_factory=list, description="extra endpoints to connect to (a fleet router)")
     multicast_scouting: bool = Field(False, description="zenoh multicast scouting")
     tls: TlsSettings | None = Field(None, description="fleet links over TLS (connect endpoints tls/HOST:PORT)")
+    # Zenoh's default, 16 MB a process that publishes frames, was 43 MB of the default run's 337 MB
+    # (each pool's pages counted once touched, in the publisher and its readers); 8 MB: 308 MB,
+    # 4 MB: 294 MB, latency and CPU the same (docs/PERFORMANCE.md); off: 240 MB, but p50 17 -> 32 ms
+    shm_pool_mb: float = Field(4.0, ge=0, le=1024, description="each process's shared-memory pool for large messages "
+                               "(frames go to local readers without a copy through the socket); holds a 640x480 "
+                               "fused frame (3.7 MB): give about twice your largest frame; 0: off")
