@@ -210,7 +210,8 @@ def bench_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
                 f"by the detector of {p.get('fused_frames_received_by_detect')}. Where the time goes (p50 ms): "
                 + ", ".join(f"{k} {v}" for k, v in (p.get("gap_p50_ms") or {}).items()) + ".", "",
                 f"Memory, proportional set size of all {p.get('processes')} processes: {_f(p.get('pss_total_mb'), 1)} MB "
-                "(target ≤ 400): " + ", ".join(f"{k} {v}" for k, v in (p.get("pss_by_process_mb") or {}).items()), ""]
+                "(target ≤ 400; ≤ 350 with YOLOX-Nano): "
+                + ", ".join(f"{k} {v}" for k, v in (p.get("pss_by_process_mb") or {}).items()), "", *_cpu_lines(p)]
         if f"memory_{name}.png" in plots:
             out += [f"![memory per process](report/memory_{name}.png)", ""]
     for name in ("sim", "onnx_options", "transport", "ros2", "fleet"):
@@ -218,6 +219,19 @@ def bench_section(rows: list[dict[str, Any]], plots: list[str]) -> list[str]:
         if r:
             out += [f"`bench {name}`: " + ", ".join(f"{k} {v}" for k, v in r.items() if k not in ("run", "stage")), ""]
     return out + not_run(rows)
+
+
+def _cpu_lines(p: dict[str, Any]) -> list[str]:
+    """Where the CPU goes: each process's share of one core, and each worker's stages."""
+    if "core_percent_by_process" not in p:
+        return []
+    stages = "; ".join(f"{name} " + ", ".join(f"{k} {v}" for k, v in st.items())
+                       for name, st in (p.get("stage_p50_ms") or {}).items())
+    return [f"CPU, per cent of one core: {_f(p['core_percent_total'], 1)} in all, "
+            f"{_f(p['core_percent_beyond_sim'], 1)} beyond the simulated sensors (target ≤ "
+            f"{_f(p['core_percent_beyond_sim_target'], 0)} with the thermal detector): "
+            + ", ".join(f"{k} {v}" for k, v in p["core_percent_by_process"].items())
+            + f". Stages (p50 ms a frame): {stages}.", ""]
 
 
 def not_run(rows: list[dict[str, Any]]) -> list[str]:
