@@ -75,14 +75,15 @@ def cmd_config_show(args: argparse.Namespace) -> int:
 
 
 def cmd_graph(args: argparse.Namespace) -> int:
-    from service.graph import build_graph, readme_configs, readme_graphs, render, with_graphs
+    from service.graph import build_fleet_graph, build_graph, readme_configs, readme_graphs, render, with_graphs
 
     if args.readme:  # the default run's graph and each rig's, into the README between its markers
         readme = Path(args.readme)
         readme.write_text(with_graphs(readme.read_text(encoding="utf-8"), readme_graphs(readme_configs())),
                           encoding="utf-8")
         return 0
-    print(render(build_graph(load_config(args.config)), args.format))
+    cfg = load_config(args.config)
+    print(render(build_fleet_graph(cfg) if args.fleet else build_graph(cfg), args.format))
     return 0
 
 
@@ -183,6 +184,8 @@ def _add_configuration_commands(sub: argparse._SubParsersAction) -> None:  # typ
     p.add_argument("--config", "-c", metavar="FILE", help="configuration TOML (default: the simulated scene)")
     p.add_argument("--format", "-f", choices=FORMATS, default="text")
     p.add_argument("--readme", metavar="README.md", help="write the default run's and each rig's graph into it")
+    p.add_argument("--fleet", action="store_true", help="the fleet's server (`fusewatch fleet`, its [fleet] section): "
+                                                        "what it reads of every robot and publishes")
     p.set_defaults(func=cmd_graph)
 
     p = sub.add_parser("schemas", help="message schemas")

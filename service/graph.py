@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -87,6 +87,21 @@ def build_graph(cfg: FusewatchConfig) -> Graph:
     edges = tuple(Edge(i.key, p.name, r.name, _agreed(p.writes(i.key), i.schemas))
                   for r in on for i in r.inputs for p in on if p.writes(i.key) and p is not r)
     return Graph(on, tuple(n for n in nodes if not n.enabled), edges)
+
+
+def build_fleet_graph(cfg: FusewatchConfig) -> Graph:
+    """The fleet's server (``[fleet]``, `fusewatch fleet`) as a graph: the robots it follows, as
+    one node, what it reads of them and what it publishes, by full key (the robots' ``people``
+    and the fleet's are not one key)."""
+    from service import keys
+
+    fs = cfg.fleet
+    ports = fs.ports()
+    inputs = tuple(replace(i, key=keys.key(fs.robots, i.key), robots=None) for i in ports.inputs)
+    outputs = tuple(replace(o, key=keys.key(fs.name, o.key)) for o in ports.outputs)
+    robots = Node("robots", "fleet.robots", fs.robots, True, (), tuple(Output(i.key, t) for i in inputs for t in i.schemas))
+    fleet = Node(fs.name, "fleet", "worker", True, inputs, outputs)
+    return Graph((robots, fleet), (), tuple(Edge(i.key, robots.name, fleet.name, i.schemas) for i in inputs))
 
 
 def _agreed(written: tuple[type[Message], ...], accepted: tuple[type[Message], ...]) -> tuple[type[Message], ...]:

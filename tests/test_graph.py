@@ -150,6 +150,28 @@ def test_fusewatch_graph_draws_the_running_system_in_every_format() -> None:
     assert dot.startswith("digraph fusewatch {") and 'n_tof -> n_detect [label="fused/tof0"];' in dot
 
 
+def test_the_fleets_graph_is_what_its_server_reads_of_every_robot_and_publishes(tmp_path: Path) -> None:
+    from service.config import FusewatchConfig
+    from service.fleet.history import History
+    from service.fleet.step import FleetStep
+
+    cfg_file = tmp_path / "fleet.toml"
+    cfg_file.write_text('[fleet]\nname = "site3"\nrobots = "amr*"\n')
+    data = json.loads(graph_cli("--config", str(cfg_file), "--fleet", "--format", "json"))
+    assert [n["name"] for n in data["nodes"]] == ["robots", "site3"]
+    reads = {"fusewatch/amr*/people", "fusewatch/amr*/obstacles", "fusewatch/amr*/pose", "fusewatch/amr*/health/*"}
+    assert {(e["producer"], e["reader"], e["key"]) for e in data["edges"]} == {("robots", "site3", k) for k in reads}
+    assert {u["key"] for u in data["unread"]} == {"fusewatch/site3/people", "fusewatch/site3/events"}
+    # the server's own inputs and outputs are the ones drawn
+    fs = FusewatchConfig.model_validate({"fleet": {"name": "site3", "robots": "amr*"}}).fleet
+    step = FleetStep(fs, History(tmp_path / "fleet.db"))
+    try:
+        assert {(i.key, i.robots) for i in step.inputs} == {(k.split("/", 2)[2], "amr*") for k in reads}
+        assert [o.key for o in step.outputs] == ["people", "events"]
+    finally:
+        step.close()
+
+
 def test_the_readmes_graphs_are_the_codes(tmp_path: Path) -> None:
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     configs = readme_configs()

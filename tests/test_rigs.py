@@ -681,6 +681,34 @@ def test_the_radar_only_rig_runs_through_real_processes_on_its_simulated_radar()
     assert all((q.speed_mps is None) == (q.heading_rad is None) == (q.velocity_mps is None) for q in seen)
 
 
+# Scenes no choice of the pipeline was made on: picked for this test on 2026-12-25, each rig run on
+# them once to set its bounds, never looked at to tune anything.
+UNSEEN_SEEDS = (301, 302)
+# per rig: (P, R) every scene met, the speed RMS bound (the issue's target), the rig as shipped
+UNSEEN_BOUNDS = {"thermal-rgbd": (0.9, 0.9, 0.15), "tof-radar": (0.9, 0.9, 0.2), "camera-laser": (0.9, 0.9, 0.3),
+                 "radar-only": (0.8, 0.8, 0.3)}
+
+
+@pytest.mark.exclusive
+@pytest.mark.parametrize("name", list(UNSEEN_BOUNDS))
+def test_each_rig_through_real_processes_on_scenes_no_choice_looked_at(name: str) -> None:
+    """As a subscriber sees each rig (people and sim/truth off the wire, the same matching for
+    every rig), on two scenes nothing was tuned on: every person it publishes has a place, and
+    precision, recall and speed hold there as on the default scene."""
+    cfg = shipped(name)
+    if cfg.workers.detect.detector in ("onnx", "late"):
+        if not MODEL.is_file():
+            pytest.skip(f"{MODEL} not found")
+        cfg.workers.detect.model = str(MODEL)
+    p_min, r_min, speed_max = UNSEEN_BOUNDS[name]
+    for seed in UNSEEN_SEEDS:
+        s = live(cfg, seed, 8.0)
+        assert s["precision"] >= p_min and s["recall"] >= r_min, (seed, s["precision"], s["recall"])
+        assert s["speed_rms_err_mps"] <= speed_max, (seed, s["speed_rms_err_mps"])
+        seen = [q for _, p, _ in s["frames"] for q in p.people]
+        assert seen and all(q.position_m is not None for q in seen), seed  # a person without a place is of no use
+
+
 def test_a_rig_without_an_image_is_scored_on_the_ground() -> None:
     from schemas import Person, SimTruth, TruthPerson
     from service.evaluate.scoring import Score, score_frame

@@ -9,7 +9,13 @@ from __future__ import annotations
 
 from pydantic import Field, field_validator, model_validator
 
+from schemas import FleetPeople, Health, Obstacles, People, RobotPose, ZoneEvent
+from service import keys
 from service.config.base import ConfigModel
+from service.runtime.step import Input, Output, Ports
+
+EVENTS = "events"  # where the fleet says who entered and left each zone
+DEPTH = 8192  # messages of every robot wait in one ring: 50 robots' 30 Hz for several seconds
 
 FLEET_NAME = "fleet"  # the key element the fleet publishes under: no robot may take it
 
@@ -69,3 +75,11 @@ class FleetSettings(ConfigModel):
         if twice:
             raise ValueError(f"zone names used twice: {', '.join(twice)}")
         return zones
+
+    def ports(self) -> Ports:
+        """What the fleet's server reads of every robot it follows, and what it publishes."""
+        return Ports((Input(keys.OBSTACLES, (Obstacles,), depth=DEPTH, robots=self.robots),
+                      Input(keys.PEOPLE, (People,), depth=DEPTH, robots=self.robots),
+                      Input(keys.POSE, (RobotPose,), depth=DEPTH, optional=True, robots=self.robots),
+                      Input(keys.health("*"), (Health,), depth=DEPTH, robots=self.robots)),
+                     (Output(keys.PEOPLE, FleetPeople), Output(EVENTS, ZoneEvent)))

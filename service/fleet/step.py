@@ -34,19 +34,17 @@ from schemas import (
 )
 from service import keys
 from service.bus import GONE
-from service.config.fleet import FleetSettings
+from service.config.fleet import EVENTS, FleetSettings
 from service.fleet.history import History, Row, parse_query
 from service.fleet.merge import FleetMerger, FleetTrack, Sighting
 from service.fleet.zones import Zones
-from service.runtime.step import Answer, Context, Emit, Foreign, Input, Output, Step
+from service.runtime.step import Answer, Context, Emit, Foreign, Step
 
 logger = logging.getLogger(__name__)
 
-EVENTS = "events"
 Q_HISTORY = "q/history"
 Q_ZONES = "q/zones"
 MINUTE_NS = 60_000_000_000
-DEPTH = 8192  # messages of every robot wait in one ring: 50 robots' 30 Hz for several seconds
 PURGE_EVERY_S = 600.0
 
 
@@ -94,11 +92,8 @@ class FleetStep(Step):
     def __init__(self, fs: FleetSettings, history: History) -> None:
         super().__init__()
         self.fs, self.history = fs, history
-        self.inputs = (Input(keys.OBSTACLES, (Obstacles,), depth=DEPTH, robots=fs.robots),
-                       Input(keys.PEOPLE, (People,), depth=DEPTH, robots=fs.robots),
-                       Input(keys.POSE, (RobotPose,), depth=DEPTH, optional=True, robots=fs.robots),
-                       Input(keys.health("*"), (Health,), depth=DEPTH, robots=fs.robots))
-        self.outputs = (Output(keys.PEOPLE, FleetPeople), Output(EVENTS, ZoneEvent))
+        ports = fs.ports()
+        self.inputs, self.outputs = ports.inputs, ports.outputs
         self.rate_hz = fs.rate_hz
         self.merger = FleetMerger(fs.gate_m, fs.gate_mps, fs.merge_after_s, fs.stale_after_s)
         self.zones = Zones(fs.zones)
