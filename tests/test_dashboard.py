@@ -158,6 +158,9 @@ def test_served_off_loopback_the_dashboard_asks_for_its_token(tmp_path, endpoint
     assert get("/api/state", {"Cookie": f"fusewatch_token={token}"})[0] == 200
     assert get("/api/state", {"Authorization": f"Bearer {token}"})[0] == 200
     assert get("/api/state", {"Cookie": "fusewatch_token=guess"})[0] == 401
+    # the pages' shared style holds nothing of the robot's: served to anyone (the fleet page too needs it)
+    code, headers, body = get("/common.css")
+    assert code == 200 and headers["Content-Type"].startswith("text/css") and b"body {" in body
 
 
 def test_dashboard_shows_the_terrain_panel_of_the_omni_rig(tmp_path, endpoint, spawn) -> None:

@@ -36,6 +36,7 @@ KEYS = ["people", "health/*", "radar/targets", "radar/range_doppler", "terrain"]
 FUSED = "fusewatch/*/fused/*"
 FUSED_IDLE_S = 5.0  # stop taking fused frames (3-4 MB each) when no page has asked for one lately
 COOKIE = "fusewatch_token"
+COMMON_CSS = resources.files("service.dash").joinpath("common.css").read_bytes()
 
 
 def is_loopback(host: str) -> bool:
@@ -110,6 +111,9 @@ class DashHandler(BaseHTTPRequestHandler):
     def do_GET(self) -> None:  # noqa: N802 (http.server's name)
         url = urlparse(self.path)
         query = parse_qs(url.query)
+        if url.path == "/common.css":  # the pages' shared style: nothing of the robot's, no token needed
+            self._send(200, "text/css; charset=utf-8", COMMON_CSS)
+            return
         if not self._token_ok(query):
             self._send(401, "text/plain; charset=utf-8", b"this dashboard needs its token: open the address "
                                                           b"`fusewatch dash` printed (with ?token=...)\n")
