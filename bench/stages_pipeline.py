@@ -97,18 +97,22 @@ def pipeline() -> dict:
             z.declare_subscriber("fusewatch/bench/health/*", on_health)
             time.sleep(12)  # start-up: imports, first frames, tracks
             start_health = {k: v.model_copy() for k, v in health.items()}
-            pids = _pids(start_health, proc.pid)
-            cpu0, t0 = _cpu(pids), time.monotonic()
-            measuring.set()
-            time.sleep(DURATION_S)
-            measuring.clear()
-            cpu = _core_percent(pids, cpu0, _cpu(pids), time.monotonic() - t0)
+            cpu = _window(measuring, _pids(start_health, proc.pid))
             end = dict(health)
             memory = _memory(end, proc.pid)
     finally:
         os.killpg(proc.pid, signal.SIGTERM)
         proc.wait(10)
     return {**_summary(lat, from_driver, gaps, start_health, end, memory), **cpu, **_stages(end)}
+
+
+def _window(measuring: threading.Event, pids: dict[int, str]) -> dict:
+    """DURATION_S of measuring, and each process's CPU over it."""
+    cpu0, t0 = _cpu(pids), time.monotonic()
+    measuring.set()
+    time.sleep(DURATION_S)
+    measuring.clear()
+    return _core_percent(pids, cpu0, _cpu(pids), time.monotonic() - t0)
 
 
 def _pids(health: dict, service_pid: int) -> dict[int, str]:
