@@ -22,6 +22,7 @@ from schemas import LaserScan
 from service.config import SimScene
 from service.runtime import Context, Emit, Step
 from tests.conftest import SHARED
+from tests.helpers.steps import polls_for
 
 
 def scan_source(angles_rad: np.ndarray) -> Callable[[], np.ndarray]:
@@ -30,14 +31,6 @@ def scan_source(angles_rad: np.ndarray) -> Callable[[], np.ndarray]:
     rng = np.random.default_rng(0)
     t0 = time.monotonic()
     return lambda: laser_scan(scene, time.monotonic() - t0, rng, angles=angles_rad)
-
-
-def run(step: Step, seconds: float) -> list[Emit]:
-    out: list[Emit] = []
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        out += step.poll(Context(now_ns=time.time_ns()))
-    return out
 
 
 def until(step: Step, pred: Callable[[], bool], timeout: float) -> float:
@@ -74,7 +67,7 @@ def sick(tmp_path: Path):
 @pytest.mark.parametrize("baud", [38400, 500000])
 def test_sick_scans_arrive_intact_at_the_switched_baud_rate(sick: SickEmulator, baud: int) -> None:
     step = SickStep(SickLMS(name="laser0", port=str(sick.path), baud=baud))
-    out = run(step, 2.0)
+    out = polls_for(step, 2.0)
     assert sick.baud == baud and len(out) >= (5 if baud == 38400 else 40)
     scan = out[-1].body
     assert isinstance(scan, LaserScan) and len(scan.ranges_m) == 361
@@ -87,33 +80,33 @@ def test_sick_scans_arrive_intact_at_the_switched_baud_rate(sick: SickEmulator, 
 
 def test_sick_noise_bad_crc_cut_telegrams_and_naks_are_counted_and_skipped(sick: SickEmulator) -> None:
     step = SickStep(SickLMS(name="laser0", port=str(sick.path), baud=500000))
-    assert run(step, 1.0)
+    assert polls_for(step, 1.0)
     sick.faults.noise, sick.faults.bad_crc, sick.faults.cut = 3, 2, 2
-    out = run(step, 1.5)
+    out = polls_for(step, 1.5)
     assert step.decode_errors["bad-crc"] >= 2 and step.decode_errors["skipped-bytes"] > 0
     assert len(out) >= 20 and matches(out, sick.faults.sent_scans, 0.0006, 8.183) == len(out)  # never a corrupt scan
     # a NAKed request is sent again: restart the driver with the scanner still streaming at 500k
     step.close()
     sick.faults.nak = 1
     step = SickStep(SickLMS(name="laser0", port=str(sick.path), baud=500000))
-    assert len(run(step, 2.0)) >= 20 and sick.faults.nak == 0 and not step.degraded
+    assert len(polls_for(step, 2.0)) >= 20 and sick.faults.nak == 0 and not step.degraded
     step.close()
 
 
 def test_sick_disconnect_and_power_cycle_are_said_and_recovered(sick: SickEmulator) -> None:
     step = SickStep(SickLMS(name="laser0", port=str(sick.path), baud=38400))
-    assert run(step, 1.5)
+    assert polls_for(step, 1.5)
     sick.disconnect()
     assert until(step, lambda: "scanner-unplugged" in step.degraded, 2.0) <= 1.0
     assert step.decode_errors["port-gone"] == 1
     sick.reconnect()
     sick.power_cycle()  # back at 9600 baud, not streaming: the driver sets it up again
     until(step, lambda: step.info["scanner_opens"] == 2 and not step.degraded, 8.0)
-    assert run(step, 1.0)
+    assert polls_for(step, 1.0)
     sick.power_cycle()  # a scanner that restarts under a running driver goes quiet: noticed, set up again
     assert until(step, lambda: "no-frames" in step.degraded, 3.0) <= 1.5
     until(step, lambda: step.info["scanner_opens"] == 3, 10.0)
-    assert run(step, 1.5)
+    assert polls_for(step, 1.5)
     step.close()
 
 
@@ -142,14 +135,14 @@ def rplidar_sent(emu: RplidarEmulator) -> list[np.ndarray]:
 
 def test_rplidar_revolutions_arrive_intact(rplidar: RplidarEmulator) -> None:
     step = RplidarStep(Rplidar(name="laser0", port=str(rplidar.path)))
-    out = run(step, 2.5)
+    out = polls_for(step, 2.5)
     assert len(out) >= 8 and step.info["health"] == "good" and step.info["firmware"] == "1.29"
     scan = out[-1].body
     assert isinstance(scan, LaserScan) and len(scan.ranges_m) == 360
     assert scan.angle_min_rad == pytest.approx(-math.pi) and scan.angle_increment_rad == pytest.approx(math.radians(1))
     assert matches(out, rplidar_sent(rplidar), 0.0003, 16.38) == len(out)  # q2 mm
     rplidar.faults.noise = 2
-    out = run(step, 1.5)
+    out = polls_for(step, 1.5)
     assert step.decode_errors["skipped-bytes"] >= 3 and matches(out, rplidar_sent(rplidar), 0.0003, 16.38) >= len(out) - 2
     step.close()
 
@@ -157,13 +150,13 @@ def test_rplidar_revolutions_arrive_intact(rplidar: RplidarEmulator) -> None:
 def test_rplidar_bad_descriptor_and_disconnect_recover(rplidar: RplidarEmulator) -> None:
     rplidar.faults.bad_descriptor = 1  # the first SCAN after start answers garbage: stop, flush, reconnect
     step = RplidarStep(Rplidar(name="laser0", port=str(rplidar.path)))
-    out = run(step, 3.0)
+    out = polls_for(step, 3.0)
     assert step.decode_errors["bad-descriptor"] == 1 and len(out) >= 5 and step.info["lidar_opens"] == 1
     rplidar.disconnect()
     assert until(step, lambda: "lidar-unplugged" in step.degraded, 2.0) <= 1.0
     rplidar.reconnect()
     until(step, lambda: step.info["lidar_opens"] == 2, 8.0)
-    assert run(step, 1.5) and not step.degraded
+    assert polls_for(step, 1.5) and not step.degraded
     step.close()
 
 
