@@ -24,7 +24,7 @@ from service.fusion.calibration import load_calibration
 from service.fusion.pairing import NearestBuffer
 from service.fusion.register import Registrar
 from service.fusion.thermal_model import PAPER_TABLE2, SIM_RIG, ThermalModel
-from service.fusion.unified import unify
+from service.fusion.unified import T_MAX_C, T_MIN_C, thermal_u8, unify
 from service.tools.calibrate import sim_pairs
 from tests.conftest import ROOT
 
@@ -137,6 +137,11 @@ def test_all_unified_forms() -> None:
         assert u.shape[:2] == (48, 64) and u.dtype == np.uint8
     g = unify(parse_form("gray:0.3"), color, thermal)
     assert g[10, 10] == round(0.7 * 100 + 0.3 * 255) and g[0, 0] == 70
+    # no reading is 0, as the window's coldest, in the vectorised columns and the tail alike
+    odd = np.full((5, 37), 30.0, np.float32)
+    odd[:, 1::2] = np.nan
+    t8 = thermal_u8(odd, odd.shape)
+    assert (t8[:, 1::2] == 0).all() and (t8[:, ::2] == round((30.0 - T_MIN_C) * 255 / (T_MAX_C - T_MIN_C))).all()
     with pytest.raises(ValueError, match="0.1 to 0.9"):
         parse_form("gray:1.5")
 

@@ -34,8 +34,9 @@ def thermal_u8(thermal_c: np.ndarray | None, shape: tuple[int, int]) -> np.ndarr
     if thermal_c is None:
         return np.zeros(shape, np.uint8)
     scale = 255.0 / (T_MAX_C - T_MIN_C)
-    t = cv2.convertScaleAbs(np.nan_to_num(thermal_c, nan=T_MIN_C), alpha=scale, beta=-T_MIN_C * scale)
-    result: np.ndarray = t
+    # NaN comes out 0 (OpenCV's saturating cast, tested in tests/test_fusion.py): no copy with
+    # NaN replaced first, which cost as much as the conversion did, 0.5 ms a 640x480 frame
+    result: np.ndarray = cv2.convertScaleAbs(thermal_c, alpha=scale, beta=-T_MIN_C * scale)
     return result
 
 

@@ -107,8 +107,7 @@ class ThermalDetector:
 
     def warm_mask(self, thermal_c: np.ndarray, warm_c: float | None = None) -> np.ndarray:
         low = self.warm_c(thermal_c) if warm_c is None else warm_c
-        t = np.nan_to_num(thermal_c, nan=-100.0)
-        mask = ((t > low) & (t < self.cfg.max_c)).astype(np.uint8)
+        mask = ((thermal_c > low) & (thermal_c < self.cfg.max_c)).astype(np.uint8)  # NaN is neither
         return cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._kernel)
 
     def detect(self, thermal_c: np.ndarray, depth_m: np.ndarray | None, k: Intrinsics,
