@@ -36,6 +36,10 @@ class Zygote:
 
     def __init__(self, target: Callable[..., None]) -> None:
         ours, theirs = socket.socketpair()
+        # what the supervisor has made so far is shared with the zygote, page for page: its own
+        # collector must not write to those pages either (each write copies one into the
+        # supervisor, whose PSS then creeps up an hour after start with nothing allocated)
+        gc.freeze()
         pid = os.fork()
         if pid == 0:  # the zygote
             ours.close()

@@ -305,3 +305,13 @@ def test_a_service_a_tool_started_ends_when_the_tool_is_killed(spawn) -> None:
         wait_for(lambda: not [p for p in procs if alive(p)], 20, step=0.2, what="every process of the service to end")
     except AssertionError as exc:
         raise AssertionError(f"{exc}; still running: {_described([p for p in procs if alive(p)])}") from None
+
+
+def test_what_the_supervisor_shares_with_the_zygote_is_frozen_so_its_collector_copies_none_of_it() -> None:
+    """Each page the supervisor's collector writes to is copied out of the zygote's share: its PSS
+    would creep up for an hour (the soak's figure) with nothing allocated."""
+    code = ("import gc; from service.zygote import Zygote; before = gc.get_freeze_count(); z = Zygote(print); "
+            "print(before, gc.get_freeze_count()); z.close()")
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    before, after = map(int, r.stdout.split())
+    assert before == 0 and after > 1000, r.stdout + r.stderr
