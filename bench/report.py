@@ -664,12 +664,12 @@ def _soak_lines(path: Path) -> list[str]:
              f"the first fifth) and first → last counts; {rate}p99 {first} → {last} ms, "
              f"first sixth → last (within 10 %: {s['p99_within_10pc']}); {s['files']} rotated files, "
              f"{len(s['files_not_opening'])} not opening in mcap's seeking reader; exit {s['exit']}", "",
-             "| process | PSS first → last (MB) | slope (MB/h) | fds | threads | sockets |",
-             "| --- | --- | --- | --- | --- | --- |"]
+             "| process | PSS first → last (MB) | slope (MB/h) | its private pages' slope (MB/h) | fds | threads | "
+             "sockets |", "| --- | --- | --- | --- | --- | --- | --- |"]
     for name, p in s["processes"].items():
         pair = {k: "{} → {}".format(*p[f"{k}_first_last"]) for k in ("fds", "threads", "sockets")}
-        lines.append(f"| {name} | {p['pss_first_mb']} → {p['pss_last_mb']} | {p['pss_slope_mb_per_h']} | {pair['fds']} "
-                     f"| {pair['threads']} | {pair['sockets']} |")
+        lines.append(f"| {name} | {p['pss_first_mb']} → {p['pss_last_mb']} | {p['pss_slope_mb_per_h']} "
+                     f"| {p.get('private_slope_mb_per_h', '–')} | {pair['fds']} | {pair['threads']} | {pair['sockets']} |")
     return [*lines, ""]
 
 

@@ -51,7 +51,11 @@ def census(pids: list[int], roles: dict[int, str]) -> dict[str, dict[str, float]
             continue  # gone between the listing and the look
         if name in out:
             name = f"{name}-{pid}"
-        out[name] = {"pss_mb": memory_mb([pid], "Pss"), "fds": len(fds), "threads": threads, "sockets": sockets}
+        # private: the pages no other process maps (a leak grows it; a page a forked child and its
+        # parent stop sharing moves PSS from one to the other and grows the sum of neither)
+        private = memory_mb([pid], "Private_Clean") + memory_mb([pid], "Private_Dirty")
+        out[name] = {"pss_mb": memory_mb([pid], "Pss"), "private_mb": round(private, 1), "fds": len(fds),
+                     "threads": threads, "sockets": sockets}
     return out
 
 
@@ -154,9 +158,12 @@ def _summary(minutes: float, samples: list[dict[str, Any]], p99: tuple[float | N
     per: dict[str, Any] = {}
     for name in names:
         series = [s["processes"][name] for s in samples]
-        slope = slope_mb_per_h([s["t"] for s in samples], [x["pss_mb"] for x in series])
+        times = [s["t"] for s in samples]
+        slope = slope_mb_per_h(times, [x["pss_mb"] for x in series])
+        private = slope_mb_per_h(times, [x.get("private_mb", 0.0) for x in series])
         per[name] = {"pss_first_mb": series[0]["pss_mb"], "pss_last_mb": series[-1]["pss_mb"],
                      "pss_slope_mb_per_h": None if slope is None else round(slope, 2),
+                     "private_slope_mb_per_h": None if private is None else round(private, 2),
                      **{f"{k}_first_last": [series[0][k], series[-1][k]] for k in ("fds", "threads", "sockets")}}
     growing = [n for n, p in per.items() if (p["pss_slope_mb_per_h"] or 0.0) > SLOPE_LIMIT_MB_H]
     first, last = p99
