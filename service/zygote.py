@@ -36,9 +36,9 @@ class Zygote:
 
     def __init__(self, target: Callable[..., None]) -> None:
         ours, theirs = socket.socketpair()
-        # what the supervisor has made so far is shared with the zygote, page for page: its own
-        # collector must not write to those pages either (each write copies one into the
-        # supervisor, whose PSS then creeps up an hour after start with nothing allocated)
+        # what the supervisor has made so far is shared, page for page, with the zygote and every
+        # child; frozen (and still frozen after the fork), no process's collector writes to those
+        # pages, each write copying one (the simulator's PSS grew 2 MB an hour so, 0.1 frozen)
         gc.freeze()
         pid = os.fork()
         if pid == 0:  # the zygote
