@@ -51,8 +51,8 @@ def census(pids: list[int], roles: dict[int, str]) -> dict[str, dict[str, float]
             continue  # gone between the listing and the look
         if name in out:
             name = f"{name}-{pid}"
-        # private: the pages no other process maps (a leak grows it; a page a forked child and its
-        # parent stop sharing moves PSS from one to the other and grows the sum of neither)
+        # private: the pages no other process maps. They grow by what this process allocates or
+        # copies; its PSS grows also when processes it shares pages with exit or unshare them
         private = memory_mb([pid], "Private_Clean") + memory_mb([pid], "Private_Dirty")
         out[name] = {"pss_mb": memory_mb([pid], "Pss"), "private_mb": round(private, 1), "fds": len(fds),
                      "threads": threads, "sockets": sockets}

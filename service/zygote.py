@@ -37,8 +37,8 @@ class Zygote:
     def __init__(self, target: Callable[..., None]) -> None:
         ours, theirs = socket.socketpair()
         # what the supervisor has made so far is shared, page for page, with the zygote and every
-        # child; frozen (and still frozen after the fork), no process's collector writes to those
-        # pages, each write copying one (the simulator's PSS grew 2 MB an hour so, 0.1 frozen)
+        # child: frozen, the supervisor's own collector never writes to those pages, each write
+        # copying one (the zygote freezes what the children inherit likewise, in _serve)
         gc.freeze()
         pid = os.fork()
         if pid == 0:  # the zygote

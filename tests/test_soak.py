@@ -26,6 +26,6 @@ def test_a_short_soak_samples_every_process_and_every_rotated_file_opens() -> No
         first, last = p["fds_first_last"]
         assert last <= first + 4, (name, p)  # nothing opened and left open
         assert p["pss_last_mb"] < 1.5 * p["pss_first_mb"] + 20, (name, p)
-        assert p["private_slope_mb_per_h"] is not None, (name, p)  # a leak told from pages no longer shared
+        assert p["private_slope_mb_per_h"] is not None, (name, p)  # what a process grows by itself
     assert all(v is not None for v in out["people_p99_ms_first_last"]), out
     assert out["rate_kept"], out["people_rate_hz_first_last"]  # people as often at the end as at the start
