@@ -36,10 +36,6 @@ class Zygote:
 
     def __init__(self, target: Callable[..., None]) -> None:
         ours, theirs = socket.socketpair()
-        # what the supervisor has made so far is shared, page for page, with the zygote and every
-        # child: frozen, the supervisor's own collector never writes to those pages, each write
-        # copying one (the zygote freezes what the children inherit likewise, in _serve)
-        gc.freeze()
         pid = os.fork()
         if pid == 0:  # the zygote
             ours.close()

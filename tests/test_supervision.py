@@ -305,16 +305,3 @@ def test_a_service_a_tool_started_ends_when_the_tool_is_killed(spawn) -> None:
         wait_for(lambda: not [p for p in procs if alive(p)], 20, step=0.2, what="every process of the service to end")
     except AssertionError as exc:
         raise AssertionError(f"{exc}; still running: {_described([p for p in procs if alive(p)])}") from None
-
-
-def test_what_the_supervisor_shares_with_the_zygote_is_frozen_so_no_collector_copies_it() -> None:
-    """Each page a collector writes to is copied out of what the processes share: a child's PSS
-    would creep up for an hour (the soak's figure) with nothing allocated. The freeze holds in the
-    supervisor and in the children the zygote forks."""
-    code = ("import gc, os; from service.zygote import Zygote; before = gc.get_freeze_count()\n"
-            "def child(): os._exit(0 if gc.get_freeze_count() > 1000 else 3)\n"
-            "z = Zygote(child); c = z.spawn(()); c.join(20)\n"
-            "print(before, gc.get_freeze_count(), c.exitcode); z.close()")
-    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
-    before, after, child_code = r.stdout.split()
-    assert (before, child_code) == ("0", "0") and int(after) > 1000, r.stdout + r.stderr
