@@ -33,14 +33,16 @@ def cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def memory_mb(pids: list[int], field: str) -> float:
-    """Sum of a /proc/<pid>/smaps_rollup field: Rss counts shared libraries once per process,
-    Pss shares them out, so the Pss total is what the processes use together."""
+def memory_mb(pids: list[int], field: str, *more: str) -> float:
+    """Sum of /proc/<pid>/smaps_rollup fields (``field`` and any ``more``, from one reading): Rss
+    counts shared libraries once per process, Pss shares them out, so the Pss total is what the
+    processes use together."""
     total = 0
+    wanted = tuple(f + ":" for f in (field, *more))
     for pid in pids:
         try:
             for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
-                if line.startswith(field + ":"):
+                if line.startswith(wanted):
                     total += int(line.split()[1])
         except (FileNotFoundError, PermissionError):
             pass

@@ -53,8 +53,8 @@ def census(pids: list[int], roles: dict[int, str]) -> dict[str, dict[str, float]
             name = f"{name}-{pid}"
         # private: the pages no other process maps. They grow by what this process allocates or
         # copies; its PSS grows also when processes it shares pages with exit or unshare them
-        private = memory_mb([pid], "Private_Clean") + memory_mb([pid], "Private_Dirty")
-        out[name] = {"pss_mb": memory_mb([pid], "Pss"), "private_mb": round(private, 1), "fds": len(fds),
+        private = memory_mb([pid], "Private_Clean", "Private_Dirty")
+        out[name] = {"pss_mb": memory_mb([pid], "Pss"), "private_mb": private, "fds": len(fds),
                      "threads": threads, "sockets": sockets}
     return out
 
@@ -160,7 +160,7 @@ def _summary(minutes: float, samples: list[dict[str, Any]], p99: tuple[float | N
         series = [s["processes"][name] for s in samples]
         times = [s["t"] for s in samples]
         slope = slope_mb_per_h(times, [x["pss_mb"] for x in series])
-        private = slope_mb_per_h(times, [x.get("private_mb", 0.0) for x in series])
+        private = slope_mb_per_h(times, [x["private_mb"] for x in series])
         per[name] = {"pss_first_mb": series[0]["pss_mb"], "pss_last_mb": series[-1]["pss_mb"],
                      "pss_slope_mb_per_h": None if slope is None else round(slope, 2),
                      "private_slope_mb_per_h": None if private is None else round(private, 2),

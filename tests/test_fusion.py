@@ -137,7 +137,7 @@ def test_all_unified_forms() -> None:
         assert u.shape[:2] == (48, 64) and u.dtype == np.uint8
     g = unify(parse_form("gray:0.3"), color, thermal)
     assert g[10, 10] == round(0.7 * 100 + 0.3 * 255) and g[0, 0] == 70
-    # no reading is 0, as the window's coldest, in the vectorised columns and the tail alike
+    # a pixel with no reading (NaN) is 0, the window's coldest, in the vectorised columns and the tail alike
     odd = np.full((5, 37), 30.0, np.float32)
     odd[:, 1::2] = np.nan
     t8 = thermal_u8(odd, odd.shape)
