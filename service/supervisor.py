@@ -29,7 +29,7 @@ from service.errors import EXIT_CANNOT_START, ConfigError, FusewatchError
 from service.placement import pin, placement
 from service.queries import serve_config_and_health
 from service.restart_policy import Child, RestartPolicy
-from service.runtime.children import process_state
+from service.runtime.children import process_state, tool_gone
 from service.runtime.process import setup_process
 from service.runtime.runner import run_process
 from service.sdnotify import Notifier
@@ -198,6 +198,9 @@ class Supervisor:
                     logger.error("the zygote (pid %d) the children are forked from is gone: stopping everything "
                                  "(exit 1) for systemd to restart the service", self.zygote.pid)
                     self.exit_code = 1
+                    break
+                if tool_gone():
+                    logger.warning("the tool that started the service is gone: stopping everything")
                     break
                 now = time.monotonic()
                 for c in self.children:

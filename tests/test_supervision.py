@@ -287,8 +287,6 @@ def _described(pids: list[int]) -> list[str]:
 def test_a_service_a_tool_started_ends_when_the_tool_is_killed(spawn) -> None:
     """`eval --live` starts `fusewatch run`; the tool SIGKILLed (a timeout's end), the service and
     every process of it stop within seconds instead of running on with no parent."""
-    from tests.conftest import alive
-
     tool = spawn("eval", "--sim", "--rig", str(ROOT / "deploy" / "rigs" / "radar-only.toml"), "--live", "--seeds", "1",
                  "--seconds", "120", name="eval")
 
@@ -300,8 +298,48 @@ def test_a_service_a_tool_started_ends_when_the_tool_is_killed(spawn) -> None:
     assert isinstance(procs, set)
     time.sleep(2.0)  # every child up
     procs = _descendants(tool.popen.pid)
+    log = _log_of(min(procs))  # the supervisor's, the oldest
     os.kill(tool.popen.pid, signal.SIGKILL)  # the tool alone: the kernel tells its child
+    _all_end(procs, log)
+
+
+def _log_of(pid: int) -> Path | None:
     try:
-        wait_for(lambda: not [p for p in procs if alive(p)], 20, step=0.2, what="every process of the service to end")
+        return Path(os.readlink(f"/proc/{pid}/fd/1"))
+    except OSError:
+        return None
+
+
+def _all_end(procs: set[int], log: Path | None, within_s: float = 20.0) -> None:
+    """Every process of ``procs`` ends within the time, or the failure says which run on and how
+    the supervisor's log ends."""
+    from tests.conftest import alive
+
+    try:
+        wait_for(lambda: not [p for p in procs if alive(p)], within_s, step=0.2, what="every process of the service to end")
     except AssertionError as exc:
-        raise AssertionError(f"{exc}; still running: {_described([p for p in procs if alive(p)])}") from None
+        tail = log.read_text(errors="replace").splitlines()[-20:] if log and log.is_file() else []
+        raise AssertionError(f"{exc}; still running: {_described([p for p in procs if alive(p)])}; "
+                             "the supervisor's log ends:\n" + "\n".join(tail)) from None
+
+
+def test_a_service_whose_tool_is_gone_stops_by_itself_even_without_the_parent_death_signal(tmp_path, endpoint) -> None:
+    """The second way a service learns its tool went: a shell (no parent-death signal set) starts
+    ``fusewatch run`` as a tool would, its pid in the environment; the shell SIGKILLed, the
+    service's parent changes and it stops, every process of it."""
+    cfg = write_config(tmp_path / "c.toml", endpoint, robot="tied", extra=ONLY_LASER)
+    log = tmp_path / "run.log"
+    shell = subprocess.Popen(["sh", "-c", f'export FUSEWATCH_TIED_TO=$$; "{sys.executable}" -m service.cli run '
+                              f'--config "{cfg}" > "{log}" 2>&1 & wait'], cwd=ROOT, start_new_session=True)
+    try:
+        with session(endpoint) as s:
+            wait_for(lambda: any(r.ok for r in s.liveliness().get("fusewatch/tied/alive/laser0", timeout=1)), 60,
+                     what="the service up, laser0 with it")
+        procs = _descendants(shell.pid)
+        assert len(procs) >= 3, _described(list(procs))  # supervisor, zygote, laser0
+        os.kill(shell.pid, signal.SIGKILL)
+        shell.wait()
+        _all_end(procs, log)
+        assert "the tool that started the service is gone" in log.read_text()
+    finally:
+        os.killpg(shell.pid, signal.SIGKILL)

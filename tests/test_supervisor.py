@@ -24,10 +24,12 @@ def test_run_restarts_a_killed_child_and_stops_everything_on_sigterm(tmp_path, e
     sock.settimeout(0.1)
     run = spawn("run", "--config", str(cfg), env={"NOTIFY_SOCKET": str(notify), "WATCHDOG_USEC": "2000000"}, name="run")
     latest: dict[str, Health] = {}
+    started: dict[int, float] = {}  # pid -> when it started, on our clock: heard, minus its uptime then
 
     def on_health(sample) -> None:
         h = decode(sample.payload.to_bytes(), Health).body
         latest[h.process] = h
+        started.setdefault(h.pid, time.monotonic() - h.uptime_s)
 
     with session(endpoint) as s:
         s.declare_subscriber("fusewatch/sup/health/*", on_health)
@@ -50,8 +52,8 @@ def test_run_restarts_a_killed_child_and_stops_everything_on_sigterm(tmp_path, e
         os.kill(victim, signal.SIGKILL)
         killed_at = time.monotonic()
         wait_for(lambda: all(latest[s].pid != victim and latest[s].alive for s in sims), 10, what="the sensors restarted")
-        # health is published once a second, so the new process existed up to 1 s before we heard of it
-        assert time.monotonic() - killed_at < 2.0 + 1.0
+        # by the new process's own uptime: when it was heard of is up to a health period later
+        assert started[latest["thermal0"].pid] - killed_at <= 2.0
         wait_for(lambda: latest["supervisor"].info.get("restarts.sim", 0) >= 1, 3, what="restart counted")
         pids["thermal0"] = latest["thermal0"].pid
 

@@ -3,7 +3,9 @@ bench): it must not outlive the tool. In its own session (so a Ctrl-C at the too
 the tool's to handle, and the tool stops it in order), with a parent-death signal: if the tool
 dies, by any signal, SIGKILL included, the kernel sends the child SIGTERM, and the supervisor
 stops the rest as on any SIGTERM. (After `make eval` was stopped by a timeout, the service its
-`eval --live` had started ran on with no parent for 18 minutes.)
+`eval --live` had started ran on with no parent for 18 minutes.) The tool's pid is also in the
+child's environment, so the supervisor sees the tool gone by its parent changing even if that
+signal is not acted on (once in CI a killed tool's service was still up 20 s later).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
+TIED_TO = "FUSEWATCH_TIED_TO"  # the pid of the tool a command must not outlive
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -30,8 +33,16 @@ def _die_with(parent: int) -> None:
 def start_fusewatch(*args: str, **popen: Any) -> subprocess.Popen[Any]:
     """``fusewatch ARGS`` (this interpreter, this checkout), ended when the caller is."""
     parent = os.getpid()
-    return subprocess.Popen([sys.executable, "-m", "service.cli", *args], cwd=popen.pop("cwd", ROOT),
+    env = {**popen.pop("env", os.environ), TIED_TO: str(parent)}
+    return subprocess.Popen([sys.executable, "-m", "service.cli", *args], cwd=popen.pop("cwd", ROOT), env=env,
                             start_new_session=True, preexec_fn=lambda: _die_with(parent), **popen)
+
+
+def tool_gone() -> bool:
+    """Whether this process was started by a tool (``start_fusewatch``) that has ended since: its
+    parent is no longer that tool. False for a service started any other way (systemd, a shell)."""
+    tied = os.environ.get(TIED_TO, "")
+    return tied.isdigit() and os.getppid() != int(tied)
 
 
 def stat_fields(pid: int | None) -> list[str] | None:
