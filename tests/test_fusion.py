@@ -21,7 +21,7 @@ from service.config.forms import all_forms, parse_form
 from service.errors import CalibrationError
 from service.fusion.calibrate import Skipped, fit, measure_pair
 from service.fusion.calibration import load_calibration
-from service.fusion.pairing import NearestBuffer
+from service.fusion.pairing import PairingBuffer
 from service.fusion.register import Registrar
 from service.fusion.thermal_model import PAPER_TABLE2, SIM_RIG, ThermalModel
 from service.fusion.unified import T_MAX_C, T_MIN_C, thermal_u8, unify
@@ -113,15 +113,19 @@ def test_kinect_raw_lookup_matches_the_model() -> None:
     assert math.isnan(d[0, 3])
 
 
-def test_pairing_takes_the_nearest_thermal_and_says_why() -> None:
-    buf: NearestBuffer[str] = NearestBuffer(max_skew_ns=80_000_000)
-    assert buf.nearest(1_000).outcome == "no-thermal"
+def test_pairing_takes_the_latest_thermal_at_or_before_and_says_why() -> None:
+    buf: PairingBuffer[str] = PairingBuffer(max_skew_ns=80_000_000)
+    assert buf.pair(1_000).outcome == "no-thermal"
     buf.add(0, "a")
     buf.add(115_000_000, "b")
-    first = buf.nearest(100_000_000)
-    assert first.item == "b" and first.outcome == "paired" and first.skew_ns == 15_000_000
-    assert buf.nearest(120_000_000).outcome == "reused"
-    assert buf.nearest(400_000_000).outcome == "skew"
+    # b is nearer, but captured after: which was paired would depend on which arrived first
+    first = buf.pair(100_000_000)
+    assert first.item == "a" and first.outcome == "paired" and first.skew_ns == -100_000_000
+    assert buf.pair(115_000_000).item == "b" and buf.pair(120_000_000).outcome == "reused"
+    assert buf.pair(400_000_000).outcome == "skew"
+    late = PairingBuffer[str](max_skew_ns=80_000_000)
+    late.add(30_000_000, "e")
+    assert late.pair(0).item == "e"  # every buffered frame newer: the oldest of them
     assert set(buf.counts) == {"no-thermal", "paired", "reused", "skew"}
 
 

@@ -1,6 +1,6 @@
-"""One RGB-D frame and its nearest thermal frame into a FusedFrame: the fusion step's algorithm.
+"""One RGB-D frame and its thermal frame into a FusedFrame: the fusion step's algorithm.
 
-Thermal frames wait in a small buffer (as °C); each RGB-D frame takes the nearest one within the
+Thermal frames wait in a small buffer (as °C); each RGB-D frame takes the latest at or before it within the
 allowed skew, which is registered into the RGB frame with the depth-dependent correction, and
 the unified image is made. Every pairing outcome is counted by reason.
 """
@@ -15,7 +15,7 @@ import numpy as np
 from schemas import FusedFrame, RGBDFrame, ThermalFrame
 from service.config.forms import Form
 from service.fusion.calibration import CalibrationFile
-from service.fusion.pairing import NearestBuffer
+from service.fusion.pairing import PairingBuffer
 from service.fusion.register import Registrar
 from service.fusion.unified import unify
 
@@ -26,7 +26,7 @@ class Fuser:
     def __init__(self, calib: CalibrationFile | None, form: Form, max_skew_ms: float) -> None:
         self.calib, self.form = calib, form
         self.model = calib.thermal if calib is not None else None
-        self.buffer: NearestBuffer[np.ndarray] = NearestBuffer(int(max_skew_ms * 1e6))
+        self.buffer: PairingBuffer[np.ndarray] = PairingBuffer(int(max_skew_ms * 1e6))
         self.registrar: Registrar | None = None
         self.skews_ms: deque[float] = deque(maxlen=SKEW_WINDOW)
 
@@ -44,7 +44,7 @@ class Fuser:
         h, w = frame.color.shape[:2]
         depth = frame.depth_m()
         thermal_rgb = None
-        pairing = self.buffer.nearest(stamp_ns) if self.model is not None else None
+        pairing = self.buffer.pair(stamp_ns) if self.model is not None else None
         if self.model is not None and pairing is not None and pairing.item is not None:
             if self.registrar is None or self.registrar.size != (w, h):
                 self.registrar = Registrar(self.model, (w, h))

@@ -1,10 +1,17 @@
-"""Pairing each RGB-D frame with the thermal frame nearest in capture time.
+"""Pairing each RGB-D frame with the thermal frame captured last at or before it.
 
 Thermal runs at 8-9 Hz and RGB-D at 30 Hz, so most thermal frames serve several RGB-D frames
 (reused). A frame farther than the allowed skew is not used; every outcome is counted by reason.
 An RGB-D frame is paired as it arrives, so the newest thermal frame can be a whole thermal period
 old: the allowed skew is never less than the thermal camera's own period (measured from its
 stamps), or a slower camera would be paired with some RGB-D cameras' phases and never with others.
+
+Why at or before, not the nearest either way: a thermal frame captured a little after the RGB-D
+frame is there only if it happened to arrive first, so "nearest" paired by arrival order, and a
+replay of the same frames (other processes, other timing) paired some differently (18 of 97 people
+messages in a CI run). The latest at or before is there in the order the sensors send; on one
+clock (``eval --sim``) both rules pair the same. Only when every buffered frame is newer (the RGB-D
+frame came late) is the oldest of them taken.
 """
 
 from __future__ import annotations
@@ -26,7 +33,7 @@ class Pairing(Generic[T]):
 
 
 @dataclass
-class NearestBuffer(Generic[T]):
+class PairingBuffer(Generic[T]):
     max_skew_ns: int
     size: int = 8
     items: deque[tuple[int, T]] = field(default_factory=deque)
@@ -52,11 +59,13 @@ class NearestBuffer(Generic[T]):
         self.items.append((stamp_ns, item))
         self.items = deque(sorted(self.items, key=lambda it: it[0])[-self.size :])
 
-    def nearest(self, stamp_ns: int) -> Pairing[T]:
+    def pair(self, stamp_ns: int) -> Pairing[T]:
+        """The frame for an RGB-D frame captured at ``stamp_ns``: the latest at or before it."""
         if not self.items:
             self.counts["no-thermal"] += 1
             return Pairing(None, 0, 0, "no-thermal")
-        s, item = min(self.items, key=lambda it: abs(it[0] - stamp_ns))
+        before = [it for it in self.items if it[0] <= stamp_ns]
+        s, item = before[-1] if before else self.items[0]  # items are in stamp order
         skew = s - stamp_ns
         if abs(skew) > self.limit_ns:
             self.counts["skew"] += 1

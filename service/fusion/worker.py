@@ -1,4 +1,4 @@
-"""Fusion worker: RGB-D + nearest thermal -> FusedFrame on fused/<rgbd id>; serves q/calibration."""
+"""Fusion worker: RGB-D + the thermal frame at or before it -> FusedFrame on fused/<rgbd id>; serves q/calibration."""
 
 from __future__ import annotations
 

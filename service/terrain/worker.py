@@ -1,4 +1,4 @@
-"""Terrain worker: each colour frame with the nearest thermal frame becomes a registered pair
+"""Terrain worker: each colour frame with its thermal frame (the latest at or before it) becomes a registered pair
 (unwrapped to the 360° panorama on an omni rig, published as fused/<color> for the person
 detector), and every 1/rate_hz seconds a Terrain message on `terrain`."""
 
@@ -14,7 +14,7 @@ from service import keys
 from service.config import FusewatchConfig
 from service.config.kinds import worker
 from service.config.workers import TerrainWorker
-from service.fusion.pairing import NearestBuffer
+from service.fusion.pairing import PairingBuffer
 from service.runtime import Context, Emit, Step
 from service.terrain.analyze import Registered, TerrainAnalyzer
 from service.terrain.panorama import Panorama
@@ -42,7 +42,7 @@ class TerrainStep(Step):
         self.inputs, self.outputs = ports.inputs, ports.outputs
         self.pano_key = keys.fused(tc.color)
         self.publishes_panorama = tc.publishes_panorama
-        self.thermal: NearestBuffer[ThermalFrame] = NearestBuffer(int(tc.max_skew_ms * 1e6), size=4)
+        self.thermal: PairingBuffer[ThermalFrame] = PairingBuffer(int(tc.max_skew_ms * 1e6), size=4)
         self.last_terrain_ns = 0
         self.info["pairs"] = 0
 
@@ -58,7 +58,7 @@ class TerrainStep(Step):
             thermal, skew = body.thermal_c, body.skew_ns
         else:
             assert isinstance(body, RGBDFrame)
-            pair = self.thermal.nearest(header.stamp_ns)
+            pair = self.thermal.pair(header.stamp_ns)
             thermal, skew = (pair.item.celsius() if pair.item is not None else None), pair.skew_ns
         self.flag("no-thermal", thermal is None)  # nothing to fuse: said in health, no terrain published
         if thermal is None:
