@@ -30,7 +30,7 @@ from service.placement import pin, placement
 from service.queries import serve_config_and_health
 from service.restart_policy import Child, RestartPolicy
 from service.runtime.children import process_state, tool_gone
-from service.runtime.process import setup_process
+from service.runtime.process import malloc_trim, setup_process
 from service.runtime.runner import run_process
 from service.sdnotify import Notifier
 from service.zygote import ForkedChild, Zygote
@@ -38,6 +38,12 @@ from service.zygote import ForkedChild, Zygote
 logger = logging.getLogger(__name__)
 
 STOP_GRACE_S = 3.5
+# The supervisor is the robot's Zenoh hub: every frame passes through its session, and glibc keeps
+# what the frames' buffers freed in steps of its heap and arenas (an 8-minute watch of its private
+# pages: +420 KB, and +180 KB trimmed every 30 s). A trim holds each arena for a moment the
+# routing threads may wait on, twice a minute; the workers, whose frames are large, do not trim
+# after start-up (TRIM_AT_BEATS). The soak's p99 latency says what it costs.
+TRIM_EVERY_S = 30.0
 
 M_ARENA_MAX = -8  # mallopt(3)
 
@@ -187,7 +193,7 @@ class Supervisor:
             self.notifier.ready(f"{len(self.children)} processes started")
             logger.info("robot %s: %d processes; zenoh listening on %s", self.cfg.robot, len(self.children),
                         ", ".join(self.cfg.zenoh.listen))
-            last_beat = 0.0
+            last_beat = last_trim = 0.0
             # systemd wants a ping within WatchdogSec: once a second, or faster if it is short
             beat_s = min(1.0, self.notifier.watchdog_interval_s or 1.0)
             while not self.stop.is_set():
@@ -212,6 +218,9 @@ class Supervisor:
                     self._on_health(Header(robot=self.cfg.robot, source="supervisor"), h)
                     self.notifier.status(f"{h.info['running']}/{h.info['processes']} processes running")
                     self.notifier.watchdog()
+                if now - last_trim >= TRIM_EVERY_S:
+                    last_trim = now
+                    malloc_trim()
             self.notifier.stopping()
             alive.undeclare()
             self._stop_children()

@@ -29,7 +29,7 @@ logger = logging.getLogger(__name__)
 TRIM_AT_BEATS = (2, 5, 10)
 
 
-def _malloc_trim() -> None:
+def malloc_trim() -> None:
     try:
         ctypes.CDLL(None).malloc_trim(0)
     except (OSError, AttributeError):  # not glibc
@@ -116,7 +116,7 @@ class Process:
         while not self.stop.wait(1.0):
             beat += 1
             if beat in TRIM_AT_BEATS:
-                _malloc_trim()
+                malloc_trim()
             try:
                 self._publish_health(alive=True)
             except Exception:
