@@ -7,11 +7,15 @@ import time
 from bench.harness import register
 
 
-def _ten_people_frames(n: int):
+def _ten_people_frames(n: int) -> list[tuple[int, bytes]]:
+    """(capture stamp, the fused frame as the wire carries it): encoded once here, as the fusion
+    worker does, so the worker's time is what it spends itself (decoding, not encoding, 3.7 MB)."""
+    from schemas import Header, encode
     from service.config import SimScene
     from service.evaluate.sim_run import SimChain
 
-    return list(SimChain(SimScene(people=10, seed=3)).frames(n))
+    return [(f.stamp_ns, encode(f.fused, Header(robot="test", source="fusion", stamp_ns=f.stamp_ns)))
+            for f in SimChain(SimScene(people=10, seed=3)).frames(n)]
 
 
 def _node(detect):
@@ -22,12 +26,14 @@ def _node(detect):
     return TestNode(detect, name="detect")
 
 
-def _people(node, f, offset_ns: int):
-    """The detection step on one simulated frame; later loops shifted in time."""
+def _people(node, f: tuple[int, bytes], offset_ns: int):
+    """The detection step on one simulated frame's bytes; later loops shifted in time."""
     from service import keys
 
-    node.now_s = (f.stamp_ns + offset_ns) / 1e9
-    return node.feed(keys.fused("rgbd0"), f.fused, f.stamp_ns + offset_ns)[0].body
+    stamp_ns, payload = f
+    node.now_s = (stamp_ns + offset_ns) / 1e9
+    received = memoryview(payload).tobytes()  # the copy the worker makes of what it receives (to_bytes)
+    return node.feed_payload(keys.fused("rgbd0"), received, stamp_ns + offset_ns)[0].body
 
 
 @register("detect", iterations=300)

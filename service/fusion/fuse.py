@@ -1,8 +1,9 @@
 """One RGB-D frame and its thermal frame into a FusedFrame: the fusion step's algorithm.
 
-Thermal frames wait in a small buffer (as °C); each RGB-D frame takes the latest at or before it within the
-allowed skew, which is registered into the RGB frame with the depth-dependent correction, and
-the unified image is made. Every pairing outcome is counted by reason.
+Thermal frames wait in a small buffer (as °C); each RGB-D frame takes the latest captured at or
+before it within the allowed skew, which is registered into the RGB frame with the
+depth-dependent correction, and the unified image is made. Every pairing outcome is counted by
+reason.
 """
 
 from __future__ import annotations

@@ -59,15 +59,17 @@ class TestNode:
         env = decode(encode(body, header))
         return self._out(self.core.message(key, env.header, env.body))
 
-    def feed_payload(self, key: str, payload: bytes) -> list[Emit]:
-        """Deliver raw bytes: what does not decode is counted and dropped, as the bus does."""
+    def feed_payload(self, key: str, payload: bytes, stamp_ns: int | None = None) -> list[Emit]:
+        """Deliver raw bytes: what does not decode is counted and dropped, as the bus does.
+        ``stamp_ns`` in place of the payload's (the same bytes fed again later, as a loop)."""
         inp = self.core.inputs[key]
         try:
             env = decode(payload, inp.schemas[0] if len(inp.schemas) == 1 else None)
         except SchemaError as exc:
             self.core.counters.bad(key, str(exc))
             return []
-        return self._out(self.core.message(key, env.header, env.body))
+        header = env.header if stamp_ns is None else env.header.model_copy(update={"stamp_ns": stamp_ns})
+        return self._out(self.core.message(key, header, env.body))
 
     def tick(self, times: int = 1) -> list[Emit]:
         """Call the step's periodic tick (moving the clock one period each) or its poll."""

@@ -1,6 +1,6 @@
-"""Terrain worker: each colour frame with its thermal frame (the latest at or before it) becomes a registered pair
-(unwrapped to the 360° panorama on an omni rig, published as fused/<color> for the person
-detector), and every 1/rate_hz seconds a Terrain message on `terrain`."""
+"""Terrain worker: each colour frame with its thermal frame (the latest at or before it) becomes
+a registered pair (unwrapped to the 360° panorama on an omni rig, published as fused/<color> for
+the person detector), and every 1/rate_hz seconds a Terrain message on `terrain`."""
 
 from __future__ import annotations
 
