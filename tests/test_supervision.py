@@ -313,7 +313,7 @@ def _log_of(pid: int) -> Path | None:
 def _all_end(procs: set[int], log: Path | None, within_s: float = 20.0) -> None:
     """Every process of ``procs`` ends within the time, or the failure says which run on and how
     the supervisor's log ends."""
-    from tests.conftest import alive
+    from tests.conftest import alive  # a module-level name here would be shadowed by tests' own `alive` sets
 
     try:
         wait_for(lambda: not [p for p in procs if alive(p)], within_s, step=0.2, what="every process of the service to end")

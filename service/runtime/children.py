@@ -11,6 +11,7 @@ signal is not acted on (once in CI a killed tool's service was still up 20 s lat
 from __future__ import annotations
 
 import ctypes
+import functools
 import os
 import signal
 import subprocess
@@ -38,11 +39,17 @@ def start_fusewatch(*args: str, **popen: Any) -> subprocess.Popen[Any]:
                             start_new_session=True, preexec_fn=lambda: _die_with(parent), **popen)
 
 
+@functools.cache
+def _tool_pid() -> int | None:
+    tied = os.environ.get(TIED_TO, "")
+    return int(tied) if tied.isdigit() else None
+
+
 def tool_gone() -> bool:
     """Whether this process was started by a tool (``start_fusewatch``) that has ended since: its
     parent is no longer that tool. False for a service started any other way (systemd, a shell)."""
-    tied = os.environ.get(TIED_TO, "")
-    return tied.isdigit() and os.getppid() != int(tied)
+    tool = _tool_pid()  # read once: the supervisor asks ten times a second
+    return tool is not None and os.getppid() != tool
 
 
 def stat_fields(pid: int | None) -> list[str] | None:
